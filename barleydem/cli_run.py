@@ -1,0 +1,72 @@
+"""``barleydem run TEST``: one simulation in its own run folder."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .dumps import read_markers
+from .engines import EngineError
+from .scenario import ScenarioError, load, parse_overrides
+from .templates import TemplateError
+from .virtual.base import ResultError
+
+DEFAULT_SCENARIO = {"repose": "quick-rigid", "bend": "quick-flexible"}
+
+
+def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
+    """Load a scenario for ``test``, apply ``--set``; ScenarioError -> click usage error (exit 2)."""
+    try:
+        sc = load(name or DEFAULT_SCENARIO[test])
+        if sc.test != test:
+            raise ScenarioError(sc.source, "scenario.test", f"is {sc.test!r}, but `run {test}` needs {test!r}")
+        return sc.with_params(parse_overrides(overrides))
+    except ScenarioError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+def _progress(log_path: Path) -> None:
+    try:
+        ev = read_markers(log_path)["progress"]
+    except Exception:  # noqa: BLE001 - progress display must never kill a run
+        return
+    if ev:
+        name, kv = ev[-1]
+        click.echo(f"  [{log_path.parent.name}] {name.lower()} " + " ".join(f"{k}={v}" for k, v in kv.items()),
+                   err=True)
+
+
+@click.command("run")
+@click.argument("test", type=click.Choice(sorted(DEFAULT_SCENARIO)))
+@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
+              help="Scenario name in scenarios/ or a TOML file (default: quick-rigid / quick-flexible).")
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+              help="Override a parameter (or a factor id such as x2); repeatable.")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True,
+              help="Seed of the run (insertion positions, orientations).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True,
+              help="Folder that receives the run folder <test>-<run_id>.")
+@click.option("--force", is_flag=True, help="Run again even if this exact run has finished before.")
+@click.option("--json", "as_json", is_flag=True, help="Print the responses as one JSON object.")
+def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
+    """Run one TEST (repose | bend) simulation and print its responses."""
+    from .runner import execute
+
+    sc = load_scenario(test, scenario_name, overrides)
+    click.echo(f"barleydem: {test} with scenario {sc.name}, seed {seed}", err=True)
+    try:
+        res = execute(sc, seed, out, force=force, progress=None if as_json else _progress)
+    except EngineError as exc:
+        click.echo(f"error: {exc}\n--- log tail ---\n{exc.log_tail}", err=True)
+        sys.exit(1)
+    except (ResultError, TemplateError) as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    if as_json:
+        click.echo(json.dumps(res, sort_keys=True, default=str))
+    else:
+        for k in sorted(res):
+            if not isinstance(res[k], list):
+                click.echo(f"{k:28s} {res[k]}")

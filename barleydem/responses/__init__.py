@@ -1,0 +1,1 @@
+"""Reducers from engine outputs to the responses of each virtual test."""

@@ -1,0 +1,224 @@
+"""Angle of repose from the final state of a heap of spheres.
+
+Two estimators, both reported, because they answer different questions:
+
+``angle_deg`` (surface cone fit)
+    A 1 mm height map of the sphere tops is built (the upper envelope seen from above).
+    A cone ``z = h0 - tan(a) * |(x, y) - (cx, cy)|`` with a *free* apex is fitted (robust
+    soft-L1 least squares) to the cells whose height lies inside the fit window
+    ``[lo, hi] * h`` of the heap's own height ``h`` (the 99.9th percentile of the map), so
+    the window is defined on the heap, not on fixed bins.  The apex found is the heap
+    centre; the surface is then split into ``n_sectors`` azimuthal sectors around it and
+    a slope fitted in each; ``angle_spread_deg`` is the standard deviation across sectors.
+
+``angle_image_deg`` (photo-like silhouette)
+    The heap is projected on a vertical plane from ``n_views`` azimuths over 180 deg and
+    rendered as a binary image (0.2 mm pixels); a morphological opening removes thin
+    stem tips, the largest connected region is kept, its outer contour is extracted
+    with OpenCV, and a line is fitted to the left and to the right contour between
+    ``lo`` and ``hi`` of the silhouette height, as the physical test fits the contour of
+    its side photo.  The angle is the mean over all 2 x ``n_views`` flanks;
+    ``angle_image_spread_deg`` their standard deviation.  View 0 is written as an image.
+
+``angle_hr_deg`` = atan(h99.5 / r95) about the heap's centre of mass is a crude index
+kept for comparison with the prototypes.
+
+All three are validated on synthetic cones of known slope in ``tests/test_repose_angle.py``.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+from scipy import optimize
+
+FIT_LO = 0.2
+FIT_HI = 0.8
+
+
+def _disc_offsets(radius_px: float) -> tuple[np.ndarray, np.ndarray]:
+    r = int(math.ceil(radius_px))
+    o = np.arange(-r, r + 1)
+    di, dj = np.meshgrid(o, o, indexing="ij")
+    m = di ** 2 + dj ** 2 <= radius_px ** 2 + 1e-9
+    return di[m], dj[m]
+
+
+def height_map(x: np.ndarray, y: np.ndarray, z: np.ndarray, rad: np.ndarray, cell: float = 1e-3
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Upper envelope of sphere tops on a square grid.
+
+    Returns
+    -------
+    H : (nx, ny) array of heights (0 where no sphere), gx, gy : cell-centre coordinates.
+    """
+    x0, y0 = x.min() - 2 * rad.max(), y.min() - 2 * rad.max()
+    nx = int((x.max() - x0 + 2 * rad.max()) / cell) + 2
+    ny = int((y.max() - y0 + 2 * rad.max()) / cell) + 2
+    H = np.zeros((nx, ny))
+    ix = np.floor((x - x0) / cell).astype(int)
+    iy = np.floor((y - y0) / cell).astype(int)
+    di, dj = _disc_offsets(rad.max() / cell + 0.5)
+    cx = x0 + (ix + 0.5) * cell
+    cy = y0 + (iy + 0.5) * cell
+    for p, q in zip(di, dj):  # loop over the few stencil offsets, vectorised over spheres
+        dx = cx + p * cell - x
+        dy = cy + q * cell - y
+        h2 = rad ** 2 - dx ** 2 - dy ** 2
+        ok = h2 >= 0
+        np.maximum.at(H, (np.clip(ix[ok] + p, 0, nx - 1), np.clip(iy[ok] + q, 0, ny - 1)),
+                      z[ok] + np.sqrt(h2[ok]))
+    gx = x0 + (np.arange(nx) + 0.5) * cell
+    gy = y0 + (np.arange(ny) + 0.5) * cell
+    return H, gx, gy
+
+
+def cone_fit(H: np.ndarray, gx: np.ndarray, gy: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI,
+             n_sectors: int = 8) -> dict:
+    """Fit a free-apex cone to the height map cells within the window; see module doc."""
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    filled = H > 0
+    if filled.sum() < 10:
+        return {"angle_deg": math.nan, "angle_spread_deg": math.nan, "angle_sectors_deg": [],
+                "apex_x_mm": math.nan, "apex_y_mm": math.nan, "height_mm": math.nan}
+    h = float(np.quantile(H[filled], 0.999))
+    m = (H >= lo * h) & (H <= hi * h)
+    xs, ys, zs = X[m], Y[m], H[m]
+    w = H[filled]
+    x0 = float(np.average(X[filled], weights=w))
+    y0 = float(np.average(Y[filled], weights=w))
+    cell = float(gx[1] - gx[0]) if len(gx) > 1 else 1e-3
+
+    def residual(pv):
+        return zs - (pv[2] - pv[3] * np.hypot(xs - pv[0], ys - pv[1]))
+
+    sol = optimize.least_squares(residual, [x0, y0, h, 0.5], loss="soft_l1", f_scale=2 * cell)
+    cx, cy, _, t = sol.x
+    r = np.hypot(xs - cx, ys - cy)
+    phi = np.arctan2(ys - cy, xs - cx)
+    sectors = []
+    for s in range(n_sectors):
+        a0 = -math.pi + 2 * math.pi * s / n_sectors
+        sel = (phi >= a0) & (phi < a0 + 2 * math.pi / n_sectors)
+        if sel.sum() >= 5 and np.ptp(r[sel]) > 2 * cell:
+            slope = np.polyfit(r[sel], zs[sel], 1)[0]
+            sectors.append(math.degrees(math.atan(max(-slope, 0.0))))
+    return {"angle_deg": math.degrees(math.atan(max(t, 0.0))),
+            "angle_spread_deg": float(np.std(sectors, ddof=1)) if len(sectors) > 1 else math.nan,
+            "angle_sectors_deg": [round(v, 3) for v in sectors],
+            "apex_x_mm": 1e3 * cx, "apex_y_mm": 1e3 * cy, "height_mm": 1e3 * h}
+
+
+def silhouette(u: np.ndarray, z: np.ndarray, rad: np.ndarray, px: float = 2e-4, opening: float = 1.2e-3
+               ) -> tuple[np.ndarray, float]:
+    """Binary side-view image (rows = height from the floor upwards, uint8 0/255).
+
+    Returns the image and the coordinate ``u`` of column 0.
+    """
+    u0 = u.min() - 3 * rad.max()
+    nu = int((u.max() + 3 * rad.max() - u0) / px) + 2
+    nz = int((z.max() + 3 * rad.max()) / px) + 2
+    img = np.zeros((nz, nu), np.uint8)
+    di, dj = _disc_offsets(rad.max() / px)
+    iz = np.round(z / px).astype(int)
+    iu = np.round((u - u0) / px).astype(int)
+    img[np.clip(iz[:, None] + di, 0, nz - 1), np.clip(iu[:, None] + dj, 0, nu - 1)] = 255
+    if opening > 0:
+        k = max(3, int(round(opening / px)) | 1)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        base = int(round(2 * rad.max() / px))
+        keep = img[:base].copy()       # the floor layer stays, so the foot is not eroded
+        img = cv2.morphologyEx(img, cv2.MORPH_OPEN, kernel)
+        img[:base] = keep
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
+    if n > 1:
+        big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        img = np.where(lab == big, 255, 0).astype(np.uint8)
+    return img, u0
+
+
+def flank_angles(img: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI) -> tuple[float, float, dict]:
+    """Fit lines to the left and right outer contour of a silhouette.
+
+    Returns (left angle, right angle, fit lines for drawing) in degrees; NaN where a flank
+    has too few contour rows.
+    """
+    contours, _ = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return math.nan, math.nan, {}
+    pts = max(contours, key=cv2.contourArea).reshape(-1, 2)  # (col, row)
+    cols, rows = pts[:, 0], pts[:, 1]
+    top = rows.max()
+    apex_cols = cols[rows >= top - max(2, int(0.05 * top))]
+    c0 = float(np.median(apex_cols))
+    out, lines = [], {}
+    for side, sgn in (("left", -1), ("right", 1)):
+        sel = (sgn * (cols - c0) >= 0) & (rows >= lo * top) & (rows <= hi * top)
+        if sel.sum() < 5:
+            out.append(math.nan)
+            continue
+        df = pd.DataFrame({"r": rows[sel], "c": cols[sel]})
+        # the outermost contour point of each row: the profile the photo shows
+        prof = df.groupby("r")["c"].max() if sgn > 0 else df.groupby("r")["c"].min()
+        if len(prof) < 5:
+            out.append(math.nan)
+            continue
+        b, a = np.polyfit(prof.index.to_numpy(float), prof.to_numpy(float), 1)  # col = a + b*row
+        ang = math.degrees(math.atan2(1.0, abs(b))) if sgn * b < 0 else math.nan
+        out.append(ang)
+        lines[side] = (a, b, prof.index.min(), prof.index.max())
+    return out[0], out[1], lines
+
+
+def image_angle(x, y, z, rad, n_views: int = 12, px: float = 2e-4, opening: float = 1.2e-3,
+                lo: float = FIT_LO, hi: float = FIT_HI, image_path: Path | str | None = None) -> dict:
+    """Photo-like silhouette angle over ``n_views`` azimuths (see module doc)."""
+    flanks = []
+    for k in range(n_views):
+        ph = math.pi * k / n_views
+        u = x * math.cos(ph) + y * math.sin(ph)
+        img, _ = silhouette(u, z, rad, px, opening)
+        left, right, lines = flank_angles(img, lo, hi)
+        flanks += [left, right]
+        if k == 0 and image_path is not None:
+            _write_image(img, lines, image_path)
+    f = np.array(flanks, float)
+    ok = np.isfinite(f)
+    return {"angle_image_deg": float(f[ok].mean()) if ok.any() else math.nan,
+            "angle_image_spread_deg": float(f[ok].std(ddof=1)) if ok.sum() > 1 else math.nan,
+            "angle_image_flanks_valid": int(ok.sum()), "angle_image_flanks": [round(v, 3) for v in f]}
+
+
+def _write_image(img: np.ndarray, lines: dict, path: Path | str) -> None:
+    pic = cv2.cvtColor(255 - img, cv2.COLOR_GRAY2BGR)
+    for a, b, r0, r1 in lines.values():
+        p0 = (int(round(a + b * r0)), int(r0))
+        p1 = (int(round(a + b * r1)), int(r1))
+        cv2.line(pic, p0, p1, (0, 0, 255), 3)
+    cv2.imwrite(str(path), cv2.flip(pic, 0))  # row 0 is the floor: flip so up is up
+
+
+def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, image_path: Path | str | None = None,
+            lo: float = FIT_LO, hi: float = FIT_HI, n_views: int = 12, n_sectors: int = 8) -> dict:
+    """All repose responses of a final heap (columns x, y, z and radius, SI units)."""
+    d = atoms[atoms["z"] > -1e-3]
+    x, y, z = (d[c].to_numpy(float) for c in ("x", "y", "z"))
+    rad = d["radius"].to_numpy(float) if "radius" in d else np.full(len(d), 8e-4)
+    H, gx, gy = height_map(x, y, z, rad)
+    out = cone_fit(H, gx, gy, lo, hi, n_sectors)
+    out.update(image_angle(x, y, z, rad, n_views=n_views, lo=lo, hi=hi, image_path=image_path))
+    top = z + rad
+    cxm, cym = x.mean(), y.mean()
+    rr = np.hypot(x - cxm, y - cym)
+    h995, r95 = float(np.quantile(top, 0.995)), float(np.quantile(rr, 0.95))
+    out.update({"angle_hr_deg": math.degrees(math.atan2(h995, r95)), "spread_radius_mm": 1e3 * r95,
+                "com_offset_mm": 1e3 * math.hypot(cxm, cym)})
+    if tube_radius is not None:
+        outside = float(np.mean(np.hypot(x, y) > tube_radius))
+        out["outside_tube_fraction"] = outside
+        # a standing column keeps (nearly) everything inside the tube's footprint
+        out["collapsed"] = bool(outside > 0.2)
+    return out

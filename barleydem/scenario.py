@@ -1,0 +1,346 @@
+"""Scenario files (TOML) validated into frozen dataclasses.
+
+A scenario describes one virtual test set-up and its calibration::
+
+    [scenario]   name, test ("repose" | "bend"), description
+    [params]     every physical and numerical parameter of the virtual test;
+                 the allowed keys, types, units and ranges are the fields of the
+                 test's ``Params`` dataclass (see ``barleydem.virtual``)
+    [factors.ID] param, low, high, label      (one table per calibration factor)
+    [target]     response, value, cv_percent, repeats, values
+    [calibration] replicates, pb_runs, ...
+    [machine]    timeout_s, executable
+
+Every error names the file, the key and the allowed range or choices
+(:class:`ScenarioError`); the CLI turns it into exit status 2.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+from .paths import SCENARIO_DIR
+
+
+class ScenarioError(ValueError):
+    """A scenario file, or an override of it, is invalid.
+
+    The message always names the file (or ``--set``) and the key.
+    """
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source = source
+        self.key = key
+        super().__init__(f"{source}: {key}: {message}")
+
+
+def spec(lo: float | None = None, hi: float | None = None, *, default: Any = dataclasses.MISSING,
+         unit: str = "", doc: str = "", choices: tuple[str, ...] | None = None,
+         length: tuple[int, int] | None = None) -> Any:
+    """A dataclass field with validation metadata.
+
+    Parameters
+    ----------
+    lo, hi : float, optional
+        Inclusive allowed range of a number (or of every element of a list).
+    default : optional
+        Default value; a field without one is required.
+    unit, doc : str
+        Shown in error messages and in ``barleydem params``.
+    choices : tuple of str, optional
+        Allowed values of a string field.
+    length : (int, int), optional
+        Allowed length range of a list field.
+    """
+    meta = {"lo": lo, "hi": hi, "unit": unit, "doc": doc, "choices": choices, "length": length}
+    return field(default=default, metadata=meta)
+
+
+def _describe_range(meta: Mapping[str, Any]) -> str:
+    if meta.get("choices"):
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi, unit = meta.get("lo"), meta.get("hi"), meta.get("unit") or ""
+    unit = f" {unit}" if unit else ""
+    if lo is not None and hi is not None:
+        return f"a number in [{lo:g}, {hi:g}]{unit}"
+    if lo is not None:
+        return f"a number >= {lo:g}{unit}"
+    if hi is not None:
+        return f"a number <= {hi:g}{unit}"
+    return "a number"
+
+
+def _check_number(value: Any, kind: type, meta: Mapping[str, Any], source: str, key: str) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(source, key, f"expected {_describe_range(meta)}, got {value!r}")
+    if kind is int:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ScenarioError(source, key, f"expected an integer, got {value!r}")
+            value = int(value)
+    else:
+        value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ScenarioError(source, key, f"{value!r} is out of range: allowed is {_describe_range(meta)}")
+    return value
+
+
+def check_value(cls: type, name: str, value: Any, source: str, key: str) -> Any:
+    """Validate ``value`` for field ``name`` of dataclass ``cls``; return it normalised."""
+    meta = next(f for f in fields(cls) if f.name == name).metadata
+    kind = typing.get_type_hints(cls)[name]
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(source, key, f"expected true or false, got {value!r}")
+        return value
+    if kind is str:
+        if not isinstance(value, str):
+            raise ScenarioError(source, key, f"expected a string, got {value!r}")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            raise ScenarioError(source, key, f"{value!r} is not allowed: expected {_describe_range(meta)}")
+        return value
+    if kind in (int, float):
+        return _check_number(value, kind, meta, source, key)
+    # tuple[float, ...] / tuple[int, ...]
+    origin = getattr(kind, "__origin__", None)
+    if origin is tuple:
+        elem = kind.__args__[0]
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(source, key, f"expected a list of numbers, got {value!r}")
+        length = meta.get("length")
+        if length and not (length[0] <= len(value) <= length[1]):
+            raise ScenarioError(source, key, f"expected {length[0]} to {length[1]} values, got {len(value)}")
+        return tuple(_check_number(v, elem, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
+    raise TypeError(f"unsupported field type {kind!r} for {key}")  # programming error
+
+
+def build(cls: type, table: Mapping[str, Any], source: str, section: str) -> Any:
+    """Build a frozen dataclass ``cls`` from a TOML table, refusing unknown keys."""
+    if not isinstance(table, Mapping):
+        raise ScenarioError(source, section, f"expected a table, got {table!r}")
+    known = {f.name: f for f in fields(cls)}
+    for key in table:
+        if key not in known:
+            raise ScenarioError(source, f"{section}.{key}",
+                                f"unknown key; allowed keys are: {', '.join(sorted(known))}")
+    values = {}
+    for name, f in known.items():
+        if name in table:
+            values[name] = check_value(cls, name, table[name], source, f"{section}.{name}")
+        elif f.default is dataclasses.MISSING:
+            raise ScenarioError(source, f"{section}.{name}", f"missing; expected {_describe_range(f.metadata)}")
+    obj = cls(**values)
+    check = getattr(obj, "check", None)
+    if check is not None:
+        check(source, section)
+    return obj
+
+
+@dataclass(frozen=True)
+class Factor:
+    """A calibration factor: a parameter of the test varied between coded -1 and +1."""
+
+    id: str
+    param: str
+    low: float
+    high: float
+    label: str = ""
+
+    def natural(self, coded: float) -> float:
+        """Coded level -> natural value."""
+        return 0.5 * (self.low + self.high) + 0.5 * (self.high - self.low) * coded
+
+    def coded(self, natural: float) -> float:
+        """Natural value -> coded level."""
+        return (natural - 0.5 * (self.low + self.high)) / (0.5 * (self.high - self.low))
+
+
+@dataclass(frozen=True)
+class Target:
+    """The physical measurement the calibration matches."""
+
+    response: str = spec(doc="name of the simulated response matched to the target")
+    value: float = spec(doc="physical mean")
+    cv_percent: float = spec(0.0, 100.0, default=0.0, doc="coefficient of variation of the physical repeats")
+    repeats: int = spec(1, 1000, default=1, doc="number of physical repeats")
+    values: tuple[float, ...] = spec(default=(), doc="the individual physical results, when known")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Settings of the calibration sequence (PB -> steepest ascent -> BBD -> verification)."""
+
+    replicates: int = spec(1, 200, default=1, doc="independent seeds averaged per design point")
+    pb_runs: int = spec(4, 64, default=12, doc="Plackett-Burman run count")
+    path_step: float = spec(0.05, 2.0, default=0.5, doc="steepest-ascent step of the largest factor, coded units")
+    path_max_steps: int = spec(1, 20, default=6, doc="maximum steepest-ascent steps")
+    bbd_centers: int = spec(1, 20, default=5, doc="Box-Behnken centre points")
+    alpha: float = spec(0.001, 0.5, default=0.05, doc="significance level")
+    verify_runs: int = spec(1, 200, default=5, doc="verification runs at the chosen and the rounded point")
+    round_decimals: tuple[int, ...] = spec(0, 12, default=(), doc="decimals per factor for the rounded point")
+
+
+@dataclass(frozen=True)
+class Machine:
+    """Where and how the engine runs (overridable by environment variables)."""
+
+    timeout_s: float = spec(1.0, 7 * 86400.0, default=7200.0, unit="s", doc="wall-time limit of one engine run")
+    executable: str = spec(default="", doc="engine executable (empty: found on PATH)")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: one virtual test and its calibration settings."""
+
+    name: str
+    test: str
+    description: str
+    source: str
+    params: Any
+    factors: tuple[Factor, ...]
+    target: Target | None
+    calibration: Calibration
+    machine: Machine
+
+    def factor(self, fid: str) -> Factor:
+        """The factor with id ``fid``."""
+        for f in self.factors:
+            if f.id == fid:
+                return f
+        raise KeyError(fid)
+
+    def with_params(self, overrides: Mapping[str, Any], source: str = "--set") -> "Scenario":
+        """A copy with parameters replaced (names may be parameter names or factor ids)."""
+        if not overrides:
+            return self
+        by_factor = {f.id: f.param for f in self.factors}
+        table = dataclasses.asdict(self.params)
+        known = {f.name: f for f in fields(type(self.params))}
+        for key, value in overrides.items():
+            name = by_factor.get(key, key)
+            if name not in known:
+                allowed = ", ".join(sorted(known) + sorted(by_factor))
+                raise ScenarioError(source, key, f"unknown parameter; allowed names are: {allowed}")
+            table[name] = value
+        params = build(type(self.params), table, source, "params")
+        return dataclasses.replace(self, params=params)
+
+
+_SECTIONS = ("scenario", "params", "factors", "target", "calibration", "machine")
+
+
+def resolve(name_or_path: str) -> Path:
+    """A scenario name (``quick-rigid``) or a path to a TOML file -> the file's path."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError(str(p), "file", "no such scenario file")
+        return p
+    cand = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not cand.is_file():
+        names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
+        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {', '.join(names)}")
+    return cand
+
+
+def load(name_or_path: str) -> Scenario:
+    """Load and validate a scenario by name or path."""
+    path = resolve(name_or_path)
+    source = str(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, "syntax", str(exc)) from None
+    return from_dict(data, source)
+
+
+def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
+    """Validate an already parsed scenario table."""
+    from .virtual import get_test  # late import: virtual tests import this module
+
+    for key in data:
+        if key not in _SECTIONS:
+            raise ScenarioError(source, key, f"unknown section; allowed sections are: {', '.join(_SECTIONS)}")
+    head = data.get("scenario")
+    if not isinstance(head, Mapping):
+        raise ScenarioError(source, "scenario", "missing [scenario] table with name and test")
+    for key in head:
+        if key not in ("name", "test", "description"):
+            raise ScenarioError(source, f"scenario.{key}", "unknown key; allowed keys are: description, name, test")
+    name = head.get("name")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(source, "scenario.name", "expected a non-empty string")
+    test_name = head.get("test")
+    try:
+        test = get_test(test_name)
+    except KeyError as exc:
+        raise ScenarioError(source, "scenario.test", str(exc.args[0])) from None
+    description = head.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(source, "scenario.description", "expected a string")
+
+    params = build(test.Params, data.get("params", {}), source, "params")
+    param_names = {f.name for f in fields(test.Params)}
+
+    factors = []
+    ftable = data.get("factors", {})
+    if not isinstance(ftable, Mapping):
+        raise ScenarioError(source, "factors", "expected tables [factors.ID]")
+    for fid, t in ftable.items():
+        key = f"factors.{fid}"
+        if not isinstance(t, Mapping):
+            raise ScenarioError(source, key, "expected a table with param, low, high")
+        for k in t:
+            if k not in ("param", "low", "high", "label"):
+                raise ScenarioError(source, f"{key}.{k}", "unknown key; allowed keys are: high, label, low, param")
+        pname = t.get("param")
+        if pname not in param_names:
+            raise ScenarioError(source, f"{key}.param", f"{pname!r} is not a parameter of the {test_name} test; "
+                                f"allowed: {', '.join(sorted(param_names))}")
+        low = check_value(test.Params, pname, t.get("low"), source, f"{key}.low")
+        high = check_value(test.Params, pname, t.get("high"), source, f"{key}.high")
+        if not isinstance(low, float) or not high > low:
+            raise ScenarioError(source, key, f"need numeric low < high, got low={low!r} high={high!r}")
+        label = t.get("label", "")
+        if not isinstance(label, str):
+            raise ScenarioError(source, f"{key}.label", "expected a string")
+        factors.append(Factor(fid, pname, low, high, label))
+
+    target = None
+    if "target" in data:
+        target = build(Target, data["target"], source, "target")
+        if target.response not in test.RESPONSES:
+            raise ScenarioError(source, "target.response",
+                                f"{target.response!r} is not a response of the {test_name} test; "
+                                f"allowed: {', '.join(test.RESPONSES)}")
+    calibration = build(Calibration, data.get("calibration", {}), source, "calibration")
+    if calibration.round_decimals and len(calibration.round_decimals) != len(factors):
+        raise ScenarioError(source, "calibration.round_decimals",
+                            f"expected one value per factor ({len(factors)}), got {len(calibration.round_decimals)}")
+    machine = build(Machine, data.get("machine", {}), source, "machine")
+    return Scenario(name, test_name, description, source, params, tuple(factors), target, calibration, machine)
+
+
+def parse_overrides(items: tuple[str, ...]) -> dict[str, Any]:
+    """``NAME=VALUE`` strings (CLI ``--set``) -> dict; VALUE is read as a TOML value."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ScenarioError("--set", item, "expected NAME=VALUE")
+        name, raw = item.split("=", 1)
+        name = name.strip()
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()  # a bare word, e.g. a choice such as cdt
+        out[name] = value
+    return out

@@ -1,0 +1,62 @@
+"""The virtual-test protocol (what to run), separate from the engines (where to run it)."""
+from __future__ import annotations
+
+import hashlib
+import math
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..paths import TEMPLATE_DIR
+
+
+class ResultError(RuntimeError):
+    """A finished engine run did not produce a readable, consistent result."""
+
+    kind = "result_error"
+
+
+class VirtualTest(ABC):
+    """A virtual test: parameters -> engine input files; run folder -> responses."""
+
+    name: str = ""
+    engine: str = ""
+    templates: tuple[str, ...] = ()
+    Params: type = object
+    RESPONSES: tuple[str, ...] = ()
+
+    def template_hash(self) -> str:
+        """Hash of every template this test renders (part of each run id)."""
+        h = hashlib.sha256()
+        for t in self.templates:
+            h.update(t.encode())
+            h.update((TEMPLATE_DIR / t).read_bytes())
+        return h.hexdigest()[:16]
+
+    @abstractmethod
+    def write_inputs(self, params: Any, seed: int, run_dir: Path) -> str:
+        """Write every input file into ``run_dir``; return the main input's file name."""
+
+    @abstractmethod
+    def read(self, run_dir: Path, params: Any, seed: int) -> dict[str, Any]:
+        """Reduce a finished run folder to a dict of responses (and diagnostics)."""
+
+
+def check_echo(echo: Mapping[str, float], expected: Mapping[str, float], run_dir: Path, rel: float = 1e-9) -> None:
+    """Check the parameters an engine echoed into its log against the run's spec.
+
+    Raises
+    ------
+    ResultError
+        A parameter is missing from the echo or differs from the spec.
+    """
+    bad = []
+    for key, want in expected.items():
+        if key not in echo:
+            bad.append(f"{key}: not echoed")
+            continue
+        got = echo[key]
+        if not math.isclose(got, float(want), rel_tol=rel, abs_tol=1e-300):
+            bad.append(f"{key}: log says {got!r}, spec says {want!r}")
+    if bad:
+        raise ResultError(f"{run_dir}: engine echo does not match the run spec: " + "; ".join(bad))
