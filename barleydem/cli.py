@@ -19,6 +19,8 @@ def main(verbose: int) -> None:
 
 # Sub-commands are registered below, one line each.
 
+from .cli_analyze import analyze  # noqa: E402
+main.add_command(analyze)
 from .cli_run import run_cmd  # noqa: E402
 
 main.add_command(run_cmd)

@@ -1,0 +1,273 @@
+"""``barleydem analyze``: ANOVA / response-surface fit of any designed-experiment CSV.
+
+Also the presentation of a :class:`barleydem.surface.SurfaceFit`, reusable by
+reports: :func:`fit_to_dict` (the ``--json`` shape) and :func:`format_anova`.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+
+import click
+import numpy as np
+import pandas as pd
+
+from . import surface
+
+log = logging.getLogger(__name__)
+
+#: Columns never taken as factors when ``--factors`` is not given.
+BOOKKEEPING = {"run_id", "seed", "run", "std"}
+
+
+class AnalyzeError(click.ClickException):
+    """A bad input table or option; exits with status 2 and no traceback."""
+
+    exit_code = 2
+
+
+def _num(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def fit_to_dict(fit: surface.SurfaceFit) -> dict:
+    """JSON-ready summary (the ``barleydem analyze --json`` shape).
+
+    Parameters
+    ----------
+    fit : barleydem.surface.SurfaceFit
+
+    Returns
+    -------
+    dict
+        Keys ``response n model anova fit [effects] coefficients`` (plus
+        ``reduced`` and ``dropped`` for a reduced model).  Non-finite numbers
+        become None.
+    """
+    a = fit.anova
+    anova = {}
+    for row in a.index:
+        r = a.loc[row]
+        if row == "total":
+            anova[row] = {"ss": _num(r.ss), "df": int(r.df)}
+        elif row in ("residual", "pure_error"):
+            anova[row] = {"ss": _num(r.ss), "df": int(r.df), "ms": _num(r.ms)}
+        else:
+            anova[row] = {"ss": _num(r.ss), "df": int(r.df), "ms": _num(r.ms),
+                          "f": _num(r.f), "p": _num(r.p)}
+    out = {"response": fit.response, "n": fit.n, "model": fit.model, "anova": anova,
+           "fit": {"r2": _num(fit.r2), "adj_r2": _num(fit.adj_r2),
+                   "pred_r2": _num(fit.pred_r2), "cv_percent": _num(fit.cv_percent)}}
+    if fit.effects is not None:
+        out["effects"] = {k: _num(v) for k, v in fit.effects.items()}
+    out["coefficients"] = {"coded": {k: _num(v) for k, v in fit.coef_coded.items()},
+                           "natural": {k: _num(v) for k, v in fit.coef_natural.items()}}
+    if fit.reduced:
+        out["reduced"] = True
+        out["dropped"] = list(fit.dropped)
+    return out
+
+
+def format_anova(fit: surface.SurfaceFit) -> str:
+    """Readable ANOVA table with fit statistics, effects and coefficients.
+
+    Parameters
+    ----------
+    fit : barleydem.surface.SurfaceFit
+
+    Returns
+    -------
+    str
+    """
+    def g(v, fmt):
+        return "" if not math.isfinite(float(v)) else format(float(v), fmt)
+
+    title = f"ANOVA for {fit.response} ({'reduced ' if fit.reduced else ''}{fit.model} model, n = {fit.n})"
+    w = max(12, *(len(str(i)) for i in fit.anova.index)) + 2
+    lines = [title, f"{'Source':<{w}}{'SS':>14}{'df':>5}{'MS':>14}{'F':>11}{'p':>11}"]
+    for row, r in fit.anova.iterrows():
+        lines.append(f"{row:<{w}}{g(r.ss, '14.6g')}{int(r.df):>5}{g(r.ms, '14.6g'):>14}"
+                     f"{g(r.f, '11.4g'):>11}{g(r.p, '11.4g'):>11}")
+    lines.append("")
+    lines.append(f"R2 = {g(fit.r2, '.4f')}   adj R2 = {g(fit.adj_r2, '.4f')}   "
+                 f"pred R2 = {g(fit.pred_r2, '.4f') or 'n/a'}   CV % = {g(fit.cv_percent, '.3f')}   "
+                 f"std dev = {g(fit.std_dev, '.4g')}")
+    if math.isfinite(fit.pure_error_sd):
+        lines.append(f"pure-error (replicate) sd = {fit.pure_error_sd:.4g}")
+    if fit.dropped:
+        lines.append(f"dropped (refitted): {', '.join(fit.dropped)}")
+    if fit.effects is not None:
+        lines.append("")
+        lines.append("Two-level effects (mean at +1 - mean at -1):")
+        lines.extend(f"  {k:<{w}}{v:14.6g}" for k, v in fit.effects.items())
+    lines.append("")
+    lines.append(f"{'Coefficient':<{w}}{'coded':>16}{'natural':>16}")
+    keys = list(dict.fromkeys([*fit.coef_coded, *fit.coef_natural]))
+    for k in keys:
+        cc = fit.coef_coded.get(k, math.nan)
+        cn = fit.coef_natural.get(k, math.nan)
+        lines.append(f"{k:<{w}}{g(cc, '16.6g'):>16}{g(cn, '16.6g'):>16}")
+    return "\n".join(lines)
+
+
+def _parse_levels(text: str | None, src: str) -> dict[str, tuple[float, float]]:
+    """Parse ``A=LOW:HIGH,B=LOW:HIGH``."""
+    out: dict[str, tuple[float, float]] = {}
+    if not text:
+        return out
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        try:
+            name, rng = item.split("=", 1)
+            lo, hi = rng.split(":", 1)
+            low, high = float(lo), float(hi)
+        except ValueError:
+            raise AnalyzeError(f"{src}: --levels item {item!r} is not NAME=LOW:HIGH") from None
+        if not (math.isfinite(low) and math.isfinite(high)) or low == high:
+            raise AnalyzeError(f"{src}: --levels for column {name.strip()!r} needs two "
+                               f"different finite numbers, got {rng!r}")
+        out[name.strip()] = (low, high)
+    return out
+
+
+def _numeric(df: pd.DataFrame, col: str, src: str) -> pd.Series:
+    s = pd.to_numeric(df[col], errors="coerce")
+    bad = s.isna() | ~np.isfinite(s.to_numpy(dtype=float, na_value=np.nan))
+    if bad.any():
+        rows = ", ".join(str(i + 2) for i in np.flatnonzero(bad.to_numpy())[:5])
+        sample = df[col][bad].astype(str).iloc[0]
+        raise AnalyzeError(f"{src}: column {col!r} has non-numeric or missing values "
+                           f"(e.g. {sample!r} on line {rows})")
+    return s.astype(float)
+
+
+def load_table(path: str, response: str, factors: str | None,
+               levels: str | None) -> tuple[pd.DataFrame, list[str], dict]:
+    """Read and validate the CSV; return numeric table, factor list and levels.
+
+    Parameters
+    ----------
+    path : str
+        CSV file.
+    response : str
+        Response column.
+    factors : str or None
+        Comma-separated factor columns, or None for all numeric columns except
+        the response and ``run_id``/``seed``/``run``/``std``.
+    levels : str or None
+        ``A=LOW:HIGH,...`` natural values at coded -1 / +1.
+
+    Returns
+    -------
+    data, factor_names, levels
+
+    Raises
+    ------
+    AnalyzeError
+        Missing / unreadable file, unknown or non-numeric column, bad levels.
+    """
+    src = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise AnalyzeError(f"{src}: no such file")
+    try:
+        raw = pd.read_csv(p)
+    except Exception as exc:  # pandas raises several types
+        raise AnalyzeError(f"{src}: cannot read as CSV ({exc})") from None
+    raw.columns = [str(c).strip() for c in raw.columns]
+    if response not in raw.columns:
+        raise AnalyzeError(f"{src}: response column {response!r} not found; columns are "
+                           f"{', '.join(raw.columns)}")
+    if factors:
+        names = [f.strip() for f in factors.split(",") if f.strip()]
+        missing = [f for f in names if f not in raw.columns]
+        if missing:
+            raise AnalyzeError(f"{src}: factor column(s) {', '.join(map(repr, missing))} not "
+                               f"found; columns are {', '.join(raw.columns)}")
+        if response in names:
+            raise AnalyzeError(f"{src}: column {response!r} is the response and cannot be a factor")
+        if len(set(names)) != len(names):
+            raise AnalyzeError(f"{src}: a factor column is listed twice in --factors")
+    else:
+        names = []
+        for c in raw.columns:
+            if c == response or c.lower() in BOOKKEEPING:
+                continue
+            if pd.to_numeric(raw[c], errors="coerce").notna().all():
+                names.append(c)
+            else:
+                log.info("%s: column %r is not numeric; not used as a factor", src, c)
+        if not names:
+            raise AnalyzeError(f"{src}: no numeric factor columns besides response {response!r}")
+    lev = _parse_levels(levels, src)
+    unknown = [n for n in lev if n not in names]
+    if unknown:
+        raise AnalyzeError(f"{src}: --levels names column(s) {', '.join(map(repr, unknown))} "
+                           f"that are not factors ({', '.join(names)})")
+    data = pd.DataFrame({c: _numeric(raw, c, src) for c in [*names, response]})
+    for c in names:
+        if c not in lev and data[c].min() == data[c].max():
+            raise AnalyzeError(f"{src}: factor column {c!r} does not vary; drop it or give "
+                               f"--levels {c}=LOW:HIGH")
+    return data, names, lev
+
+
+def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
+    """``linear`` for a two-level design (centre points allowed), else ``quadratic``."""
+    x = data[names].to_numpy(dtype=float)
+    low = np.array([lev[n][0] if n in lev else x[:, j].min() for j, n in enumerate(names)])
+    high = np.array([lev[n][1] if n in lev else x[:, j].max() for j, n in enumerate(names)])
+    coded = (x - (low + high) / 2) / ((high - low) / 2)
+    two = surface.two_level_effects(coded, data[names[0]].to_numpy(dtype=float), names)
+    return "linear" if two is not None else "quadratic"
+
+
+@click.command("analyze")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--response", "-r", required=True, help="Response column.")
+@click.option("--factors", "-f", default=None,
+              help="Comma-separated factor columns (default: all numeric columns except the "
+                   "response and run_id/seed/run/std).")
+@click.option("--model", "-m", type=click.Choice(["auto", "linear", "interaction", "quadratic"]),
+              default="auto", show_default=True,
+              help="Model to fit on coded factors; auto = linear for a two-level design "
+                   "(centre points allowed), quadratic otherwise.")
+@click.option("--levels", default=None,
+              help="Natural values at coded -1/+1, e.g. x2=0.58:0.72,x3=0.1:0.2 "
+                   "(default: each column's min and max).")
+@click.option("--reduced", is_flag=True,
+              help="Report the hierarchical reduced model (non-significant terms dropped, refitted).")
+@click.option("--alpha", type=float, default=0.05, show_default=True,
+              help="Significance level for --reduced.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def analyze(file: str, response: str, factors: str | None, model: str, levels: str | None,
+            reduced: bool, alpha: float, as_json: bool) -> None:
+    """Fit a designed-experiment table FILE.csv (natural units) and print its ANOVA.
+
+    Factors are coded min -> -1, max -> +1 (or by --levels).  Terms are named
+    by the columns: A, A*B, A^2.  Each term's SS is adjusted for all others
+    (Type III); lack of fit and pure error appear when design points are
+    replicated (e.g. centre points, or several seeds per point).
+    """
+    data, names, lev = load_table(file, response, factors, levels)
+    if model == "auto":
+        model = _auto_model(data, names, lev)
+        log.info("%s: --model auto chose %s", file, model)
+    try:
+        fit = surface.fit_surface(data, response, names, model=model, levels=lev)
+        if reduced:
+            fit = surface.reduce_model(fit, alpha=alpha)
+    except ValueError as exc:
+        raise AnalyzeError(f"{file}: cannot fit the {model} model of {response!r} on "
+                           f"{', '.join(names)}: {exc}") from None
+    if as_json:
+        click.echo(json.dumps(fit_to_dict(fit), indent=2))
+    else:
+        click.echo(f"{file}: factors {', '.join(names)}; coding "
+                   + ", ".join(f"{n} {lo:g}:{hi:g}" for n, lo, hi in zip(names, fit.low, fit.high)))
+        click.echo(format_anova(fit))

@@ -1,0 +1,585 @@
+"""Response-surface analysis of designed experiments (statsmodels OLS).
+
+Models are fitted on *coded* factors (-1 .. +1).  Terms are named after the
+factor (column) names: a main effect ``A``, a two-factor interaction ``A*B``
+(factors in the order given) and a square ``A^2``.  The design matrix is built
+here with numpy, so factor names may be anything (``mu_ss``, ``x2``, ...), and
+fitted with :class:`statsmodels.api.OLS`.
+
+ANOVA conventions (those Design-Expert reports for these designs):
+
+* each term's sum of squares is adjusted for all other terms (Type III,
+  "partial" SS), computed as the increase of the residual SS when that term
+  alone is dropped from the model; for orthogonal designs (two-level
+  factorials, Plackett-Burman) it equals the sequential SS;
+* ``model`` is the regression SS (corrected total minus residual), with
+  ``df = number of terms``; ``F = MS / MS_residual``;
+* ``pure_error`` comes from replicated design points (rows with identical
+  factor settings): the SS of the responses about their point means; lack of
+  fit is ``residual - pure_error``, tested against pure error;
+* ``total`` is the corrected total SS with ``n - 1`` df.
+
+Seed replicates
+    A simulated response that scatters from seed to seed enters as several
+    rows with the same factor settings, one per seed (see
+    :func:`replicates_to_long`).  The model is then fitted to all seed rows
+    (for equal replicate counts this gives the same coefficients as fitting
+    the point means) and the pure error is the seed-to-seed scatter;
+    ``SurfaceFit.pure_error_sd`` is its pooled standard deviation.
+
+The JSON summary and the readable table of a fit are in
+:mod:`barleydem.cli_analyze` (``fit_to_dict``, ``format_anova``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+from scipy import stats
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "model_terms",
+    "term_matrix",
+    "SurfaceFit",
+    "fit_surface",
+    "fit_coded",
+    "reduce_model",
+    "two_level_effects",
+    "natural_coefficients",
+    "replicates_to_long",
+    "seed_scatter",
+]
+
+_ROUND = 8  # decimals of coded settings used to detect replicated points
+
+
+# ------------------------------------------------------------------ terms
+def _term_catalogue(factors: Sequence[str]) -> dict[str, tuple[int, ...]]:
+    """All main / interaction / square term names -> exponent tuples."""
+    k = len(factors)
+    cat: dict[str, tuple[int, ...]] = {}
+    for i, a in enumerate(factors):
+        cat[a] = tuple(1 if m == i else 0 for m in range(k))
+    for i in range(k):
+        for j in range(i + 1, k):
+            cat[f"{factors[i]}*{factors[j]}"] = tuple(
+                1 if m in (i, j) else 0 for m in range(k))
+    for i, a in enumerate(factors):
+        cat[f"{a}^2"] = tuple(2 if m == i else 0 for m in range(k))
+    return cat
+
+
+def model_terms(factors: Sequence[str], model: str = "quadratic") -> list[str]:
+    """Term names of a standard model, in Design-Expert order.
+
+    Parameters
+    ----------
+    factors : sequence of str
+        Factor names.
+    model : {"linear", "interaction", "quadratic"}
+        ``linear``: main effects; ``interaction``: plus all two-factor
+        interactions; ``quadratic``: plus all squares.
+
+    Returns
+    -------
+    list of str
+        Mains, then interactions ``A*B`` (i < j), then squares ``A^2``.
+    """
+    factors = list(factors)
+    k = len(factors)
+    mains = list(factors)
+    inter = [f"{factors[i]}*{factors[j]}" for i in range(k) for j in range(i + 1, k)]
+    squares = [f"{a}^2" for a in factors]
+    if model == "linear":
+        return mains
+    if model == "interaction":
+        return mains + inter
+    if model == "quadratic":
+        return mains + inter + squares
+    raise ValueError(f"unknown model {model!r}; use linear, interaction or quadratic")
+
+
+def term_matrix(coded: np.ndarray, factors: Sequence[str], terms: Sequence[str]) -> np.ndarray:
+    """Design matrix ``[1, term_1, ..., term_p]`` evaluated at coded points.
+
+    Parameters
+    ----------
+    coded : ndarray, shape (n, k)
+        Coded factor values.
+    factors : sequence of str
+        Factor names (columns of ``coded``).
+    terms : sequence of str
+        Term names (see :func:`model_terms`).
+
+    Returns
+    -------
+    ndarray, shape (n, p + 1)
+    """
+    z = np.atleast_2d(np.asarray(coded, dtype=float))
+    cat = _term_catalogue(factors)
+    cols = [np.ones(z.shape[0])]
+    for t in terms:
+        if t not in cat:
+            raise ValueError(f"unknown term {t!r} for factors {list(factors)}")
+        cols.append(np.prod(z ** np.asarray(cat[t]), axis=1))
+    return np.column_stack(cols)
+
+
+# ------------------------------------------------------------------ result
+@dataclass(frozen=True, eq=False)
+class SurfaceFit:
+    """A fitted response-surface model and its ANOVA.
+
+    Attributes
+    ----------
+    response : str
+        Response name.
+    factors : tuple of str
+        Factor names, in order.
+    terms : tuple of str
+        Model terms (without the intercept).
+    model : str
+        Name of the starting model (``linear``, ``quadratic``, ...).
+    low, high : ndarray
+        Natural values at coded -1 / +1 per factor.
+    coded : ndarray, shape (n, k)
+        Coded settings of the runs.
+    y : ndarray, shape (n,)
+        Responses.
+    result : statsmodels RegressionResults
+        The OLS fit on the coded design matrix.
+    anova : pandas.DataFrame
+        Rows ``model``, the terms, ``residual``, optionally ``lack_of_fit``
+        and ``pure_error``, ``total``; columns ``ss df ms f p``.
+    r2, adj_r2, pred_r2, cv_percent, press, std_dev, mean : float
+        Fit statistics (``pred_r2`` is NaN when a run has leverage 1).
+    pure_error_sd : float
+        ``sqrt(MS_pure_error)`` (seed-to-seed sd), NaN without replicates.
+    effects : dict or None
+        Two-level main effects (mean at +1 minus mean at -1), or None when
+        the design is not a two-level design (centre points allowed).
+    coef_coded, coef_natural : dict
+        ``{"Intercept": b0, term: b}`` in coded and natural units.
+    reduced : bool
+        True for a model produced by :func:`reduce_model`.
+    dropped : tuple of str
+        Terms removed by the reduction, in removal order.
+    """
+
+    response: str
+    factors: tuple[str, ...]
+    terms: tuple[str, ...]
+    model: str
+    low: np.ndarray
+    high: np.ndarray
+    coded: np.ndarray
+    y: np.ndarray
+    result: object = field(repr=False)
+    anova: pd.DataFrame = field(repr=False)
+    r2: float = math.nan
+    adj_r2: float = math.nan
+    pred_r2: float = math.nan
+    cv_percent: float = math.nan
+    press: float = math.nan
+    std_dev: float = math.nan
+    mean: float = math.nan
+    pure_error_sd: float = math.nan
+    effects: dict | None = None
+    coef_coded: dict = field(default_factory=dict)
+    coef_natural: dict = field(default_factory=dict)
+    reduced: bool = False
+    dropped: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        """Number of runs."""
+        return int(self.y.size)
+
+    def predict(self, coded) -> np.ndarray | float:
+        """Predict at coded points (shape ``(k,)`` -> float, ``(m, k)`` -> array)."""
+        z = np.asarray(coded, dtype=float)
+        X = term_matrix(np.atleast_2d(z), self.factors, self.terms)
+        b = np.array([self.coef_coded["Intercept"]] + [self.coef_coded[t] for t in self.terms])
+        out = X @ b
+        return float(out[0]) if z.ndim == 1 else out
+
+    def predict_natural(self, nat) -> np.ndarray | float:
+        """Predict at points given in natural units."""
+        c, h = (self.low + self.high) / 2.0, (self.high - self.low) / 2.0
+        return self.predict((np.asarray(nat, dtype=float) - c) / h)
+
+
+# ------------------------------------------------------------------ helpers
+def _check_rank(X: np.ndarray, terms: Sequence[str]) -> None:
+    names = ["Intercept", *terms]
+    aliased, rank = [], 0
+    for j in range(X.shape[1]):
+        r = np.linalg.matrix_rank(X[:, : j + 1])
+        if r == rank:
+            aliased.append(names[j])
+        rank = r
+    if aliased:
+        raise ValueError(
+            "model terms are aliased with earlier terms in this design (cannot be "
+            f"estimated): {', '.join(aliased)}")
+
+
+def _replicate_groups(coded: np.ndarray) -> np.ndarray:
+    _, inv = np.unique(np.round(coded, _ROUND) + 0.0, axis=0, return_inverse=True)
+    return np.asarray(inv).ravel()
+
+
+def two_level_effects(coded: np.ndarray, y: np.ndarray, factors: Sequence[str]) -> dict | None:
+    """Main effects of a two-level design: mean response at +1 minus at -1.
+
+    Parameters
+    ----------
+    coded : ndarray, shape (n, k)
+        Coded settings.  Rows with all factors at 0 (centre points) are
+        allowed and ignored; every other value must be -1 or +1.
+    y : ndarray, shape (n,)
+        Responses.
+    factors : sequence of str
+        Factor names.
+
+    Returns
+    -------
+    dict or None
+        ``{factor: effect}``, or None if the design is not two-level.
+    """
+    z = np.asarray(coded, dtype=float)
+    y = np.asarray(y, dtype=float)
+    centre = np.all(np.isclose(z, 0.0, atol=1e-9), axis=1)
+    fz, fy = z[~centre], y[~centre]
+    if fz.shape[0] < 2 or not np.all(np.isclose(np.abs(fz), 1.0, atol=1e-9)):
+        return None
+    out = {}
+    for j, name in enumerate(factors):
+        hi, lo = fz[:, j] > 0, fz[:, j] < 0
+        if not hi.any() or not lo.any():
+            return None
+        out[name] = float(fy[hi].mean() - fy[lo].mean())
+    return out
+
+
+def natural_coefficients(coef_coded: Mapping[str, float], factors: Sequence[str],
+                         low, high) -> dict:
+    """Expand a coded polynomial into natural units (exact algebra).
+
+    Each coded variable is ``z = (x - c) / h`` with ``c = (low + high) / 2``
+    and ``h = (high - low) / 2``; every term is multiplied out and like
+    monomials are collected.
+
+    Parameters
+    ----------
+    coef_coded : mapping
+        ``{"Intercept": b0, term: b}`` with terms named as in
+        :func:`model_terms`.
+    factors : sequence of str
+        Factor names.
+    low, high : array_like
+        Natural values at coded -1 / +1.
+
+    Returns
+    -------
+    dict
+        ``{"Intercept": a0, term: a}`` over the hierarchical closure of the
+        coded terms, in Design-Expert order.
+    """
+    factors = list(factors)
+    k = len(factors)
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    c, h = (low + high) / 2.0, (high - low) / 2.0
+    cat = _term_catalogue(factors)
+    poly: dict[tuple[int, ...], float] = {}
+    zero = (0,) * k
+    for name, b in coef_coded.items():
+        expo = zero if name == "Intercept" else cat[name]
+        term = {zero: float(b)}
+        for i, e in enumerate(expo):
+            for _ in range(e):  # multiply by (x_i / h_i - c_i / h_i)
+                new: dict[tuple[int, ...], float] = {}
+                unit = tuple(1 if m == i else 0 for m in range(k))
+                for mono, v in term.items():
+                    up = tuple(a + u for a, u in zip(mono, unit))
+                    new[up] = new.get(up, 0.0) + v / h[i]
+                    new[mono] = new.get(mono, 0.0) - v * c[i] / h[i]
+                term = new
+        for mono, v in term.items():
+            poly[mono] = poly.get(mono, 0.0) + v
+    out = {"Intercept": poly.get(zero, 0.0)}
+    for name in model_terms(factors, "quadratic"):
+        if cat[name] in poly:
+            out[name] = poly[cat[name]]
+    return out
+
+
+# ------------------------------------------------------------------ fitting
+def _anova_row(ss, df, ms_res, df_res):
+    ms = ss / df if df > 0 else math.nan
+    if df > 0 and df_res > 0:
+        f = ms / ms_res if ms_res > 0 else math.inf
+        p = float(stats.f.sf(f, df, df_res)) if np.isfinite(f) else 0.0
+    else:
+        f = p = math.nan
+    return {"ss": ss, "df": df, "ms": ms, "f": f, "p": p}
+
+
+def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
+              terms: Sequence[str] | None = None, low=None, high=None,
+              response: str = "y") -> SurfaceFit:
+    """Fit a polynomial model on coded factors and compute its ANOVA.
+
+    Parameters
+    ----------
+    coded : array_like, shape (n, k)
+        Coded factor settings.
+    y : array_like, shape (n,)
+        Responses (one row per run or per seed replicate).
+    factors : sequence of str
+        Factor names.
+    model : str
+        ``linear``, ``interaction`` or ``quadratic`` (used when ``terms`` is
+        None, and recorded as the model name).
+    terms : sequence of str, optional
+        Explicit term list (e.g. a reduced model).
+    low, high : array_like, optional
+        Natural values at coded -1 / +1, for the natural-unit coefficients
+        (default -1 / +1: natural = coded).
+    response : str
+        Response name.
+
+    Returns
+    -------
+    SurfaceFit
+
+    Raises
+    ------
+    ValueError
+        Too few runs for the model (need more runs than coefficients), aliased
+        terms, or non-finite data.
+    """
+    factors = tuple(factors)
+    z = np.atleast_2d(np.asarray(coded, dtype=float))
+    yv = np.asarray(y, dtype=float).ravel()
+    if z.shape != (yv.size, len(factors)):
+        raise ValueError(f"coded matrix shape {z.shape} does not match {yv.size} runs "
+                         f"x {len(factors)} factors")
+    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(yv))):
+        raise ValueError("factor settings and responses must be finite numbers")
+    terms = tuple(model_terms(factors, model) if terms is None else terms)
+    low = -np.ones(len(factors)) if low is None else np.asarray(low, float)
+    high = np.ones(len(factors)) if high is None else np.asarray(high, float)
+    n, p = yv.size, len(terms) + 1
+    if n <= p:
+        raise ValueError(f"the {model} model has {p} coefficients and needs at least "
+                         f"{p + 1} runs, got {n}")
+    X = term_matrix(z, factors, terms)
+    _check_rank(X, terms)
+
+    res = sm.OLS(yv, X).fit()
+    ss_res, df_res = float(res.ssr), n - p
+    ms_res = ss_res / df_res
+    mean = float(yv.mean())
+    ss_tot = float(np.sum((yv - mean) ** 2))
+    rows = {"model": _anova_row(ss_tot - ss_res, p - 1, ms_res, df_res)}
+    for j, t in enumerate(terms, start=1):  # Type III: drop the term, refit
+        Xd = np.delete(X, j, axis=1)
+        ssr_d = float(sm.OLS(yv, Xd).fit().ssr)
+        rows[t] = _anova_row(max(ssr_d - ss_res, 0.0), 1, ms_res, df_res)
+    rows["residual"] = {"ss": ss_res, "df": df_res, "ms": ms_res, "f": math.nan, "p": math.nan}
+
+    groups = _replicate_groups(z)
+    n_points = int(groups.max()) + 1
+    df_pe = n - n_points
+    pe_sd = math.nan
+    if df_pe > 0:
+        gmean = np.bincount(groups, weights=yv) / np.bincount(groups)
+        ss_pe = float(np.sum((yv - gmean[groups]) ** 2))
+        ms_pe = ss_pe / df_pe
+        pe_sd = math.sqrt(ms_pe)
+        df_lof = df_res - df_pe
+        ss_lof = max(ss_res - ss_pe, 0.0)
+        rows["lack_of_fit"] = _anova_row(ss_lof, df_lof, ms_pe, df_pe)
+        rows["pure_error"] = {"ss": ss_pe, "df": df_pe, "ms": ms_pe, "f": math.nan, "p": math.nan}
+    rows["total"] = {"ss": ss_tot, "df": n - 1, "ms": math.nan, "f": math.nan, "p": math.nan}
+    anova = pd.DataFrame.from_dict(rows, orient="index")[["ss", "df", "ms", "f", "p"]]
+    anova["df"] = anova["df"].astype(int)
+
+    hat = np.einsum("ij,ji->i", X, np.linalg.pinv(X.T @ X) @ X.T)
+    if np.any(hat > 1.0 - 1e-10):
+        press = pred_r2 = math.nan
+    else:
+        press = float(np.sum((res.resid / (1.0 - hat)) ** 2))
+        pred_r2 = 1.0 - press / ss_tot if ss_tot > 0 else math.nan
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else math.nan
+    adj = 1.0 - ms_res / (ss_tot / (n - 1)) if ss_tot > 0 else math.nan
+    sd = math.sqrt(ms_res)
+    coef = {"Intercept": float(res.params[0])}
+    coef.update({t: float(b) for t, b in zip(terms, res.params[1:])})
+    log.debug("fitted %s model with %d terms on %d runs: R2=%.4f", model, len(terms), n, r2)
+    return SurfaceFit(
+        response=response, factors=factors, terms=terms, model=model, low=low, high=high,
+        coded=z, y=yv, result=res, anova=anova, r2=r2, adj_r2=adj, pred_r2=pred_r2,
+        cv_percent=100.0 * sd / mean if mean != 0 else math.nan, press=press,
+        std_dev=sd, mean=mean, pure_error_sd=pe_sd,
+        effects=two_level_effects(z, yv, factors), coef_coded=coef,
+        coef_natural=natural_coefficients(coef, factors, low, high))
+
+
+def fit_surface(data: pd.DataFrame, response: str, factors: Sequence[str],
+                model: str = "quadratic", terms: Sequence[str] | None = None,
+                levels: Mapping[str, tuple[float, float]] | None = None) -> SurfaceFit:
+    """Fit a model to a table given in natural units.
+
+    Parameters
+    ----------
+    data : pandas.DataFrame
+        One row per run (or per seed replicate).
+    response : str
+        Response column.
+    factors : sequence of str
+        Factor columns, in the order used for term names.
+    model : str
+        ``linear``, ``interaction`` or ``quadratic``.
+    terms : sequence of str, optional
+        Explicit term list instead of ``model``.
+    levels : mapping, optional
+        ``{factor: (low, high)}`` natural values at coded -1 / +1.  Factors
+        not listed are coded from the column's min (-1) and max (+1).
+
+    Returns
+    -------
+    SurfaceFit
+    """
+    factors = list(factors)
+    levels = dict(levels or {})
+    nat = data[factors].to_numpy(dtype=float)
+    low = np.array([levels[f][0] if f in levels else np.nanmin(nat[:, j])
+                    for j, f in enumerate(factors)], dtype=float)
+    high = np.array([levels[f][1] if f in levels else np.nanmax(nat[:, j])
+                     for j, f in enumerate(factors)], dtype=float)
+    same = [f for f, lo, hi in zip(factors, low, high) if lo == hi]
+    if same:
+        raise ValueError(f"factor(s) {', '.join(same)} do not vary (low == high)")
+    c, h = (low + high) / 2.0, (high - low) / 2.0
+    return fit_coded((nat - c) / h, data[response].to_numpy(dtype=float), factors,
+                     model=model, terms=terms, low=low, high=high, response=response)
+
+
+def _is_parent(main: str, term: str, factors: Sequence[str]) -> bool:
+    cat = _term_catalogue(factors)
+    if main == term or sum(cat[main]) != 1:
+        return False
+    i = cat[main].index(1)
+    return cat[term][i] > 0
+
+
+def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
+    """Hierarchical backward elimination of non-significant terms, refitted.
+
+    At each step the term with the largest p-value above ``alpha`` that is
+    not needed for hierarchy (a main effect stays while it appears in a kept
+    interaction or square) is dropped and the model is **refitted**; this
+    repeats until every removable term is significant.
+
+    Note: the study's printed reduced equations delete terms from the full
+    model *without refitting*.  Except for orthogonal terms, that changes the
+    remaining coefficients and the predictions compared with a refitted
+    model like this one.
+
+    Parameters
+    ----------
+    fit : SurfaceFit
+        Starting (usually full) model.
+    alpha : float
+        Significance level.
+
+    Returns
+    -------
+    SurfaceFit
+        The refitted reduced model, ``reduced=True`` and ``dropped`` listing
+        the removed terms.
+    """
+    terms = list(fit.terms)
+    dropped: list[str] = []
+    cur = fit
+    while True:
+        pvals = cur.anova["p"]
+        cand = [t for t in terms
+                if pvals[t] > alpha and not any(_is_parent(t, o, fit.factors) for o in terms)]
+        if not cand:
+            break
+        worst = max(cand, key=lambda t: pvals[t])
+        terms.remove(worst)
+        dropped.append(worst)
+        log.info("reduced model: dropped %s (p = %.4g)", worst, pvals[worst])
+        cur = fit_coded(fit.coded, fit.y, fit.factors, model=fit.model, terms=terms,
+                        low=fit.low, high=fit.high, response=fit.response)
+    return dataclasses.replace(cur, reduced=True, dropped=tuple(dropped))
+
+
+# ------------------------------------------------------------------ replicates
+def replicates_to_long(design: pd.DataFrame, responses, response: str = "y",
+                       seed_col: str = "seed") -> pd.DataFrame:
+    """Stack per-point seed replicates into one row per seed.
+
+    Parameters
+    ----------
+    design : pandas.DataFrame
+        One row per design point (factor columns, natural or coded).
+    responses : array_like, shape (n_points, n_seeds) or list of sequences
+        Replicate responses per design point (ragged lists allowed).
+    response : str
+        Name of the response column to create.
+    seed_col : str
+        Name of the replicate-index column to create.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The design rows repeated once per replicate, with ``seed_col`` and
+        ``response``; fitting it gives pure error from the seeds.
+    """
+    rows = []
+    if len(responses) != len(design):
+        raise ValueError(f"{len(responses)} replicate lists for {len(design)} design points")
+    for (_, point), reps in zip(design.iterrows(), responses):
+        for s, v in enumerate(np.atleast_1d(np.asarray(reps, dtype=float))):
+            rows.append({**point.to_dict(), seed_col: s, response: float(v)})
+    return pd.DataFrame(rows)
+
+
+def seed_scatter(data: pd.DataFrame, response: str, factors: Sequence[str]) -> tuple[pd.DataFrame, float]:
+    """Per-point replicate mean / sd and the pooled seed-to-seed sd.
+
+    Parameters
+    ----------
+    data : pandas.DataFrame
+        Long table (one row per seed).
+    response : str
+        Response column.
+    factors : sequence of str
+        Factor columns defining a design point.
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        Columns: the factors, ``n``, ``mean``, ``sd`` (ddof=1).
+    pooled_sd : float
+        ``sqrt(sum((n_i - 1) s_i^2) / sum(n_i - 1))``; NaN without replicates.
+    """
+    g = data.groupby(list(factors), sort=False)[response]
+    table = g.agg(n="count", mean="mean", sd="std").reset_index()
+    dof = (table["n"] - 1).clip(lower=0)
+    num = float(np.nansum(dof * table["sd"].fillna(0.0) ** 2))
+    pooled = math.sqrt(num / dof.sum()) if dof.sum() > 0 else math.nan
+    return table, pooled
