@@ -104,6 +104,7 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
     result = dict(responses)
     result.update({"run_id": spec.run_id, "run_dir": str(run_dir), "seed": seed, "test": test.name,
                    "scenario": scenario.name, "wall_s": round(er.wall_s, 3),
+                   "engine_cpu_s": round(er.cpu_s, 3),
                    "engine": er.engine, "engine_version": er.version})
     write_json_atomic(run_dir / "result.json", result)
     result["cached"] = False

@@ -230,7 +230,8 @@ class Scenario:
             if name not in known:
                 allowed = ", ".join(sorted(known) + sorted(by_factor))
                 raise ScenarioError(source, key, f"unknown parameter; allowed names are: {allowed}")
-            table[name] = value
+            label = key if key == name else f"{key} ({name})"
+            table[name] = check_value(type(self.params), name, value, source, label)
         params = build(type(self.params), table, source, "params")
         return dataclasses.replace(self, params=params)
 

@@ -74,6 +74,7 @@ class EngineRun:
     argv: tuple[str, ...]
     returncode: int
     wall_s: float
+    cpu_s: float            # user + system CPU time of the engine process
     log_path: str
     stdout_path: str
     stderr_path: str
@@ -171,16 +172,7 @@ class Engine(ABC):
             proc = subprocess.Popen(exe_argv, cwd=run_dir, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
                                     env=env, start_new_session=True)
             try:
-                rc = None
-                while rc is None:
-                    left = timeout - (time.monotonic() - t0)
-                    if left <= 0:
-                        raise subprocess.TimeoutExpired(exe_argv, timeout)
-                    try:
-                        rc = proc.wait(timeout=min(poll_s, left) if progress else left)
-                    except subprocess.TimeoutExpired:
-                        if progress is not None:
-                            progress(log_path)
+                rc, cpu = _wait(proc, t0, timeout, progress, log_path, poll_s)
             except subprocess.TimeoutExpired:
                 _kill(proc)
                 raise EngineTimeout(f"{self.name} exceeded its time limit of {timeout:g} s", run_dir,
@@ -202,7 +194,30 @@ class Engine(ABC):
         if err_line or rc != 0:
             msg = err_line or f"{self.name} exited with status {rc}"
             raise EngineFailed(msg.strip(), run_dir, log_tail + ("\n" + tail(err_path, 10) if rc else ""))
-        return EngineRun(self.name, version, tuple(exe_argv), rc, wall, str(log_path), str(out_path), str(err_path))
+        return EngineRun(self.name, version, tuple(exe_argv), rc, wall, cpu, str(log_path), str(out_path),
+                         str(err_path))
+
+
+def _wait(proc: subprocess.Popen, t0: float, timeout: float, progress, log_path: Path, poll_s: float
+          ) -> tuple[int, float]:
+    """Wait for the engine; return (exit status, CPU seconds it used).
+
+    ``os.wait4`` reaps the child with its own resource usage, so the CPU time is the
+    engine's alone even when several runs go on side by side.
+    """
+    last = time.monotonic()
+    while True:
+        pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+        if pid == proc.pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, ru.ru_utime + ru.ru_stime
+        now = time.monotonic()
+        if now - t0 > timeout:
+            raise subprocess.TimeoutExpired(proc.args, timeout)
+        if progress is not None and now - last >= poll_s:
+            progress(log_path)
+            last = now
+        time.sleep(0.05 if now - t0 < 2 else 0.25)
 
 
 def _kill(proc: subprocess.Popen) -> None:

@@ -5,9 +5,10 @@ Two estimators, both reported, because they answer different questions:
 ``angle_deg`` (surface cone fit)
     A 1 mm height map of the sphere tops is built (the upper envelope seen from above).
     A cone ``z = h0 - tan(a) * |(x, y) - (cx, cy)|`` with a *free* apex is fitted (robust
-    soft-L1 least squares) to the cells whose height lies inside the fit window
-    ``[lo, hi] * h`` of the heap's own height ``h`` (the 99.9th percentile of the map), so
-    the window is defined on the heap, not on fixed bins.  The apex found is the heap
+    soft-L1 least squares) to the cells inside the fit window ``[lo, hi]`` of the heap's
+    own height, so the window is defined on the heap, not on fixed bins: first the cells
+    whose height lies in ``[lo, hi] * h`` (``h`` the 99.9th percentile of the map), then,
+    iterated, the cells where the fitted cone lies in ``[lo, hi] * h0``.  The apex found is the heap
     centre; the surface is then split into ``n_sectors`` azimuthal sectors around it and
     a slope fitted in each; ``angle_spread_deg`` is the standard deviation across sectors.
 
@@ -85,18 +86,27 @@ def cone_fit(H: np.ndarray, gx: np.ndarray, gy: np.ndarray, lo: float = FIT_LO, 
         return {"angle_deg": math.nan, "angle_spread_deg": math.nan, "angle_sectors_deg": [],
                 "apex_x_mm": math.nan, "apex_y_mm": math.nan, "height_mm": math.nan}
     h = float(np.quantile(H[filled], 0.999))
-    m = (H >= lo * h) & (H <= hi * h)
-    xs, ys, zs = X[m], Y[m], H[m]
     w = H[filled]
     x0 = float(np.average(X[filled], weights=w))
     y0 = float(np.average(Y[filled], weights=w))
     cell = float(gx[1] - gx[0]) if len(gx) > 1 else 1e-3
-
-    def residual(pv):
-        return zs - (pv[2] - pv[3] * np.hypot(xs - pv[0], ys - pv[1]))
-
-    sol = optimize.least_squares(residual, [x0, y0, h, 0.5], loss="soft_l1", f_scale=2 * cell)
-    cx, cy, _, t = sol.x
+    pv = np.array([x0, y0, h, 0.5])
+    m = (H >= lo * h) & (H <= hi * h)
+    # Selecting cells by their measured height truncates the response and flattens the
+    # fitted slope; so after a first fit the window is re-selected on the fitted cone's
+    # height at each cell (a selection on the regressor, which does not bias the slope).
+    for _ in range(4):
+        xs, ys, zs = X[m], Y[m], H[m]
+        if len(zs) < 10:
+            break
+        sol = optimize.least_squares(
+            lambda q: zs - (q[2] - q[3] * np.hypot(xs - q[0], ys - q[1])),
+            pv, loss="soft_l1", f_scale=2 * cell)
+        pv = sol.x
+        pred = pv[2] - pv[3] * np.hypot(X - pv[0], Y - pv[1])
+        m = filled & (pred >= lo * pv[2]) & (pred <= hi * pv[2])
+    xs, ys, zs = X[m], Y[m], H[m]
+    cx, cy, h0, t = pv
     r = np.hypot(xs - cx, ys - cy)
     phi = np.arctan2(ys - cy, xs - cx)
     sectors = []
@@ -109,7 +119,8 @@ def cone_fit(H: np.ndarray, gx: np.ndarray, gy: np.ndarray, lo: float = FIT_LO, 
     return {"angle_deg": math.degrees(math.atan(max(t, 0.0))),
             "angle_spread_deg": float(np.std(sectors, ddof=1)) if len(sectors) > 1 else math.nan,
             "angle_sectors_deg": [round(v, 3) for v in sectors],
-            "apex_x_mm": 1e3 * cx, "apex_y_mm": 1e3 * cy, "height_mm": 1e3 * h}
+            "apex_x_mm": 1e3 * cx, "apex_y_mm": 1e3 * cy, "height_mm": 1e3 * h,
+            "cone_apex_height_mm": 1e3 * h0}
 
 
 def silhouette(u: np.ndarray, z: np.ndarray, rad: np.ndarray, px: float = 2e-4, opening: float = 1.2e-3

@@ -67,6 +67,8 @@ class ReposeParams:
                                   doc="static when at most this fraction of spheres moves (a high percentile)")
     dwell_s: float = spec(0.0, 10.0, default=0.1, unit="s", doc="static criterion must hold this long")
     check_every_s: float = spec(1e-4, 1.0, default=0.02, unit="s", doc="interval of the stop checks")
+    dump_every_s: float = spec(0.0, 100.0, default=0.0, unit="s",
+                               doc="write traj.liggghts every this much simulated time; 0 = no trajectory")
     box_half_width_mm: float = spec(10.0, 5000.0, default=150.0, unit="mm", doc="half width of the domain")
 
     def check(self, source: str, section: str) -> None:
@@ -140,6 +142,7 @@ class ReposeTest(VirtualTest):
             "runout_chunks": max(1, math.ceil(p.runout_max_s / p.check_every_s)),
             "static_speed": p.static_speed_m_s, "static_fraction": p.static_fraction,
             "dwell_chunks": max(1, math.ceil(p.dwell_s / p.check_every_s)),
+            "dump_steps": max(1, round(p.dump_every_s / dt)) if p.dump_every_s > 0 else 0,
         }
 
     def write_inputs(self, params: ReposeParams, seed: int, run_dir: Path) -> str:
@@ -181,6 +184,7 @@ class ReposeTest(VirtualTest):
             "classes": classes, "inserts": inserts,
             "rolling_model": p.rolling_model,
             "cohesion": p.cohesion_ss_J_m3 > 0,
+            "trajectory": p.dump_every_s > 0,
         }
         text = render(TEMPLATE, values)
         (run_dir / "in.repose").write_text(text)

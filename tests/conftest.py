@@ -1,0 +1,23 @@
+"""Shared fixtures: paths, and the tiny real-engine repose run reused by several tests."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+DATA = TESTS / "data"
+sys.path.insert(0, str(TESTS))  # for tests/synthetic.py
+
+
+@pytest.fixture(scope="session")
+def tiny_repose_run(tmp_path_factory):
+    """One real LIGGGHTS run of tests/data/scenarios/tiny-rigid.toml (about 20 s)."""
+    from barleydem import scenario
+    from barleydem.runner import execute
+
+    sc = scenario.load(str(DATA / "scenarios" / "tiny-rigid.toml"))
+    root = tmp_path_factory.mktemp("runs")
+    result = execute(sc, seed=3, root=root)
+    return sc, root, result

@@ -1,0 +1,55 @@
+"""The LIGGGHTS engine: real binary, typed errors, timeout, log scan."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from barleydem.engines import EngineFailed, EngineNotFound, EngineTimeout, get_engine
+
+pytestmark = pytest.mark.engine
+
+
+def test_version_is_recorded():
+    assert get_engine("liggghts").version().startswith("LIGGGHTS-PUBLIC 3.")
+
+
+def test_error_line_raises_with_log_tail(tmp_path):
+    (tmp_path / "in.bad").write_text("units si\nnot_a_command 1 2 3\n")
+    with pytest.raises(EngineFailed) as exc:
+        get_engine("liggghts").run(tmp_path, "in.bad", timeout=60)
+    assert "ERROR" in exc.value.message and "not_a_command" in exc.value.log_tail
+    assert exc.value.run_dir == str(tmp_path)
+    assert (tmp_path / "stdout.txt").exists() and (tmp_path / "log.engine").exists()
+
+
+def test_timeout_kills_the_engine(tmp_path):
+    # an endless loop in the engine's own input language
+    (tmp_path / "in.loop").write_text("label top\nvariable a equal 1\njump SELF top\n")
+    t0 = time.monotonic()
+    with pytest.raises(EngineTimeout):
+        get_engine("liggghts").run(tmp_path, "in.loop", timeout=2)
+    assert time.monotonic() - t0 < 20
+
+
+def test_missing_executable_is_a_typed_error(tmp_path):
+    eng = get_engine("liggghts", executable="/nonexistent/liggghts")
+    with pytest.raises(EngineNotFound, match="make install"):
+        eng.run(tmp_path, "in.x", timeout=5)
+
+
+def test_shell_metacharacters_in_file_names_are_not_interpreted(tmp_path):
+    # argv list, no shell: the odd name is just a (missing) file for LIGGGHTS
+    with pytest.raises(EngineFailed):
+        get_engine("liggghts").run(tmp_path, "x; touch pwned", timeout=30)
+    assert not (tmp_path / "pwned").exists()
+
+
+def test_lost_atoms_are_a_typed_error(tmp_path):
+    """A sphere shot out of a fixed box: LIGGGHTS drops it silently unless told; we make it an error."""
+    from barleydem.engines import LostAtoms
+
+    from conftest import DATA
+    (tmp_path / "in.lost").write_text((DATA / "in.lost_atom.liggghts").read_text())
+    with pytest.raises(LostAtoms, match="Lost atoms"):
+        get_engine("liggghts").run(tmp_path, "in.lost", timeout=60)

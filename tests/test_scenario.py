@@ -1,0 +1,91 @@
+"""Scenario files: the shipped ones load; bad input is refused with file, key and range."""
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+
+from barleydem import scenario
+from barleydem.cli import main
+from barleydem.scenario import ScenarioError
+
+PAPER = scenario.SCENARIO_DIR / "paper-rigid.toml"
+
+
+def test_paper_rigid_holds_the_study_numbers():
+    sc = scenario.load("paper-rigid")
+    p = sc.params
+    assert (sc.test, p.n_stems, p.stem_lengths_mm) == ("repose", 450, (20.0, 30.0, 40.0))
+    assert (p.sphere_diameter_mm, p.tube_diameter_mm, p.tube_height_mm) == (1.6, 50.0, 100.0)
+    assert (p.lift_speed_m_s, p.dt_rayleigh_fraction) == (0.1, 0.25)
+    assert (sc.target.value, sc.target.cv_percent, sc.target.repeats) == (20.42, 1.48, 5)
+    levels = {f.id: (f.param, f.low, f.high) for f in sc.factors}
+    assert levels == {"x1": ("restitution_ss", 0.2, 0.5), "x2": ("friction_ss", 0.5, 0.9),
+                      "x3": ("rolling_ss", 0.05, 0.3), "x4": ("restitution_sw", 0.2, 0.5),
+                      "x5": ("friction_sw", 0.4, 0.8), "x6": ("rolling_sw", 0.1, 0.3)}
+    assert sc.calibration.replicates >= 2
+
+
+def test_quick_rigid_keeps_the_physics_and_is_smaller():
+    q, p = scenario.load("quick-rigid").params, scenario.load("paper-rigid").params
+    assert q.n_stems < p.n_stems
+    for key in ("sphere_diameter_mm", "sphere_spacing_mm", "stem_lengths_mm", "tube_diameter_mm",
+                "lift_speed_m_s", "dt_rayleigh_fraction", "friction_ss", "rolling_ss", "friction_sw"):
+        assert getattr(q, key) == getattr(p, key), key
+
+
+def _write(tmp_path, old, new):
+    text = PAPER.read_text()
+    assert old in text
+    f = tmp_path / "bad.toml"
+    f.write_text(text.replace(old, new))
+    return f
+
+
+@pytest.mark.parametrize("old,new,key,words", [
+    ("n_stems = 450", "n_stems = 450\nn_stem = 3", "params.n_stem", "unknown key"),
+    ("n_stems = 450", 'n_stems = "many"', "params.n_stems", "expected a number in [3, 5000]"),
+    ("n_stems = 450", "n_stems = 45.5", "params.n_stems", "integer"),
+    ("n_stems = 450", "n_stems = 451", "params.n_stems", "multiple of the 3 length classes"),
+    ("lift_speed_m_s = 0.1", "lift_speed_m_s = -1.0", "params.lift_speed_m_s", "allowed is a number in [0.0001, 10]"),
+    ('rolling_model = "epsd2"', 'rolling_model = "epsd2 \\n shell rm -rf /"', "params.rolling_model", "one of"),
+    ("[calibration]", "[calibration]\nreplicate = 3", "calibration.replicate", "unknown key"),
+    ('param = "friction_sw"', 'param = "friction_steel"', "factors.x5.param", "not a parameter"),
+    ("low = 0.4", "low = 0.9", "factors.x5", "low < high"),
+    ("[machine]", "[machin]", "machin", "unknown section"),
+])
+def test_bad_values_name_file_key_and_range(tmp_path, old, new, key, words):
+    f = _write(tmp_path, old, new)
+    with pytest.raises(ScenarioError) as exc:
+        scenario.load(str(f))
+    msg = str(exc.value)
+    assert str(f) in msg and key in msg and words in msg, msg
+
+
+def test_cli_exit_status_2_without_traceback(tmp_path):
+    f = _write(tmp_path, "friction_ss = 0.63", "friction_ss = 7.0")
+    res = CliRunner().invoke(main, ["run", "repose", "--scenario", str(f), "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2
+    assert "params.friction_ss" in res.output and "[0, 2]" in res.output and str(f) in res.output
+    assert "Traceback" not in res.output
+    assert not (tmp_path / "r").exists()  # nothing half-written
+
+
+def test_set_overrides_by_name_and_factor_id():
+    sc = scenario.load("quick-rigid")
+    sc2 = sc.with_params(scenario.parse_overrides(("x2=0.8", "lift_speed_m_s=0.05", "rolling_model=cdt")))
+    assert (sc2.params.friction_ss, sc2.params.lift_speed_m_s, sc2.params.rolling_model) == (0.8, 0.05, "cdt")
+    assert sc.params.friction_ss == 0.63  # frozen original untouched
+    with pytest.raises(ScenarioError, match=r"--set: x9: unknown parameter"):
+        sc.with_params({"x9": 1.0})
+    with pytest.raises(ScenarioError, match=r"--set: x2 \(friction_ss\): .*out of range"):
+        sc.with_params({"x2": 3.0})
+
+
+def test_cli_set_error_exit_2(tmp_path):
+    res = CliRunner().invoke(main, ["run", "repose", "--set", "x2=abc def", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "x2" in res.output and "Traceback" not in res.output
+
+
+def test_unknown_scenario_name_lists_known():
+    with pytest.raises(ScenarioError, match="quick-rigid"):
+        scenario.load("no-such-scenario")
