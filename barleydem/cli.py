@@ -24,3 +24,5 @@ main.add_command(analyze)
 from .cli_run import run_cmd  # noqa: E402
 
 main.add_command(run_cmd)
+from .cli_calibrate import calibrate_cmd  # noqa: E402
+main.add_command(calibrate_cmd)

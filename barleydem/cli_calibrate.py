@@ -1,0 +1,177 @@
+"""``barleydem calibrate rigid | flexible``: the whole calibration, resumable, on disk.
+
+Exit status: 0 calibrated; 3 stopped without a parameter set (no significant effect,
+target outside what the box / path can reach; the reason is printed and written to
+``calibration.json``); 1 runs failed under ``--on-failure abort`` or the engine is
+missing; 2 usage errors (bad scenario, wrong test, campaign folder of another
+scenario, unusable ``--contacts``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
+from .engines import EngineNotFound
+from .scenario import ScenarioError, load
+
+log = logging.getLogger(__name__)
+
+#: mode -> (virtual test, default scenario)
+TESTS: dict[str, tuple[str, str]] = {"rigid": ("repose", "quick-rigid"), "flexible": ("bend", "quick-flexible")}
+#: rigid-calibration parameters that carry over to the bend test as stem-steel contacts
+CONTACT_PARAMS = ("restitution_sw", "friction_sw", "rolling_sw")
+EXIT_STOPPED = 3
+
+
+def _fmt_eta(s: float | None) -> str:
+    if s is None:
+        return "ETA ?"
+    s = int(round(s))
+    return f"ETA {s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class _Progress:
+    """Per-stage progress on stderr: runs done / total, cached, failed, ETA."""
+
+    def __init__(self) -> None:
+        self.last = 0.0
+
+    def __call__(self, stage, done, total, eta, counts) -> None:
+        now = time.monotonic()
+        if done < total and now - self.last < 1.0:
+            return
+        self.last = now
+        extra = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
+        click.echo(f"[{stage}] {done}/{total} runs done{' (' + extra + ')' if extra else ''}, {_fmt_eta(eta)}",
+                   err=True)
+
+
+def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
+    """Stem-steel contact values of a finished rigid campaign, for the bend test.
+
+    Parameters
+    ----------
+    campaign_dir : Path
+        A rigid campaign folder with a ``calibration.json`` of status ``calibrated``.
+    bend_params_cls : type
+        The bend test's Params dataclass (its fields decide what can be set).
+
+    Returns
+    -------
+    overrides : dict
+        ``{bend parameter: value}``.
+    info : dict
+        Provenance for ``calibration.json`` (source, values, what had no counterpart).
+
+    Raises
+    ------
+    click.UsageError
+        No calibration there, not a rigid one, not finished, or the bend test has none
+        of the stem-steel contact parameters.
+    """
+    path = Path(campaign_dir) / "calibration.json"
+    if not path.is_file():
+        raise click.UsageError(f"--contacts {campaign_dir}: no calibration.json there (run `barleydem calibrate "
+                               f"rigid --campaign {campaign_dir}` first)")
+    cal = json.loads(path.read_text())
+    if cal.get("scenario", {}).get("test") != "repose":
+        raise click.UsageError(f"--contacts {campaign_dir}: not a rigid (repose) calibration")
+    if cal.get("status") != "calibrated":
+        raise click.UsageError(f"--contacts {campaign_dir}: the rigid calibration ended with status "
+                               f"{cal.get('status')!r}, not 'calibrated': {cal.get('message', '')}")
+    params = cal.get("params_rounded") or cal.get("params_chosen") or {}
+    names = {f.name for f in dataclasses.fields(bend_params_cls)}
+    usable = [p for p in CONTACT_PARAMS if p in names and p in params]
+    missing = [p for p in CONTACT_PARAMS if p not in names]
+    if not usable:
+        raise click.UsageError(f"--contacts: the bend test's parameters have none of the stem-steel contact "
+                               f"fields {', '.join(CONTACT_PARAMS)}; nothing can be carried over")
+    overrides = {p: params[p] for p in usable}
+    info = {"from": str(path), "rigid_scenario": cal["scenario"], "set": overrides,
+            "which": "rounded" if cal.get("params_rounded") else "chosen",
+            "no_counterpart_in_bend": missing}
+    return overrides, info
+
+
+@click.command("calibrate")
+@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
+              help="Scenario name or TOML file (default: quick-rigid / quick-flexible).")
+@click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Campaign folder (default: campaigns/<scenario name>); rerun to resume.")
+@click.option("--jobs", type=click.IntRange(1, 1024), default=None,
+              help="Engine runs side by side (default: number of cores).")
+@click.option("--contacts", "contacts_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="flexible only: take the stem-steel contacts from this finished rigid campaign.")
+@click.option("--on-failure", "policy", type=click.Choice(POLICIES), default="retry", show_default=True,
+              help="Failed runs: retry with a new seed, drop from the analysis, or abort.")
+@click.option("--max-retries", type=click.IntRange(0, 20), default=2, show_default=True,
+              help="New seeds tried per failed replicate under --on-failure retry.")
+def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries):
+    """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
+
+    Writes calibration.json and report.md into the campaign folder.  Rerunning the same
+    command resumes: finished runs are read from disk, never repeated.
+    """
+    from . import report
+    from .calibrate import run_calibration, write_json
+
+    test, default = TESTS[mode]
+    try:
+        sc = load(scenario_name or default)
+    except ScenarioError as exc:
+        raise click.UsageError(str(exc)) from None
+    if sc.test != test:
+        raise click.UsageError(f"{sc.source}: scenario {sc.name!r} is a {sc.test!r} scenario; "
+                               f"`calibrate {mode}` needs test {test!r}")
+    if sc.target is None or not sc.factors:
+        raise click.UsageError(f"{sc.source}: a calibration needs [target] and [factors.*]")
+    contacts = None
+    if contacts_dir is not None:
+        if mode != "flexible":
+            raise click.UsageError("--contacts is for `calibrate flexible` (it reads a rigid campaign)")
+        overrides, contacts = contacts_from(contacts_dir, type(sc.params))
+        factor_params = {f.param for f in sc.factors}
+        clash = sorted(set(overrides) & factor_params)
+        if clash:
+            raise click.UsageError(f"--contacts would set {', '.join(clash)}, which this scenario varies as a "
+                                   f"factor; remove the factor or drop --contacts")
+        try:
+            sc = sc.with_params(overrides, source=f"--contacts {contacts_dir}")
+        except ScenarioError as exc:
+            raise click.UsageError(str(exc)) from None
+        for p in contacts["no_counterpart_in_bend"]:
+            click.echo(f"note: the bend test has no parameter {p}; the rigid value is not carried over", err=True)
+    root = campaign_dir or Path("campaigns") / sc.name
+    jobs = jobs or os.cpu_count() or 1
+    click.echo(f"barleydem: calibrate {mode} with scenario {sc.name} in {root} ({jobs} jobs, "
+               f"on failure: {policy})", err=True)
+    try:
+        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=_Progress())
+        outcome = run_calibration(camp, contacts=contacts)
+    except CampaignError as exc:
+        raise click.UsageError(str(exc)) from None
+    except EngineNotFound as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    except CampaignAborted as exc:
+        click.echo(f"error: {exc}", err=True)
+        click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
+                   err=True)
+        sys.exit(1)
+    write_json(root / "calibration.json", outcome.record)
+    rpath = report.write_report(outcome, root)
+    click.echo(outcome.record["message"])
+    rc = outcome.record["run_counts"]
+    click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
+               f"wall time {outcome.record['wall_s']:.1f} s; report {rpath}", err=True)
+    if outcome.status != "calibrated":
+        sys.exit(EXIT_STOPPED)

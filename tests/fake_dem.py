@@ -1,0 +1,44 @@
+"""A stand-in DEM engine for the campaign tests: an analytic response with seeded noise.
+
+Usage: ``python fake_dem.py INPUT LOG``.  INPUT holds ``key = value`` lines (written by
+``fake_engine.FakeTest``).  The response is
+
+    y = c0 + ca a + cb b + cc c + cd d + caa a^2 + cab a b + N(0, noise_sd)   (noise seeded)
+
+written to ``fake_result.txt``.  A run fails (``ERROR:`` line, exit 1) when the seeded
+uniform draw is below ``fail_rate``.  Each invocation appends its run folder name to the
+file named by ``$FAKE_DEM_COUNTER`` (the tests count engine invocations with it).
+Standard library only, so a run costs one Python start-up.
+"""
+import os
+import random
+import sys
+import time
+
+inp, logname = sys.argv[1], sys.argv[2]
+p = {}
+with open(inp) as fh:
+    for line in fh:
+        if "=" in line:
+            k, v = line.split("=", 1)
+            p[k.strip()] = float(v)
+counter = os.environ.get("FAKE_DEM_COUNTER")
+if counter:
+    with open(counter, "a") as fh:
+        fh.write(os.path.basename(os.getcwd()) + "\n")
+if p.get("sleep_s", 0) > 0:
+    time.sleep(p["sleep_s"])
+rng = random.Random(int(p["seed"]))
+fail_draw = rng.random()
+noise = rng.gauss(0.0, 1.0) * p["noise_sd"]
+with open(logname, "w") as log:
+    log.write("fake_dem 1.0\n")
+    if fail_draw < p.get("fail_rate", 0.0):
+        log.write("ERROR: fake engine fault (seeded)\n")
+        sys.exit(1)
+    a, b, c, d = p["a"], p["b"], p["c"], p["d"]
+    y = (p["c0"] + p["ca"] * a + p["cb"] * b + p["cc"] * c + p["cd"] * d + p["caa"] * a * a
+         + p["cab"] * a * b + noise)
+    with open("fake_result.txt", "w") as out:
+        out.write(f"{y!r}\n")
+    log.write(f"y = {y!r}\n")

@@ -1,0 +1,119 @@
+"""A fake virtual test and engine for the campaign tests (never used outside tests/).
+
+``FakeTest`` writes a tiny ``key = value`` input; ``FakeEngine`` runs
+``sys.executable tests/fake_dem.py input log`` as a real subprocess through
+:class:`barleydem.engines.Engine`, so the runner's and the campaign's paths (run
+folders, FAILED.json, resume) are exercised; the response is an analytic function of
+the parameters with seeded noise (see ``fake_dem.py``), so the optimum is known.
+
+:func:`install` registers both (pytest ``monkeypatch`` or, in a subprocess, directly).
+"""
+from __future__ import annotations
+
+import hashlib
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from barleydem.engines import Engine
+from barleydem.scenario import spec
+from barleydem.virtual.base import ResultError, VirtualTest
+
+HERE = Path(__file__).resolve().parent
+FAKE_DEM = HERE / "fake_dem.py"
+
+
+@dataclass(frozen=True)
+class FakeParams:
+    """Parameters of the fake test: four factors, the response's coefficients, faults."""
+
+    a: float = spec(0.0, 2.0, default=0.3)
+    b: float = spec(0.0, 2.0, default=0.3)
+    c: float = spec(0.0, 2.0, default=0.3)
+    d: float = spec(0.0, 2.0, default=0.3)
+    c0: float = spec(-1e6, 1e6, default=10.0)
+    ca: float = spec(-1e6, 1e6, default=10.0)
+    cb: float = spec(-1e6, 1e6, default=6.0)
+    cc: float = spec(-1e6, 1e6, default=-3.0)
+    cd: float = spec(-1e6, 1e6, default=0.0)
+    caa: float = spec(-1e6, 1e6, default=-4.0)
+    cab: float = spec(-1e6, 1e6, default=0.0)
+    noise_sd: float = spec(0.0, 1e6, default=0.3)
+    fail_rate: float = spec(0.0, 1.0, default=0.0)
+    sleep_s: float = spec(0.0, 60.0, default=0.0)
+
+
+def true_response(p) -> float:
+    """The noise-free response of a FakeParams (or a mapping of its fields)."""
+    g = p.__getitem__ if isinstance(p, dict) else (lambda k: getattr(p, k))
+    a, b, c, d = g("a"), g("b"), g("c"), g("d")
+    return (g("c0") + g("ca") * a + g("cb") * b + g("cc") * c + g("cd") * d + g("caa") * a * a
+            + g("cab") * a * b)
+
+
+class FakeEngine(Engine):
+    """``python fake_dem.py`` as an engine."""
+
+    name = "fakedem"
+
+    def executable(self) -> str:
+        return sys.executable
+
+    def argv(self, input_name: str, log_name: str) -> list[str]:
+        return ["python", str(FAKE_DEM), input_name, log_name]
+
+    def _probe_version(self) -> str:
+        return "fake-1.0"
+
+
+class FakeTest(VirtualTest):
+    """The analytic stand-in for a DEM test."""
+
+    name = "fake"
+    engine = "fakedem"
+    Params = FakeParams
+    RESPONSES = ("y",)
+
+    def template_hash(self) -> str:
+        return hashlib.sha256(FAKE_DEM.read_bytes()).hexdigest()[:16]
+
+    def write_inputs(self, params, seed, run_dir) -> str:
+        lines = [f"{f.name} = {getattr(params, f.name)!r}" for f in fields(params)]
+        lines.append(f"seed = {seed}")
+        (Path(run_dir) / "in.fake").write_text("\n".join(lines) + "\n")
+        return "in.fake"
+
+    def read(self, run_dir, params, seed) -> dict:
+        path = Path(run_dir) / "fake_result.txt"
+        if not path.is_file():
+            raise ResultError(f"{run_dir}: no fake_result.txt")
+        return {"y": float(path.read_text()), "y_true": true_response(params)}
+
+
+def install(monkeypatch=None) -> None:
+    """Register the fake test (``"fake"``) and engine (``"fakedem"``); rigid -> fake in the CLI."""
+    import barleydem.engines as engines
+    import barleydem.runner as runner
+    import barleydem.virtual as virtual
+    from barleydem import cli_calibrate
+
+    orig = engines.get_engine
+    if getattr(orig, "_fake", False):
+        return
+
+    def get_engine(name: str, executable: str = "") -> Engine:
+        if name == "fakedem":
+            return FakeEngine(executable)
+        return orig(name, executable)
+
+    get_engine._fake = True
+    sys.modules.setdefault("fake_engine", sys.modules[__name__])
+    if monkeypatch is None:
+        virtual._REGISTRY["fake"] = "fake_engine:FakeTest"
+        engines.get_engine = runner.get_engine = get_engine
+        cli_calibrate.TESTS["rigid"] = ("fake", "fake-plane")
+    else:
+        monkeypatch.setitem(virtual._REGISTRY, "fake", "fake_engine:FakeTest")
+        monkeypatch.setattr(engines, "get_engine", get_engine)
+        monkeypatch.setattr(runner, "get_engine", get_engine)
+        monkeypatch.setitem(cli_calibrate.TESTS, "rigid", ("fake", "fake-plane"))
