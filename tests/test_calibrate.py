@@ -1,0 +1,257 @@
+"""The calibration sequence against the fake engine: known optimum, stops, resume, CLI."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+import fake_engine
+from barleydem import scenario
+from barleydem.calibrate import run_calibration
+from barleydem.campaign import Campaign
+from barleydem.cli import main
+from barleydem.cli_calibrate import contacts_from
+
+TESTS = Path(__file__).parent
+FAKE = TESTS / "data" / "scenarios" / "fake-plane.toml"
+KEYS = {"scenario", "status", "message", "target", "significant", "chosen", "rounded", "solution_set",
+        "predicted", "verification", "anova", "run_counts", "wall_s", "stages", "failures",
+        "params_chosen", "params_rounded"}
+
+
+@pytest.fixture
+def counter(monkeypatch, tmp_path):
+    fake_engine.install(monkeypatch)
+    path = tmp_path / "invocations.txt"
+    monkeypatch.setenv("FAKE_DEM_COUNTER", str(path))
+    return path
+
+
+def invocations(path: Path) -> list[str]:
+    return path.read_text().split() if path.is_file() else []
+
+
+def variant(tmp_path, name, params="", target=None, calibration=""):
+    text = FAKE.read_text().replace('name = "fake-plane"', f'name = "{name}"')
+    for line in (params + calibration).splitlines():  # a given key replaces the file's own
+        text = re.sub(rf"(?m)^{line.split('=')[0].strip()} = .*\n", "", text)
+    text = text.replace("[params]\n", "[params]\n" + params)
+    if target is not None:
+        text = text.replace("value = 20.0", f"value = {target!r}")
+    text = text.replace("[calibration]\n", "[calibration]\n" + calibration)
+    f = tmp_path / f"{name}.toml"
+    f.write_text(text)
+    return f
+
+
+def calibrate(args):
+    return CliRunner().invoke(main, ["calibrate", *args], catch_exceptions=False)
+
+
+def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path):
+    camp = tmp_path / "camp"
+    r = calibrate(["rigid", "--scenario", str(FAKE), "--campaign", str(camp), "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert KEYS <= set(cal)
+    assert cal["status"] == "calibrated"
+    assert cal["significant"] == ["a", "b", "c"]                  # d has no effect
+    assert cal["fixed"] == {"d": pytest.approx(0.3)}
+    # the true (noise-free) response at the chosen and the rounded point hits the target
+    truth = fake_engine.true_response
+    assert truth(cal["params_chosen"]) == pytest.approx(20.0, abs=0.4)
+    assert truth(cal["params_rounded"]) == pytest.approx(20.0, abs=0.8)
+    v = cal["verification"]["chosen"]
+    assert v["n"] == 4 and abs(v["mean"] - 20.0) < 0.6 and v["rel_error"] == pytest.approx((v["mean"] - 20) / 20)
+    assert cal["verification"]["rounded"]["n"] == 4
+    assert cal["stages"]["pb"]["seed_sd"] == pytest.approx(0.3, rel=0.5)
+    # ANOVA of every stage, run counts per stage
+    assert "pb" in cal["anova"] and any(k.endswith("_reduced") for k in cal["anova"])
+    assert set(cal["run_counts"]) == {"01_pb", "02_path", "03_bbd", "04_verify_chosen", "05_verify_rounded"}
+    assert cal["run_counts"]["01_pb"] == 24 and cal["run_counts"]["03_bbd"] == 15 * 2
+    assert len(invocations(counter)) == cal["runs_total"]
+    # the report and its figures
+    md = (camp / "report.md").read_text()
+    assert "Seed-to-seed sd" in md and "pareto.png" in md and "contour_a_b.png" in md
+    for fig in ("pareto.png", "path.png", "contour_a_b.png", "contour_a_c.png", "contour_b_c.png",
+                "verification.png"):
+        assert (camp / "report" / fig).stat().st_size > 1000
+    # results.csv: one row per finished run, all stages
+    res = pd.read_csv(camp / "results.csv")
+    assert len(res) == cal["runs_total"] and res["run_id"].is_unique
+    # rerunning the same command repeats nothing and gives the same answer
+    n = len(invocations(counter))
+    r2 = calibrate(["rigid", "--scenario", str(FAKE), "--campaign", str(camp), "--jobs", "2"])
+    assert r2.exit_code == 0, r2.output
+    assert len(invocations(counter)) == n
+    cal2 = json.loads((camp / "calibration.json").read_text())
+    assert cal2["chosen"] == cal["chosen"] and cal2["engine_runs_this_invocation"] == 0
+
+
+def test_interrupted_campaign_resumes_without_repeating(counter, tmp_path):
+    from barleydem import runner
+    sc = scenario.load(str(FAKE))
+    calls = {"n": 0}
+
+    class Interrupt(Exception):
+        pass
+
+    def flaky_execute(*a, **k):
+        calls["n"] += 1
+        if calls["n"] > 40:          # inside the steepest path (PB has 24 runs)
+            raise Interrupt("simulated interruption")
+        return runner.execute(*a, **k)
+
+    with pytest.raises(Interrupt):
+        run_calibration(Campaign(tmp_path / "c", sc, jobs=2, execute=flaky_execute))
+    done_before = {p.parent.name for p in (tmp_path / "c" / "runs").glob("*/result.json")}
+    assert len(done_before) >= 30
+    out = run_calibration(Campaign(tmp_path / "c", sc, jobs=2))
+    assert out.status == "calibrated"
+    inv = invocations(counter)
+    assert len(inv) == len(set(inv)), "a run was executed twice"
+    assert done_before <= set(inv)
+
+
+def test_sigkill_midway_then_rerun_repeats_no_finished_run(tmp_path):
+    sc = variant(tmp_path, "fake-slow", params="sleep_s = 0.15\n")
+    camp = tmp_path / "camp"
+    counter = tmp_path / "invocations.txt"
+    env = dict(os.environ, FAKE_DEM_COUNTER=str(counter))
+    cmd = [sys.executable, str(TESTS / "fake_cli.py"), "calibrate", "rigid", "--scenario", str(sc),
+           "--campaign", str(camp), "--jobs", "2"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(camp.glob("runs/*/result.json"))) < 20:
+            assert proc.poll() is None and time.monotonic() < deadline, "campaign ended before the kill"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    done_before = {p.parent.name for p in camp.glob("runs/*/result.json")}
+    assert not (camp / "calibration.json").exists()
+    time.sleep(0.5)                                   # let orphaned fake engines (own sessions) end
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    inv = invocations(counter)
+    for name in done_before:
+        assert inv.count(name) == 1, f"{name} finished before the kill and ran again"
+    assert json.loads((camp / "calibration.json").read_text())["status"] == "calibrated"
+
+
+def test_no_significant_effect_stops_and_says_so(counter, tmp_path):
+    sc = variant(tmp_path, "fake-flat", params="ca = 0.0\ncb = 0.0\ncc = 0.0\ncaa = 0.0\nnoise_sd = 1.0\n")
+    camp = tmp_path / "camp"
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
+    assert r.exit_code == 3, r.output
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert cal["status"] == "no_significant_effect" and cal["significant"] == []
+    assert "seed sd" in cal["message"] and "smallest detectable effect" in cal["message"]
+    assert "No direction is taken" in cal["message"]
+    assert list(cal["run_counts"]) == ["01_pb"]
+    assert "chosen" not in cal
+    assert "no_significant_effect" in (camp / "report.md").read_text()
+
+
+def test_target_outside_the_box_stops_after_screening(counter, tmp_path):
+    sc = variant(tmp_path, "fake-far", target=500.0)
+    camp = tmp_path / "camp"
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
+    assert r.exit_code == 3, r.output
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert cal["status"] == "outside_box"
+    assert "cannot reach the target" in cal["message"] and "no corner" in cal["message"]
+    assert "x the box's predicted maximum" in cal["message"]
+    assert list(cal["run_counts"]) == ["01_pb"] and "chosen" not in cal
+    assert "cannot reach the target" in r.output
+
+
+def test_path_that_cannot_pass_the_target_says_so(counter, tmp_path):
+    # the response saturates (a^2 term) so the first-order model promises more than the path gives
+    # y = 10 + 12 a - 6 a^2 peaks at 16 (a = 1); the first-order model expects 16.5 after ~4 steps
+    sc = variant(tmp_path, "fake-saturating", params="caa = -6.0\nca = 12.0\ncb = 0.0\ncc = 0.0\n",
+                 target=16.5, calibration="path_max_steps = 8\n")
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(tmp_path / "camp"), "--jobs", "2"])
+    cal = json.loads((tmp_path / "camp" / "calibration.json").read_text())
+    assert r.exit_code == 3, r.output
+    assert cal["status"] == "path_not_reached"
+    assert "has not passed the target" in cal["message"] and "chosen" not in cal
+    assert cal["run_counts"]["02_path"] == 8 * 2
+
+
+def test_abort_policy_exit_code(counter, tmp_path):
+    sc = variant(tmp_path, "fake-faulty", params="fail_rate = 0.3\n")
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(tmp_path / "c"), "--jobs", "2",
+                   "--on-failure", "abort"])
+    assert r.exit_code == 1 and "failure policy is 'abort'" in r.output
+    assert list((tmp_path / "c" / "runs").glob("*/FAILED.json"))
+
+
+def test_retry_policy_calibrates_and_counts_failures(counter, tmp_path):
+    sc = variant(tmp_path, "fake-faulty", params="fail_rate = 0.15\n")
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(tmp_path / "c"), "--jobs", "2",
+                   "--max-retries", "6"])
+    assert r.exit_code == 0, r.output
+    cal = json.loads((tmp_path / "c" / "calibration.json").read_text())
+    n_failed = len(list((tmp_path / "c" / "runs").glob("*/FAILED.json")))
+    assert n_failed > 0 and cal["failures"]["count"] == n_failed and cal["failures"]["dropped"] == 0
+
+
+def test_cli_usage_errors(counter, tmp_path):
+    # a scenario of the wrong test
+    r = CliRunner().invoke(main, ["calibrate", "flexible", "--scenario", str(FAKE), "--campaign", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "needs test 'bend'" in r.output
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", "no-such-scenario"])
+    assert r.exit_code == 2 and "no such scenario" in r.output
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(FAKE), "--contacts", str(tmp_path)])
+    assert r.exit_code == 2 and "--contacts is for `calibrate flexible`" in r.output
+    # a campaign folder of another scenario
+    Campaign(tmp_path / "c", scenario.load(str(FAKE)))
+    other = variant(tmp_path, "fake-other", params="noise_sd = 0.5\n")
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(other), "--campaign", str(tmp_path / "c")])
+    assert r.exit_code == 2 and "another scenario" in r.output
+
+
+def test_contacts_from_a_rigid_campaign(tmp_path):
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class WithContacts:
+        restitution_sw: float = 0.35
+        friction_sw: float = 0.6
+
+    @dataclass(frozen=True)
+    class Without:
+        span_mm: float = 40.0
+
+    cal = {"scenario": {"name": "quick-rigid", "test": "repose"}, "status": "calibrated",
+           "params_rounded": {"restitution_sw": 0.35, "friction_sw": 0.5, "rolling_sw": 0.2, "friction_ss": 0.6}}
+    (tmp_path / "calibration.json").write_text(json.dumps(cal))
+    overrides, info = contacts_from(tmp_path, WithContacts)
+    assert overrides == {"restitution_sw": 0.35, "friction_sw": 0.5}
+    assert info["no_counterpart_in_bend"] == ["rolling_sw"] and info["which"] == "rounded"
+    import click
+    with pytest.raises(click.UsageError, match="none of the stem-steel contact fields"):
+        contacts_from(tmp_path, Without)
+    (tmp_path / "calibration.json").write_text(json.dumps({**cal, "status": "outside_box"}))
+    with pytest.raises(click.UsageError, match="not 'calibrated'"):
+        contacts_from(tmp_path, WithContacts)
+    with pytest.raises(click.UsageError, match="no calibration.json"):
+        contacts_from(tmp_path / "missing", WithContacts)
+
+
+def test_bend_params_take_the_stem_steel_contacts():
+    bend = pytest.importorskip("barleydem.virtual.bend")
+    names = {f.name for f in __import__("dataclasses").fields(bend.BendParams)}
+    assert {"restitution_sw", "friction_sw"} <= names

@@ -1,0 +1,147 @@
+"""The campaign store against the fake engine: design CSVs, results.csv, resume, failures."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import fake_engine
+from barleydem import scenario
+from barleydem.calibrate import rsm_design
+from barleydem.campaign import Campaign, CampaignAborted, CampaignError, derive_seed, scenario_hash
+
+FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
+
+
+@pytest.fixture
+def counter(monkeypatch, tmp_path):
+    """Register the fake test/engine; return the file that logs every engine invocation."""
+    fake_engine.install(monkeypatch)
+    path = tmp_path / "invocations.txt"
+    monkeypatch.setenv("FAKE_DEM_COUNTER", str(path))
+    return path
+
+
+def invocations(path: Path) -> list[str]:
+    return path.read_text().split() if path.is_file() else []
+
+
+def fake_scenario(tmp_path, **params):
+    """fake-plane with [params] overrides (a new file, so the scenario is self-contained)."""
+    text = FAKE.read_text()
+    extra = "".join(f"{k} = {v!r}\n" for k, v in params.items())
+    text = text.replace("[params]\n", "[params]\n" + extra)
+    f = tmp_path / f"fake-{abs(hash(extra)) % 10**8}.toml"
+    f.write_text(text)
+    return scenario.load(str(f))
+
+
+def pb_points(sc):
+    from barleydem import design
+    D = design.plackett_burman(len(sc.factors), sc.calibration.pb_runs)
+    pts = [{f.id: f.natural(z) for f, z in zip(sc.factors, row)} for row in D]
+    return D, pts, [f.id for f in sc.factors], [f.low for f in sc.factors], [f.high for f in sc.factors]
+
+
+def test_seeds_are_deterministic_and_distinct():
+    seeds = {derive_seed(s, p, r, a) for s in ("01_pb", "02_path") for p in range(12) for r in range(3)
+             for a in range(2)}
+    assert len(seeds) == 2 * 12 * 3 * 2
+    assert derive_seed("01_pb", 3, 1) == derive_seed("01_pb", 3, 1)
+    assert all(1 <= s < 2**31 - 1 for s in seeds)
+
+
+def test_design_csv_and_results_csv(counter, tmp_path):
+    sc = scenario.load(str(FAKE))
+    camp = Campaign(tmp_path / "c", sc, jobs=2)
+    D, pts, fids, lo, hi = pb_points(sc)
+    st = camp.run_stage("pb", pts, D, fids, lo, hi)
+    df = pd.read_csv(tmp_path / "c" / "designs" / "01_pb.csv")
+    assert len(df) == 12 * sc.calibration.replicates
+    assert {"stage", "point", "replicate", "seed", "run_id", "status", "a_coded", "a", "y"} <= set(df.columns)
+    assert (df["status"] == "ok").all()
+    np.testing.assert_allclose(df.groupby("point")["a_coded"].first().to_numpy(), D[:, 0])
+    for _, row in df.iterrows():  # every row's run id names a finished run folder
+        assert (tmp_path / "c" / "runs" / f"fake-{row.run_id}" / "result.json").is_file()
+    res = pd.read_csv(tmp_path / "c" / "results.csv")
+    assert len(res) == len(df) and set(res["run_id"]) == set(df["run_id"])
+    np.testing.assert_allclose(res.sort_values("run_id")["y"], df.sort_values("run_id")["y"])
+    # the fake's noise-free response is recovered up to its noise (sd 0.3)
+    assert np.abs(res["y"] - res["y_true"]).max() < 5 * 0.3
+    assert st.summary()["runs"] == len(df) and len(invocations(counter)) == len(df)
+    # frozen scenario with its hash
+    frozen = json.loads((tmp_path / "c" / "scenario.json").read_text())
+    assert frozen["hash"] == scenario_hash(sc) and (tmp_path / "c" / "scenario.toml").is_file()
+
+
+def test_rerun_repeats_nothing(counter, tmp_path):
+    sc = scenario.load(str(FAKE))
+    D, pts, fids, lo, hi = pb_points(sc)
+    Campaign(tmp_path / "c", sc, jobs=2).run_stage("pb", pts, D, fids, lo, hi)
+    n = len(invocations(counter))
+    st = Campaign(tmp_path / "c", sc, jobs=2).run_stage("pb", pts, D, fids, lo, hi)
+    assert len(invocations(counter)) == n
+    assert st.n_cached == n and st.n_engine_runs == 0
+
+
+def test_other_scenario_in_the_same_folder_is_refused(counter, tmp_path):
+    sc = scenario.load(str(FAKE))
+    Campaign(tmp_path / "c", sc)
+    with pytest.raises(CampaignError, match="another scenario"):
+        Campaign(tmp_path / "c", sc.with_params({"noise_sd": 0.5}))
+
+
+def test_failed_runs_leave_failed_json_and_retry_with_new_seed(counter, tmp_path):
+    sc = fake_scenario(tmp_path, fail_rate=0.3)
+    D, pts, fids, lo, hi = pb_points(sc)
+    st = Campaign(tmp_path / "c", sc, jobs=2, policy="retry", max_retries=5).run_stage("pb", pts, D, fids, lo, hi)
+    failed = sorted((tmp_path / "c" / "runs").glob("*/FAILED.json"))
+    assert failed, "fail_rate 0.3 should make some runs fail"
+    rec = json.loads(failed[0].read_text())
+    assert rec["kind"] == "engine_failed" and "fake engine fault" in rec["message"]
+    assert st.n_failed == len(failed)
+    assert all(r.status == "ok" for r in st.records)          # every replicate got a result
+    retried = [r for r in st.records if r.failed_attempts]
+    assert retried and all(r.attempt >= 1 and r.seed == derive_seed(r.stage, r.point, r.replicate, r.attempt)
+                           for r in retried)
+    n = len(invocations(counter))
+    # resume: finished and failed runs are both taken from disk (a crash is data)
+    st2 = Campaign(tmp_path / "c", sc, jobs=2, policy="retry", max_retries=5).run_stage(
+        "pb", pts, D, fids, lo, hi)
+    assert len(invocations(counter)) == n and st2.n_failed == st.n_failed
+
+
+def test_drop_policy(counter, tmp_path):
+    sc = fake_scenario(tmp_path, fail_rate=0.3)
+    D, pts, fids, lo, hi = pb_points(sc)
+    st = Campaign(tmp_path / "c", sc, jobs=2, policy="drop").run_stage("pb", pts, D, fids, lo, hi)
+    dropped = [r for r in st.records if r.status == "dropped"]
+    assert dropped and st.n_dropped == len(dropped) == st.n_failed
+    df = pd.read_csv(tmp_path / "c" / "designs" / "01_pb.csv")
+    assert (df["status"] == "dropped").sum() == len(dropped)
+    assert len(pd.read_csv(tmp_path / "c" / "results.csv")) == len(st.records) - len(dropped)
+
+
+def test_abort_policy_finishes_the_batch_then_raises(counter, tmp_path):
+    sc = fake_scenario(tmp_path, fail_rate=0.3)
+    D, pts, fids, lo, hi = pb_points(sc)
+    camp = Campaign(tmp_path / "c", sc, jobs=2, policy="abort")
+    with pytest.raises(CampaignAborted, match="failure policy is 'abort'") as exc:
+        camp.run_stage("pb", pts, D, fids, lo, hi)
+    st = camp.stages[0]
+    assert len(invocations(counter)) == len(st.records)      # the batch went on
+    assert {r.status for r in st.records} == {"ok", "failed"}
+    assert len(exc.value.failures) == sum(r.status == "failed" for r in st.records)
+
+
+def test_rsm_designs():
+    d3, name3 = rsm_design(3, 5)
+    assert d3.shape == (17, 3) and name3 == "Box-Behnken"
+    d2, _ = rsm_design(2, 3)
+    assert d2.shape == (11, 2) and len({tuple(r) for r in d2}) == 9
+    d1, _ = rsm_design(1, 2)
+    assert sorted(set(d1[:, 0])) == [-1.0, 0.0, 1.0]
