@@ -1,7 +1,9 @@
 # The single source of truth for set-up and tests (README and .ci/run call these).
 PYTHON ?= python3
+BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
+JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible precision-quick precision-paper
+.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -20,3 +22,16 @@ precision-quick:    ## seed-to-seed scatter of quick-rigid (12 seeds, 2 at a tim
 
 precision-paper:    ## seed-to-seed scatter of paper-rigid (5 seeds, all 450 stems; hours)
 	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid --seeds 5 --jobs 2
+
+calibrate-rigid:    ## the rigid calibration (repose, quick-rigid) on LIGGGHTS; rerun to resume
+	$(BARLEYDEM) calibrate rigid --scenario quick-rigid --campaign campaigns/quick-rigid $(if $(JOBS),--jobs $(JOBS))
+
+calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
+	$(BARLEYDEM) calibrate flexible --scenario quick-flexible --campaign campaigns/quick-flexible $(if $(JOBS),--jobs $(JOBS))
+
+calibrate-tiny:     ## real-engine end-to-end calibration on a 12-stem, 2-factor case (~7 min on 2 cores)
+	$(BARLEYDEM) calibrate rigid --scenario tests/data/scenarios/tiny-calibrate-rigid.toml \
+	    --campaign campaigns/tiny-calibrate-rigid $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
+	  $(PYTHON) -c "import json; d = json.load(open('campaigns/tiny-calibrate-rigid/calibration.json')); \
+	    print(d['status'], '|', d['message']); print('runs per stage:', d['run_counts'], 'wall s:', d['wall_s'])"; \
+	  test $$rc -eq 0 -o $$rc -eq 3

@@ -34,13 +34,13 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy import stats
 
 from . import design, optimize, surface
-from .campaign import Campaign, StageResult, param_limits
+from .campaign import Campaign, param_limits
 from .cli_analyze import fit_to_dict
 
 log = logging.getLogger(__name__)
@@ -50,7 +50,7 @@ __all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "Outcome", "run_calibration", "rsm_
 
 MAX_BOX_MOVES = 2
 #: statuses of a campaign that ended without a calibrated parameter set
-STOP_STATUSES = ("no_significant_effect", "outside_box", "path_limit", "path_not_reached")
+STOP_STATUSES = ("no_significant_effect", "outside_box", "path_limit", "path_not_reached", "analysis_failed")
 
 
 @dataclass
@@ -159,7 +159,8 @@ class _Stop(Exception):
 
 
 # ------------------------------------------------------------------ the sequence
-def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None) -> Outcome:
+def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
+                    notify: Callable[[str], None] | None = None) -> Outcome:
     """Run (or resume) the whole calibration of ``camp.sc`` in campaign ``camp``.
 
     Parameters
@@ -168,6 +169,8 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None) -> O
         The opened campaign (its scenario needs a ``[target]`` and factors).
     contacts : dict, optional
         Where contact parameters came from (recorded in ``calibration.json``).
+    notify : callable, optional
+        Called with every decision as it is taken (the CLI prints them on stderr).
 
     Returns
     -------
@@ -203,7 +206,12 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None) -> O
     if contacts:
         rec["contacts"] = contacts
     out = Outcome(rec)
-    note = lambda m: (rec["messages"].append(m), log.info(m))  # noqa: E731
+    def note(m: str) -> None:
+        rec["messages"].append(m)
+        log.info(m)
+        if notify is not None:
+            notify(m)
+
     try:
         sig, fit = _screening(camp, out, note)
         path_nat, path_resp = _path(camp, out, sig, fit, note)
@@ -218,7 +226,10 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None) -> O
                           f"physical scatter)")
     except _Stop as stop:
         rec["status"], rec["message"] = stop.status, stop.message
-        log.warning("calibration stopped (%s): %s", stop.status, stop.message)
+        log.info("calibration stopped (%s): %s", stop.status, stop.message)
+    except ValueError as exc:  # a fit that the remaining runs cannot support (e.g. after drops)
+        log.exception("analysis failed")
+        rec["status"], rec["message"] = "analysis_failed", f"the analysis failed: {exc}"
     _finish(camp, rec, t_start)
     return out
 
@@ -303,7 +314,7 @@ def _screening(camp: Campaign, out: Outcome, note):
         bad = _limits_violation(sc, far)
         rec["stages"]["pb"]["steps_needed"] = _num(need)
         if need > cal.path_max_steps or bad:
-            reason = (f"reaching it along the steepest path would take about {need:.3g} steps of "
+            reason = (f"Reaching it along the steepest path would take about {need:.3g} steps of "
                       f"{cal.path_step:g} coded units (path_max_steps = {cal.path_max_steps})")
             if bad:
                 reason += "; and it would put " + "; ".join(bad)
@@ -346,7 +357,7 @@ def _path(camp: Campaign, out: Outcome, sig, fit, note):
             left_box = True
             note(f"the path leaves the screening box at step {j + 1}: the target lies outside the screened "
                  f"ranges; the path is extended beyond the box")
-        camp.add_points(st, [{**fixed, **nat}], np.array([zc]))
+        camp.add_points(st, [{**fixed, **nat}], np.array([zc]), label=f"{st.name} step {j + 1}")
         m, sd, n = st.point_means()[j]
         if n == 0:
             raise _Stop("path_not_reached", f"every run of path step {j + 1} failed; the path cannot go on")
@@ -365,13 +376,16 @@ def _path(camp: Campaign, out: Outcome, sig, fit, note):
                     f"{means[-1]:.4g} has not passed the target {tgt.value:g}; the box cannot reach it within "
                     f"the allowed steps. Raise calibration.path_max_steps or path_step (a new campaign).")
     note(f"path: the mean passed the target at step {passed + 1} ({means[passed]:.4g} vs {tgt.value:g})")
-    # Point 0 is the start (PB centre, first-order prediction).  The next, unrun step is
+    # The start (PB centre, first-order prediction) is a path point.  The next, unrun step is
     # appended as "beyond the target" so that, when the passing point is the best, the
     # +1 level is that next path step (the study's rule) rather than a flagged extrapolation.
-    nxt = design.steepest_path(coefs, cal.path_step, direction, len(means) + 1)[-1]
-    nxt_nat = [sc.factor(f).natural(nxt[i]) for i, f in enumerate(sig)]
-    path_nat = np.vstack([centre[None, :], np.array(nat_pts), np.array(nxt_nat)[None, :]])
-    path_resp = np.array([b0, *means, direction * math.inf])
+    # Likewise the step before the start, so a best start gets its -1 level from the path.
+    one = design.steepest_path(coefs, cal.path_step, direction, len(means) + 1)
+    nxt_nat = [sc.factor(f).natural(one[-1][i]) for i, f in enumerate(sig)]
+    prv_nat = [sc.factor(f).natural(-one[0][i]) for i, f in enumerate(sig)]
+    path_nat = np.vstack([np.array(prv_nat)[None, :], centre[None, :], np.array(nat_pts),
+                          np.array(nxt_nat)[None, :]])
+    path_resp = np.array([-direction * math.inf, b0, *means, direction * math.inf])
     return path_nat, path_resp
 
 
@@ -396,7 +410,7 @@ def _bbd(camp: Campaign, out: Outcome, sig, path_nat, path_resp, pb_fit, note):
         red = surface.reduce_model(full, alpha=cal.alpha)
         entry = {"stage": st.name, "design": f"{dname}, {D.shape[0]} points x {st.replicates} seeds",
                  "box": {f: [float(a), float(b)] for f, a, b in zip(sig, low, high)},
-                 "centre_from_path_step": int(box.best_index) if move == 0 else None,
+                 "centre_from_path_step": int(box.best_index) - 1 if move == 0 else None,  # 0 = start
                  "extrapolated_neighbour": bool(box.extrapolated) if move == 0 else None,
                  "seed_sd": _num(full.pure_error_sd), "r2": _num(full.r2), "reduced_terms": list(red.terms),
                  "dropped": list(red.dropped), "runs": st.n_runs}

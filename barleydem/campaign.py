@@ -31,7 +31,6 @@ import math
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -41,6 +40,7 @@ import pandas as pd
 from . import engines
 from . import runner
 from .engines import EngineError, EngineNotFound
+from .records import RunRecord, StageResult
 from .runspec import RunSpec
 from .templates import TemplateError
 from .virtual import get_test
@@ -122,100 +122,6 @@ def param_limits(sc, name: str) -> tuple[float, float]:
             lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
             return (-math.inf if lo is None else float(lo), math.inf if hi is None else float(hi))
     raise KeyError(name)
-
-
-# ------------------------------------------------------------------ records
-@dataclass
-class RunRecord:
-    """One replicate of one design point, after its last attempt."""
-
-    stage: str
-    point: int
-    replicate: int
-    attempt: int
-    seed: int
-    run_id: str
-    values: dict[str, float]            # factor id -> natural value of this run
-    status: str = "pending"             # ok | failed | dropped
-    cached: bool = False
-    response: float = math.nan
-    responses: dict[str, Any] = field(default_factory=dict)
-    error_kind: str = ""
-    error: str = ""
-    wall_s: float = 0.0
-    engine_cpu_s: float = 0.0
-    failed_attempts: list[dict[str, Any]] = field(default_factory=list)
-
-
-@dataclass
-class StageResult:
-    """What a stage ran and got.
-
-    Attributes
-    ----------
-    name : str
-        ``NN_kind`` (e.g. ``01_pb``), also the design CSV's stem.
-    records : list of RunRecord
-        One per (point, replicate), in design order.
-    coded : ndarray, shape (n_points, k)
-        Coded design of the stage's own factors (may be empty).
-    factors : list of str
-        Factor ids of ``coded``'s columns.
-    low, high : ndarray
-        Natural values at coded -1 / +1 of those factors.
-    n_engine_runs : int
-        Engine runs started in this invocation (attempts included, cached excluded).
-    n_cached, n_failed, n_dropped : int
-    wall_s : float
-        Wall time of the stage in this invocation.
-    replicates : int
-        Seeds per design point.
-    """
-
-    name: str
-    records: list[RunRecord]
-    coded: np.ndarray
-    factors: list[str]
-    low: np.ndarray
-    high: np.ndarray
-    n_engine_runs: int = 0
-    n_cached: int = 0
-    n_failed: int = 0
-    n_dropped: int = 0
-    wall_s: float = 0.0
-    replicates: int = 1
-
-    @property
-    def n_runs(self) -> int:
-        """Runs of the stage incl. failed attempts (cached or not)."""
-        return sum(1 + len(r.failed_attempts) for r in self.records)
-
-    def ok(self) -> list[RunRecord]:
-        """Records with a result."""
-        return [r for r in self.records if r.status == "ok"]
-
-    def long(self) -> tuple[np.ndarray, np.ndarray]:
-        """(coded settings, response) of every finished replicate (one row per seed)."""
-        rows = self.ok()
-        z = np.array([self.coded[r.point] for r in rows]) if rows else np.empty((0, len(self.factors)))
-        return z, np.array([r.response for r in rows], dtype=float)
-
-    def point_means(self) -> list[tuple[float, float, int]]:
-        """Per design point: (mean, sd, n) of the finished replicates (NaN when none)."""
-        out = []
-        n_points = 1 + max((r.point for r in self.records), default=-1)
-        for p in range(n_points):
-            y = np.array([r.response for r in self.records if r.point == p and r.status == "ok"])
-            out.append((float(y.mean()) if y.size else math.nan,
-                        float(y.std(ddof=1)) if y.size > 1 else math.nan, int(y.size)))
-        return out
-
-    def summary(self) -> dict[str, Any]:
-        """Run counts (JSON-ready)."""
-        return {"runs": self.n_runs, "points": int(len({r.point for r in self.records})),
-                "replicate_runs_ok": len(self.ok()), "engine_runs_this_invocation": self.n_engine_runs,
-                "cached": self.n_cached, "failed": self.n_failed, "dropped": self.n_dropped,
-                "wall_s": round(self.wall_s, 3)}
 
 
 ProgressFn = Callable[[str, int, int, float | None, Mapping[str, int]], None]
@@ -367,8 +273,10 @@ class Campaign:
         return stage
 
     def add_points(self, stage: StageResult, points: Sequence[Mapping[str, float]],
-                   coded: np.ndarray | None = None) -> list[RunRecord]:
+                   coded: np.ndarray | None = None, label: str | None = None) -> list[RunRecord]:
         """Append design points to ``stage`` and run their replicates (a steepest path grows so).
+
+        ``label`` names the batch in progress reports (default: the stage name).
 
         Returns
         -------
@@ -395,7 +303,7 @@ class Campaign:
         self._write_design(stage)
         t0 = time.monotonic()
         try:
-            self._run_batch(stage, new)
+            self._run_batch(stage, new, label or stage.name)
         finally:
             stage.wall_s += time.monotonic() - t0
             self._write_design(stage)
@@ -409,7 +317,7 @@ class Campaign:
         log.info("stage %s: %s", stage.name, stage.summary())
         return new
 
-    def _run_batch(self, stage: StageResult, records: Sequence[RunRecord]) -> None:
+    def _run_batch(self, stage: StageResult, records: Sequence[RunRecord], label: str) -> None:
         total = len(records)
         done = 0
         fresh_walls: list[float] = []
@@ -448,7 +356,7 @@ class Campaign:
                                     stage.n_dropped += 1
                                 done += 1
                         if self.progress is not None:
-                            self.progress(stage.name, done, total, self._eta(t0, done, total, fresh_walls),
+                            self.progress(label, done, total, self._eta(t0, done, total, fresh_walls),
                                           dict(counts))
             except BaseException:
                 for f in futs:

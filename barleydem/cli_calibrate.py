@@ -156,7 +156,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
                f"on failure: {policy})", err=True)
     try:
         camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=_Progress())
-        outcome = run_calibration(camp, contacts=contacts)
+        outcome = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
     except EngineNotFound as exc:

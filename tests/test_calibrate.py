@@ -123,7 +123,7 @@ def test_interrupted_campaign_resumes_without_repeating(counter, tmp_path):
 
 
 def test_sigkill_midway_then_rerun_repeats_no_finished_run(tmp_path):
-    sc = variant(tmp_path, "fake-slow", params="sleep_s = 0.15\n")
+    sc = variant(tmp_path, "fake-slow", params="sleep_s = 0.05\n")
     camp = tmp_path / "camp"
     counter = tmp_path / "invocations.txt"
     env = dict(os.environ, FAKE_DEM_COUNTER=str(counter))

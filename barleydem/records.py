@@ -1,0 +1,103 @@
+"""Records of a campaign's runs and stages (what :mod:`barleydem.campaign` stores and returns)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["RunRecord", "StageResult"]
+
+
+@dataclass
+class RunRecord:
+    """One replicate of one design point, after its last attempt."""
+
+    stage: str
+    point: int
+    replicate: int
+    attempt: int
+    seed: int
+    run_id: str
+    values: dict[str, float]            # factor id -> natural value of this run
+    status: str = "pending"             # ok | failed | dropped
+    cached: bool = False
+    response: float = math.nan
+    responses: dict[str, Any] = field(default_factory=dict)
+    error_kind: str = ""
+    error: str = ""
+    wall_s: float = 0.0
+    engine_cpu_s: float = 0.0
+    failed_attempts: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass
+class StageResult:
+    """What a stage ran and got.
+
+    Attributes
+    ----------
+    name : str
+        ``NN_kind`` (e.g. ``01_pb``), also the design CSV's stem.
+    records : list of RunRecord
+        One per (point, replicate), in design order.
+    coded : ndarray, shape (n_points, k)
+        Coded design of the stage's own factors (may be empty).
+    factors : list of str
+        Factor ids of ``coded``'s columns.
+    low, high : ndarray
+        Natural values at coded -1 / +1 of those factors.
+    n_engine_runs : int
+        Engine runs started in this invocation (attempts included, cached excluded).
+    n_cached, n_failed, n_dropped : int
+    wall_s : float
+        Wall time of the stage in this invocation.
+    replicates : int
+        Seeds per design point.
+    """
+
+    name: str
+    records: list[RunRecord]
+    coded: np.ndarray
+    factors: list[str]
+    low: np.ndarray
+    high: np.ndarray
+    n_engine_runs: int = 0
+    n_cached: int = 0
+    n_failed: int = 0
+    n_dropped: int = 0
+    wall_s: float = 0.0
+    replicates: int = 1
+
+    @property
+    def n_runs(self) -> int:
+        """Runs of the stage incl. failed attempts (cached or not)."""
+        return sum(1 + len(r.failed_attempts) for r in self.records)
+
+    def ok(self) -> list[RunRecord]:
+        """Records with a result."""
+        return [r for r in self.records if r.status == "ok"]
+
+    def long(self) -> tuple[np.ndarray, np.ndarray]:
+        """(coded settings, response) of every finished replicate (one row per seed)."""
+        rows = self.ok()
+        z = np.array([self.coded[r.point] for r in rows]) if rows else np.empty((0, len(self.factors)))
+        return z, np.array([r.response for r in rows], dtype=float)
+
+    def point_means(self) -> list[tuple[float, float, int]]:
+        """Per design point: (mean, sd, n) of the finished replicates (NaN when none)."""
+        out = []
+        n_points = 1 + max((r.point for r in self.records), default=-1)
+        for p in range(n_points):
+            y = np.array([r.response for r in self.records if r.point == p and r.status == "ok"])
+            out.append((float(y.mean()) if y.size else math.nan,
+                        float(y.std(ddof=1)) if y.size > 1 else math.nan, int(y.size)))
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """Run counts (JSON-ready)."""
+        return {"runs": self.n_runs, "points": int(len({r.point for r in self.records})),
+                "replicate_runs_ok": len(self.ok()), "engine_runs_this_invocation": self.n_engine_runs,
+                "cached": self.n_cached, "failed": self.n_failed, "dropped": self.n_dropped,
+                "wall_s": round(self.wall_s, 3)}
