@@ -255,3 +255,26 @@ def test_bend_params_take_the_stem_steel_contacts():
     bend = pytest.importorskip("barleydem.virtual.bend")
     names = {f.name for f in __import__("dataclasses").fields(bend.BendParams)}
     assert {"restitution_sw", "friction_sw"} <= names
+
+
+def test_contacts_reach_the_bend_campaign(monkeypatch, tmp_path):
+    """--contacts sets the bend scenario's stem-steel parameters (engine stubbed out: no LAMMPS run)."""
+    pytest.importorskip("barleydem.virtual.bend")
+    import barleydem.engines as engines
+    from barleydem.engines import EngineNotFound
+
+    def no_engine(name, executable=""):
+        raise EngineNotFound(f"{name} stubbed out in this test")
+
+    monkeypatch.setattr(engines, "get_engine", no_engine)
+    rigid = tmp_path / "rigid"
+    rigid.mkdir()
+    (rigid / "calibration.json").write_text(json.dumps({
+        "scenario": {"name": "quick-rigid", "test": "repose"}, "status": "calibrated",
+        "params_rounded": {"restitution_sw": 0.3, "friction_sw": 0.5, "rolling_sw": 0.2}}))
+    camp = tmp_path / "flex"
+    r = calibrate(["flexible", "--scenario", "quick-flexible", "--contacts", str(rigid), "--campaign", str(camp)])
+    assert r.exit_code == 1 and "stubbed out" in r.output
+    assert "no parameter rolling_sw" in r.output
+    frozen = json.loads((camp / "scenario.json").read_text())["scenario"]["params"]
+    assert (frozen["restitution_sw"], frozen["friction_sw"]) == (0.3, 0.5)
