@@ -7,32 +7,41 @@ import meshio
 import numpy as np
 
 
-def tube_mesh(radius: float, z0: float, z1: float, nseg: int = 72) -> tuple[np.ndarray, np.ndarray]:
+def tube_mesh(radius: float, z0: float, z1: float, nseg: int = 72, nz: int = 1
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Triangulated open cylinder (no caps) about the z axis.
 
     The vertices lie on the circumscribed circle ``radius / cos(pi/nseg)`` so that the
     flat facets sit exactly at ``radius`` from the axis (the inner wall particles see).
+    The height may be split into ``nz`` rings; one ring (long thin facets) is the default
+    because it is the fastest: rings as tall as a facet is wide doubled the engine CPU
+    time of a 36-stem run (34 s -> 68 s, measured side by side).
 
     Returns
     -------
-    points : (2*nseg, 3) array
-    triangles : (2*nseg, 3) int array
+    points : ((nz+1)*nseg, 3) array
+    triangles : (2*nseg*nz, 3) int array
     """
     if not (radius > 0 and z1 > z0 and nseg >= 8):
         raise ValueError(f"bad tube: radius={radius}, z0={z0}, z1={z1}, nseg={nseg}")
     rv = radius / np.cos(np.pi / nseg)
+    if nz < 1:
+        raise ValueError(f"bad tube: nz={nz}")
     th = np.linspace(0.0, 2 * np.pi, nseg, endpoint=False)
     ring = np.c_[rv * np.cos(th), rv * np.sin(th)]
-    pts = np.vstack([np.c_[ring, np.full(nseg, z0)], np.c_[ring, np.full(nseg, z1)]])
+    zs = np.linspace(z0, z1, nz + 1)
+    pts = np.vstack([np.c_[ring, np.full(nseg, z)] for z in zs])
     i = np.arange(nseg)
     j = (i + 1) % nseg
-    tri = np.vstack([np.c_[i, j, j + nseg], np.c_[i, j + nseg, i + nseg]])
+    tri = np.vstack([np.vstack([np.c_[i, j, j + nseg], np.c_[i, j + nseg, i + nseg]]) + k * nseg
+                     for k in range(nz)])
     return pts, tri
 
 
-def write_tube_stl(path: Path | str, radius: float, z0: float, z1: float, nseg: int = 72) -> None:
+def write_tube_stl(path: Path | str, radius: float, z0: float, z1: float, nseg: int = 72,
+                   nz: int = 1) -> None:
     """Write the tube as an ASCII STL (LIGGGHTS reads ASCII STL)."""
-    pts, tri = tube_mesh(radius, z0, z1, nseg)
+    pts, tri = tube_mesh(radius, z0, z1, nseg, nz)
     meshio.write_points_cells(str(path), pts, [("triangle", tri)], file_format="stl", binary=False)
 
 

@@ -53,3 +53,26 @@ def test_lost_atoms_are_a_typed_error(tmp_path):
     (tmp_path / "in.lost").write_text((DATA / "in.lost_atom.liggghts").read_text())
     with pytest.raises(LostAtoms, match="Lost atoms"):
         get_engine("liggghts").run(tmp_path, "in.lost", timeout=60)
+
+
+def test_replacing_a_friction_fix_takes_effect(tmp_path):
+    """The repose template fills with reduced friction and then replaces the property fix.
+
+    A sphere sliding on the plate must then travel exactly as far as with the final
+    friction throughout, and not as far as without friction.
+    """
+    import subprocess
+
+    from conftest import DATA
+    src = (DATA / "in.friction_switch.liggghts").read_text()
+
+    def travel(f1, f2):
+        (tmp_path / "in.f").write_text(src)
+        out = subprocess.run(["liggghts", "-in", "in.f", "-var", "f1", str(f1), "-var", "f2", str(f2),
+                              "-log", "none", "-echo", "none"], cwd=tmp_path, capture_output=True, text=True,
+                             timeout=120, check=True).stdout
+        return float(out.split("XFINAL")[1].split()[0])
+
+    switched, real, frictionless = travel(0.0, 0.5), travel(0.5, 0.5), travel(0.0, 0.0)
+    assert switched == pytest.approx(real, rel=1e-9)
+    assert frictionless > 1.05 * real

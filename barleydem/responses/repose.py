@@ -16,9 +16,9 @@ Two estimators, both reported, because they answer different questions:
     The heap is projected on a vertical plane from ``n_views`` azimuths over 180 deg and
     rendered as a binary image (0.2 mm pixels); a morphological opening removes thin
     stem tips, the largest connected region is kept, its outer contour is extracted
-    with OpenCV, and a line is fitted to the left and to the right contour between
-    ``lo`` and ``hi`` of the silhouette height, as the physical test fits the contour of
-    its side photo.  The angle is the mean over all 2 x ``n_views`` flanks;
+    with OpenCV, and a line (height against horizontal position, robust loss) is fitted
+    to the left and to the right upper contour between ``lo`` and ``hi`` of the
+    silhouette height, as the physical test fits the contour of its side photo.  The angle is the mean over all 2 x ``n_views`` flanks;
     ``angle_image_spread_deg`` their standard deviation.  View 0 is written as an image.
 
 ``angle_hr_deg`` = atan(h99.5 / r95) about the heap's centre of mass is a crude index
@@ -151,36 +151,59 @@ def silhouette(u: np.ndarray, z: np.ndarray, rad: np.ndarray, px: float = 2e-4, 
     return img, u0
 
 
+def _fit_flank(u: np.ndarray, zt: np.ndarray, top: float, lo: float, hi: float) -> tuple[float, float] | None:
+    """Robust line z = a + b u through one flank of a profile, window on the fitted line."""
+    sel = (zt >= lo * top) & (zt <= hi * top)
+    line = None
+    for _ in range(4):
+        if sel.sum() < 5 or np.ptp(u[sel]) <= 0:
+            return line
+        us, zs = u[sel], zt[sel]
+        b0, a0 = np.polyfit(us, zs, 1)
+        sol = optimize.least_squares(lambda q: zs - (q[0] + q[1] * us), [a0, b0], loss="soft_l1",
+                                     f_scale=0.02 * top)
+        line = (float(sol.x[0]), float(sol.x[1]))
+        pred = line[0] + line[1] * u
+        # re-select on the fitted line (the regressor), not on the measured heights
+        sel = (pred >= lo * top) & (pred <= hi * top) & (zt > 0)
+    return line
+
+
 def flank_angles(img: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI) -> tuple[float, float, dict]:
-    """Fit lines to the left and right outer contour of a silhouette.
+    """Fit lines to the left and right upper contour of a silhouette.
+
+    The outer contour (OpenCV) gives, per image column, the top of the heap's profile
+    (the line a side photo shows against the background).  Each flank, from the apex
+    outwards, gets a robust straight-line fit of height against horizontal position in
+    the window ``[lo, hi]`` of the silhouette height; a stem standing up at the edge
+    spans few columns, so it cannot tilt the line as it would a fit of position
+    against height.
 
     Returns (left angle, right angle, fit lines for drawing) in degrees; NaN where a flank
-    has too few contour rows.
+    has too few contour columns.
     """
     contours, _ = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return math.nan, math.nan, {}
-    pts = max(contours, key=cv2.contourArea).reshape(-1, 2)  # (col, row)
-    cols, rows = pts[:, 0], pts[:, 1]
-    top = rows.max()
-    apex_cols = cols[rows >= top - max(2, int(0.05 * top))]
-    c0 = float(np.median(apex_cols))
+    pts = max(contours, key=cv2.contourArea).reshape(-1, 2)  # (col, row); row 0 is the floor
+    prof = pd.Series(pts[:, 1]).groupby(pts[:, 0]).max()      # upper contour per column
+    cols = prof.index.to_numpy(float)
+    zt = prof.to_numpy(float)
+    top = float(np.quantile(zt, 0.995))
+    # apex: where a profile smoothed over ~1/10 of the heap width peaks
+    w = max(3, len(zt) // 10)
+    smooth = pd.Series(zt).rolling(w, center=True, min_periods=1).median().to_numpy()
+    c0 = cols[int(np.argmax(smooth))]
     out, lines = [], {}
     for side, sgn in (("left", -1), ("right", 1)):
-        sel = (sgn * (cols - c0) >= 0) & (rows >= lo * top) & (rows <= hi * top)
-        if sel.sum() < 5:
+        m = sgn * (cols - c0) >= 0
+        line = _fit_flank(cols[m], zt[m], top, lo, hi)
+        if line is None or sgn * line[1] >= 0:
             out.append(math.nan)
             continue
-        df = pd.DataFrame({"r": rows[sel], "c": cols[sel]})
-        # the outermost contour point of each row: the profile the photo shows
-        prof = df.groupby("r")["c"].max() if sgn > 0 else df.groupby("r")["c"].min()
-        if len(prof) < 5:
-            out.append(math.nan)
-            continue
-        b, a = np.polyfit(prof.index.to_numpy(float), prof.to_numpy(float), 1)  # col = a + b*row
-        ang = math.degrees(math.atan2(1.0, abs(b))) if sgn * b < 0 else math.nan
-        out.append(ang)
-        lines[side] = (a, b, prof.index.min(), prof.index.max())
+        out.append(math.degrees(math.atan(abs(line[1]))))
+        u_lo, u_hi = (line[0] - hi * top) / -line[1] * 1.0, (line[0] - lo * top) / -line[1]
+        lines[side] = (line, u_lo, u_hi)
     return out[0], out[1], lines
 
 
@@ -205,9 +228,9 @@ def image_angle(x, y, z, rad, n_views: int = 12, px: float = 2e-4, opening: floa
 
 def _write_image(img: np.ndarray, lines: dict, path: Path | str) -> None:
     pic = cv2.cvtColor(255 - img, cv2.COLOR_GRAY2BGR)
-    for a, b, r0, r1 in lines.values():
-        p0 = (int(round(a + b * r0)), int(r0))
-        p1 = (int(round(a + b * r1)), int(r1))
+    for (a, b), u0, u1 in lines.values():
+        p0 = (int(round(u0)), int(round(a + b * u0)))
+        p1 = (int(round(u1)), int(round(a + b * u1)))
         cv2.line(pic, p0, p1, (0, 0, 255), 3)
     cv2.imwrite(str(path), cv2.flip(pic, 0))  # row 0 is the floor: flip so up is up
 

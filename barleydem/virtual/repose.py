@@ -55,6 +55,11 @@ class ReposeParams:
     cohesion_ss_J_m3: float = spec(0.0, 1.0e7, default=0.0, unit="J/m3",
                                    doc="SJKR cohesion energy density stem-stem; 0 = off")
     dt_rayleigh_fraction: float = spec(0.01, 0.5, default=0.25, doc="time step as a fraction of the Rayleigh time")
+    fill_friction_factor: float = spec(0.0, 1.0, default=1.0,
+                                       doc="friction and rolling friction while filling, as a fraction of the "
+                                           "test's values (compaction; 1 = none); restored before the lift")
+    resettle_s: float = spec(0.0, 10.0, default=0.05, unit="s",
+                             doc="settling time with the test's friction restored, before the lift")
     settle_max_s: float = spec(0.01, 100.0, default=1.0, unit="s", doc="longest settling before the lift")
     rest_speed_m_s: float = spec(1e-6, 1.0, default=0.005, unit="m/s",
                                  doc="settled when the rms body speed is below this")
@@ -138,6 +143,8 @@ class ReposeTest(VirtualTest):
             "fill_chunks": max(1, math.ceil(p.fill_max_s / p.check_every_s)),
             "settle_chunks": max(1, math.ceil(p.settle_max_s / p.check_every_s)),
             "rest_speed": p.rest_speed_m_s,
+            "fill_friction_factor": p.fill_friction_factor,
+            "resettle_steps": max(1, round(p.resettle_s / dt)),
             "lift_speed": p.lift_speed_m_s, "lift_margin": p.lift_margin_mm * mm,
             "runout_chunks": max(1, math.ceil(p.runout_max_s / p.check_every_s)),
             "static_speed": p.static_speed_m_s, "static_fraction": p.static_fraction,
