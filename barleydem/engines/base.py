@@ -162,6 +162,7 @@ class Engine(ABC):
         run_dir = Path(run_dir)
         exe_argv = self.argv(input_name, log_name)
         exe_argv[0] = self.executable()
+        exe_argv = _die_with_parent() + exe_argv
         version = self.version()
         out_path, err_path, log_path = run_dir / "stdout.txt", run_dir / "stderr.txt", run_dir / log_name
         env = dict(os.environ, OMP_NUM_THREADS="1")
@@ -196,6 +197,18 @@ class Engine(ABC):
             raise EngineFailed(msg.strip(), run_dir, log_tail + ("\n" + tail(err_path, 10) if rc else ""))
         return EngineRun(self.name, version, tuple(exe_argv), rc, wall, cpu, str(log_path), str(out_path),
                          str(err_path))
+
+
+def _die_with_parent() -> list[str]:
+    """A launcher prefix that kills the engine when its parent dies (even by kill -9).
+
+    The engine runs in its own session (so a timeout can kill its whole group); without
+    this, killing barleydem would leave the engine running as an orphan that may still
+    write into the run folder.  ``setpriv --pdeathsig`` (util-linux) sets the parent-death
+    signal and then execs the engine; where it is missing, nothing is prefixed.
+    """
+    exe = shutil.which("setpriv")
+    return [exe, "--pdeathsig", "KILL", "--"] if exe else []
 
 
 def _wait(proc: subprocess.Popen, t0: float, timeout: float, progress, log_path: Path, poll_s: float
