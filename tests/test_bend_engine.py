@@ -98,3 +98,30 @@ def test_initial_stiffness_matches_beam_theory(tmp_path):
     # the machine-like stiffness (indenter travel) is lower: it includes the contact indentation
     assert res["stiffness_N_per_m"] < res["beam_stiffness_N_per_m"]
     assert math.isfinite(res["quasi_static_error"]) and res["wall_s"] < 90
+
+
+def test_spheres_tunnelling_through_the_indenter_are_refused(tiny_bend, tmp_path):
+    """At ~8 N the soft Hertz contact (E = 10 MPa) lets spheres pass through the indenter, the
+    load falls to zero without fracture: the run must be refused, not read as a peak and a drop."""
+    from barleydem.virtual.base import ResultError
+
+    sc, _ = tiny_bend
+    strong = sc.with_params({"breaking": "normal", "normal_strength_Pa": 1e8, "shear_strength_Pa": 1e3})
+    with pytest.raises(ResultError, match="passed through a tool"):
+        execute(strong, seed=1, root=tmp_path)
+    failed = json.loads(next(tmp_path.glob("bend-*/FAILED.json")).read_text())
+    assert "passed through" in failed["message"]
+
+
+def test_normal_switch_ignores_the_shear_strength(tiny_bend, tmp_path):
+    """With breaking = "normal" a negligible shear strength changes nothing (parallel-bond
+    normal-stress criterion); with the LAMMPS sum it would break every bond at once."""
+    sc, res = tiny_bend
+    normal = execute(sc.with_params({"breaking": "normal", "shear_strength_Pa": 1e3}), seed=1, root=tmp_path)
+    assert normal["bonds_broken"] > 0
+    # the sum criterion is the stricter one: dropping the shear terms can only raise the peak
+    assert normal["peak_load_N"] >= 0.98 * res["peak_load_N"]
+    assert normal["peak_load_N"] == pytest.approx(res["peak_load_N"], rel=0.3)
+    # and the ratio of the two peaks is the one the lattice predicts (sum vs normal criterion)
+    assert normal["peak_load_N"] / res["peak_load_N"] == pytest.approx(
+        normal["beam_theory_peak_N"] / res["beam_theory_peak_N"], rel=0.1)

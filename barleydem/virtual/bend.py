@@ -312,6 +312,7 @@ class BendTest(VirtualTest):
                               support_N=curve["support_N"].to_numpy(),
                               smooth_mm=p.smooth_mm, fit_lo=p.fit_lo, fit_hi=p.fit_hi)
         bonds_end = int(float(end["bonds"]))
+        self.check_tunnelling(end, der, run_dir)
         out = {
             "n_particles": st.n_atoms, "n_bonds": st.n_bonds, "spheres_per_ring": st.spheres_per_ring,
             "ring_pitch_mm": 1e3 * st.pitch,
@@ -331,6 +332,20 @@ class BendTest(VirtualTest):
         if bonds0 != st.n_bonds:
             raise ResultError(f"{run_dir}: LAMMPS read {bonds0} bonds, the generator wrote {st.n_bonds}")
         return out
+
+    @staticmethod
+    def check_tunnelling(end: dict[str, str], der: dict[str, float], run_dir: Path) -> None:
+        """Refuse a run in which spheres passed through a tool.
+
+        A Hertz overlap larger than the sphere radius (soft contact modulus, high load) lets
+        a sphere centre cross a tool's axis; the contact force then pushes it through and the
+        load falls to zero without a bond breaking, which would pass for a fracture.  The
+        template stops such a run (``ended_by=tunnel``) at the first stop check that finds a
+        sphere centre beyond a tool axis within the tool's width.
+        """
+        if end.get("ended_by") == "tunnel" or float(end.get("tunnelled", "0")) > 0:
+            raise ResultError(f"{run_dir}: spheres passed through a tool (Hertz overlap beyond the sphere "
+                              f"radius): raise contact_youngs_Pa or the tool radii, or lower the loads")
 
     def beam_theory(self, p: BendParams) -> dict[str, float]:
         """Independent small-deflection estimates from the bond lattice (no LAMMPS).
