@@ -7,7 +7,6 @@ import re
 import pytest
 
 from barleydem import scenario
-from barleydem.templates import render
 from barleydem.virtual.bend import SHEAR_OFF, BendTest, bond_coefficients
 
 # The study's calibrated bond (x7 3.12e10 N/m3, x8 6.66e9 N/m3, R 0.35 mm, sigma = tau = 5e8 Pa),

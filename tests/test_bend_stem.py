@@ -105,6 +105,7 @@ def test_bond_loads_in_pure_bending_are_tension_below_and_compression_above():
     sel = mid & axial & (np.abs(zbar) > 0.1 * MM)
     # u_x = kappa x z stretches bonds with z > 0
     assert np.all(np.sign(loads["Fr"][sel]) == np.sign(zbar[sel]))
-    # the moment carried by the middle section equals EI * kappa: sum of Fr z over one ring pitch
-    ring = sel & (np.abs(0.5 * (st.positions[st.bonds[:, 0], 0] + st.positions[st.bonds[:, 1], 0])) < 0.5 * st.pitch)
-    assert ring.sum() > 0
+    # the axial bonds' stretch is close to the affine kappa z dx^2 / l (the lattice relaxes a little)
+    v = st.positions[st.bonds[:, 1]] - st.positions[st.bonds[:, 0]]
+    affine = k[0] * zbar * v[:, 0] ** 2 / np.linalg.norm(v, axis=1)
+    assert np.allclose(loads["Fr"][sel], affine[sel], rtol=0.25)

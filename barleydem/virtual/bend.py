@@ -61,8 +61,11 @@ explicit stability limit 2/omega_max, with omega_max^2 a Gershgorin bound over t
 bonded sphere, the largest of 2 n_b (k_r + k_s)/m and 2 n_b (k_b + k_t + k_s d^2/2)/I_p;
 so it follows the stiffest bond.  Mass scaling multiplies the density by
 ``density_scale``: dt grows by its square root and the loading time counts only through
-``indenter_speed * sqrt(density_scale)``; ``benchmarks/bend_speed_study.py`` shows the
-peak load stays within 2 % when the speed is halved at the scenarios' settings.
+``indenter_speed * sqrt(density_scale)``.  ``benchmarks/bend_speed_study.py`` measures how
+far the peak load moves when the speed is halved: quick-flexible (0.04 m/s, x2000) moves
+-1.4 % to 0.02 m/s and -0.25 % from there to 0.01 m/s.  A useful yardstick across set-ups is
+omega_1 t_peak (first bending mode of the span times the loading time to the peak): ~50 for
+both quick-flexible and paper-flexible (0.005 m/s, x1000, 60 mm span).
 """
 from __future__ import annotations
 
