@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -31,8 +32,9 @@ def test_tiny_run_produces_a_heap_and_a_complete_run_folder(tiny_repose_run):
     # the run-out loops until static (for the dwell) or until its time limit
     from barleydem.dumps import read_markers
     n_runout = sum(1 for e, _ in read_markers(run_dir / "log.engine")["progress"] if e == "RUNOUT")
-    chunks = round(sc.params.runout_max_s / sc.params.check_every_s)
-    dwell = round(sc.params.dwell_s / sc.params.check_every_s)
+    derived = get_test("repose").derived(sc.params)
+    chunks, dwell = derived["runout_chunks"], derived["dwell_chunks"]
+    assert chunks == math.ceil(sc.params.runout_max_s / sc.params.check_every_s)
     assert n_runout == chunks if res["ended_by"] == "max_time" else dwell <= n_runout < chunks
     assert json.loads((run_dir / "result.json").read_text())["run_id"] == res["run_id"] == run_dir.name.split("-")[1]
 
