@@ -3,7 +3,7 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper
+.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper bend-speed-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -35,3 +35,6 @@ calibrate-tiny:     ## real-engine end-to-end calibration on a 12-stem, 2-factor
 	  $(PYTHON) -c "import json; d = json.load(open('campaigns/tiny-calibrate-rigid/calibration.json')); \
 	    print(d['status'], '|', d['message']); print('runs per stage:', d['run_counts'], 'wall s:', d['wall_s'])"; \
 	  test $$rc -eq 0 -o $$rc -eq 3
+
+bend-speed-study:   ## quasi-static check: bend peak load vs indenter speed (halving), quick-flexible
+	$(PYTHON) benchmarks/bend_speed_study.py --scenario quick-flexible --factors 2,1,0.5,0.25
