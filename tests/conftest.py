@@ -21,3 +21,14 @@ def tiny_repose_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     result = execute(sc, seed=3, root=root)
     return sc, root, result
+
+
+@pytest.fixture
+def counter(monkeypatch, tmp_path):
+    """Register the fake test/engine; return the file that logs every engine invocation."""
+    import fake_engine
+
+    fake_engine.install(monkeypatch)
+    path = tmp_path / "invocations.txt"
+    monkeypatch.setenv("FAKE_DEM_COUNTER", str(path))
+    return path

@@ -117,3 +117,8 @@ def install(monkeypatch=None) -> None:
         monkeypatch.setattr(engines, "get_engine", get_engine)
         monkeypatch.setattr(runner, "get_engine", get_engine)
         monkeypatch.setitem(cli_calibrate.TESTS, "rigid", ("fake", "fake-plane"))
+
+
+def invocations(path: Path) -> list[str]:
+    """The engine invocations logged in ``path`` (one run id per line)."""
+    return path.read_text().split() if path.is_file() else []

@@ -15,6 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 import fake_engine
+from fake_engine import invocations
 from barleydem import scenario
 from barleydem.calibrate import run_calibration
 from barleydem.campaign import Campaign
@@ -26,18 +27,6 @@ FAKE = TESTS / "data" / "scenarios" / "fake-plane.toml"
 KEYS = {"scenario", "status", "message", "target", "significant", "chosen", "rounded", "solution_set",
         "predicted", "verification", "anova", "run_counts", "wall_s", "stages", "failures",
         "params_chosen", "params_rounded"}
-
-
-@pytest.fixture
-def counter(monkeypatch, tmp_path):
-    fake_engine.install(monkeypatch)
-    path = tmp_path / "invocations.txt"
-    monkeypatch.setenv("FAKE_DEM_COUNTER", str(path))
-    return path
-
-
-def invocations(path: Path) -> list[str]:
-    return path.read_text().split() if path.is_file() else []
 
 
 def variant(tmp_path, name, params="", target=None, calibration=""):

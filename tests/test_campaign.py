@@ -10,24 +10,12 @@ import pandas as pd
 import pytest
 
 import fake_engine
+from fake_engine import invocations
 from barleydem import scenario
 from barleydem.calibrate import rsm_design
 from barleydem.campaign import Campaign, CampaignAborted, CampaignError, derive_seed, scenario_hash
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
-
-
-@pytest.fixture
-def counter(monkeypatch, tmp_path):
-    """Register the fake test/engine; return the file that logs every engine invocation."""
-    fake_engine.install(monkeypatch)
-    path = tmp_path / "invocations.txt"
-    monkeypatch.setenv("FAKE_DEM_COUNTER", str(path))
-    return path
-
-
-def invocations(path: Path) -> list[str]:
-    return path.read_text().split() if path.is_file() else []
 
 
 def fake_scenario(tmp_path, **params):
