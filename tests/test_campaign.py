@@ -2,14 +2,12 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-import fake_engine
 from fake_engine import invocations
 from barleydem import scenario
 from barleydem.calibrate import rsm_design
