@@ -40,7 +40,7 @@ def evaluate(atoms, v: dict) -> float:
         f = f[np.isfinite(f)]
         return float(np.mean(f) if v["stat"] == "mean" else np.median(f))
     if v["kind"] == "hr":
-        return repose.analyse(d, n_views=1)["angle_hr_deg"]
+        return repose.height_over_radius(x, y, z, r)["angle_hr_deg"]
     H, gx, gy = repose.height_map(x, y, z, r)
     res = repose.cone_fit(H, gx, gy, v["lo"], v["hi"])
     if v["kind"] == "cone_sector_median":

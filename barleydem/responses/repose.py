@@ -84,7 +84,8 @@ def cone_fit(H: np.ndarray, gx: np.ndarray, gy: np.ndarray, lo: float = FIT_LO, 
     filled = H > 0
     if filled.sum() < 10:
         return {"angle_deg": math.nan, "angle_spread_deg": math.nan, "angle_sectors_deg": [],
-                "apex_x_mm": math.nan, "apex_y_mm": math.nan, "height_mm": math.nan}
+                "apex_x_mm": math.nan, "apex_y_mm": math.nan, "height_mm": math.nan,
+                "cone_apex_height_mm": math.nan}
     h = float(np.quantile(H[filled], 0.999))
     w = H[filled]
     x0 = float(np.average(X[filled], weights=w))
@@ -202,8 +203,8 @@ def flank_angles(img: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI) -> tup
             out.append(math.nan)
             continue
         out.append(math.degrees(math.atan(abs(line[1]))))
-        u_lo, u_hi = (line[0] - hi * top) / -line[1] * 1.0, (line[0] - lo * top) / -line[1]
-        lines[side] = (line, u_lo, u_hi)
+        # the fitted segment between the window's heights, for drawing
+        lines[side] = (line, (line[0] - hi * top) / -line[1], (line[0] - lo * top) / -line[1])
     return out[0], out[1], lines
 
 
@@ -235,6 +236,15 @@ def _write_image(img: np.ndarray, lines: dict, path: Path | str) -> None:
     cv2.imwrite(str(path), cv2.flip(pic, 0))  # row 0 is the floor: flip so up is up
 
 
+def height_over_radius(x, y, z, rad) -> dict:
+    """``angle_hr_deg`` = atan(h99.5 / r95) about the centre of mass, with r95 and the offset."""
+    cxm, cym = x.mean(), y.mean()
+    h995 = float(np.quantile(z + rad, 0.995))
+    r95 = float(np.quantile(np.hypot(x - cxm, y - cym), 0.95))
+    return {"angle_hr_deg": math.degrees(math.atan2(h995, r95)), "spread_radius_mm": 1e3 * r95,
+            "com_offset_mm": 1e3 * math.hypot(cxm, cym)}
+
+
 def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, image_path: Path | str | None = None,
             lo: float = FIT_LO, hi: float = FIT_HI, n_views: int = 12, n_sectors: int = 8) -> dict:
     """All repose responses of a final heap (columns x, y, z and radius, SI units)."""
@@ -244,12 +254,7 @@ def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, image_path: P
     H, gx, gy = height_map(x, y, z, rad)
     out = cone_fit(H, gx, gy, lo, hi, n_sectors)
     out.update(image_angle(x, y, z, rad, n_views=n_views, lo=lo, hi=hi, image_path=image_path))
-    top = z + rad
-    cxm, cym = x.mean(), y.mean()
-    rr = np.hypot(x - cxm, y - cym)
-    h995, r95 = float(np.quantile(top, 0.995)), float(np.quantile(rr, 0.95))
-    out.update({"angle_hr_deg": math.degrees(math.atan2(h995, r95)), "spread_radius_mm": 1e3 * r95,
-                "com_offset_mm": 1e3 * math.hypot(cxm, cym)})
+    out.update(height_over_radius(x, y, z, rad))
     if tube_radius is not None:
         outside = float(np.mean(np.hypot(x, y) > tube_radius))
         out["outside_tube_fraction"] = outside
