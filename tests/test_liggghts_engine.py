@@ -104,3 +104,59 @@ def test_engine_dies_with_a_killed_parent(tmp_path):
     while engine_pids() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not engine_pids(), "engine survived its killed parent"
+
+
+_LONG_RUN = """\
+atom_style sphere
+newton off
+communicate single vel yes
+neighbor 0.01 bin
+neigh_modify delay 0
+region box block 0 1 0 1 0 1 units box
+create_box 1 box
+create_atoms 1 single 0.5 0.5 0.5 units box
+set atom 1 diameter 0.1 density 1000
+pair_style gran model hertz tangential history
+pair_coeff * *
+fix m all property/global youngsModulus peratomtype 1e7
+fix p all property/global poissonsRatio peratomtype 0.3
+fix c all property/global coefficientRestitution peratomtypepair 1 0.5
+fix f all property/global coefficientFriction peratomtypepair 1 0.5
+fix i all nve/sphere
+timestep 1e-5
+run 1000000000
+"""
+
+
+def test_a_run_stopped_by_sigterm_is_an_engine_failure(tmp_path):
+    """LIGGGHTS traps SIGTERM, writes restart_forced_*.data and exits with status 0.
+
+    Found on two paper-rigid runs stopped with ``kill``: they were recorded as result
+    errors ("did not reach its end") instead of engine failures.
+    """
+    import os
+    import signal
+    import subprocess
+    import threading
+
+    (tmp_path / "in.sigterm_long").write_text(_LONG_RUN)
+
+    def stop_it():
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            pids = subprocess.run(["pgrep", "-f", "liggghts -in in.sigterm_long"], capture_output=True,
+                                  text=True).stdout.split()
+            if pids:
+                time.sleep(3)           # into the run command (the log is block-buffered)
+                for p in pids:
+                    os.kill(int(p), signal.SIGTERM)
+                return
+            time.sleep(0.2)
+
+    killer = threading.Thread(target=stop_it)
+    killer.start()
+    with pytest.raises(EngineFailed, match="stopped by a signal") as exc:
+        get_engine("liggghts").run(tmp_path, "in.sigterm_long", timeout=120)
+    killer.join()
+    assert "SIGINT/SIGTERM caught" in exc.value.message
+    assert list(tmp_path.glob("restart_forced_*.data")), "LIGGGHTS no longer writes a forced restart"

@@ -16,6 +16,8 @@ class Liggghts(Engine):
     name = "liggghts"
     env_var = "BARLEYDEM_LIGGGHTS"
     default_executable = "liggghts"
+    # LIGGGHTS catches SIGINT/SIGTERM, writes restart_forced_*.data and exits with status 0
+    interrupted = re.compile(r"^SIGINT/SIGTERM caught[^\n]*", re.MULTILINE)
 
     def argv(self, input_name: str, log_name: str) -> list[str]:
         # -echo none: the template prints what it needs; the log keeps the rest
