@@ -129,9 +129,14 @@ def verification_stats(values, target) -> dict[str, Any]:
     mean = float(y.mean()) if y.size else math.nan
     sd = float(y.std(ddof=1)) if y.size > 1 else math.nan
     rel = (mean - target.value) / target.value if target.value else math.nan
-    return {"n": int(y.size), "mean": mean, "sd": sd, "rel_error": rel, "rel_error_percent": 100.0 * rel,
-            "within_scatter": bool(lo <= mean <= hi) if y.size else False, "band": [lo, hi], "band_from": how,
-            "values": [float(v) for v in y]}
+    out = {"n": int(y.size), "mean": mean, "sd": sd, "rel_error": rel, "rel_error_percent": 100.0 * rel,
+           "within_scatter": bool(lo <= mean <= hi) if y.size else False, "band": [lo, hi], "band_from": how,
+           "values": [float(v) for v in y]}
+    if y.size > 1 and np.ptp(y) == 0.0:
+        out["note"] = (f"all {y.size} seeds gave the same value: the model has no seeded randomness at these "
+                       f"parameters (e.g. the bend stem with jitter_mm = 0), so sd = 0 is by construction "
+                       f"and measures no scatter")
+    return out
 
 
 def _num(v):

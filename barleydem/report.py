@@ -254,6 +254,7 @@ def write_report(outcome, root: Path | str) -> Path:
         L += _table(["point", "n", "mean", "sd", "relative error %", "within physical scatter"],
                     [(k, v["n"], _g(v["mean"]), _g(v["sd"], ".3g"), _g(v["rel_error_percent"], "+.2f"),
                       "yes" if v["within_scatter"] else "no") for k, v in r["verification"].items()])
+        L += [f"\n{k}: {v['note']}." for k, v in r["verification"].items() if v.get("note")]
         p = verification_plot(outcome, figs / "verification.png")
         if p:
             L += ["", f"![verification](report/{p.name})", ""]

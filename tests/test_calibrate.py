@@ -267,3 +267,16 @@ def test_contacts_reach_the_bend_campaign(monkeypatch, tmp_path):
     assert "no parameter rolling_sw" in r.output
     frozen = json.loads((camp / "scenario.json").read_text())["scenario"]["params"]
     assert (frozen["restitution_sw"], frozen["friction_sw"]) == (0.3, 0.5)
+
+
+def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
+    from barleydem.calibrate import verification_stats
+
+    tgt = scenario.Target(response="peak_load_N", value=2.62, cv_percent=6.0, repeats=5,
+                          values=(2.41, 2.52, 2.63, 2.73, 2.81))
+    same = verification_stats([2.5, 2.5, 2.5], tgt)
+    assert same["sd"] == 0.0 and "by construction" in same["note"]
+    assert same["band"] == [2.41, 2.81] and same["within_scatter"]
+    varied = verification_stats([2.5, 2.6, 2.4], tgt)
+    assert "note" not in varied and varied["sd"] == pytest.approx(0.1)
+    assert varied["rel_error_percent"] == pytest.approx(100 * (2.5 - 2.62) / 2.62)
