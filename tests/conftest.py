@@ -32,3 +32,36 @@ def counter(monkeypatch, tmp_path):
     path = tmp_path / "invocations.txt"
     monkeypatch.setenv("FAKE_DEM_COUNTER", str(path))
     return path
+
+
+def assert_engine_dies_with_killed_parent(engine: str, run_dir: Path) -> None:
+    """Start ``engine`` on an endless input from a child Python, kill -9 that child, and
+    check that no engine process is left running (orphans would write into run folders)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    (run_dir / "in.orphan_loop").write_text("label top\nvariable a equal 1\njump SELF top\n")
+    code = ("from barleydem.engines import get_engine; "
+            f"get_engine({engine!r}).run({str(run_dir)!r}, 'in.orphan_loop', timeout=120)")
+    parent = subprocess.Popen([sys.executable, "-c", code])
+
+    def engine_pids():
+        out = subprocess.run(["pgrep", "-f", "--", "-in in.orphan_loop"], capture_output=True, text=True).stdout
+        return {int(p) for p in out.split()} - {parent.pid}
+
+    deadline = time.monotonic() + 30
+    while not engine_pids() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)                 # let a launcher script start the real binary
+    assert engine_pids(), f"{engine} did not start"
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    deadline = time.monotonic() + 10
+    while engine_pids() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = engine_pids()
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"{engine} survived its killed parent"

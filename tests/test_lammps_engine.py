@@ -85,3 +85,20 @@ def test_atom_count_check_on_logs(tmp_path):
 def test_missing_bond_atoms_count_as_lost():
     err, lost = get_engine("lammps").scan_log("WARNING: Bond atoms missing at step 100 (src/ntopo.cpp:70)\n")
     assert err is None and lost.startswith("Bond atoms missing")
+
+
+def test_engine_dies_with_a_killed_parent(tmp_path):
+    """The pip ``lmp`` is a Python launcher that forks the real binary; the parent-death signal
+    did not reach that grandchild, and a real campaign killed with -9 left LAMMPS running."""
+    from conftest import assert_engine_dies_with_killed_parent
+
+    assert_engine_dies_with_killed_parent("lammps", tmp_path)
+
+
+def test_the_binary_is_run_not_the_pip_launcher_script():
+    eng = get_engine("lammps")
+    exe = eng.executable()
+    with open(exe, "rb") as fh:
+        assert fh.read(4) == b"\x7fELF", f"{exe} is a launcher script"
+    if exe == L.package_executable():
+        assert L.mpich_libdir() in eng.launch_env()["LD_LIBRARY_PATH"]

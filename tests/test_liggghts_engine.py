@@ -80,30 +80,9 @@ def test_replacing_a_friction_fix_takes_effect(tmp_path):
 
 def test_engine_dies_with_a_killed_parent(tmp_path):
     """kill -9 of the barleydem process must not leave the engine running as an orphan."""
-    import os
-    import signal
-    import subprocess
-    import sys
+    from conftest import assert_engine_dies_with_killed_parent
 
-    (tmp_path / "in.loop").write_text("label top\nvariable a equal 1\njump SELF top\n")
-    code = ("from barleydem.engines import get_engine; "
-            f"get_engine('liggghts').run({str(tmp_path)!r}, 'in.loop', timeout=120)")
-    parent = subprocess.Popen([sys.executable, "-c", code])
-
-    def engine_pids():
-        out = subprocess.run(["pgrep", "-f", "liggghts -in in.loop"], capture_output=True, text=True).stdout
-        return {int(p) for p in out.split()}
-
-    deadline = time.monotonic() + 30
-    while not engine_pids() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert engine_pids(), "engine did not start"
-    os.kill(parent.pid, signal.SIGKILL)
-    parent.wait()
-    deadline = time.monotonic() + 10
-    while engine_pids() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not engine_pids(), "engine survived its killed parent"
+    assert_engine_dies_with_killed_parent("liggghts", tmp_path)
 
 
 _LONG_RUN = """\

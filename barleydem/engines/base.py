@@ -123,6 +123,10 @@ class Engine(ABC):
     def _find_fallback(self) -> str | None:
         return None
 
+    def launch_env(self) -> dict[str, str]:
+        """Extra environment variables the executable needs (none by default)."""
+        return {}
+
     @abstractmethod
     def argv(self, input_name: str, log_name: str) -> list[str]:
         """The command line running ``input_name`` in the current folder."""
@@ -140,7 +144,7 @@ class Engine(ABC):
     def _run_probe(self, argv: list[str], stdin: str = "") -> str:
         try:
             out = subprocess.run(argv, input=stdin, capture_output=True, text=True, timeout=60,
-                                 cwd=os.environ.get("TMPDIR", "/tmp"))
+                                 cwd=os.environ.get("TMPDIR", "/tmp"), env=dict(os.environ, **self.launch_env()))
         except (OSError, subprocess.TimeoutExpired) as exc:
             raise EngineNotFound(f"cannot run {argv[0]}: {exc}") from None
         return out.stdout + out.stderr
@@ -167,7 +171,7 @@ class Engine(ABC):
         exe_argv = _die_with_parent() + exe_argv
         version = self.version()
         out_path, err_path, log_path = run_dir / "stdout.txt", run_dir / "stderr.txt", run_dir / log_name
-        env = dict(os.environ, OMP_NUM_THREADS="1")
+        env = dict(os.environ, OMP_NUM_THREADS="1", **self.launch_env())
         t0 = time.monotonic()
         log.info("%s: %s in %s", self.name, " ".join(exe_argv), run_dir)
         with open(out_path, "wb") as out, open(err_path, "wb") as err:

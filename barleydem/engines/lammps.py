@@ -12,9 +12,17 @@ specific ones:
   atoms.  A template therefore prints ``BARLEYDEM_START atoms=N`` before and
   ``BARLEYDEM_END ... atoms=N`` after the run; a different count raises :class:`LostAtoms`.
 * "Bond atoms missing" / "Bond atom missing" (when not ignored) also raise :class:`LostAtoms`.
+
+The ``lmp`` that ``pip install lammps`` puts on PATH is a Python script that starts the real
+binary as a *child* process.  The parent-death signal that makes an engine die with a
+killed barleydem (``setpriv --pdeathsig``) does not reach that grandchild, so a kill -9 of
+barleydem left LAMMPS running (found on a real campaign).  When the default ``lmp`` is such
+a script, the package's ELF binary is run directly, with the library path to mpich's
+``libmpi`` that the script would have set.
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
@@ -26,6 +34,27 @@ _VERSION = re.compile(r"Large-scale Atomic/Molecular Massively Parallel Simulato
 _ATOMS_START = re.compile(r"^BARLEYDEM_START\b.*?\batoms=(\d+)", re.MULTILINE)
 _ATOMS_END = re.compile(r"^BARLEYDEM_END\b.*?\batoms=(\d+)", re.MULTILINE)
 _BOND_MISSING = re.compile(r"Bond atoms? missing[^\n]*", re.IGNORECASE)
+
+
+def _is_elf(path: str) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4) == b"\x7fELF"
+    except OSError:
+        return False
+
+
+def mpich_libdir() -> str | None:
+    """The folder holding the PyPI ``mpich`` wheel's ``libmpi.so*``, if installed."""
+    try:
+        from importlib import metadata
+        files = metadata.files("mpich") or []
+    except Exception:       # not installed, or broken metadata
+        return None
+    for f in files:
+        if "libmpi.so" in f.name:
+            return str(Path(f.locate()).parent.resolve())
+    return None
 
 
 def package_executable() -> str | None:
@@ -57,6 +86,24 @@ class Lammps(Engine):
         if self._requested != self.default_executable:
             return None
         return package_executable()
+
+    def executable(self) -> str:
+        """The LAMMPS binary itself, never a launcher script that would fork it (see the module doc)."""
+        exe = super().executable()
+        if self._requested == self.default_executable and not _is_elf(exe):
+            pkg = package_executable()
+            if pkg is not None and _is_elf(pkg):
+                return pkg
+        return exe
+
+    def launch_env(self) -> dict[str, str]:
+        exe = self.executable()
+        pkg = package_executable()
+        libdir = mpich_libdir()
+        if pkg is None or exe != pkg or libdir is None:
+            return {}
+        old = os.environ.get("LD_LIBRARY_PATH", "")
+        return {"LD_LIBRARY_PATH": f"{old}:{libdir}" if old else libdir}
 
     def argv(self, input_name: str, log_name: str) -> list[str]:
         # -nocite: no log.cite file; -screen none would hide errors printed before the log opens
