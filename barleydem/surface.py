@@ -16,7 +16,8 @@ ANOVA conventions (those Design-Expert reports for these designs):
   ``df = number of terms``; ``F = MS / MS_residual``;
 * ``pure_error`` comes from replicated design points (rows with identical
   factor settings): the SS of the responses about their point means; lack of
-  fit is ``residual - pure_error``, tested against pure error;
+  fit is ``residual - pure_error``, tested against pure error (not tested, F and p
+  NaN, when the replicates are identical, as in a deterministic model);
 * ``total`` is the corrected total SS with ``n - 1`` df.
 
 Seed replicates
@@ -409,6 +410,10 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
         df_lof = df_res - df_pe
         ss_lof = max(ss_res - ss_pe, 0.0)
         rows["lack_of_fit"] = _anova_row(ss_lof, df_lof, ms_pe, df_pe)
+        if ss_pe <= 1e-12 * max(ss_tot, np.finfo(float).tiny):
+            # replicates gave identical responses (a deterministic model): F would be infinite
+            # and p = 0 whatever the misfit, so lack of fit cannot be tested
+            rows["lack_of_fit"]["f"] = rows["lack_of_fit"]["p"] = math.nan
         rows["pure_error"] = {"ss": ss_pe, "df": df_pe, "ms": ms_pe, "f": math.nan, "p": math.nan}
     rows["total"] = {"ss": ss_tot, "df": n - 1, "ms": math.nan, "f": math.nan, "p": math.nan}
     anova = pd.DataFrame.from_dict(rows, orient="index")[["ss", "df", "ms", "f", "p"]]

@@ -33,6 +33,22 @@ def test_quick_rigid_keeps_the_physics_and_is_smaller():
         assert getattr(q, key) == getattr(p, key), key
 
 
+def test_every_shipped_scenario_loads():
+    names = sorted(f.stem for f in scenario.SCENARIO_DIR.glob("*.toml"))
+    assert {"paper-rigid", "paper-rigid-300", "quick-rigid", "paper-flexible", "quick-flexible"} <= set(names)
+    for name in names:
+        assert scenario.load(name).name == name
+
+
+def test_paper_rigid_300_differs_from_paper_rigid_only_in_the_fill():
+    """The physical test's stem count, poured with full friction; everything else the study's."""
+    a, b = scenario.load("paper-rigid"), scenario.load("paper-rigid-300")
+    pa, pb = a.params.__dict__, b.params.__dict__
+    assert {k for k in pa if pa[k] != pb[k]} == {"n_stems", "fill_friction_factor"}
+    assert (b.params.n_stems, b.params.fill_friction_factor) == (300, 1.0)
+    assert a.factors == b.factors and a.target == b.target
+
+
 def _write(tmp_path, old, new):
     text = PAPER.read_text()
     assert old in text

@@ -206,6 +206,23 @@ def test_seed_replicates_give_pure_error_from_the_seeds():
     assert fit_l.anova.loc["pure_error", "ss"] == pytest.approx(within, rel=1e-9)
 
 
+def test_identical_replicates_leave_lack_of_fit_untested():
+    """A deterministic model run 5 times at the centre gives pure error 0: F would be infinite and
+    p = 0 for any misfit (the quick-flexible campaign reported "significant lack of fit, p = 0")."""
+    D = design.box_behnken(3, centers=5)
+    z = D
+    y = 1.0 + z[:, 0] - 0.5 * z[:, 1] + 0.3 * z[:, 0] * z[:, 1] + 0.5 * z[:, 0] ** 2 * z[:, 1]  # cubic misfit
+    fit = surface.fit_coded(z, y, ["a", "b", "c"], model="quadratic")
+    assert fit.pure_error_sd == 0.0
+    lof = fit.anova.loc["lack_of_fit"]
+    assert np.isnan(lof["f"]) and np.isnan(lof["p"]) and lof["ss"] > 0.1 and lof["df"] == 3
+    # with scatter in the centre points the test is made again
+    y2 = y.copy()
+    y2[-5:] += np.array([0.01, -0.02, 0.015, 0.0, -0.005])
+    fit2 = surface.fit_coded(z, y2, ["a", "b", "c"], model="quadratic")
+    assert np.isfinite(fit2.anova.loc["lack_of_fit", "f"]) and fit2.anova.loc["lack_of_fit", "p"] < 0.05
+
+
 def test_reduced_model_keeps_hierarchy_and_is_refitted():
     rng = np.random.default_rng(7)
     z = design.box_behnken(3, 5)
