@@ -3,7 +3,7 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper bend-speed-study
+.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper precision-paper-300 bend-speed-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -22,6 +22,9 @@ precision-quick:    ## seed-to-seed scatter of quick-rigid (12 seeds, 2 at a tim
 
 precision-paper:    ## seed-to-seed scatter of paper-rigid (5 seeds, all 450 stems; hours)
 	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid --seeds 5 --jobs 2
+
+precision-paper-300: ## seed-to-seed scatter of paper-rigid-300 (5 seeds, the physical 300 stems; ~75 CPU-min)
+	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid-300 --seeds 5 --jobs 2
 
 calibrate-rigid:    ## the rigid calibration (repose, quick-rigid) on LIGGGHTS; rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario quick-rigid --campaign campaigns/quick-rigid $(if $(JOBS),--jobs $(JOBS))
