@@ -281,7 +281,8 @@ def _screening(camp: Campaign, out: Outcome, note):
                                     f"{st.replicates} seeds per run",
         "effects": {f: _num(effects[f]) for f in fids}, "p": {f: _num(pvals[f]) for f in fids},
         "seed_sd": _num(seed_sd),
-        "seed_sd_from": "pure error (seed-to-seed scatter)" if has_pe else "residual (no replicates)",
+        "seed_sd_from": ("pure error (seed-to-seed scatter)" if has_pe else
+                         "residual sd: no seed replicates, so this is model misfit plus any seed noise"),
         "smallest_detectable_effect": _num(thr), "alpha": cal.alpha, "significant": sig,
         "runs": st.n_runs,
     }
@@ -292,11 +293,12 @@ def _screening(camp: Campaign, out: Outcome, note):
         raise _Stop("no_significant_effect",
                     f"no factor has an effect that can be told from the seed-to-seed noise at alpha = "
                     f"{cal.alpha:g}: the largest effect is {big} = {effects[big]:+.4g} (p = {pvals[big]:.3g}), "
-                    f"the smallest detectable effect is {thr:.4g} and the seed sd is {seed_sd:.4g} "
+                    f"the smallest detectable effect is {thr:.4g} and the {'seed' if has_pe else 'residual'} "
+                    f"sd is {seed_sd:.4g} "
                     f"({len(y)} runs). No direction is taken; more seeds per point "
                     f"(calibration.replicates) or wider factor ranges are needed.")
     note(f"screening: significant at alpha = {cal.alpha:g}: {', '.join(sig)} "
-         f"(seed sd {seed_sd:.4g}, smallest detectable effect {thr:.4g})")
+         f"({'seed sd' if has_pe else 'residual sd'} {seed_sd:.4g}, smallest detectable effect {thr:.4g})")
 
     # can the first-order model reach the target, and how far out?
     b0 = fit.coef_coded["Intercept"]

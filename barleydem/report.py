@@ -49,7 +49,7 @@ def pareto_chart(outcome, path: Path) -> Path | None:
     if thr is not None:
         ax.axvline(thr, color="#c00000", ls="--", label=f"noise threshold {thr:.3g} (alpha {pb['alpha']:g})")
         ax.legend(loc="lower right", fontsize=8)
-    ax.set_xlabel(f"|effect| on {outcome.record['target']['response']} (seed sd {_g(pb['seed_sd'], '.3g')})")
+    ax.set_xlabel(f"|effect| on {outcome.record['target']['response']} (error sd {_g(pb['seed_sd'], '.3g')})")
     ax.set_title("Plackett-Burman screening")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -204,7 +204,7 @@ def write_report(outcome, root: Path | str) -> Path:
     pb = r["stages"].get("pb")
     if pb:
         L += ["## Screening (Plackett-Burman)", "", pb["design"] + ".", "",
-              f"Seed-to-seed sd **{_g(pb['seed_sd'])}** ({pb['seed_sd_from']}); smallest effect distinguishable "
+              f"Error sd **{_g(pb['seed_sd'])}** ({pb['seed_sd_from']}); smallest effect distinguishable "
               f"from noise at alpha = {pb['alpha']:g}: **{_g(pb['smallest_detectable_effect'])}**.", ""]
         L += _table(["factor", "parameter", "effect", "p", "significant"],
                     [(f, r["factors"][f]["param"], _g(pb["effects"][f]), _g(pb["p"][f], ".3g"),

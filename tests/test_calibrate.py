@@ -70,7 +70,7 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     assert len(invocations(counter)) == cal["runs_total"]
     # the report and its figures
     md = (camp / "report.md").read_text()
-    assert "Seed-to-seed sd" in md and "pareto.png" in md and "contour_a_b.png" in md
+    assert "Error sd" in md and "pure error (seed-to-seed scatter)" in md and "pareto.png" in md and "contour_a_b.png" in md
     for fig in ("pareto.png", "path.png", "contour_a_b.png", "contour_a_c.png", "contour_b_c.png",
                 "verification.png"):
         assert (camp / "report" / fig).stat().st_size > 1000
