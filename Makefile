@@ -32,7 +32,7 @@ calibrate-rigid:    ## the rigid calibration (repose, quick-rigid) on LIGGGHTS; 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
 	$(BARLEYDEM) calibrate flexible --scenario quick-flexible --campaign campaigns/quick-flexible $(if $(JOBS),--jobs $(JOBS))
 
-calibrate-tiny:     ## real-engine end-to-end calibration on a 12-stem, 2-factor case (~7 min on 2 cores)
+calibrate-tiny:     ## real-engine end-to-end calibration on a 12-stem, 2-factor case (up to 76 short runs)
 	$(BARLEYDEM) calibrate rigid --scenario tests/data/scenarios/tiny-calibrate-rigid.toml \
 	    --campaign campaigns/tiny-calibrate-rigid $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) -c "import json; d = json.load(open('campaigns/tiny-calibrate-rigid/calibration.json')); \
