@@ -324,7 +324,7 @@ def _screening(camp: Campaign, out: Outcome, note):
             reason = (f"Reaching it along the steepest path would take about {need:.3g} steps of "
                       f"{cal.path_step:g} coded units (path_max_steps = {cal.path_max_steps})")
             if bad:
-                reason += "; and it would put " + "; ".join(bad)
+                reason += "; and it would leave the allowed ranges: " + "; ".join(bad)
             raise _Stop("outside_box", f"{msg}. {reason}. Stopping after screening: the model (or the "
                                        f"factor ranges) cannot produce the target; no corner of the box is "
                                        f"offered as an answer.")
