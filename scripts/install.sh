@@ -27,9 +27,10 @@ if command -v liggghts >/dev/null 2>&1; then
     echo "install: $(echo | liggghts -log none 2>&1 | grep -m1 -o 'LIGGGHTS-PUBLIC [0-9.]*')"
 fi
 if "$PY" -c "import barleydem" 2>/dev/null; then
-    lmp=$("$PY" -c "from barleydem.engines import get_engine; print(get_engine('lammps').executable())" 2>/dev/null)
-    if [ -n "$lmp" ] && "$lmp" -h 2>/dev/null | grep -q "bpm/rotational"; then
-        echo "install: LAMMPS with BPM: $lmp ($("$lmp" -h | grep -m1 -o '[0-9]* [A-Z][a-z]* 20[0-9]*'))"
+    # asked through barleydem's own engine: it runs the binary the way the runs will (library path)
+    if lmp=$("$PY" -c "from barleydem.engines import get_engine; e = get_engine('lammps'); \
+assert e.has_style('bpm/rotational'); print(e.executable(), '(' + e.version() + ')')" 2>/dev/null); then
+        echo "install: LAMMPS with BPM: $lmp"
     else
         problems+=("LAMMPS executable with bond_style bpm/rotational not found after 'pip install lammps mpich'")
     fi

@@ -102,3 +102,11 @@ def test_the_binary_is_run_not_the_pip_launcher_script():
         assert fh.read(4) == b"\x7fELF", f"{exe} is a launcher script"
     if exe == L.package_executable():
         assert L.mpich_libdir() in eng.launch_env()["LD_LIBRARY_PATH"]
+
+
+def test_bpm_and_granular_styles_are_compiled_in():
+    """What `make install` checks, asked the way runs start the binary (with its library path)."""
+    eng = get_engine("lammps")
+    for style in ("bpm/rotational", "bpm/sphere", "granular"):
+        assert eng.has_style(style), style
+    assert not eng.has_style("bpm/rot")     # whole names only

@@ -109,8 +109,16 @@ class Lammps(Engine):
         # -nocite: no log.cite file; -screen none would hide errors printed before the log opens
         return ["lmp", "-in", input_name, "-log", log_name, "-echo", "log", "-nocite"]
 
+    def help_text(self) -> str:
+        """``lmp -h``: version, packages and styles compiled in (run with :meth:`launch_env`)."""
+        return self._run_probe([self.executable(), "-h"])
+
+    def has_style(self, style: str) -> bool:
+        """Whether ``lmp -h`` lists ``style`` (e.g. ``bpm/rotational``) among its styles."""
+        return re.search(rf"(?<![\w/]){re.escape(style)}(?![\w/])", self.help_text()) is not None
+
     def _probe_version(self) -> str:
-        text = self._run_probe([self.executable(), "-h"])
+        text = self.help_text()
         m = _VERSION.search(text)
         return m.group(1).strip() if m else "unknown"
 
