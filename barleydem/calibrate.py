@@ -434,7 +434,9 @@ def _bbd(camp: Campaign, out: Outcome, sig, path_nat, path_resp, pb_fit, note):
         lof = full.anova["p"].get("lack_of_fit", math.nan) if "lack_of_fit" in full.anova.index else math.nan
         if math.isfinite(lof) and lof < cal.alpha:
             note(f"{st.name}: significant lack of fit of the quadratic model (p = {lof:.3g})")
-        elif "lack_of_fit" in full.anova.index and full.pure_error_sd == 0.0:
+        elif "lack_of_fit" in full.anova.index and not math.isfinite(lof) \
+                and full.anova.loc["lack_of_fit", "df"] > 0:
+            # a lack-of-fit row with df but no p: surface.fit_coded found the replicates identical
             entry["lack_of_fit_note"] = (
                 f"the replicated points gave identical responses (the model has no seeded randomness), so pure "
                 f"error is 0 and lack of fit cannot be tested; the residual sd {full.std_dev:.4g} is model misfit")

@@ -103,8 +103,6 @@ class Engine(ABC):
     name = "engine"
     env_var = ""            # environment variable overriding the executable
     default_executable = ""
-    # a log line saying the engine caught a stop signal and quit early with status 0
-    interrupted: re.Pattern | None = None
 
     def __init__(self, executable: str = "") -> None:
         self._requested = executable or os.environ.get(self.env_var, "") or self.default_executable
@@ -198,10 +196,6 @@ class Engine(ABC):
         log_tail = tail(log_path) or tail(out_path)
         if lost_line:
             raise LostAtoms(f"{self.name} lost particles: {lost_line.strip()}", run_dir, log_tail)
-        stopped = self.interrupted.search(text) if self.interrupted is not None else None
-        if stopped and not err_line and rc == 0:
-            # LIGGGHTS traps SIGTERM/SIGINT, writes a restart file and exits 0: a stopped run
-            err_line = f"{self.name} was stopped by a signal before its end: {stopped.group(0).strip()}"
         if err_line or rc != 0:
             msg = err_line or f"{self.name} exited with status {rc}"
             raise EngineFailed(msg.strip(), run_dir, log_tail + ("\n" + tail(err_path, 10) if rc else ""))
