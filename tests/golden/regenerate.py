@@ -1,16 +1,55 @@
-"""Regenerate the golden rendered-template files (run deliberately, never from a test)."""
+"""Regenerate the golden files (run deliberately, never from a test).
+
+    python tests/golden/regenerate.py            # everything
+    python tests/golden/regenerate.py templates  # only the rendered repose template
+    python tests/golden/regenerate.py behaviour  # only the fake campaigns and analyze outputs
+
+The behaviour goldens (``campaigns/*``, ``analyze/*``) are produced by the functions of
+``tests/goldens.py`` (see its docstring for what is normalised); ``tests/test_golden.py``
+compares fresh output with them.  Regenerate them only after a deliberate change of
+behaviour, and say so in the commit.
+"""
 from pathlib import Path
 import shutil
+import sys
 import tempfile
 
-from barleydem import scenario
-from barleydem.virtual import get_test
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
 
-HERE = Path(__file__).parent
 
-with tempfile.TemporaryDirectory() as d:
-    sc = scenario.load("quick-rigid")
-    name = get_test("repose").write_inputs(sc.params, 1, Path(d))
-    shutil.copy(Path(d) / name, HERE / "repose_quick-rigid_seed1.liggghts")
-    shutil.copy(Path(d) / "stem3.txt", HERE / "repose_quick-rigid_stem3.txt")
-print("golden files written to", HERE)
+def templates() -> None:
+    from barleydem import scenario
+    from barleydem.virtual import get_test
+
+    with tempfile.TemporaryDirectory() as d:
+        sc = scenario.load("quick-rigid")
+        name = get_test("repose").write_inputs(sc.params, 1, Path(d))
+        shutil.copy(Path(d) / name, HERE / "repose_quick-rigid_seed1.liggghts")
+        shutil.copy(Path(d) / "stem3.txt", HERE / "repose_quick-rigid_stem3.txt")
+
+
+def behaviour() -> None:
+    import fake_engine
+    import goldens
+
+    fake_engine.install()
+    for name in goldens.CAMPAIGNS:
+        with tempfile.TemporaryDirectory() as d:
+            out = goldens.run_campaign(name, Path(d))
+        folder = HERE / "campaigns" / name
+        folder.mkdir(parents=True, exist_ok=True)
+        for fname, text in out.items():
+            (folder / fname).write_text(text)
+    folder = HERE / "analyze"
+    folder.mkdir(exist_ok=True)
+    for name in goldens.ANALYZE:
+        (folder / f"{name}.txt").write_text(goldens.run_analyze(name, as_json=False))
+        (folder / f"{name}.json").write_text(goldens.run_analyze(name, as_json=True))
+
+
+if __name__ == "__main__":
+    which = sys.argv[1:] or ["templates", "behaviour"]
+    for w in which:
+        {"templates": templates, "behaviour": behaviour}[w]()
+    print("golden files written to", HERE)

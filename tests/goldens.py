@@ -1,0 +1,136 @@
+"""Golden outputs of whole-behaviour runs: fake-engine calibrations and ``barleydem analyze``.
+
+Used by ``tests/golden/regenerate.py`` (writes the golden copies, run deliberately) and by
+``tests/test_golden.py`` (compares fresh output with them).  Both call the same functions,
+so a golden file is exactly what these functions return on the code it was made from.
+
+Normalisation (what differs from one run to the next, or from machine to machine, and
+carries no behaviour):
+
+``calibration.json``
+    dropped: ``wall_s``, ``engine_wall_s_total``, ``engine_cpu_s_total`` and each
+    ``stage_summaries.*.wall_s`` (timings); ``scenario.source`` is replaced by the
+    scenario file's name (the file lives in a temporary folder).
+``results.csv``
+    dropped columns ``wall_s`` and ``engine_cpu_s`` (timings).
+``report.md``
+    the source path, the per-stage wall-time column and the timing numbers of the
+    totals line are replaced by ``<source>`` / ``<s>``.
+``analyze`` output
+    the absolute path of the table is replaced by ``tests/data/doe/NAME``.
+
+Everything else (run ids, seeds, every response, every ANOVA number, every message) is
+compared exactly.
+"""
+from __future__ import annotations
+
+import io
+import json
+import re
+from pathlib import Path
+
+import pandas as pd
+from click.testing import CliRunner
+
+TESTS = Path(__file__).resolve().parent
+GOLDEN = TESTS / "golden"
+FAKE = TESTS / "data" / "scenarios" / "fake-plane.toml"
+DOE = TESTS / "data" / "doe"
+
+#: campaign name -> ([params] lines replacing the file's own, target or None, [calibration] lines)
+CAMPAIGNS: dict[str, tuple[str, float | None, str]] = {
+    "fake-plane": ("", None, ""),                                   # calibrated, 3 factors (Box-Behnken)
+    "fake-plane-2f": ("cc = 0.0\n", None, ""),                      # calibrated, 2 factors (face-centred 3^2)
+    "fake-flat": ("ca = 0.0\ncb = 0.0\ncc = 0.0\ncaa = 0.0\nnoise_sd = 1.0\n", None, ""),  # no effect
+    "fake-far": ("", 500.0, ""),                                    # outside_box after screening
+    "fake-saturating": ("caa = -6.0\nca = 12.0\ncb = 0.0\ncc = 0.0\n", 16.5, "path_max_steps = 8\n"),
+}
+
+#: golden name -> analyze arguments (the table first)
+ANALYZE: dict[str, list[str]] = {
+    "bbd3": ["bbd3_5centres.csv", "-r", "angle"],
+    "bbd3_reduced": ["bbd3_5centres.csv", "-r", "angle", "--reduced"],
+    "pb12_6": ["pb12_6factors.csv", "-r", "angle"],
+    "pb12_5_seeds": ["pb12_5factors_3seeds.csv", "-r", "max_load"],
+    "pb12_5_seeds_reduced": ["pb12_5factors_3seeds.csv", "-r", "max_load", "--reduced", "--alpha", "0.1"],
+    "montgomery_interaction": ["montgomery_2x2_5centres.csv", "-r", "yield", "--model", "interaction",
+                               "--levels", "time=30:40,temp=150:160"],
+}
+
+
+def scenario_file(name: str, folder: Path) -> Path:
+    """Write the fake-plane variant ``name`` into ``folder`` (as tests/test_calibrate.py does)."""
+    params, target, calibration = CAMPAIGNS[name]
+    text = FAKE.read_text().replace('name = "fake-plane"', f'name = "{name}"')
+    for line in (params + calibration).splitlines():  # a given key replaces the file's own
+        text = re.sub(rf"(?m)^{line.split('=')[0].strip()} = .*\n", "", text)
+    text = text.replace("[params]\n", "[params]\n" + params)
+    if target is not None:
+        text = text.replace("value = 20.0", f"value = {target!r}")
+    text = text.replace("[calibration]\n", "[calibration]\n" + calibration)
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def run_campaign(name: str, folder: Path) -> dict[str, str]:
+    """Run the fake campaign ``name`` in ``folder`` through the CLI; its normalised outputs.
+
+    The fake test and engine must be registered (``fake_engine.install``).
+    """
+    from barleydem.cli import main
+
+    sc = scenario_file(name, folder)
+    camp = folder / "camp"
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(sc), "--campaign", str(camp),
+                                  "--jobs", "2"], catch_exceptions=False)
+    if r.exit_code not in (0, 3):
+        raise RuntimeError(f"campaign {name} exited {r.exit_code}: {r.output}")
+    return {"calibration.json": normalise_calibration((camp / "calibration.json").read_text()),
+            "results.csv": normalise_results((camp / "results.csv").read_text()),
+            "report.md": normalise_report((camp / "report.md").read_text(), str(sc))}
+
+
+def normalise_calibration(text: str) -> str:
+    """``calibration.json`` without timings and with the scenario file's name as its source."""
+    cal = json.loads(text)
+    for key in ("wall_s", "engine_wall_s_total", "engine_cpu_s_total"):
+        cal.pop(key, None)
+    for summary in cal.get("stage_summaries", {}).values():
+        summary.pop("wall_s", None)
+    cal["scenario"]["source"] = Path(cal["scenario"]["source"]).name
+    return json.dumps(cal, indent=2, sort_keys=True) + "\n"
+
+
+def normalise_results(text: str) -> str:
+    """``results.csv`` without the timing columns."""
+    df = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
+    return df.drop(columns=[c for c in ("wall_s", "engine_cpu_s") if c in df.columns]).to_csv(index=False)
+
+
+def normalise_report(text: str, source: str) -> str:
+    """``report.md`` without timings and paths."""
+    text = text.replace(source, "<source>")
+    text = re.sub(r"(?m)^(\| \d\d_\w+ \| .* \| )[0-9.]+ \|$", r"\1<s> |", text)
+    text = re.sub(r"engine wall time over all runs \S+ s, engine CPU \S+ s; this invocation \S+ s",
+                  "engine wall time over all runs <s> s, engine CPU <s> s; this invocation <s> s", text)
+    return text
+
+
+def run_analyze(name: str, as_json: bool) -> str:
+    """``barleydem analyze`` output of the golden case ``name`` (path normalised)."""
+    from barleydem.cli import main
+
+    table, *rest = ANALYZE[name]
+    args = ["analyze", str(DOE / table), *rest] + (["--json"] if as_json else [])
+    r = CliRunner().invoke(main, args, catch_exceptions=False)
+    if r.exit_code != 0:
+        raise RuntimeError(f"analyze {name} exited {r.exit_code}: {r.output}")
+    return r.output.replace(str(DOE), "tests/data/doe")
+
+
+def golden_files() -> list[str]:
+    """Relative names of every golden file of this module (under tests/golden/)."""
+    out = [f"campaigns/{c}/{f}" for c in CAMPAIGNS for f in ("calibration.json", "results.csv", "report.md")]
+    out += [f"analyze/{a}.{ext}" for a in ANALYZE for ext in ("txt", "json")]
+    return out
