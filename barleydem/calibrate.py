@@ -41,7 +41,6 @@ from scipy import stats
 
 from . import design, optimize, surface
 from .campaign import Campaign, param_limits
-from .cli_analyze import fit_to_dict
 
 log = logging.getLogger(__name__)
 
@@ -275,7 +274,7 @@ def _screening(camp: Campaign, out: Outcome, note):
     has_pe = math.isfinite(fit.pure_error_sd)
     seed_sd = fit.pure_error_sd if has_pe else fit.std_dev
     out.pb_fit, out.pb_threshold = fit, thr
-    rec["anova"]["pb"] = fit_to_dict(fit)
+    rec["anova"]["pb"] = fit.to_dict()
     rec["stages"]["pb"] = {
         "stage": st.name, "design": f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, "
                                     f"{st.replicates} seeds per run",
@@ -422,8 +421,8 @@ def _bbd(camp: Campaign, out: Outcome, sig, path_nat, path_resp, pb_fit, note):
                  "seed_sd": _num(full.pure_error_sd), "r2": _num(full.r2), "reduced_terms": list(red.terms),
                  "dropped": list(red.dropped), "runs": st.n_runs}
         rec["stages"]["bbd"].append(entry)
-        rec["anova"][f"{st.name}_full"] = fit_to_dict(full)
-        rec["anova"][f"{st.name}_reduced"] = fit_to_dict(red)
+        rec["anova"][f"{st.name}_full"] = full.to_dict()
+        rec["anova"][f"{st.name}_reduced"] = red.to_dict()
         bentry = {"stage": st.name, "full": full, "reduced": red, "box": (low.copy(), high.copy())}
         out.bbd.append(bentry)
         if not red.terms:

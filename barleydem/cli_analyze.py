@@ -1,7 +1,7 @@
 """``barleydem analyze``: ANOVA / response-surface fit of any designed-experiment CSV.
 
-Also the presentation of a :class:`barleydem.surface.SurfaceFit`, reusable by
-reports: :func:`fit_to_dict` (the ``--json`` shape) and :func:`format_anova`.
+The output is the fit's own presentation: :meth:`barleydem.surface.SurfaceFit.to_dict`
+(``--json``) and :meth:`barleydem.surface.SurfaceFit.table`.
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from . import surface
+from .box import Box
 
 log = logging.getLogger(__name__)
 
@@ -28,89 +29,9 @@ class AnalyzeError(click.ClickException):
     exit_code = 2
 
 
-def _num(v):
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def fit_to_dict(fit: surface.SurfaceFit) -> dict:
-    """JSON-ready summary (the ``barleydem analyze --json`` shape).
-
-    Parameters
-    ----------
-    fit : barleydem.surface.SurfaceFit
-
-    Returns
-    -------
-    dict
-        Keys ``response n model anova fit [effects] coefficients`` (plus
-        ``reduced`` and ``dropped`` for a reduced model).  Non-finite numbers
-        become None.
-    """
-    a = fit.anova
-    anova = {}
-    for row in a.index:
-        r = a.loc[row]
-        if row == "total":
-            anova[row] = {"ss": _num(r.ss), "df": int(r.df)}
-        elif row in ("residual", "pure_error"):
-            anova[row] = {"ss": _num(r.ss), "df": int(r.df), "ms": _num(r.ms)}
-        else:
-            anova[row] = {"ss": _num(r.ss), "df": int(r.df), "ms": _num(r.ms),
-                          "f": _num(r.f), "p": _num(r.p)}
-    out = {"response": fit.response, "n": fit.n, "model": fit.model, "anova": anova,
-           "fit": {"r2": _num(fit.r2), "adj_r2": _num(fit.adj_r2),
-                   "pred_r2": _num(fit.pred_r2), "cv_percent": _num(fit.cv_percent)}}
-    if fit.effects is not None:
-        out["effects"] = {k: _num(v) for k, v in fit.effects.items()}
-    out["coefficients"] = {"coded": {k: _num(v) for k, v in fit.coef_coded.items()},
-                           "natural": {k: _num(v) for k, v in fit.coef_natural.items()}}
-    if fit.reduced:
-        out["reduced"] = True
-        out["dropped"] = list(fit.dropped)
-    return out
-
-
-def format_anova(fit: surface.SurfaceFit) -> str:
-    """Readable ANOVA table with fit statistics, effects and coefficients.
-
-    Parameters
-    ----------
-    fit : barleydem.surface.SurfaceFit
-
-    Returns
-    -------
-    str
-    """
-    def g(v, fmt):
-        return "" if not math.isfinite(float(v)) else format(float(v), fmt)
-
-    title = f"ANOVA for {fit.response} ({'reduced ' if fit.reduced else ''}{fit.model} model, n = {fit.n})"
-    w = max(12, *(len(str(i)) for i in fit.anova.index)) + 2
-    lines = [title, f"{'Source':<{w}}{'SS':>14}{'df':>5}{'MS':>14}{'F':>11}{'p':>11}"]
-    for row, r in fit.anova.iterrows():
-        lines.append(f"{row:<{w}}{g(r.ss, '14.6g')}{int(r.df):>5}{g(r.ms, '14.6g'):>14}"
-                     f"{g(r.f, '11.4g'):>11}{g(r.p, '11.4g'):>11}")
-    lines.append("")
-    lines.append(f"R2 = {g(fit.r2, '.4f')}   adj R2 = {g(fit.adj_r2, '.4f')}   "
-                 f"pred R2 = {g(fit.pred_r2, '.4f') or 'n/a'}   CV % = {g(fit.cv_percent, '.3f')}   "
-                 f"std dev = {g(fit.std_dev, '.4g')}")
-    if math.isfinite(fit.pure_error_sd):
-        lines.append(f"pure-error (replicate) sd = {fit.pure_error_sd:.4g}")
-    if fit.dropped:
-        lines.append(f"dropped (refitted): {', '.join(fit.dropped)}")
-    if fit.effects is not None:
-        lines.append("")
-        lines.append("Two-level effects (mean at +1 - mean at -1):")
-        lines.extend(f"  {k:<{w}}{v:14.6g}" for k, v in fit.effects.items())
-    lines.append("")
-    lines.append(f"{'Coefficient':<{w}}{'coded':>16}{'natural':>16}")
-    keys = list(dict.fromkeys([*fit.coef_coded, *fit.coef_natural]))
-    for k in keys:
-        cc = fit.coef_coded.get(k, math.nan)
-        cn = fit.coef_natural.get(k, math.nan)
-        lines.append(f"{k:<{w}}{g(cc, '16.6g'):>16}{g(cn, '16.6g'):>16}")
-    return "\n".join(lines)
+#: the fit presents itself (kept under these names for callers of the old functions)
+fit_to_dict = surface.SurfaceFit.to_dict
+format_anova = surface.SurfaceFit.table
 
 
 def _parse_levels(text: str | None, src: str) -> dict[str, tuple[float, float]]:
@@ -222,7 +143,7 @@ def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
     x = data[names].to_numpy(dtype=float)
     low = np.array([lev[n][0] if n in lev else x[:, j].min() for j, n in enumerate(names)])
     high = np.array([lev[n][1] if n in lev else x[:, j].max() for j, n in enumerate(names)])
-    coded = (x - (low + high) / 2) / ((high - low) / 2)
+    coded = Box(tuple(names), low, high).to_coded(x)
     two = surface.two_level_effects(coded, data[names[0]].to_numpy(dtype=float), names)
     return "linear" if two is not None else "quadratic"
 
@@ -266,8 +187,8 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
         raise AnalyzeError(f"{file}: cannot fit the {model} model of {response!r} on "
                            f"{', '.join(names)}: {exc}") from None
     if as_json:
-        click.echo(json.dumps(fit_to_dict(fit), indent=2))
+        click.echo(json.dumps(fit.to_dict(), indent=2))
     else:
         click.echo(f"{file}: factors {', '.join(names)}; coding "
                    + ", ".join(f"{n} {lo:g}:{hi:g}" for n, lo, hi in zip(names, fit.low, fit.high)))
-        click.echo(format_anova(fit))
+        click.echo(fit.table())

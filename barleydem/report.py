@@ -18,7 +18,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .cli_analyze import format_anova  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -213,7 +212,7 @@ def write_report(outcome, root: Path | str) -> Path:
         if p:
             L += ["", f"![Pareto chart of effects](report/{p.name})"]
         if outcome.pb_fit is not None:
-            L += ["", "```", format_anova(outcome.pb_fit), "```", ""]
+            L += ["", "```", outcome.pb_fit.table(), "```", ""]
     path = r["stages"].get("path")
     if path and path["points"]:
         sig = list(path["coef_coded"])
@@ -228,10 +227,10 @@ def write_report(outcome, root: Path | str) -> Path:
     for b, e in zip(outcome.bbd, r["stages"].get("bbd", [])):
         L += [f"## Response surface ({e['stage']})", "", e["design"] + "; box: "
               + ", ".join(f"{f} {a:.4g} .. {c:.4g}" for f, (a, c) in e["box"].items()) + ".", "",
-              "Full quadratic model:", "", "```", format_anova(b["full"]), "```", "",
+              "Full quadratic model:", "", "```", b["full"].table(), "```", "",
               "Reduced hierarchical model (non-significant terms dropped and the model **refitted**; the "
               "study's printed equations delete terms without refitting, which changes predictions):", "",
-              "```", format_anova(b["reduced"]), "```", ""]
+              "```", b["reduced"].table(), "```", ""]
         if "optimisation" in e:
             L += [f"Optimisation: {e['optimisation']['message']}", ""]
     if outcome.bbd:

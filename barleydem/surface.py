@@ -28,8 +28,9 @@ Seed replicates
     the point means) and the pure error is the seed-to-seed scatter;
     ``SurfaceFit.pure_error_sd`` is its pooled standard deviation.
 
-The JSON summary and the readable table of a fit are in
-:mod:`barleydem.cli_analyze` (``fit_to_dict``, ``format_anova``).
+A fit presents itself: :meth:`SurfaceFit.to_dict` (the ``barleydem analyze --json``
+shape, also stored in ``calibration.json``) and :meth:`SurfaceFit.table` (the readable
+ANOVA).  Term names and the natural-unit expansion are in :mod:`barleydem.terms`.
 """
 from __future__ import annotations
 
@@ -43,6 +44,9 @@ import numpy as np
 import pandas as pd
 import statsmodels.api as sm
 from scipy import stats
+
+from .box import Box
+from .terms import is_parent, model_terms, natural_coefficients, term_matrix
 
 log = logging.getLogger(__name__)
 
@@ -60,78 +64,6 @@ __all__ = [
 ]
 
 _ROUND = 8  # decimals of coded settings used to detect replicated points
-
-
-# ------------------------------------------------------------------ terms
-def _term_catalogue(factors: Sequence[str]) -> dict[str, tuple[int, ...]]:
-    """All main / interaction / square term names -> exponent tuples."""
-    k = len(factors)
-    cat: dict[str, tuple[int, ...]] = {}
-    for i, a in enumerate(factors):
-        cat[a] = tuple(1 if m == i else 0 for m in range(k))
-    for i in range(k):
-        for j in range(i + 1, k):
-            cat[f"{factors[i]}*{factors[j]}"] = tuple(
-                1 if m in (i, j) else 0 for m in range(k))
-    for i, a in enumerate(factors):
-        cat[f"{a}^2"] = tuple(2 if m == i else 0 for m in range(k))
-    return cat
-
-
-def model_terms(factors: Sequence[str], model: str = "quadratic") -> list[str]:
-    """Term names of a standard model, in Design-Expert order.
-
-    Parameters
-    ----------
-    factors : sequence of str
-        Factor names.
-    model : {"linear", "interaction", "quadratic"}
-        ``linear``: main effects; ``interaction``: plus all two-factor
-        interactions; ``quadratic``: plus all squares.
-
-    Returns
-    -------
-    list of str
-        Mains, then interactions ``A*B`` (i < j), then squares ``A^2``.
-    """
-    factors = list(factors)
-    k = len(factors)
-    mains = list(factors)
-    inter = [f"{factors[i]}*{factors[j]}" for i in range(k) for j in range(i + 1, k)]
-    squares = [f"{a}^2" for a in factors]
-    if model == "linear":
-        return mains
-    if model == "interaction":
-        return mains + inter
-    if model == "quadratic":
-        return mains + inter + squares
-    raise ValueError(f"unknown model {model!r}; use linear, interaction or quadratic")
-
-
-def term_matrix(coded: np.ndarray, factors: Sequence[str], terms: Sequence[str]) -> np.ndarray:
-    """Design matrix ``[1, term_1, ..., term_p]`` evaluated at coded points.
-
-    Parameters
-    ----------
-    coded : ndarray, shape (n, k)
-        Coded factor values.
-    factors : sequence of str
-        Factor names (columns of ``coded``).
-    terms : sequence of str
-        Term names (see :func:`model_terms`).
-
-    Returns
-    -------
-    ndarray, shape (n, p + 1)
-    """
-    z = np.atleast_2d(np.asarray(coded, dtype=float))
-    cat = _term_catalogue(factors)
-    cols = [np.ones(z.shape[0])]
-    for t in terms:
-        if t not in cat:
-            raise ValueError(f"unknown term {t!r} for factors {list(factors)}")
-        cols.append(np.prod(z ** np.asarray(cat[t]), axis=1))
-    return np.column_stack(cols)
 
 
 # ------------------------------------------------------------------ result
@@ -212,10 +144,78 @@ class SurfaceFit:
         out = X @ b
         return float(out[0]) if z.ndim == 1 else out
 
+    @property
+    def box(self) -> Box:
+        """The factors' box (natural values at coded -1 / +1)."""
+        return Box(self.factors, self.low, self.high)
+
     def predict_natural(self, nat) -> np.ndarray | float:
         """Predict at points given in natural units."""
-        c, h = (self.low + self.high) / 2.0, (self.high - self.low) / 2.0
-        return self.predict((np.asarray(nat, dtype=float) - c) / h)
+        return self.predict(self.box.to_coded(nat))
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (the ``barleydem analyze --json`` shape).
+
+        Returns
+        -------
+        dict
+            Keys ``response n model anova fit [effects] coefficients`` (plus
+            ``reduced`` and ``dropped`` for a reduced model).  Non-finite numbers
+            become None.
+        """
+        anova = {}
+        for row in self.anova.index:
+            r = self.anova.loc[row]
+            entry = {"ss": _finite(r.ss), "df": int(r.df)}
+            if row != "total":
+                entry["ms"] = _finite(r.ms)
+            if row not in ("total", "residual", "pure_error"):
+                entry.update(f=_finite(r.f), p=_finite(r.p))
+            anova[row] = entry
+        out = {"response": self.response, "n": self.n, "model": self.model, "anova": anova,
+               "fit": {"r2": _finite(self.r2), "adj_r2": _finite(self.adj_r2),
+                       "pred_r2": _finite(self.pred_r2), "cv_percent": _finite(self.cv_percent)}}
+        if self.effects is not None:
+            out["effects"] = {k: _finite(v) for k, v in self.effects.items()}
+        out["coefficients"] = {"coded": {k: _finite(v) for k, v in self.coef_coded.items()},
+                               "natural": {k: _finite(v) for k, v in self.coef_natural.items()}}
+        if self.reduced:
+            out["reduced"] = True
+            out["dropped"] = list(self.dropped)
+        return out
+
+    def table(self) -> str:
+        """Readable ANOVA table with fit statistics, effects and coefficients."""
+        title = f"ANOVA for {self.response} ({'reduced ' if self.reduced else ''}{self.model} model, n = {self.n})"
+        w = max(12, *(len(str(i)) for i in self.anova.index)) + 2
+        lines = [title, f"{'Source':<{w}}{'SS':>14}{'df':>5}{'MS':>14}{'F':>11}{'p':>11}"]
+        for row, r in self.anova.iterrows():
+            lines.append(f"{row:<{w}}{_fmt(r.ss, '14.6g')}{int(r.df):>5}{_fmt(r.ms, '14.6g'):>14}"
+                         f"{_fmt(r.f, '11.4g'):>11}{_fmt(r.p, '11.4g'):>11}")
+        lines += ["", f"R2 = {_fmt(self.r2, '.4f')}   adj R2 = {_fmt(self.adj_r2, '.4f')}   "
+                      f"pred R2 = {_fmt(self.pred_r2, '.4f') or 'n/a'}   CV % = {_fmt(self.cv_percent, '.3f')}   "
+                      f"std dev = {_fmt(self.std_dev, '.4g')}"]
+        if math.isfinite(self.pure_error_sd):
+            lines.append(f"pure-error (replicate) sd = {self.pure_error_sd:.4g}")
+        if self.dropped:
+            lines.append(f"dropped (refitted): {', '.join(self.dropped)}")
+        if self.effects is not None:
+            lines += ["", "Two-level effects (mean at +1 - mean at -1):"]
+            lines.extend(f"  {k:<{w}}{v:14.6g}" for k, v in self.effects.items())
+        lines += ["", f"{'Coefficient':<{w}}{'coded':>16}{'natural':>16}"]
+        for k in dict.fromkeys([*self.coef_coded, *self.coef_natural]):
+            cc, cn = self.coef_coded.get(k, math.nan), self.coef_natural.get(k, math.nan)
+            lines.append(f"{k:<{w}}{_fmt(cc, '16.6g'):>16}{_fmt(cn, '16.6g'):>16}")
+        return "\n".join(lines)
+
+
+def _finite(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _fmt(v, fmt: str) -> str:
+    return "" if not math.isfinite(float(v)) else format(float(v), fmt)
 
 
 # ------------------------------------------------------------------ helpers
@@ -271,58 +271,6 @@ def two_level_effects(coded: np.ndarray, y: np.ndarray, factors: Sequence[str]) 
     return out
 
 
-def natural_coefficients(coef_coded: Mapping[str, float], factors: Sequence[str],
-                         low, high) -> dict:
-    """Expand a coded polynomial into natural units (exact algebra).
-
-    Each coded variable is ``z = (x - c) / h`` with ``c = (low + high) / 2``
-    and ``h = (high - low) / 2``; every term is multiplied out and like
-    monomials are collected.
-
-    Parameters
-    ----------
-    coef_coded : mapping
-        ``{"Intercept": b0, term: b}`` with terms named as in
-        :func:`model_terms`.
-    factors : sequence of str
-        Factor names.
-    low, high : array_like
-        Natural values at coded -1 / +1.
-
-    Returns
-    -------
-    dict
-        ``{"Intercept": a0, term: a}`` over the hierarchical closure of the
-        coded terms, in Design-Expert order.
-    """
-    factors = list(factors)
-    k = len(factors)
-    low, high = np.asarray(low, float), np.asarray(high, float)
-    c, h = (low + high) / 2.0, (high - low) / 2.0
-    cat = _term_catalogue(factors)
-    poly: dict[tuple[int, ...], float] = {}
-    zero = (0,) * k
-    for name, b in coef_coded.items():
-        expo = zero if name == "Intercept" else cat[name]
-        term = {zero: float(b)}
-        for i, e in enumerate(expo):
-            for _ in range(e):  # multiply by (x_i / h_i - c_i / h_i)
-                new: dict[tuple[int, ...], float] = {}
-                unit = tuple(1 if m == i else 0 for m in range(k))
-                for mono, v in term.items():
-                    up = tuple(a + u for a, u in zip(mono, unit))
-                    new[up] = new.get(up, 0.0) + v / h[i]
-                    new[mono] = new.get(mono, 0.0) - v * c[i] / h[i]
-                term = new
-        for mono, v in term.items():
-            poly[mono] = poly.get(mono, 0.0) + v
-    out = {"Intercept": poly.get(zero, 0.0)}
-    for name in model_terms(factors, "quadratic"):
-        if cat[name] in poly:
-            out[name] = poly[cat[name]]
-    return out
-
-
 # ------------------------------------------------------------------ fitting
 def _anova_row(ss, df, ms_res, df_res):
     ms = ss / df if df > 0 else math.nan
@@ -336,7 +284,7 @@ def _anova_row(ss, df, ms_res, df_res):
 
 def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
               terms: Sequence[str] | None = None, low=None, high=None,
-              response: str = "y") -> SurfaceFit:
+              response: str = "y", box: Box | None = None) -> SurfaceFit:
     """Fit a polynomial model on coded factors and compute its ANOVA.
 
     Parameters
@@ -357,6 +305,8 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
         (default -1 / +1: natural = coded).
     response : str
         Response name.
+    box : Box, optional
+        The factors' box instead of ``low`` / ``high``.
 
     Returns
     -------
@@ -369,14 +319,10 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
         terms, or non-finite data.
     """
     factors = tuple(factors)
-    z = np.atleast_2d(np.asarray(coded, dtype=float))
-    yv = np.asarray(y, dtype=float).ravel()
-    if z.shape != (yv.size, len(factors)):
-        raise ValueError(f"coded matrix shape {z.shape} does not match {yv.size} runs "
-                         f"x {len(factors)} factors")
-    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(yv))):
-        raise ValueError("factor settings and responses must be finite numbers")
+    z, yv = _checked(coded, y, factors)
     terms = tuple(model_terms(factors, model) if terms is None else terms)
+    if box is not None:
+        low, high = box.low, box.high
     low = -np.ones(len(factors)) if low is None else np.asarray(low, float)
     high = np.ones(len(factors)) if high is None else np.asarray(high, float)
     n, p = yv.size, len(terms) + 1
@@ -385,46 +331,17 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
                          f"{p + 1} runs, got {n}")
     X = term_matrix(z, factors, terms)
     _check_rank(X, terms)
-
     res = sm.OLS(yv, X).fit()
     ss_res, df_res = float(res.ssr), n - p
     ms_res = ss_res / df_res
     mean = float(yv.mean())
     ss_tot = float(np.sum((yv - mean) ** 2))
-    rows = {"model": _anova_row(ss_tot - ss_res, p - 1, ms_res, df_res)}
-    for j, t in enumerate(terms, start=1):  # Type III: drop the term, refit
-        Xd = np.delete(X, j, axis=1)
-        ssr_d = float(sm.OLS(yv, Xd).fit().ssr)
-        rows[t] = _anova_row(max(ssr_d - ss_res, 0.0), 1, ms_res, df_res)
-    rows["residual"] = {"ss": ss_res, "df": df_res, "ms": ms_res, "f": math.nan, "p": math.nan}
-
-    groups = _replicate_groups(z)
-    n_points = int(groups.max()) + 1
-    df_pe = n - n_points
-    pe_sd = math.nan
-    if df_pe > 0:
-        gmean = np.bincount(groups, weights=yv) / np.bincount(groups)
-        ss_pe = float(np.sum((yv - gmean[groups]) ** 2))
-        ms_pe = ss_pe / df_pe
-        pe_sd = math.sqrt(ms_pe)
-        df_lof = df_res - df_pe
-        ss_lof = max(ss_res - ss_pe, 0.0)
-        rows["lack_of_fit"] = _anova_row(ss_lof, df_lof, ms_pe, df_pe)
-        if ss_pe <= 1e-12 * max(ss_tot, np.finfo(float).tiny):
-            # replicates gave identical responses (a deterministic model): F would be infinite
-            # and p = 0 whatever the misfit, so lack of fit cannot be tested
-            rows["lack_of_fit"]["f"] = rows["lack_of_fit"]["p"] = math.nan
-        rows["pure_error"] = {"ss": ss_pe, "df": df_pe, "ms": ms_pe, "f": math.nan, "p": math.nan}
+    rows = _type3_rows(X, yv, terms, ss_tot, ss_res, df_res)
+    pe_sd = _pure_error_rows(rows, z, yv, ss_tot, ss_res, df_res)
     rows["total"] = {"ss": ss_tot, "df": n - 1, "ms": math.nan, "f": math.nan, "p": math.nan}
     anova = pd.DataFrame.from_dict(rows, orient="index")[["ss", "df", "ms", "f", "p"]]
     anova["df"] = anova["df"].astype(int)
-
-    hat = np.einsum("ij,ji->i", X, np.linalg.pinv(X.T @ X) @ X.T)
-    if np.any(hat > 1.0 - 1e-10):
-        press = pred_r2 = math.nan
-    else:
-        press = float(np.sum((res.resid / (1.0 - hat)) ** 2))
-        pred_r2 = 1.0 - press / ss_tot if ss_tot > 0 else math.nan
+    press, pred_r2 = _press(X, res.resid, ss_tot)
     r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else math.nan
     adj = 1.0 - ms_res / (ss_tot / (n - 1)) if ss_tot > 0 else math.nan
     sd = math.sqrt(ms_res)
@@ -438,6 +355,55 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
         std_dev=sd, mean=mean, pure_error_sd=pe_sd,
         effects=two_level_effects(z, yv, factors), coef_coded=coef,
         coef_natural=natural_coefficients(coef, factors, low, high))
+
+
+def _checked(coded, y, factors) -> tuple[np.ndarray, np.ndarray]:
+    z = np.atleast_2d(np.asarray(coded, dtype=float))
+    yv = np.asarray(y, dtype=float).ravel()
+    if z.shape != (yv.size, len(factors)):
+        raise ValueError(f"coded matrix shape {z.shape} does not match {yv.size} runs "
+                         f"x {len(factors)} factors")
+    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(yv))):
+        raise ValueError("factor settings and responses must be finite numbers")
+    return z, yv
+
+
+def _type3_rows(X, yv, terms, ss_tot, ss_res, df_res) -> dict:
+    """ANOVA rows ``model``, each term (Type III: drop the term, refit) and ``residual``."""
+    ms_res = ss_res / df_res
+    rows = {"model": _anova_row(ss_tot - ss_res, X.shape[1] - 1, ms_res, df_res)}
+    for j, t in enumerate(terms, start=1):
+        ssr_d = float(sm.OLS(yv, np.delete(X, j, axis=1)).fit().ssr)
+        rows[t] = _anova_row(max(ssr_d - ss_res, 0.0), 1, ms_res, df_res)
+    rows["residual"] = {"ss": ss_res, "df": df_res, "ms": ms_res, "f": math.nan, "p": math.nan}
+    return rows
+
+
+def _pure_error_rows(rows, z, yv, ss_tot, ss_res, df_res) -> float:
+    """Add ``lack_of_fit`` and ``pure_error`` rows when points are replicated; the pure-error sd."""
+    groups = _replicate_groups(z)
+    df_pe = yv.size - (int(groups.max()) + 1)
+    if df_pe <= 0:
+        return math.nan
+    gmean = np.bincount(groups, weights=yv) / np.bincount(groups)
+    ss_pe = float(np.sum((yv - gmean[groups]) ** 2))
+    ms_pe = ss_pe / df_pe
+    rows["lack_of_fit"] = _anova_row(max(ss_res - ss_pe, 0.0), df_res - df_pe, ms_pe, df_pe)
+    if ss_pe <= 1e-12 * max(ss_tot, np.finfo(float).tiny):
+        # replicates gave identical responses (a deterministic model): F would be infinite
+        # and p = 0 whatever the misfit, so lack of fit cannot be tested
+        rows["lack_of_fit"]["f"] = rows["lack_of_fit"]["p"] = math.nan
+    rows["pure_error"] = {"ss": ss_pe, "df": df_pe, "ms": ms_pe, "f": math.nan, "p": math.nan}
+    return math.sqrt(ms_pe)
+
+
+def _press(X, resid, ss_tot) -> tuple[float, float]:
+    """PRESS and predicted R2 (NaN when a run has leverage 1)."""
+    hat = np.einsum("ij,ji->i", X, np.linalg.pinv(X.T @ X) @ X.T)
+    if np.any(hat > 1.0 - 1e-10):
+        return math.nan, math.nan
+    press = float(np.sum((resid / (1.0 - hat)) ** 2))
+    return press, (1.0 - press / ss_tot if ss_tot > 0 else math.nan)
 
 
 def fit_surface(data: pd.DataFrame, response: str, factors: Sequence[str],
@@ -475,17 +441,9 @@ def fit_surface(data: pd.DataFrame, response: str, factors: Sequence[str],
     same = [f for f, lo, hi in zip(factors, low, high) if lo == hi]
     if same:
         raise ValueError(f"factor(s) {', '.join(same)} do not vary (low == high)")
-    c, h = (low + high) / 2.0, (high - low) / 2.0
-    return fit_coded((nat - c) / h, data[response].to_numpy(dtype=float), factors,
-                     model=model, terms=terms, low=low, high=high, response=response)
-
-
-def _is_parent(main: str, term: str, factors: Sequence[str]) -> bool:
-    cat = _term_catalogue(factors)
-    if main == term or sum(cat[main]) != 1:
-        return False
-    i = cat[main].index(1)
-    return cat[term][i] > 0
+    box = Box(tuple(factors), low, high)
+    return fit_coded(box.to_coded(nat), data[response].to_numpy(dtype=float), factors,
+                     model=model, terms=terms, response=response, box=box)
 
 
 def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
@@ -520,7 +478,7 @@ def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
     while True:
         pvals = cur.anova["p"]
         cand = [t for t in terms
-                if pvals[t] > alpha and not any(_is_parent(t, o, fit.factors) for o in terms)]
+                if pvals[t] > alpha and not any(is_parent(t, o, fit.factors) for o in terms)]
         if not cand:
             break
         worst = max(cand, key=lambda t: pvals[t])

@@ -13,7 +13,6 @@ import pytest
 from scipy import stats
 
 from barleydem import design, surface
-from barleydem.cli_analyze import fit_to_dict, format_anova
 
 DATA = Path(__file__).parent / "data" / "doe"
 
@@ -266,11 +265,11 @@ def test_errors_and_odd_names():
 def test_fit_to_dict_and_format():
     df = pd.read_csv(DATA / "montgomery_2x2_5centres.csv")
     fit = surface.fit_surface(df, "yield", ["time", "temp"], model="linear")
-    d = fit_to_dict(fit)
+    d = fit.to_dict()
     assert list(d) == ["response", "n", "model", "anova", "fit", "effects", "coefficients"]
     assert list(d["anova"]) == ["model", "time", "temp", "residual", "lack_of_fit",
                                 "pure_error", "total"]
     assert set(d["anova"]["total"]) == {"ss", "df"}
     assert set(d["anova"]["time"]) == {"ss", "df", "ms", "f", "p"}
-    text = format_anova(fit)
+    text = fit.table()
     assert "lack_of_fit" in text and "2.4025" in text
