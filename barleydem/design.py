@@ -26,6 +26,8 @@ from typing import Sequence
 import numpy as np
 from pyDOE3 import bbdesign, pbdesign
 
+from .box import Box
+
 log = logging.getLogger(__name__)
 
 __all__ = [
@@ -183,12 +185,13 @@ def box_behnken(k: int, centers: int) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------- coding
-def _centre_half(low, high) -> tuple[np.ndarray, np.ndarray]:
-    low = np.asarray(low, dtype=float)
-    high = np.asarray(high, dtype=float)
-    if np.any(high == low):
-        raise ValueError("each factor needs low != high for coding")
-    return (low + high) / 2.0, (high - low) / 2.0
+def _box(low, high) -> Box:
+    k = np.broadcast(np.asarray(low, float), np.asarray(high, float)).size
+    return Box(tuple(f"x{i + 1}" for i in range(k)), np.broadcast_to(low, (k,)), np.broadcast_to(high, (k,)))
+
+
+def _shaped(out: np.ndarray, *args) -> np.ndarray:
+    return out.reshape(np.broadcast_shapes(*(np.shape(a) for a in args)))
 
 
 def coded_to_natural(coded, low, high) -> np.ndarray:
@@ -207,8 +210,7 @@ def coded_to_natural(coded, low, high) -> np.ndarray:
     ndarray
         ``centre + coded * half_range``.
     """
-    c, h = _centre_half(low, high)
-    return c + np.asarray(coded, dtype=float) * h
+    return _shaped(_box(low, high).to_natural(coded), coded, low, high)
 
 
 def natural_to_coded(nat, low, high) -> np.ndarray:
@@ -226,8 +228,7 @@ def natural_to_coded(nat, low, high) -> np.ndarray:
     ndarray
         ``(nat - centre) / half_range``.
     """
-    c, h = _centre_half(low, high)
-    return (np.asarray(nat, dtype=float) - c) / h
+    return _shaped(_box(low, high).to_coded(nat), nat, low, high)
 
 
 # ---------------------------------------------------------------- steepest path

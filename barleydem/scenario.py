@@ -17,132 +17,14 @@ Every error names the file, the key and the allowed range or choices
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
-import typing
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
 
+from .box import Box
+from .fields import ScenarioError, build, check_value, spec  # noqa: F401 - re-exported for older callers
 from .paths import SCENARIO_DIR
-
-
-class ScenarioError(ValueError):
-    """A scenario file, or an override of it, is invalid.
-
-    The message always names the file (or ``--set``) and the key.
-    """
-
-    def __init__(self, source: str, key: str, message: str) -> None:
-        self.source = source
-        self.key = key
-        super().__init__(f"{source}: {key}: {message}")
-
-
-def spec(lo: float | None = None, hi: float | None = None, *, default: Any = dataclasses.MISSING,
-         unit: str = "", doc: str = "", choices: tuple[str, ...] | None = None,
-         length: tuple[int, int] | None = None) -> Any:
-    """A dataclass field with validation metadata.
-
-    Parameters
-    ----------
-    lo, hi : float, optional
-        Inclusive allowed range of a number (or of every element of a list).
-    default : optional
-        Default value; a field without one is required.
-    unit, doc : str
-        Shown in error messages and in ``barleydem params``.
-    choices : tuple of str, optional
-        Allowed values of a string field.
-    length : (int, int), optional
-        Allowed length range of a list field.
-    """
-    meta = {"lo": lo, "hi": hi, "unit": unit, "doc": doc, "choices": choices, "length": length}
-    return field(default=default, metadata=meta)
-
-
-def _describe_range(meta: Mapping[str, Any]) -> str:
-    if meta.get("choices"):
-        return "one of " + ", ".join(repr(c) for c in meta["choices"])
-    lo, hi, unit = meta.get("lo"), meta.get("hi"), meta.get("unit") or ""
-    unit = f" {unit}" if unit else ""
-    if lo is not None and hi is not None:
-        return f"a number in [{lo:g}, {hi:g}]{unit}"
-    if lo is not None:
-        return f"a number >= {lo:g}{unit}"
-    if hi is not None:
-        return f"a number <= {hi:g}{unit}"
-    return "a number"
-
-
-def _check_number(value: Any, kind: type, meta: Mapping[str, Any], source: str, key: str) -> float | int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(source, key, f"expected {_describe_range(meta)}, got {value!r}")
-    if kind is int:
-        if isinstance(value, float):
-            if not value.is_integer():
-                raise ScenarioError(source, key, f"expected an integer, got {value!r}")
-            value = int(value)
-    else:
-        value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
-    lo, hi = meta.get("lo"), meta.get("hi")
-    if (lo is not None and value < lo) or (hi is not None and value > hi):
-        raise ScenarioError(source, key, f"{value!r} is out of range: allowed is {_describe_range(meta)}")
-    return value
-
-
-def check_value(cls: type, name: str, value: Any, source: str, key: str) -> Any:
-    """Validate ``value`` for field ``name`` of dataclass ``cls``; return it normalised."""
-    meta = next(f for f in fields(cls) if f.name == name).metadata
-    kind = typing.get_type_hints(cls)[name]
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(source, key, f"expected true or false, got {value!r}")
-        return value
-    if kind is str:
-        if not isinstance(value, str):
-            raise ScenarioError(source, key, f"expected a string, got {value!r}")
-        choices = meta.get("choices")
-        if choices and value not in choices:
-            raise ScenarioError(source, key, f"{value!r} is not allowed: expected {_describe_range(meta)}")
-        return value
-    if kind in (int, float):
-        return _check_number(value, kind, meta, source, key)
-    # tuple[float, ...] / tuple[int, ...]
-    origin = getattr(kind, "__origin__", None)
-    if origin is tuple:
-        elem = kind.__args__[0]
-        if not isinstance(value, (list, tuple)):
-            raise ScenarioError(source, key, f"expected a list of numbers, got {value!r}")
-        length = meta.get("length")
-        if length and not (length[0] <= len(value) <= length[1]):
-            raise ScenarioError(source, key, f"expected {length[0]} to {length[1]} values, got {len(value)}")
-        return tuple(_check_number(v, elem, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
-    raise TypeError(f"unsupported field type {kind!r} for {key}")  # programming error
-
-
-def build(cls: type, table: Mapping[str, Any], source: str, section: str) -> Any:
-    """Build a frozen dataclass ``cls`` from a TOML table, refusing unknown keys."""
-    if not isinstance(table, Mapping):
-        raise ScenarioError(source, section, f"expected a table, got {table!r}")
-    known = {f.name: f for f in fields(cls)}
-    for key in table:
-        if key not in known:
-            raise ScenarioError(source, f"{section}.{key}",
-                                f"unknown key; allowed keys are: {', '.join(sorted(known))}")
-    values = {}
-    for name, f in known.items():
-        if name in table:
-            values[name] = check_value(cls, name, table[name], source, f"{section}.{name}")
-        elif f.default is dataclasses.MISSING:
-            raise ScenarioError(source, f"{section}.{name}", f"missing; expected {_describe_range(f.metadata)}")
-    obj = cls(**values)
-    check = getattr(obj, "check", None)
-    if check is not None:
-        check(source, section)
-    return obj
 
 
 @dataclass(frozen=True)
@@ -155,13 +37,18 @@ class Factor:
     high: float
     label: str = ""
 
+    @property
+    def box(self) -> Box:
+        """The one-factor box of this factor."""
+        return Box((self.id,), (self.low,), (self.high,))
+
     def natural(self, coded: float) -> float:
         """Coded level -> natural value."""
-        return 0.5 * (self.low + self.high) + 0.5 * (self.high - self.low) * coded
+        return float(self.box.to_natural([coded])[0])
 
     def coded(self, natural: float) -> float:
         """Natural value -> coded level."""
-        return (natural - 0.5 * (self.low + self.high)) / (0.5 * (self.high - self.low))
+        return float(self.box.to_coded([natural])[0])
 
 
 @dataclass(frozen=True)
@@ -210,6 +97,11 @@ class Scenario:
     target: Target | None
     calibration: Calibration
     machine: Machine
+
+    @property
+    def box(self) -> Box:
+        """The box of every factor, in the scenario's order."""
+        return Box.from_factors(self.factors)
 
     def factor(self, fid: str) -> Factor:
         """The factor with id ``fid``."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from barleydem.engines import Engine
-from barleydem.scenario import spec
+from barleydem.fields import spec
 from barleydem.virtual.base import ResultError, VirtualTest
 
 HERE = Path(__file__).resolve().parent

@@ -80,7 +80,7 @@ import pandas as pd
 from .. import stem as stemgen
 from ..dumps import DumpError, read_columns, read_markers
 from ..responses import bend as reducer
-from ..scenario import ScenarioError, spec
+from ..fields import ScenarioError, spec
 from ..templates import render
 from .base import ResultError, VirtualTest, check_echo
 

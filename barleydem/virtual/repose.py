@@ -11,7 +11,7 @@ import numpy as np
 from .. import geometry
 from ..dumps import read_dump, read_markers
 from ..responses import repose as reducer
-from ..scenario import ScenarioError, spec
+from ..fields import ScenarioError, spec
 from ..templates import render
 from .base import ResultError, VirtualTest, check_echo
 
