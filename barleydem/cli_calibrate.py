@@ -21,10 +21,11 @@ import click
 from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
 from .engines import EngineNotFound
 from .scenario import ScenarioError, load
+from .virtual import get_test
 
 log = logging.getLogger(__name__)
 
-#: mode -> (virtual test, default scenario)
+#: mode -> (virtual test, default scenario); a test whose ``calibration_mode`` is the mode is accepted too
 TESTS: dict[str, tuple[str, str]] = {"rigid": ("repose", "quick-rigid"), "flexible": ("bend", "quick-flexible")}
 #: rigid-calibration parameters that carry over to the bend test as stem-steel contacts
 CONTACT_PARAMS = ("restitution_sw", "friction_sw", "rolling_sw")
@@ -129,7 +130,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
         sc = load(scenario_name or default)
     except ScenarioError as exc:
         raise click.UsageError(str(exc)) from None
-    if sc.test != test:
+    if sc.test != test and get_test(sc.test).calibration_mode != mode:
         raise click.UsageError(f"{sc.source}: scenario {sc.name!r} is a {sc.test!r} scenario; "
                                f"`calibrate {mode}` needs test {test!r}")
     if sc.target is None or not sc.factors:

@@ -6,7 +6,9 @@
 folders, FAILED.json, resume) are exercised; the response is an analytic function of
 the parameters with seeded noise (see ``fake_dem.py``), so the optimum is known.
 
-:func:`install` registers both (pytest ``monkeypatch`` or, in a subprocess, directly).
+:func:`install` registers both through barleydem's registries (``register_test``,
+``register_engine``); ``calibrate rigid`` accepts the fake test because it says so
+(``calibration_mode = "rigid"``).
 """
 from __future__ import annotations
 
@@ -71,6 +73,7 @@ class FakeTest(VirtualTest):
 
     name = "fake"
     engine = "fakedem"
+    calibration_mode = "rigid"      # `barleydem calibrate rigid` accepts fake scenarios
     Params = FakeParams
     RESPONSES = ("y",)
 
@@ -91,32 +94,17 @@ class FakeTest(VirtualTest):
 
 
 def install(monkeypatch=None) -> None:
-    """Register the fake test (``"fake"``) and engine (``"fakedem"``); rigid -> fake in the CLI."""
-    import barleydem.engines as engines
-    import barleydem.runner as runner
-    import barleydem.virtual as virtual
-    from barleydem import cli_calibrate
+    """Register the fake test (``"fake"``) and engine (``"fakedem"``) in barleydem's registries.
 
-    orig = engines.get_engine
-    if getattr(orig, "_fake", False):
-        return
+    ``monkeypatch`` is accepted for older callers and not needed: the names are the fake's
+    own, so registering them for the rest of the process changes nothing else.
+    """
+    from barleydem.engines import register_engine
+    from barleydem.virtual import register_test
 
-    def get_engine(name: str, executable: str = "") -> Engine:
-        if name == "fakedem":
-            return FakeEngine(executable)
-        return orig(name, executable)
-
-    get_engine._fake = True
     sys.modules.setdefault("fake_engine", sys.modules[__name__])
-    if monkeypatch is None:
-        virtual._REGISTRY["fake"] = "fake_engine:FakeTest"
-        engines.get_engine = runner.get_engine = get_engine
-        cli_calibrate.TESTS["rigid"] = ("fake", "fake-plane")
-    else:
-        monkeypatch.setitem(virtual._REGISTRY, "fake", "fake_engine:FakeTest")
-        monkeypatch.setattr(engines, "get_engine", get_engine)
-        monkeypatch.setattr(runner, "get_engine", get_engine)
-        monkeypatch.setitem(cli_calibrate.TESTS, "rigid", ("fake", "fake-plane"))
+    register_test("fake", FakeTest)
+    register_engine("fakedem", FakeEngine)
 
 
 def invocations(path: Path) -> list[str]:

@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import pytest
 
 from barleydem.engines import EngineFailed, EngineNotFound, EngineTimeout, LostAtoms, get_engine
+from barleydem.engines import base
 from barleydem.engines import lammps as L
+from barleydem.virtual.bend import check_atom_count
 
 pytestmark = pytest.mark.engine
 
@@ -66,20 +69,32 @@ def test_timeout_kills_the_engine(tmp_path):
 
 
 def test_vanished_atoms_are_caught_by_the_start_end_counts(tmp_path):
+    # the engine knows nothing of the template's markers; the bend test checks them
     (tmp_path / "in.lose").write_text(LOSING_INPUT)
+    er = get_engine("lammps").run(tmp_path, "in.lose", timeout=60)
     with pytest.raises(LostAtoms, match="2 atoms at the start, 1 at the end"):
-        get_engine("lammps").run(tmp_path, "in.lose", timeout=60)
+        check_atom_count(Path(er.log_path), tmp_path)
 
 
 def test_atom_count_check_on_logs(tmp_path):
     log = tmp_path / "log"
     log.write_text("BARLEYDEM_START atoms=10 bonds=3\nBARLEYDEM_END ended_by=drop atoms=10\n")
-    L.check_atom_count(log)
+    check_atom_count(log)
     log.write_text("BARLEYDEM_START atoms=10\nBARLEYDEM_END ended_by=drop atoms=9\n")
     with pytest.raises(LostAtoms):
-        L.check_atom_count(log)
+        check_atom_count(log)
     log.write_text("no markers here\n")
-    L.check_atom_count(log)
+    check_atom_count(log)
+    check_atom_count(tmp_path / "missing.log")
+
+
+def test_engine_version_is_asked_once_per_executable(monkeypatch):
+    calls = []
+    monkeypatch.setattr(L.Lammps, "_probe_version", lambda self: calls.append(1) or "probe")
+    monkeypatch.setattr(base, "_VERSIONS", {})
+    assert get_engine("lammps").version() == "probe"
+    assert get_engine("lammps").version() == "probe"      # a new Engine object, no new probe
+    assert len(calls) == 1
 
 
 def test_missing_bond_atoms_count_as_lost():

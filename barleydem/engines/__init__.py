@@ -1,17 +1,50 @@
-"""DEM engines run as subprocesses: LIGGGHTS (repose) and LAMMPS (bend)."""
+"""DEM engines run as subprocesses: LIGGGHTS (repose) and LAMMPS (bend).
+
+Engines are found by name in one registry (:func:`register_engine`, :func:`get_engine`),
+the same style as the virtual tests' (:func:`barleydem.virtual.register_test`).
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Callable
+
 from .base import (Engine, EngineError, EngineFailed, EngineNotFound, EngineRun, EngineTimeout,
                    LostAtoms)
 
 __all__ = ["Engine", "EngineError", "EngineFailed", "EngineNotFound", "EngineRun", "EngineTimeout",
-           "LostAtoms", "get_engine"]
+           "LostAtoms", "get_engine", "register_engine", "engine_names"]
+
+#: engine name -> factory ``f(executable) -> Engine``, or ``"module:Class"`` imported when first used
+_REGISTRY: dict[str, Callable[[str], Engine] | str] = {
+    "liggghts": "barleydem.engines.liggghts:Liggghts",
+    "lammps": "barleydem.engines.lammps:Lammps",
+}
+
+
+def register_engine(name: str, factory: Callable[[str], Engine] | str) -> None:
+    """Make ``get_engine(name, executable)`` return ``factory(executable)``.
+
+    Parameters
+    ----------
+    name : str
+        Engine name (a virtual test's ``engine`` attribute).
+    factory : callable or str
+        An Engine subclass or any callable taking the executable, or ``"module:Class"``.
+    """
+    _REGISTRY[name] = factory
+
+
+def engine_names() -> list[str]:
+    """Names of every registered engine."""
+    return list(_REGISTRY)
 
 
 def get_engine(name: str, executable: str = "") -> Engine:
-    """The engine called ``name`` ("liggghts" or "lammps")."""
-    if name == "liggghts":
-        from .liggghts import Liggghts
-        return Liggghts(executable)
-    if name == "lammps":
-        from .lammps import Lammps
-        return Lammps(executable)
-    raise KeyError(f"unknown engine {name!r}; known: liggghts, lammps")
+    """The engine called ``name`` (e.g. "liggghts" or "lammps")."""
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown engine {name!r}; known: {', '.join(_REGISTRY)}")
+    factory = _REGISTRY[name]
+    if isinstance(factory, str):
+        mod, cls = factory.split(":")
+        factory = getattr(importlib.import_module(mod), cls)
+    return factory(executable)

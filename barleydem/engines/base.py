@@ -13,6 +13,7 @@ import re
 import shutil
 import signal
 import subprocess
+import threading
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -93,6 +94,10 @@ def tail(path: Path, n: int = TAIL_LINES) -> str:
     return "\n".join(data.splitlines()[-n:])
 
 
+#: (engine class, executable path) -> version string, for the life of the process
+_VERSIONS: dict[tuple[str, str], str] = {}
+_VERSIONS_LOCK = threading.Lock()
+
 _ERROR = re.compile(r"^(ERROR(?: on proc \d+)?:.*)$", re.MULTILINE)
 _LOST = re.compile(r"(Lost atoms|Lost bonds|lost atoms)[^\n]*", re.IGNORECASE)
 
@@ -134,9 +139,17 @@ class Engine(ABC):
         """Ask the executable for its version string."""
 
     def version(self) -> str:
-        """The engine's version string (cached)."""
+        """The engine's version string, asked once per executable per process.
+
+        Every run's id includes the version, so without the cache each run (cached ones
+        included) would start the executable once more just to ask.
+        """
         if self._version is None:
-            self._version = self._probe_version()
+            key = (type(self).__qualname__, self.executable())
+            with _VERSIONS_LOCK:
+                if key not in _VERSIONS:
+                    _VERSIONS[key] = self._probe_version()
+                self._version = _VERSIONS[key]
         return self._version
 
     def _run_probe(self, argv: list[str], stdin: str = "") -> str:

@@ -4,14 +4,10 @@ The executable is ``$BARLEYDEM_LAMMPS``, else ``lmp`` on PATH, else the ``lmp`` 
 PyPI ``lammps`` wheel ships inside its package folder.  Runs are serial (one core each);
 parallelism comes from running independent runs side by side.
 
-Besides the protocol's checks (exit status, ``ERROR`` lines, "Lost atoms"), two LAMMPS
-specific ones:
-
-* BPM inputs use ``thermo_modify lost/bond ignore`` (a broken bond keeps a type-0 entry
-  whose partner may be far away), which hides lost bonds and, with ``lost ignore``, lost
-  atoms.  A template therefore prints ``BARLEYDEM_START atoms=N`` before and
-  ``BARLEYDEM_END ... atoms=N`` after the run; a different count raises :class:`LostAtoms`.
-* "Bond atoms missing" / "Bond atom missing" (when not ignored) also raise :class:`LostAtoms`.
+Besides the protocol's checks (exit status, ``ERROR`` lines, "Lost atoms"), "Bond atoms
+missing" / "Bond atom missing" (when not ignored) also raise :class:`LostAtoms`.  What a
+template prints (the bend template's atom counts before and after the run) is checked by
+the virtual test that owns the template (:func:`barleydem.virtual.bend.check_atom_count`).
 
 The ``lmp`` that ``pip install lammps`` puts on PATH is a Python script that starts the real
 binary as a *child* process.  The parent-death signal that makes an engine die with a
@@ -26,13 +22,10 @@ import os
 import re
 import shutil
 from pathlib import Path
-from typing import Callable
 
-from .base import Engine, EngineRun, LostAtoms, tail
+from .base import Engine
 
 _VERSION = re.compile(r"Large-scale Atomic/Molecular Massively Parallel Simulator - ([^\n]+)")
-_ATOMS_START = re.compile(r"^BARLEYDEM_START\b.*?\batoms=(\d+)", re.MULTILINE)
-_ATOMS_END = re.compile(r"^BARLEYDEM_END\b.*?\batoms=(\d+)", re.MULTILINE)
 _BOND_MISSING = re.compile(r"Bond atoms? missing[^\n]*", re.IGNORECASE)
 
 
@@ -128,29 +121,6 @@ class Lammps(Engine):
             m = _BOND_MISSING.search(text)
             lost = m.group(0) if m else None
         return err, lost
-
-    def run(self, run_dir: Path | str, input_name: str, timeout: float, log_name: str = "log.engine",
-            progress: Callable[[Path], None] | None = None, poll_s: float = 5.0) -> EngineRun:
-        """Run as :meth:`Engine.run`, then compare the atom counts printed before and after."""
-        er = super().run(run_dir, input_name, timeout, log_name, progress, poll_s)
-        check_atom_count(Path(er.log_path), Path(run_dir))
-        return er
-
-
-def check_atom_count(log_path: Path, run_dir: Path | None = None) -> None:
-    """Raise :class:`LostAtoms` if the log's ``BARLEYDEM_END atoms=`` differs from ``BARLEYDEM_START``.
-
-    Logs without the markers (inputs that do not print them) pass.
-    """
-    try:
-        text = log_path.read_text(errors="replace")
-    except OSError:
-        return
-    start = _ATOMS_START.findall(text)
-    end = _ATOMS_END.findall(text)
-    if start and end and int(start[0]) != int(end[-1]):
-        raise LostAtoms(f"lammps lost particles: {start[0]} atoms at the start, {end[-1]} at the end",
-                        run_dir, tail(log_path))
 
 
 def which_lmp() -> str | None:

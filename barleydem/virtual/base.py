@@ -24,6 +24,9 @@ class VirtualTest(ABC):
     templates: tuple[str, ...] = ()
     Params: type = object
     RESPONSES: tuple[str, ...] = ()
+    #: ``barleydem calibrate`` mode ("rigid" / "flexible") that accepts this test besides the
+    #: mode's own test (repose / bend); empty for none
+    calibration_mode: str = ""
 
     def template_hash(self) -> str:
         """Hash of every template this test renders (part of each run id)."""

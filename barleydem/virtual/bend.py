@@ -72,13 +72,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
 from .. import stem as stemgen
 from ..dumps import DumpError, read_columns, read_markers
+from ..engines.base import LostAtoms, tail
 from ..responses import bend as reducer
 from ..fields import ScenarioError, spec
 from ..templates import render
@@ -290,6 +291,7 @@ class BendTest(VirtualTest):
         st = self.build_stem(p, seed)
         der = self.derived(p, st)
         markers = read_markers(run_dir / "log.engine")
+        check_atom_count(markers, run_dir)
         check_echo(markers["params"], der, run_dir)
         end = markers["events"].get("END")
         start = markers["events"].get("START")
@@ -377,6 +379,35 @@ class BendTest(VirtualTest):
     def beam_theory_stiffness(self, p: BendParams, st: stemgen.Stem | None = None) -> float:
         """48 E I / L^3 with E I of the bond lattice (see :meth:`beam_theory`)."""
         return self.beam_theory(p)["stiffness_N_per_m"]
+
+
+def check_atom_count(log: Path | Mapping[str, Any], run_dir: Path | None = None) -> None:
+    """Raise :class:`LostAtoms` when the template's ``BARLEYDEM_END atoms=`` differs from ``BARLEYDEM_START``.
+
+    The bend input uses ``thermo_modify lost/bond ignore`` (a broken bond keeps a type-0
+    entry whose partner may be far away), which hides lost bonds and, with ``lost ignore``,
+    lost atoms; so the template prints the atom count before and after the run.
+
+    Parameters
+    ----------
+    log : path or dict
+        The engine log, or its :func:`barleydem.dumps.read_markers` result.
+    run_dir : path, optional
+        Named in the error (its ``log.engine`` tail is attached).
+    Logs without the markers pass.
+    """
+    if not isinstance(log, Mapping):
+        try:
+            log = read_markers(log)
+        except DumpError:
+            return
+    start, end = log["events"].get("START", {}), log["events"].get("END", {})
+    if "atoms" not in start or "atoms" not in end:
+        return
+    n0, n1 = int(float(start["atoms"])), int(float(end["atoms"]))
+    if n0 != n1:
+        raise LostAtoms(f"lammps lost particles: {n0} atoms at the start, {n1} at the end",
+                        run_dir, tail(Path(run_dir) / "log.engine") if run_dir is not None else "")
 
 
 def read_broken(path: Path, dt: float, curve: pd.DataFrame) -> pd.DataFrame:
