@@ -22,17 +22,19 @@ cannot tell from that noise:
   :data:`MAX_BOX_MOVES` times) instead of returning a corner;
 * verification: ``verify_runs`` new seeds at the chosen and at the rounded point.
 
-:func:`run_calibration` returns an :class:`Outcome` whose ``record`` is the content of
-``calibration.json``; :mod:`barleydem.report` turns it into ``report.md``.
+The decisions are pure functions of the fits (:func:`screen`, :func:`box_reach`,
+:func:`lack_of_fit`, and :func:`barleydem.optimize.solve_target`'s reachability);
+:func:`run_calibration` is the thin driver that runs the stages and fills the typed
+:class:`barleydem.calrecord.CalibrationRecord` (its ``write`` is the one writer of
+``calibration.json``); :mod:`barleydem.report` turns the record into ``report.md``.
 """
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -40,52 +42,24 @@ import numpy as np
 from scipy import stats
 
 from . import design, optimize, surface
+from .box import Box
+from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
+                        Verification, num)
 from .campaign import Campaign, param_limits
 
 log = logging.getLogger(__name__)
 
 __all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "Outcome", "run_calibration", "rsm_design", "physical_band",
-           "verification_stats", "detectable_effect"]
+           "verification_stats", "detectable_effect", "screen", "box_reach", "lack_of_fit", "write_json"]
 
 MAX_BOX_MOVES = 2
 #: statuses of a campaign that ended without a calibrated parameter set
 STOP_STATUSES = ("no_significant_effect", "outside_box", "path_limit", "path_not_reached", "analysis_failed")
+#: what :func:`run_calibration` returns (the typed record; ``calibration.json`` is its ``to_dict``)
+Outcome = CalibrationRecord
 
 
-@dataclass
-class Outcome:
-    """A calibration's result: the JSON record plus the objects the report draws.
-
-    Attributes
-    ----------
-    record : dict
-        Content of ``calibration.json``.
-    pb_fit : SurfaceFit or None
-    pb_threshold : float
-        Smallest effect distinguishable from noise at ``alpha``.
-    path : list of dict
-        Per path point: step, natural values, mean, sd, n.
-    bbd : list of dict
-        Per Box-Behnken stage: ``full``, ``reduced`` (SurfaceFit), ``box`` (low, high),
-        ``solution`` (TargetSolution), ``stage`` name.
-    verification : dict
-        ``{"chosen": [values], "rounded": [values]}``.
-    """
-
-    record: dict[str, Any]
-    pb_fit: Any = None
-    pb_threshold: float = math.nan
-    path: list[dict[str, Any]] = field(default_factory=list)
-    bbd: list[dict[str, Any]] = field(default_factory=list)
-    verification: dict[str, list[float]] = field(default_factory=dict)
-
-    @property
-    def status(self) -> str:
-        """``calibrated`` or one of :data:`STOP_STATUSES`."""
-        return self.record["status"]
-
-
-# ------------------------------------------------------------------ helpers
+# ------------------------------------------------------------------ pure helpers and decisions
 def rsm_design(k: int, centers: int) -> tuple[np.ndarray, str]:
     """Second-order design in coded units for ``k`` factors plus ``centers`` centre points.
 
@@ -99,8 +73,7 @@ def rsm_design(k: int, centers: int) -> tuple[np.ndarray, str]:
     if k >= 3:
         return design.box_behnken(k, centers), "Box-Behnken"
     if k == 2:
-        pts = [p for p in itertools.product((-1.0, 0.0, 1.0), repeat=2) if p != (0.0, 0.0)]
-        return np.vstack([np.array(pts), np.zeros((centers, 2))]), "3x3 face-centred (2 factors)"
+        return design.face_centred(2, centers), "3x3 face-centred (2 factors)"
     return np.vstack([[[-1.0], [1.0]], np.zeros((max(centers, 1), 1))]), "three-level (1 factor)"
 
 
@@ -138,12 +111,62 @@ def verification_stats(values, target) -> dict[str, Any]:
     return out
 
 
-def _num(v):
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
+@dataclass(frozen=True)
+class ScreenDecision:
+    """What the screening fit says: which factors act, and how much noise there is."""
+
+    significant: list[str]
+    p: dict[str, float]
+    effects: dict[str, float]
+    threshold: float
+    seed_sd: float
+    pure_error: bool
+
+
+def screen(fit, factors: list[str], alpha: float) -> ScreenDecision:
+    """Significant factors of a first-order fit (p < alpha), their effects and the noise level."""
+    p = {f: float(fit.anova.loc[f, "p"]) for f in factors}
+    effects = fit.effects or {f: 2.0 * fit.coef_coded[f] for f in factors}
+    has_pe = math.isfinite(fit.pure_error_sd)
+    return ScreenDecision([f for f in factors if p[f] < alpha], p, effects, detectable_effect(fit, alpha),
+                          fit.pure_error_sd if has_pe else fit.std_dev, has_pe)
+
+
+@dataclass(frozen=True)
+class Reach:
+    """What a first-order model over the screening box predicts about the target."""
+
+    low: float
+    high: float
+    inside: bool
+    steps_needed: float | None     # along the steepest path, when the target is outside
+    far: dict[str, float]          # natural values that far along the path
+
+
+def box_reach(fit, sig: list[str], target: float, step: float, box: Box) -> Reach:
+    """Range of the first-order prediction over the box; when it misses the target, how far the path must go."""
+    b0 = fit.coef_coded["Intercept"]
+    b = np.array([fit.coef_coded[f] for f in sig])
+    lo, hi = b0 - np.abs(b).sum(), b0 + np.abs(b).sum()
+    if lo <= target <= hi:
+        return Reach(lo, hi, True, None, {})
+    direction = design.path_direction(b0, target)
+    need = abs(target - b0) / (step * float(np.sum(b ** 2) / np.max(np.abs(b))))
+    delta = design.steepest_path(b, step, direction, 1)[0]  # one step, coded
+    return Reach(lo, hi, False, need, box.subset(sig).point(need * delta))
+
+
+def lack_of_fit(full, alpha: float) -> tuple[str, float]:
+    """``("significant", p)``, ``("untestable", nan)`` (identical replicates) or ``("", p)``."""
+    if "lack_of_fit" not in full.anova.index:
+        return "", math.nan
+    p = full.anova["p"].get("lack_of_fit", math.nan)
+    if math.isfinite(p) and p < alpha:
+        return "significant", p
+    if not math.isfinite(p) and full.anova.loc["lack_of_fit", "df"] > 0:
+        # a lack-of-fit row with df but no p: surface.fit_coded found the replicates identical
+        return "untestable", p
+    return "", p
 
 
 def _limits_violation(sc, values: dict[str, float]) -> list[str]:
@@ -156,15 +179,19 @@ def _limits_violation(sc, values: dict[str, float]) -> list[str]:
     return bad
 
 
+def _fixed_values(sc, sig: list[str]) -> dict[str, float]:
+    return {f.id: f.natural(0.0) for f in sc.factors if f.id not in sig}
+
+
 class _Stop(Exception):
     def __init__(self, status: str, message: str) -> None:
         super().__init__(message)
         self.status, self.message = status, message
 
 
-# ------------------------------------------------------------------ the sequence
+# ------------------------------------------------------------------ the driver
 def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
-                    notify: Callable[[str], None] | None = None) -> Outcome:
+                    notify: Callable[[str], None] | None = None) -> CalibrationRecord:
     """Run (or resume) the whole calibration of ``camp.sc`` in campaign ``camp``.
 
     Parameters
@@ -178,9 +205,9 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
 
     Returns
     -------
-    Outcome
+    CalibrationRecord
         ``status`` is ``calibrated`` or one of :data:`STOP_STATUSES`, with a plain
-        ``message``.
+        ``message``; ``write(path)`` writes ``calibration.json``.
 
     Raises
     ------
@@ -195,165 +222,160 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     if not sc.factors:
         raise ValueError(f"{sc.source}: the scenario has no [factors.*]")
     t_start = time.monotonic()
-    tgt, cal = sc.target, sc.calibration
-    rec: dict[str, Any] = {
-        "scenario": {"name": sc.name, "test": sc.test, "hash": camp.hash, "source": sc.source},
-        "status": "running", "message": "", "messages": [],
-        "target": {"response": tgt.response, "value": tgt.value, "cv_percent": tgt.cv_percent,
-                   "values": list(tgt.values), "band": list(physical_band(tgt)[:2]),
-                   "band_from": physical_band(tgt)[2]},
-        "factors": {f.id: {"param": f.param, "low": f.low, "high": f.high, "label": f.label} for f in sc.factors},
-        "calibration_settings": dataclasses.asdict(cal),
-        "failure_policy": {"policy": camp.policy, "max_retries": camp.max_retries},
-        "significant": [], "fixed": {}, "stages": {}, "anova": {},
-    }
-    if contacts:
-        rec["contacts"] = contacts
-    out = Outcome(rec)
+    record = _new_record(camp, contacts)
+
     def note(m: str) -> None:
-        rec["messages"].append(m)
+        record.messages.append(m)
         log.info(m)
         if notify is not None:
             notify(m)
 
     try:
-        sig, fit = _screening(camp, out, note)
-        path_nat, path_resp = _path(camp, out, sig, fit, note)
-        sol, box, sig_vals = _bbd(camp, out, sig, path_nat, path_resp, fit, note)
-        _verify(camp, out, sig, sol, note)
-        rec["status"] = "calibrated"
-        v = rec["verification"]
-        rec["message"] = (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in rec['chosen'].items())} "
-                          f"(predicted {rec['predicted']['chosen']:.4g}); verification mean "
-                          f"{v['chosen']['mean']:.4g} ({v['chosen']['rel_error_percent']:+.2f} % from "
-                          f"{tgt.value:g}, {'within' if v['chosen']['within_scatter'] else 'outside'} the "
-                          f"physical scatter)")
+        sig, fit = _screening(camp, record, note)
+        path_nat, path_resp = _path(camp, record, sig, fit, note)
+        sol = _surfaces(camp, record, sig, path_nat, path_resp, note)
+        _verify(camp, record, sig, sol, note)
+        record.status, record.message = "calibrated", _calibrated_message(record, sc.target.value)
     except _Stop as stop:
-        rec["status"], rec["message"] = stop.status, stop.message
+        record.status, record.message = stop.status, stop.message
         log.info("calibration stopped (%s): %s", stop.status, stop.message)
     except ValueError as exc:  # a fit that the remaining runs cannot support (e.g. after drops)
         log.exception("analysis failed")
-        rec["status"], rec["message"] = "analysis_failed", f"the analysis failed: {exc}"
-    _finish(camp, rec, t_start)
-    return out
+        record.status, record.message = "analysis_failed", f"the analysis failed: {exc}"
+    record.totals = _totals(camp, t_start)
+    return record
 
 
-def _finish(camp: Campaign, rec: dict, t_start: float) -> None:
-    counts = {st.name: st.n_runs for st in camp.stages}
-    rec["run_counts"] = counts
-    rec["runs_total"] = int(sum(counts.values()))
-    rec["stage_summaries"] = {st.name: st.summary() for st in camp.stages}
-    allrecs = [r for st in camp.stages for r in st.records if r.status == "ok"]
+def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
+    sc, tgt = camp.sc, camp.sc.target
+    lo, hi, how = physical_band(tgt)
+    return CalibrationRecord(
+        scenario={"name": sc.name, "test": sc.test, "hash": camp.hash, "source": sc.source},
+        target={"response": tgt.response, "value": tgt.value, "cv_percent": tgt.cv_percent,
+                "values": list(tgt.values), "band": [lo, hi], "band_from": how},
+        factors={f.id: {"param": f.param, "low": f.low, "high": f.high, "label": f.label} for f in sc.factors},
+        settings=dataclasses.asdict(sc.calibration),
+        failure_policy={"policy": camp.policy, "max_retries": camp.max_retries},
+        contacts=contacts or None)
+
+
+def _calibrated_message(record: CalibrationRecord, target: float) -> str:
+    v = record.verification["chosen"].stats
+    return (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
+            f"(predicted {record.choice.predicted['chosen']:.4g}); verification mean "
+            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from "
+            f"{target:g}, {'within' if v['within_scatter'] else 'outside'} the "
+            f"physical scatter)")
+
+
+def _totals(camp: Campaign, t_start: float) -> Totals:
+    ok_runs = [run for stage in camp.stages for run in stage.records if run.status == "ok"]
     fails = camp.failures()
-    rec["failures"] = {"count": len(fails), "dropped": sum(st.n_dropped for st in camp.stages),
-                       "attempts": fails}
-    rec["wall_s"] = round(time.monotonic() - t_start, 3)
-    rec["engine_wall_s_total"] = round(sum(r.wall_s for r in allrecs), 3)
-    rec["engine_cpu_s_total"] = round(sum(r.engine_cpu_s for r in allrecs), 3)
-    rec["engine_runs_this_invocation"] = int(sum(st.n_engine_runs for st in camp.stages))
+    return Totals(
+        run_counts={stage.name: stage.n_runs for stage in camp.stages},
+        stage_summaries={stage.name: stage.summary() for stage in camp.stages},
+        failures={"count": len(fails), "dropped": sum(stage.n_dropped for stage in camp.stages), "attempts": fails},
+        wall_s=round(time.monotonic() - t_start, 3),
+        engine_wall_s_total=round(sum(run.wall_s for run in ok_runs), 3),
+        engine_cpu_s_total=round(sum(run.engine_cpu_s for run in ok_runs), 3),
+        engine_runs_this_invocation=int(sum(stage.n_engine_runs for stage in camp.stages)))
 
 
-def _fixed_values(sc, sig: list[str]) -> dict[str, float]:
-    return {f.id: f.natural(0.0) for f in sc.factors if f.id not in sig}
-
-
-def _screening(camp: Campaign, out: Outcome, note):
-    sc, cal, tgt, rec = camp.sc, camp.sc.calibration, camp.sc.target, out.record
-    fids = [f.id for f in sc.factors]
-    low = np.array([f.low for f in sc.factors])
-    high = np.array([f.high for f in sc.factors])
+# ------------------------------------------------------------------ screening
+def _screening(camp: Campaign, record: CalibrationRecord, note):
+    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
+    box = sc.box
+    fids = list(box.names)
     D = design.plackett_burman(len(fids), cal.pb_runs)
-    pts = [{f.id: float(f.natural(z)) for f, z in zip(sc.factors, row)} for row in D]
-    st = camp.run_stage("pb", pts, D, fids, low, high)
-    z, y = st.long()
-    fit = surface.fit_coded(z, y, fids, model="linear", low=low, high=high, response=tgt.response)
-    thr = detectable_effect(fit, cal.alpha)
-    pvals = {f: float(fit.anova.loc[f, "p"]) for f in fids}
-    effects = fit.effects or {f: 2.0 * fit.coef_coded[f] for f in fids}
-    sig = [f for f in fids if pvals[f] < cal.alpha]
-    has_pe = math.isfinite(fit.pure_error_sd)
-    seed_sd = fit.pure_error_sd if has_pe else fit.std_dev
-    out.pb_fit, out.pb_threshold = fit, thr
-    rec["anova"]["pb"] = fit.to_dict()
-    rec["stages"]["pb"] = {
-        "stage": st.name, "design": f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, "
-                                    f"{st.replicates} seeds per run",
-        "effects": {f: _num(effects[f]) for f in fids}, "p": {f: _num(pvals[f]) for f in fids},
-        "seed_sd": _num(seed_sd),
-        "seed_sd_from": ("pure error (seed-to-seed scatter)" if has_pe else
-                         "residual sd: no seed replicates, so this is model misfit plus any seed noise"),
-        "smallest_detectable_effect": _num(thr), "alpha": cal.alpha, "significant": sig,
-        "runs": st.n_runs,
-    }
-    rec["significant"] = sig
-    rec["fixed"] = _fixed_values(sc, sig)
-    if not sig:
-        big = max(fids, key=lambda f: abs(effects[f]))
+    stage = camp.run_stage("pb", [box.point(row) for row in D], D, fids, box.low, box.high)
+    z, y = stage.long()
+    fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
+    d = screen(fit, fids, cal.alpha)
+    record.screening = Screening(
+        stage.name, f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, {stage.replicates} seeds per run",
+        {f: d.effects[f] for f in fids}, d.p, d.seed_sd,
+        "pure error (seed-to-seed scatter)" if d.pure_error else
+        "residual sd: no seed replicates, so this is model misfit plus any seed noise",
+        d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
+    record.significant, record.fixed = d.significant, _fixed_values(sc, d.significant)
+    noise = "seed" if d.pure_error else "residual"
+    if not d.significant:
+        big = max(fids, key=lambda f: abs(d.effects[f]))
         raise _Stop("no_significant_effect",
                     f"no factor has an effect that can be told from the seed-to-seed noise at alpha = "
-                    f"{cal.alpha:g}: the largest effect is {big} = {effects[big]:+.4g} (p = {pvals[big]:.3g}), "
-                    f"the smallest detectable effect is {thr:.4g} and the {'seed' if has_pe else 'residual'} "
-                    f"sd is {seed_sd:.4g} "
+                    f"{cal.alpha:g}: the largest effect is {big} = {d.effects[big]:+.4g} (p = {d.p[big]:.3g}), "
+                    f"the smallest detectable effect is {d.threshold:.4g} and the {noise} sd is {d.seed_sd:.4g} "
                     f"({len(y)} runs). No direction is taken; more seeds per point "
                     f"(calibration.replicates) or wider factor ranges are needed.")
-    note(f"screening: significant at alpha = {cal.alpha:g}: {', '.join(sig)} "
-         f"({'seed sd' if has_pe else 'residual sd'} {seed_sd:.4g}, smallest detectable effect {thr:.4g})")
-
-    # can the first-order model reach the target, and how far out?
-    b0 = fit.coef_coded["Intercept"]
-    b = np.array([fit.coef_coded[f] for f in sig])
-    lo_box, hi_box = b0 - np.abs(b).sum(), b0 + np.abs(b).sum()
-    rec["stages"]["pb"]["predicted_box_range"] = [_num(lo_box), _num(hi_box)]
-    if not lo_box <= tgt.value <= hi_box:
-        direction = design.path_direction(b0, tgt.value)
-        per_step = cal.path_step * float(np.sum(b ** 2) / np.max(np.abs(b)))
-        need = abs(tgt.value - b0) / per_step
-        side = "above the maximum" if tgt.value > hi_box else "below the minimum"
-        extreme = hi_box if tgt.value > hi_box else lo_box
-        ratio = (f"; the target is {tgt.value / extreme:.3g} x the box's predicted "
-                 f"{'maximum' if tgt.value > hi_box else 'minimum'}") if extreme > 0 and tgt.value > 0 else ""
-        delta = design.steepest_path(b, cal.path_step, direction, 1)[0]  # one step, coded
-        far = {f: float(sc.factor(f).natural(need * delta[j])) for j, f in enumerate(sig)}
-        msg = (f"the screening box cannot reach the target: the first-order model predicts "
-               f"{tgt.response} {lo_box:.4g} .. {hi_box:.4g} over the box and the target {tgt.value:g} "
-               f"lies {side}{ratio}")
-        bad = _limits_violation(sc, far)
-        rec["stages"]["pb"]["steps_needed"] = _num(need)
-        if need > cal.path_max_steps or bad:
-            reason = (f"Reaching it along the steepest path would take about {need:.3g} steps of "
-                      f"{cal.path_step:g} coded units (path_max_steps = {cal.path_max_steps})")
-            if bad:
-                reason += "; and it would leave the allowed ranges: " + "; ".join(bad)
-            raise _Stop("outside_box", f"{msg}. {reason}. Stopping after screening: the model (or the "
-                                       f"factor ranges) cannot produce the target; no corner of the box is "
-                                       f"offered as an answer.")
-        note(f"{msg}; the steepest path is extended beyond the box (about {need:.2g} steps needed)")
-    return sig, fit
+    note(f"screening: significant at alpha = {cal.alpha:g}: {', '.join(d.significant)} "
+         f"({noise} sd {d.seed_sd:.4g}, smallest detectable effect {d.threshold:.4g})")
+    _check_reach(sc, record, box_reach(fit, d.significant, tgt.value, cal.path_step, box), note)
+    return d.significant, fit
 
 
-def _path(camp: Campaign, out: Outcome, sig, fit, note):
-    sc, cal, tgt, rec = camp.sc, camp.sc.calibration, camp.sc.target, out.record
+def _check_reach(sc, record: CalibrationRecord, reach: Reach, note) -> None:
+    """Stop when the first-order model says the path cannot get to the target; else say how far it goes."""
+    cal, tgt = sc.calibration, sc.target
+    record.screening.predicted_box_range = [reach.low, reach.high]
+    if reach.inside:
+        return
+    above = tgt.value > reach.high
+    extreme = reach.high if above else reach.low
+    ratio = (f"; the target is {tgt.value / extreme:.3g} x the box's predicted "
+             f"{'maximum' if above else 'minimum'}") if extreme > 0 and tgt.value > 0 else ""
+    msg = (f"the screening box cannot reach the target: the first-order model predicts "
+           f"{tgt.response} {reach.low:.4g} .. {reach.high:.4g} over the box and the target {tgt.value:g} "
+           f"lies {'above the maximum' if above else 'below the minimum'}{ratio}")
+    bad = _limits_violation(sc, reach.far)
+    need = reach.steps_needed
+    record.screening.steps_needed = need
+    if need > cal.path_max_steps or bad:
+        reason = (f"Reaching it along the steepest path would take about {need:.3g} steps of "
+                  f"{cal.path_step:g} coded units (path_max_steps = {cal.path_max_steps})")
+        if bad:
+            reason += "; and it would leave the allowed ranges: " + "; ".join(bad)
+        raise _Stop("outside_box", f"{msg}. {reason}. Stopping after screening: the model (or the "
+                                   f"factor ranges) cannot produce the target; no corner of the box is "
+                                   f"offered as an answer.")
+    note(f"{msg}; the steepest path is extended beyond the box (about {need:.2g} steps needed)")
+
+
+# ------------------------------------------------------------------ steepest path
+def _path(camp: Campaign, record: CalibrationRecord, sig, fit, note):
+    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
+    box = sc.box.subset(sig)
     b0 = fit.coef_coded["Intercept"]
     coefs = [fit.coef_coded[f] for f in sig]
     direction = design.path_direction(b0, tgt.value)
-    coded_path = design.steepest_path(coefs, cal.path_step, direction, cal.path_max_steps)
-    fixed = _fixed_values(sc, sig)
-    centre = np.array([sc.factor(f).natural(0.0) for f in sig])
-    low = np.array([sc.factor(f).low for f in sig])
-    high = np.array([sc.factor(f).high for f in sig])
-    st = camp.run_stage("path", [], None, sig, low, high)
-    nat_pts, means = [], []
+    stage = camp.run_stage("path", [], None, sig, box.low, box.high)
+    record.path = SteepestPath(stage.name, "ascent" if direction > 0 else "descent", cal.path_step,
+                               dict(zip(sig, map(float, coefs))), _fixed_values(sc, sig))
+    means = _walk(camp, stage, record.path, box,
+                  design.steepest_path(coefs, cal.path_step, direction, cal.path_max_steps), direction, note)
+    passed = len(means) - 1
+    note(f"path: the mean passed the target at step {passed + 1} ({means[passed]:.4g} vs {tgt.value:g})")
+    # The start (PB centre, first-order prediction) is a path point.  The next, unrun step is
+    # appended as "beyond the target" so that, when the passing point is the best, the
+    # +1 level is that next path step (the study's rule) rather than a flagged extrapolation.
+    # Likewise the step before the start, so a best start gets its -1 level from the path.
+    one = design.steepest_path(coefs, cal.path_step, direction, len(means) + 1)
+    path_nat = np.vstack([box.to_natural(-one[0])[None, :], box.centre[None, :],
+                          np.array([[p.values[f] for f in sig] for p in record.path.points]),
+                          box.to_natural(one[-1])[None, :]])
+    path_resp = np.array([-direction * math.inf, b0, *means, direction * math.inf])
+    return path_nat, path_resp
+
+
+def _walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direction, note) -> list[float]:
+    """Run the path step by step until the replicate mean passes the target; the means."""
+    sc, tgt = camp.sc, camp.sc.target
+    means: list[float] = []
     left_box = False
-    info = {"stage": st.name, "direction": "ascent" if direction > 0 else "descent",
-            "step_coded": cal.path_step, "coef_coded": dict(zip(sig, map(float, coefs))),
-            "fixed": fixed, "points": []}
-    rec["stages"]["path"] = info
-    passed = None
     for j, zc in enumerate(coded_path):
-        nat = {f: float(sc.factor(f).natural(zc[i])) for i, f in enumerate(sig)}
+        nat = box.point(zc)
         bad = _limits_violation(sc, nat)
         if bad:
-            info["runs"] = st.n_runs
+            path.runs = stage.n_runs
             raise _Stop("path_limit",
                         f"the steepest path reached the edge of the allowed parameter range at step {j + 1} "
                         f"before {tgt.response} passed the target {tgt.value:g}: " + "; ".join(bad)
@@ -363,163 +385,123 @@ def _path(camp: Campaign, out: Outcome, sig, fit, note):
             left_box = True
             note(f"the path leaves the screening box at step {j + 1}: the target lies outside the screened "
                  f"ranges; the path is extended beyond the box")
-        camp.add_points(st, [{**fixed, **nat}], np.array([zc]), label=f"{st.name} step {j + 1}")
-        m, sd, n = st.point_means()[j]
+        camp.add_points(stage, [{**path.fixed, **nat}], np.array([zc]), label=f"{stage.name} step {j + 1}")
+        m, sd, n = stage.point_means()[j]
         if n == 0:
             raise _Stop("path_not_reached", f"every run of path step {j + 1} failed; the path cannot go on")
-        nat_pts.append([nat[f] for f in sig])
         means.append(m)
-        row = {"step": j + 1, "coded": [float(v) for v in zc], **nat, "mean": m, "sd": _num(sd), "n": n}
-        info["points"].append(row)
-        out.path.append(row)
-        passed = design.first_pass_index(means, tgt.value, direction)
-        if passed is not None:
-            break
-    info["runs"] = st.n_runs
-    if passed is None:
-        raise _Stop("path_not_reached",
-                    f"after {len(means)} steps (path_max_steps) the path's {tgt.response} "
-                    f"{means[-1]:.4g} has not passed the target {tgt.value:g}; the box cannot reach it within "
-                    f"the allowed steps. Raise calibration.path_max_steps or path_step (a new campaign).")
-    note(f"path: the mean passed the target at step {passed + 1} ({means[passed]:.4g} vs {tgt.value:g})")
-    # The start (PB centre, first-order prediction) is a path point.  The next, unrun step is
-    # appended as "beyond the target" so that, when the passing point is the best, the
-    # +1 level is that next path step (the study's rule) rather than a flagged extrapolation.
-    # Likewise the step before the start, so a best start gets its -1 level from the path.
-    one = design.steepest_path(coefs, cal.path_step, direction, len(means) + 1)
-    nxt_nat = [sc.factor(f).natural(one[-1][i]) for i, f in enumerate(sig)]
-    prv_nat = [sc.factor(f).natural(-one[0][i]) for i, f in enumerate(sig)]
-    path_nat = np.vstack([np.array(prv_nat)[None, :], centre[None, :], np.array(nat_pts),
-                          np.array(nxt_nat)[None, :]])
-    path_resp = np.array([-direction * math.inf, b0, *means, direction * math.inf])
-    return path_nat, path_resp
+        path.points.append(PathPoint(j + 1, [float(v) for v in zc], nat, m, sd, n))
+        if design.first_pass_index(means, tgt.value, direction) is not None:
+            path.runs = stage.n_runs
+            return means
+    path.runs = stage.n_runs
+    raise _Stop("path_not_reached",
+                f"after {len(means)} steps (path_max_steps) the path's {tgt.response} "
+                f"{means[-1]:.4g} has not passed the target {tgt.value:g}; the box cannot reach it within "
+                f"the allowed steps. Raise calibration.path_max_steps or path_step (a new campaign).")
 
 
-def _bbd(camp: Campaign, out: Outcome, sig, path_nat, path_resp, pb_fit, note):
-    sc, cal, tgt, rec = camp.sc, camp.sc.calibration, camp.sc.target, out.record
-    box = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
-    low, high = box.low.copy(), box.high.copy()
-    rec["stages"]["bbd"] = []
-    fixed = _fixed_values(sc, sig)
+# ------------------------------------------------------------------ response surfaces
+def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_resp, note):
+    """Box-Behnken (or its stand-in) around the best path point; move the box until the target is reachable."""
+    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
+    pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
+    box = Box(tuple(sig), pbox.low, pbox.high)
+    record.surfaces = []
     dec = None
     if cal.round_decimals:
-        idx = [i for i, f in enumerate(sc.factors) if f.id in sig]
-        dec = [cal.round_decimals[i] for i in idx]
+        dec = [cal.round_decimals[i] for i, f in enumerate(sc.factors) if f.id in sig]
     for move in range(MAX_BOX_MOVES + 1):
-        low, high = _clip_box(sc, sig, low, high, note)
-        D, dname = rsm_design(len(sig), cal.bbd_centers)
-        nat = design.coded_to_natural(D, low, high)
-        pts = [{**fixed, **{f: float(v) for f, v in zip(sig, row)}} for row in nat]
-        st = camp.run_stage("bbd", pts, D, sig, low, high)
-        z, y = st.long()
-        full = surface.fit_coded(z, y, sig, model="quadratic", low=low, high=high, response=tgt.response)
-        red = surface.reduce_model(full, alpha=cal.alpha)
-        entry = {"stage": st.name, "design": f"{dname}, {D.shape[0]} points x {st.replicates} seeds",
-                 "box": {f: [float(a), float(b)] for f, a, b in zip(sig, low, high)},
-                 "centre_from_path_step": int(box.best_index) - 1 if move == 0 else None,  # 0 = start
-                 "extrapolated_neighbour": bool(box.extrapolated) if move == 0 else None,
-                 "seed_sd": _num(full.pure_error_sd), "r2": _num(full.r2), "reduced_terms": list(red.terms),
-                 "dropped": list(red.dropped), "runs": st.n_runs}
-        rec["stages"]["bbd"].append(entry)
-        rec["anova"][f"{st.name}_full"] = full.to_dict()
-        rec["anova"][f"{st.name}_reduced"] = red.to_dict()
-        bentry = {"stage": st.name, "full": full, "reduced": red, "box": (low.copy(), high.copy())}
-        out.bbd.append(bentry)
-        if not red.terms:
-            raise _Stop("no_significant_effect",
-                        f"no term of the quadratic model on the {dname} box is significant at alpha = "
-                        f"{cal.alpha:g} (seed sd {full.pure_error_sd:.4g}): the response cannot be told from "
-                        f"noise over this box, so no optimum is offered. More seeds per point are needed.")
-        lof = full.anova["p"].get("lack_of_fit", math.nan) if "lack_of_fit" in full.anova.index else math.nan
-        if math.isfinite(lof) and lof < cal.alpha:
-            note(f"{st.name}: significant lack of fit of the quadratic model (p = {lof:.3g})")
-        elif "lack_of_fit" in full.anova.index and not math.isfinite(lof) \
-                and full.anova.loc["lack_of_fit", "df"] > 0:
-            # a lack-of-fit row with df but no p: surface.fit_coded found the replicates identical
-            entry["lack_of_fit_note"] = (
-                f"the replicated points gave identical responses (the model has no seeded randomness), so pure "
-                f"error is 0 and lack of fit cannot be tested; the residual sd {full.std_dev:.4g} is model misfit")
-            note(f"{st.name}: {entry['lack_of_fit_note']}")
-        sol = optimize.solve_target(red.predict, tgt.value, low=low, high=high, decimals=dec,
+        box = _clip_box(sc, box, note)
+        s = _surface_stage(camp, record, box, note, pbox if move == 0 else None)
+        sol = optimize.solve_target(s.reduced.predict, tgt.value, box=box, decimals=dec,
                                     sig_figs=None if dec else 2, seed=0)
-        bentry["solution"] = sol
-        entry["optimisation"] = {"status": sol.status, "message": sol.message,
-                                 "box_min": _num(sol.box_min), "box_max": _num(sol.box_max)}
+        s.solved(sol)
         if sol.reachable:
-            return sol, (low, high), sig
+            return sol
         if move == MAX_BOX_MOVES:
             raise _Stop("outside_box",
                         f"{sol.message}. After {MAX_BOX_MOVES} moves of the box toward the target the model "
                         f"still cannot reach it; no corner of the box is offered as an answer.")
-        centre = design.coded_to_natural(sol.nearest_extreme_coded, low, high)
-        half = (high - low) / 2.0
-        note(f"{st.name}: the box cannot reach the target ({sol.status}: predicted "
+        centre = box.to_natural(sol.nearest_extreme_coded)
+        note(f"{s.stage}: the box cannot reach the target ({sol.status}: predicted "
              f"{sol.box_min:.4g} .. {sol.box_max:.4g}); moving the box to its extreme nearest the target, "
              f"{', '.join(f'{f} = {c:.4g}' for f, c in zip(sig, centre))}")
-        low, high = centre - half, centre + half
+        box = box.moved(centre - box.half, centre + box.half)
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _clip_box(sc, sig, low, high, note):
-    low, high = np.array(low, float), np.array(high, float)
-    for i, f in enumerate(sig):
+def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None) -> SurfaceStage:
+    """Run one second-order design on ``box``, fit the full and the reduced model, record them.
+
+    ``from_path`` is the :class:`barleydem.design.PathBox` the first box came from.
+    """
+    cal, tgt = camp.sc.calibration, camp.sc.target
+    fixed = _fixed_values(camp.sc, list(box.names))
+    D, dname = rsm_design(box.k, cal.bbd_centers)
+    stage = camp.run_stage("bbd", [{**fixed, **box.point(row)} for row in D], D, box.names, box.low, box.high)
+    z, y = stage.long()
+    full = surface.fit_coded(z, y, box.names, model="quadratic", response=tgt.response, box=box)
+    red = surface.reduce_model(full, alpha=cal.alpha)
+    s = SurfaceStage(stage.name, f"{dname}, {D.shape[0]} points x {stage.replicates} seeds", box, full, red,
+                     stage.n_runs)
+    if from_path is not None:  # 0 = the path's start
+        s.centre_from_path_step, s.extrapolated_neighbour = int(from_path.best_index) - 1, bool(from_path.extrapolated)
+    record.surfaces.append(s)
+    if not red.terms:
+        raise _Stop("no_significant_effect",
+                    f"no term of the quadratic model on the {dname} box is significant at alpha = "
+                    f"{cal.alpha:g} (seed sd {full.pure_error_sd:.4g}): the response cannot be told from "
+                    f"noise over this box, so no optimum is offered. More seeds per point are needed.")
+    state, p = lack_of_fit(full, cal.alpha)
+    if state == "significant":
+        note(f"{stage.name}: significant lack of fit of the quadratic model (p = {p:.3g})")
+    elif state == "untestable":
+        s.lack_of_fit_note = (
+            f"the replicated points gave identical responses (the model has no seeded randomness), so pure "
+            f"error is 0 and lack of fit cannot be tested; the residual sd {full.std_dev:.4g} is model misfit")
+        note(f"{stage.name}: {s.lack_of_fit_note}")
+    return s
+
+
+def _clip_box(sc, box: Box, note) -> Box:
+    low, high = np.array(box.low, float), np.array(box.high, float)
+    for i, f in enumerate(box.names):
         lo, hi = param_limits(sc, sc.factor(f).param)
         if low[i] < lo or high[i] > hi:
             note(f"box of {f} [{low[i]:.4g}, {high[i]:.4g}] clipped to the allowed range [{lo:g}, {hi:g}]")
             low[i], high[i] = max(low[i], lo), min(high[i], hi)
-    return low, high
+    return box.moved(low, high)
 
 
-def _verify(camp: Campaign, out: Outcome, sig, sol, note):
-    sc, cal, tgt, rec = camp.sc, camp.sc.calibration, camp.sc.target, out.record
+# ------------------------------------------------------------------ verification
+def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note) -> None:
+    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     fixed = _fixed_values(sc, sig)
-    chosen = {f: float(v) for f, v in zip(sig, sol.point_natural)}
-    rounded = {f: float(v) for f, v in zip(sig, sol.rounded_natural)}
-    rec["chosen"] = chosen
-    rec["rounded"] = rounded
-    rec["rounded_in_box"] = bool(sol.rounded_in_box)
-    rec["predicted"] = {"chosen": _num(sol.predicted), "rounded": _num(sol.rounded_predicted)}
-    rec["solution_set"] = {
-        "n": int(sol.sample_natural.shape[0]),
-        "range": {f: [float(a), float(b)] for f, (a, b) in zip(sig, sol.range_natural)},
-        "sample": [[float(v) for v in row] for row in sol.sample_natural[:50]],
-        "factors": list(sig),
-        "note": "the target is met on a whole surface of parameter sets; the chosen point is the one "
-                "closest to the box centre",
-    }
-    rec["optimisation_message"] = sol.message
-    for key, vals in (("chosen", chosen), ("rounded", rounded)):
-        full = {**fixed, **vals}
-        rec[f"params_{key}"] = {k: (list(v) if isinstance(v, tuple) else v)
-                                for k, v in dataclasses.asdict(camp.scenario_at(full).params).items()}
-    rec["verification"] = {}
-    for key, vals in (("chosen", chosen), ("rounded", rounded)):
-        st = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=cal.verify_runs)
-        y = [r.response for r in st.ok()]
-        v = verification_stats(y, tgt)
-        v["stage"], v["runs"] = st.name, st.n_runs
-        rec["verification"][key] = v
-        out.verification[key] = y
-        note(f"verification at the {key} point: mean {v['mean']:.4g}, sd {v['sd']:.3g} "
-             f"({v['rel_error_percent']:+.2f} % from {tgt.value:g})")
+    points = {"chosen": {f: float(v) for f, v in zip(sig, sol.point_natural)},
+              "rounded": {f: float(v) for f, v in zip(sig, sol.rounded_natural)}}
+    params = {key: {k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in dataclasses.asdict(camp.scenario_at({**fixed, **vals}).params).items()}
+              for key, vals in points.items()}
+    record.choice = Choice(
+        points["chosen"], points["rounded"], bool(sol.rounded_in_box),
+        {"chosen": num(sol.predicted), "rounded": num(sol.rounded_predicted)},
+        {"n": int(sol.sample_natural.shape[0]),
+         "range": {f: [float(a), float(b)] for f, (a, b) in zip(sig, sol.range_natural)},
+         "sample": [[float(v) for v in row] for row in sol.sample_natural[:50]],
+         "factors": list(sig),
+         "note": "the target is met on a whole surface of parameter sets; the chosen point is the one "
+                 "closest to the box centre"},
+        sol.message, params["chosen"], params["rounded"])
+    record.verification = {}
+    for key, vals in points.items():
+        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=cal.verify_runs)
+        v = Verification(stage.name, stage.n_runs, verification_stats([r.response for r in stage.ok()], tgt))
+        record.verification[key] = v
+        note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "
+             f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g})")
 
 
-def write_json(path: Path, data: Any) -> None:
-    """Write ``calibration.json`` atomically (NaN -> null)."""
-    from .runner import write_json_atomic
-
-    write_json_atomic(Path(path), _clean(data))
-
-
-def _clean(o):
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return _num(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.ndarray):
-        return _clean(o.tolist())
-    return o
+def write_json(path: Path, record: CalibrationRecord) -> None:
+    """Write ``calibration.json`` (kept for older callers: ``record.write(path)``)."""
+    record.write(path)

@@ -123,7 +123,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     command resumes: finished runs are read from disk, never repeated.
     """
     from . import report
-    from .calibrate import run_calibration, write_json
+    from .calibrate import run_calibration
 
     test, default = TESTS[mode]
     try:
@@ -157,7 +157,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
                f"on failure: {policy})", err=True)
     try:
         camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=_Progress())
-        outcome = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+        record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
     except EngineNotFound as exc:
@@ -168,11 +168,11 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
         click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
                    err=True)
         sys.exit(1)
-    write_json(root / "calibration.json", outcome.record)
-    rpath = report.write_report(outcome, root)
-    click.echo(outcome.record["message"])
-    rc = outcome.record["run_counts"]
+    record.write(root / "calibration.json")
+    rpath = report.write_report(record, root)
+    click.echo(record.message)
+    rc = record.run_counts
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
-               f"wall time {outcome.record['wall_s']:.1f} s; report {rpath}", err=True)
-    if outcome.status != "calibrated":
+               f"wall time {record.totals.wall_s:.1f} s; report {rpath}", err=True)
+    if record.status != "calibrated":
         sys.exit(EXIT_STOPPED)

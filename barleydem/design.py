@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from pyDOE3 import bbdesign, pbdesign
+from pyDOE3 import bbdesign, ccdesign, pbdesign
 
 from .box import Box
 
@@ -35,6 +35,7 @@ __all__ = [
     "valid_pb_sizes",
     "check_two_level_orthogonal",
     "box_behnken",
+    "face_centred",
     "coded_to_natural",
     "natural_to_coded",
     "steepest_path",
@@ -182,6 +183,31 @@ def box_behnken(k: int, centers: int) -> np.ndarray:
     if n_centre != centers:  # pragma: no cover - defensive against pyDOE3 changes
         raise ValueError(f"pyDOE3 returned {n_centre} centre points, asked for {centers}")
     return design
+
+
+def face_centred(k: int, centers: int) -> np.ndarray:
+    """Face-centred central composite design (every factor at 3 levels) with ``centers`` centre points.
+
+    pyDOE3 ``ccdesign(k, center=(0, centers), face="ccf")``; the non-centre rows are put in
+    lexicographic order (-1 before 0 before +1, first factor slowest), the order the
+    calibration has always run them in (run seeds follow the point index), then the centres.
+    For k = 2 this is the 3^2 factorial: 8 edge and corner points + ``centers``.
+
+    Raises
+    ------
+    ValueError
+        If ``k < 2`` or ``centers < 0``.
+    """
+    k, centers = int(k), int(centers)
+    if k < 2:
+        raise ValueError(f"a face-centred composite design needs at least 2 factors, got {k}")
+    if centers < 0:
+        raise ValueError(f"centers must be >= 0, got {centers}")
+    d = np.asarray(ccdesign(k, center=(0, centers), face="ccf"), dtype=float) + 0.0
+    centre = np.all(d == 0.0, axis=1)
+    edge = d[~centre]
+    edge = edge[np.lexsort(edge.T[::-1])]
+    return np.vstack([edge, np.zeros((centers, k))])
 
 
 # ----------------------------------------------------------------------- coding

@@ -28,6 +28,8 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize
 
+from .box import Box
+
 log = logging.getLogger(__name__)
 
 __all__ = ["TargetSolution", "box_extremes", "solve_target", "round_point"]
@@ -216,6 +218,7 @@ def solve_target(
     n_starts: int = 20,
     n_samples: int = 300,
     seed: int = 0,
+    box: Box | None = None,
 ) -> TargetSolution:
     """Find parameter sets whose predicted response equals a target.
 
@@ -246,11 +249,15 @@ def solve_target(
         Random box points pushed onto the iso-surface for the solution set.
     seed : int
         Seed of the random starts and samples (results are reproducible).
+    box : Box, optional
+        The factors' box, instead of ``low`` / ``high``.
 
     Returns
     -------
     TargetSolution
     """
+    if box is not None:
+        low, high = box.low, box.high
     if lower is not None:
         k = len(lower)
     elif low is not None:
@@ -261,11 +268,8 @@ def solve_target(
     up = np.ones(k) if upper is None else np.asarray(upper, dtype=float)
     if (low is None) != (high is None):
         raise ValueError("give both low and high, or neither")
-    nlo = -np.ones(k) if low is None else np.asarray(low, dtype=float)  # default natural = coded
-    nhi = np.ones(k) if high is None else np.asarray(high, dtype=float)
-    c, h = (nlo + nhi) / 2.0, (nhi - nlo) / 2.0
-    to_nat = lambda z: c + np.asarray(z) * h  # noqa: E731
-    to_cod = lambda x: (np.asarray(x) - c) / h  # noqa: E731
+    names = box.names if box is not None else tuple(f"x{i + 1}" for i in range(k))
+    nat_box = Box.unit(names) if low is None else Box(names, low, high)  # default natural = coded
     pref = np.zeros(k) if preferred is None else np.asarray(preferred, dtype=float)
     f = _scalar(predict)
     rng = np.random.default_rng(seed)
@@ -273,23 +277,49 @@ def solve_target(
 
     fmin, xmin, fmax, xmax = box_extremes(f, lo, up, n_starts=n_starts, rng=rng)
     tol = 1e-7 * max(1.0, abs(target), fmax - fmin)
-    empty = np.empty((0, k))
-    nan_range = np.full((k, 2), np.nan)
     if not (fmin - tol <= target <= fmax + tol):
-        above = target > fmax
-        status = "above_box" if above else "below_box"
-        ext = xmax if above else xmin
-        msg = (f"target {target:g} is outside what the box can reach: the predicted "
-               f"response over the box spans {fmin:g} .. {fmax:g}, so the target lies "
-               f"{'above the maximum' if above else 'below the minimum'}; the nearest box "
-               f"extreme is at coded {np.round(ext, 4).tolist()} - extend the path beyond "
-               f"the box instead of using a corner")
-        log.warning(msg)
-        return TargetSolution(status, False, msg, target, fmin, fmax, xmin, xmax, None, None,
-                              None, None, empty, empty, nan_range, nan_range, None, None, None,
-                              None, ext)
+        return _unreachable(target, fmin, xmin, fmax, xmax, k)
+    sample = _solution_sample(f, target, lo, up, xmin, xmax, rng, n_samples, k)
+    x, dist = _chosen_point(f, target, pref, lo, up, sample, rng, n_starts, max(tol, 1e-6 * (fmax - fmin)))
+    allpts = np.vstack([sample, x[None, :]])
+    rng_c = np.column_stack([allpts.min(axis=0), allpts.max(axis=0)])
+    nat_all = nat_box.to_natural(allpts)
+    rng_n = np.column_stack([nat_all.min(axis=0), nat_all.max(axis=0)])
 
-    # 3. sample first: its points are feasible SLSQP starts
+    # 4. practical rounding
+    xn = nat_box.to_natural(x)
+    rn = round_point(xn, decimals=decimals, sig_figs=sig_figs)
+    rc = nat_box.to_coded(rn)
+    in_box = bool(np.all(rc >= lo - 1e-12) and np.all(rc <= up + 1e-12))
+    pred = f(x)
+    msg = (f"target {target:g} reached at coded {np.round(x, 4).tolist()} (prediction "
+           f"{pred:.6g}, distance {dist:.4g} from the preferred point); the target is met on a "
+           f"whole surface: {sample.shape[0]} sampled solutions inside the box")
+    log.info(msg)
+    return TargetSolution("ok", True, msg, target, fmin, fmax, xmin, xmax, x, xn, pred, dist,
+                          sample, nat_box.to_natural(sample) if sample.size else np.empty((0, k)), rng_c, rng_n,
+                          rn, rc, f(rc), in_box, x)
+
+
+def _unreachable(target, fmin, xmin, fmax, xmax, k) -> TargetSolution:
+    """The target lies outside the box's predicted range: say so, with the nearest extreme."""
+    above = target > fmax
+    status = "above_box" if above else "below_box"
+    ext = xmax if above else xmin
+    msg = (f"target {target:g} is outside what the box can reach: the predicted "
+           f"response over the box spans {fmin:g} .. {fmax:g}, so the target lies "
+           f"{'above the maximum' if above else 'below the minimum'}; the nearest box "
+           f"extreme is at coded {np.round(ext, 4).tolist()} - extend the path beyond "
+           f"the box instead of using a corner")
+    log.warning(msg)
+    empty, nan_range = np.empty((0, k)), np.full((k, 2), np.nan)
+    return TargetSolution(status, False, msg, target, fmin, fmax, xmin, xmax, None, None,
+                          None, None, empty, empty, nan_range, nan_range, None, None, None,
+                          None, ext)
+
+
+def _solution_sample(f, target, lo, up, xmin, xmax, rng, n_samples, k) -> np.ndarray:
+    """Random box points pushed onto the iso-surface (they are also feasible SLSQP starts)."""
     pts = rng.uniform(lo, up, size=(n_samples, k))
     sample = []
     for p in pts:
@@ -300,34 +330,20 @@ def solve_target(
     seg = _root_on_segment(f, target, xmin, xmax)
     if seg is not None:
         sample.append(seg)
-    sample = np.array(sample) if sample else empty
+    return np.array(sample) if sample else np.empty((0, k))
 
-    # 2. closest point to the preferred point
+
+def _chosen_point(f, target, pref, lo, up, sample, rng, n_starts, tol) -> tuple[np.ndarray, float]:
+    """The iso-surface point closest to the preferred point (SLSQP from several starts)."""
+    k = lo.size
     starts = [np.clip(pref, lo, up)]
     if sample.shape[0]:
         d = np.linalg.norm(sample - pref, axis=1)
         starts += list(sample[np.argsort(d)[: max(1, n_starts // 2)]])
     starts += list(rng.uniform(lo, up, size=(n_starts, k)))
-    x, dist = _closest_on_surface(f, target, pref, lo, up, starts, tol=max(tol, 1e-6 * (fmax - fmin)))
+    x, dist = _closest_on_surface(f, target, pref, lo, up, starts, tol=tol)
     if x is None:  # fall back on the nearest sampled point
         d = np.linalg.norm(sample - pref, axis=1)
         x, dist = sample[int(np.argmin(d))], float(d.min())
         log.warning("SLSQP found no feasible point; using the nearest sampled solution")
-    allpts = np.vstack([sample, x[None, :]])
-    rng_c = np.column_stack([allpts.min(axis=0), allpts.max(axis=0)])
-    nat_all = to_nat(allpts)
-    rng_n = np.column_stack([nat_all.min(axis=0), nat_all.max(axis=0)])
-
-    # 4. practical rounding
-    xn = to_nat(x)
-    rn = round_point(xn, decimals=decimals, sig_figs=sig_figs)
-    rc = to_cod(rn)
-    in_box = bool(np.all(rc >= lo - 1e-12) and np.all(rc <= up + 1e-12))
-    pred = f(x)
-    msg = (f"target {target:g} reached at coded {np.round(x, 4).tolist()} (prediction "
-           f"{pred:.6g}, distance {dist:.4g} from the preferred point); the target is met on a "
-           f"whole surface: {sample.shape[0]} sampled solutions inside the box")
-    log.info(msg)
-    return TargetSolution("ok", True, msg, target, fmin, fmax, xmin, xmax, x, xn, pred, dist,
-                          sample, to_nat(sample) if sample.size else empty, rng_c, rng_n,
-                          rn, rc, f(rc), in_box, x)
+    return x, dist

@@ -29,3 +29,38 @@ def test_analyze_matches_golden(name, as_json):
 def test_every_golden_file_exists():
     missing = [f for f in goldens.golden_files() if not (goldens.GOLDEN / f).is_file()]
     assert not missing, f"run python tests/golden/regenerate.py: missing {missing}"
+
+
+@pytest.mark.parametrize("name", ["fake-plane-2f", "fake-far"])
+def test_report_command_rewrites_the_same_report(name, counter, tmp_path):
+    from click.testing import CliRunner
+
+    from barleydem.cli import main
+
+    goldens.run_campaign(name, tmp_path)
+    camp = tmp_path / "camp"
+    written = (camp / "report.md").read_text()
+    (camp / "report.md").unlink()
+    for png in (camp / "report").glob("*.png"):
+        png.unlink()
+    r = CliRunner().invoke(main, ["report", str(camp)])
+    assert r.exit_code == 0, r.output
+    assert (camp / "report.md").read_text() == written
+    if name == "fake-plane-2f":
+        assert {p.name for p in (camp / "report").glob("*.png")} == {
+            "pareto.png", "path.png", "contour_a_b.png", "verification.png"}
+
+
+def test_report_command_refuses_what_is_not_a_finished_campaign(counter, tmp_path):
+    from click.testing import CliRunner
+
+    from barleydem.cli import main
+
+    r = CliRunner().invoke(main, ["report", str(tmp_path / "nowhere")])
+    assert r.exit_code == 2 and "no such campaign folder" in r.output
+    r = CliRunner().invoke(main, ["report", str(tmp_path)])
+    assert r.exit_code == 2 and "not a finished calibration campaign (no calibration.json)" in r.output
+    (tmp_path / "calibration.json").write_text('{"status": "running"}')
+    r = CliRunner().invoke(main, ["report", str(tmp_path)])
+    assert r.exit_code == 2 and "not a calibration record" in r.output
+    assert not (tmp_path / "report.md").exists()

@@ -1,0 +1,430 @@
+"""The typed record of a calibration: one dataclass per stage, one writer of ``calibration.json``.
+
+:func:`barleydem.calibrate.run_calibration` fills a :class:`CalibrationRecord` stage by
+stage; :meth:`CalibrationRecord.to_dict` is the content of ``calibration.json`` (written
+only by :meth:`CalibrationRecord.write`); :mod:`barleydem.report` reads the typed record.
+:func:`load_record` reads a finished campaign folder back into the same record (the
+fits are refitted from the stage designs and the runs' ``result.json``), which is what
+``barleydem report CAMPAIGN`` draws from.
+
+Numbers that are not finite are written as ``null`` (and read back as NaN).
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import surface
+from .box import Box
+
+__all__ = ["Screening", "PathPoint", "SteepestPath", "SurfaceStage", "Choice", "Verification", "Totals",
+           "CalibrationRecord", "RecordError", "load_record", "num"]
+
+
+class RecordError(ValueError):
+    """A campaign folder does not hold a finished calibration."""
+
+
+def num(v) -> float | None:
+    """A finite float, or None (for JSON)."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _nan(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _optional(d: dict[str, Any], **items: Any) -> dict[str, Any]:
+    """``d`` plus the items whose value is not None."""
+    d.update({k: v for k, v in items.items() if v is not None})
+    return d
+
+
+# ------------------------------------------------------------------ stages
+@dataclass
+class Screening:
+    """The Plackett-Burman stage: effects, p-values, noise and what the box can reach."""
+
+    stage: str
+    design: str
+    effects: dict[str, float]
+    p: dict[str, float]
+    seed_sd: float
+    seed_sd_from: str
+    threshold: float
+    alpha: float
+    significant: list[str]
+    runs: int
+    fit: Any = None                                   # SurfaceFit (not in the JSON)
+    predicted_box_range: list[float] | None = None
+    steps_needed: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {"stage": self.stage, "design": self.design, "effects": {f: num(v) for f, v in self.effects.items()},
+             "p": {f: num(v) for f, v in self.p.items()}, "seed_sd": num(self.seed_sd),
+             "seed_sd_from": self.seed_sd_from, "smallest_detectable_effect": num(self.threshold),
+             "alpha": self.alpha, "significant": list(self.significant), "runs": self.runs}
+        return _optional(d, predicted_box_range=None if self.predicted_box_range is None
+                         else [num(v) for v in self.predicted_box_range],
+                         steps_needed=None if self.steps_needed is None else num(self.steps_needed))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], fit=None) -> "Screening":
+        return cls(d["stage"], d["design"], {k: _nan(v) for k, v in d["effects"].items()},
+                   {k: _nan(v) for k, v in d["p"].items()}, _nan(d["seed_sd"]), d["seed_sd_from"],
+                   _nan(d["smallest_detectable_effect"]), d["alpha"], list(d["significant"]), d["runs"], fit,
+                   d.get("predicted_box_range"), d.get("steps_needed"))
+
+
+@dataclass
+class PathPoint:
+    """One point of the steepest path: its coded and natural settings and the replicate mean."""
+
+    step: int
+    coded: list[float]
+    values: dict[str, float]
+    mean: float
+    sd: float
+    n: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"step": self.step, "coded": list(self.coded), **self.values, "mean": self.mean,
+                "sd": num(self.sd), "n": self.n}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], factors: list[str]) -> "PathPoint":
+        return cls(d["step"], d["coded"], {f: d[f] for f in factors}, _nan(d["mean"]), _nan(d["sd"]), d["n"])
+
+
+@dataclass
+class SteepestPath:
+    """The steepest ascent / descent stage."""
+
+    stage: str
+    direction: str
+    step_coded: float
+    coef_coded: dict[str, float]
+    fixed: dict[str, float]
+    points: list[PathPoint] = field(default_factory=list)
+    runs: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {"stage": self.stage, "direction": self.direction, "step_coded": self.step_coded,
+             "coef_coded": dict(self.coef_coded), "fixed": dict(self.fixed),
+             "points": [p.to_dict() for p in self.points]}
+        return _optional(d, runs=self.runs)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "SteepestPath":
+        sig = list(d["coef_coded"])
+        return cls(d["stage"], d["direction"], d["step_coded"], dict(d["coef_coded"]), dict(d["fixed"]),
+                   [PathPoint.from_dict(p, sig) for p in d["points"]], d.get("runs"))
+
+
+@dataclass
+class SurfaceStage:
+    """One response-surface stage (Box-Behnken or its 1- and 2-factor stand-ins) on one box."""
+
+    stage: str
+    design: str
+    box: Box
+    full: Any                                          # SurfaceFit
+    reduced: Any                                       # SurfaceFit
+    runs: int
+    centre_from_path_step: int | None = None
+    extrapolated_neighbour: bool | None = None
+    lack_of_fit_note: str | None = None
+    solution: Any = None                               # TargetSolution, once solved (not in the JSON)
+    optimisation: dict[str, Any] | None = None         # its JSON summary
+    point: np.ndarray | None = None                    # the chosen point, coded (when reachable)
+
+    def solved(self, sol) -> None:
+        """Attach the target solution of the reduced model."""
+        self.solution = sol
+        self.optimisation = {"status": sol.status, "message": sol.message,
+                             "box_min": num(sol.box_min), "box_max": num(sol.box_max)}
+        self.point = None if sol.point_coded is None else np.asarray(sol.point_coded, float)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {"stage": self.stage, "design": self.design, "box": self.box.bounds(),
+             "centre_from_path_step": self.centre_from_path_step,
+             "extrapolated_neighbour": self.extrapolated_neighbour,
+             "seed_sd": num(self.full.pure_error_sd), "r2": num(self.full.r2),
+             "reduced_terms": list(self.reduced.terms), "dropped": list(self.reduced.dropped), "runs": self.runs}
+        return _optional(d, lack_of_fit_note=self.lack_of_fit_note, optimisation=self.optimisation)
+
+
+@dataclass
+class Choice:
+    """The chosen and the rounded parameter set and the solution set around them."""
+
+    chosen: dict[str, float]
+    rounded: dict[str, float]
+    rounded_in_box: bool
+    predicted: dict[str, float | None]
+    solution_set: dict[str, Any]
+    message: str
+    params_chosen: dict[str, Any]
+    params_rounded: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"chosen": self.chosen, "rounded": self.rounded, "rounded_in_box": self.rounded_in_box,
+                "predicted": self.predicted, "solution_set": self.solution_set,
+                "optimisation_message": self.message, "params_chosen": self.params_chosen,
+                "params_rounded": self.params_rounded}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Choice":
+        return cls(d["chosen"], d["rounded"], d["rounded_in_box"], d["predicted"], d["solution_set"],
+                   d["optimisation_message"], d["params_chosen"], d["params_rounded"])
+
+
+@dataclass
+class Verification:
+    """New seeds at one point: the statistics against the physical scatter."""
+
+    stage: str
+    runs: int
+    stats: dict[str, Any]                             # :func:`barleydem.calibrate.verification_stats`
+
+    @property
+    def values(self) -> list[float]:
+        return list(self.stats["values"])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.stats, "stage": self.stage, "runs": self.runs}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Verification":
+        stats = {k: (_nan(v) if k in ("mean", "sd", "rel_error", "rel_error_percent") else v)
+                 for k, v in d.items() if k not in ("stage", "runs")}
+        return cls(d["stage"], d["runs"], stats)
+
+
+@dataclass
+class Totals:
+    """Run counts, failures and times of the campaign."""
+
+    run_counts: dict[str, int]
+    stage_summaries: dict[str, dict[str, Any]]
+    failures: dict[str, Any]
+    wall_s: float
+    engine_wall_s_total: float
+    engine_cpu_s_total: float
+    engine_runs_this_invocation: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"run_counts": self.run_counts, "runs_total": int(sum(self.run_counts.values())),
+                "stage_summaries": self.stage_summaries, "failures": self.failures, "wall_s": self.wall_s,
+                "engine_wall_s_total": self.engine_wall_s_total, "engine_cpu_s_total": self.engine_cpu_s_total,
+                "engine_runs_this_invocation": self.engine_runs_this_invocation}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Totals":
+        return cls(d["run_counts"], d["stage_summaries"], d["failures"], d["wall_s"], d["engine_wall_s_total"],
+                   d["engine_cpu_s_total"], d["engine_runs_this_invocation"])
+
+
+# ------------------------------------------------------------------ the record
+@dataclass
+class CalibrationRecord:
+    """Everything a calibration decided and measured (the content of ``calibration.json``)."""
+
+    scenario: dict[str, Any]
+    target: dict[str, Any]
+    factors: dict[str, dict[str, Any]]
+    settings: dict[str, Any]
+    failure_policy: dict[str, Any]
+    contacts: dict[str, Any] | None = None
+    status: str = "running"
+    message: str = ""
+    messages: list[str] = field(default_factory=list)
+    significant: list[str] = field(default_factory=list)
+    fixed: dict[str, float] = field(default_factory=dict)
+    screening: Screening | None = None
+    path: SteepestPath | None = None
+    surfaces: list[SurfaceStage] | None = None
+    choice: Choice | None = None
+    verification: dict[str, Verification] | None = None
+    totals: Totals | None = None
+
+    @property
+    def run_counts(self) -> dict[str, int]:
+        return self.totals.run_counts if self.totals else {}
+
+    def anova(self) -> dict[str, Any]:
+        """Every stage's ANOVA (``SurfaceFit.to_dict``), keyed ``pb`` and ``NN_bbd_full|reduced``."""
+        out = {}
+        if self.screening is not None and self.screening.fit is not None:
+            out["pb"] = self.screening.fit.to_dict()
+        for s in self.surfaces or []:
+            out[f"{s.stage}_full"] = s.full.to_dict()
+            out[f"{s.stage}_reduced"] = s.reduced.to_dict()
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``calibration.json``."""
+        stages: dict[str, Any] = {}
+        if self.screening is not None:
+            stages["pb"] = self.screening.to_dict()
+        if self.path is not None:
+            stages["path"] = self.path.to_dict()
+        if self.surfaces is not None:
+            stages["bbd"] = [s.to_dict() for s in self.surfaces]
+        d = {"scenario": self.scenario, "status": self.status, "message": self.message,
+             "messages": list(self.messages), "target": self.target, "factors": self.factors,
+             "calibration_settings": self.settings, "failure_policy": self.failure_policy,
+             "significant": list(self.significant), "fixed": dict(self.fixed), "stages": stages,
+             "anova": self.anova()}
+        if self.contacts:
+            d["contacts"] = self.contacts
+        if self.choice is not None:
+            d.update(self.choice.to_dict())
+        if self.verification is not None:
+            d["verification"] = {k: v.to_dict() for k, v in self.verification.items()}
+        if self.totals is not None:
+            d.update(self.totals.to_dict())
+        return d
+
+    def write(self, path: Path | str) -> Path:
+        """Write ``calibration.json`` atomically (non-finite numbers as null): its one writer."""
+        from .runner import write_json_atomic
+
+        write_json_atomic(Path(path), _clean(self.to_dict()))
+        return Path(path)
+
+
+def _clean(o):
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        return num(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
+    return o
+
+
+# ------------------------------------------------------------------ reading a campaign back
+def load_record(root: Path | str) -> CalibrationRecord:
+    """The record of the finished calibration in campaign folder ``root``.
+
+    The stage fits are refitted from ``designs/NN_stage.csv`` and the runs' ``result.json``
+    (the same rows, so the same fits as when the campaign ran).
+
+    Raises
+    ------
+    RecordError
+        No ``calibration.json``, an unreadable one, a calibration still running, or a
+        stage's design or run results missing.
+    """
+    root = Path(root)
+    path = root / "calibration.json"
+    if not path.is_file():
+        raise RecordError(f"{root}: not a finished calibration campaign (no calibration.json)")
+    try:
+        d = _in_scenario_order(json.loads(path.read_text()), root)
+        rec = CalibrationRecord(d["scenario"], d["target"], d["factors"], d["calibration_settings"],
+                                d["failure_policy"], d.get("contacts"), d["status"], d["message"],
+                                list(d["messages"]), list(d["significant"]), dict(d["fixed"]))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise RecordError(f"{path}: not a calibration record ({exc!r})") from None
+    if rec.status == "running":
+        raise RecordError(f"{path}: the calibration has not finished (status running)")
+    stages = d.get("stages", {})
+    alpha = float(rec.settings["alpha"])
+    if "pb" in stages:
+        pb = stages["pb"]
+        box = Box(tuple(rec.factors), [f["low"] for f in rec.factors.values()],
+                  [f["high"] for f in rec.factors.values()])
+        fit = _refit(root, rec, pb["stage"], box, "linear") if "pb" in d.get("anova", {}) else None
+        rec.screening = Screening.from_dict(pb, fit)
+    if "path" in stages:
+        rec.path = SteepestPath.from_dict(stages["path"])
+    if "bbd" in stages:
+        rec.surfaces = [_surface_from_dict(root, rec, e, alpha) for e in stages["bbd"]]
+    if "chosen" in d:
+        rec.choice = Choice.from_dict(d)
+    if "verification" in d:
+        rec.verification = {k: Verification.from_dict(v) for k, v in d["verification"].items()}
+    if "run_counts" in d:
+        rec.totals = Totals.from_dict(d)
+    return rec
+
+
+def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
+    """Put the dicts keyed by factor id (or contact parameter) back in the scenario's order.
+
+    ``calibration.json`` is written with sorted keys; the record keeps the scenario's
+    order (``scenario.json``), as the running calibration does.
+    """
+    try:
+        order = [f["id"] for f in json.loads((root / "scenario.json").read_text())["scenario"]["factors"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return d
+
+    def o(m):
+        return {k: m[k] for k in sorted(m, key=lambda k: order.index(k) if k in order else len(order))}
+
+    for key in ("factors", "fixed", "chosen", "rounded"):
+        if isinstance(d.get(key), dict):
+            d[key] = o(d[key])
+    st = d.get("stages", {})
+    for key in ("effects", "p"):
+        if key in st.get("pb", {}):
+            st["pb"][key] = o(st["pb"][key])
+    if "path" in st:
+        st["path"]["coef_coded"], st["path"]["fixed"] = o(st["path"]["coef_coded"]), o(st["path"]["fixed"])
+    for e in st.get("bbd", []):
+        e["box"] = o(e["box"])
+    if "solution_set" in d:
+        d["solution_set"]["range"] = o(d["solution_set"]["range"])
+    if d.get("contacts"):
+        from .virtual import get_test
+
+        names = [f.name for f in fields(get_test(d["scenario"]["test"]).Params)]
+        d["contacts"]["set"] = {k: d["contacts"]["set"][k] for k in sorted(d["contacts"]["set"], key=names.index)}
+    return d
+
+
+def _surface_from_dict(root: Path, rec: CalibrationRecord, e: dict[str, Any], alpha: float) -> SurfaceStage:
+    box = Box(tuple(e["box"]), [v[0] for v in e["box"].values()], [v[1] for v in e["box"].values()])
+    full = _refit(root, rec, e["stage"], box, "quadratic")
+    s = SurfaceStage(e["stage"], e["design"], box, full, surface.reduce_model(full, alpha=alpha), e["runs"],
+                     e["centre_from_path_step"], e["extrapolated_neighbour"], e.get("lack_of_fit_note"),
+                     optimisation=e.get("optimisation"))
+    if s.optimisation and s.optimisation["status"] == "ok" and rec.choice is not None:
+        s.point = box.to_coded([rec.choice.chosen[f] for f in box.names])
+    return s
+
+
+def _refit(root: Path, rec: CalibrationRecord, stage: str, box: Box, model: str):
+    """Fit ``model`` to a stage's finished runs, read from its design CSV and result.json files."""
+    design = root / "designs" / f"{stage}.csv"
+    if not design.is_file():
+        raise RecordError(f"{root}: the design of stage {stage} is missing ({design})")
+    df = pd.read_csv(design, dtype={"run_id": str})
+    ok = df[df["status"] == "ok"]
+    resp, test = rec.target["response"], rec.scenario["test"]
+    y = []
+    for run_id in ok["run_id"]:
+        res = root / "runs" / f"{test}-{run_id}" / "result.json"
+        try:
+            y.append(float(json.loads(res.read_text())[resp]))
+        except (OSError, ValueError, KeyError):
+            raise RecordError(f"{root}: run {run_id} of stage {stage} has no readable {resp} in {res}") from None
+    z = ok[[f"{f}_coded" for f in box.names]].to_numpy(dtype=float)
+    return surface.fit_coded(z, y, box.names, model=model, response=resp, box=box)

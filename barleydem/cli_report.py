@@ -1,0 +1,33 @@
+"""``barleydem report CAMPAIGN``: rewrite report.md and its figures from a finished campaign."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from .calrecord import RecordError, load_record
+
+
+class ReportError(click.ClickException):
+    """Not a finished campaign; exits with status 2."""
+
+    exit_code = 2
+
+
+@click.command("report")
+@click.argument("campaign", type=click.Path(file_okay=False, path_type=Path))
+def report_cmd(campaign: Path) -> None:
+    """Rewrite CAMPAIGN/report.md (and report/*.png) from the campaign's files.
+
+    Reads calibration.json and refits every stage from designs/*.csv and the runs'
+    result.json; runs nothing.
+    """
+    from . import report
+
+    if not campaign.is_dir():
+        raise ReportError(f"{campaign}: no such campaign folder")
+    try:
+        record = load_record(campaign)
+    except RecordError as exc:
+        raise ReportError(str(exc)) from None
+    click.echo(str(report.write_report(record, campaign)))
