@@ -1,7 +1,7 @@
-"""Readers for engine outputs: ``dump custom`` text, log markers and thermo tables.
+"""Readers for engine outputs: ``dump custom`` and ``dump local`` text, log markers and thermo tables.
 
-No physics here: text -> numpy / pandas, vectorised (the atom block of a frame is
-parsed by pandas' C reader in one call, never line by line in Python).
+No physics here: text -> numpy / pandas, vectorised (the atom or entry block of a frame
+is parsed by pandas' C reader in one call, never line by line in Python).
 """
 from __future__ import annotations
 
@@ -55,31 +55,75 @@ def read_dump(path: Path | str) -> list[Frame]:
     return frames
 
 
-def _parse_frame(chunk: str, path: Path) -> Frame:
+def _parse_block(chunk: str, path: Path, count_item: str, rows_item: str
+                 ) -> tuple[int, int, list[str], pd.DataFrame]:
+    """One ``ITEM: TIMESTEP`` block: (timestep, row count, header lines, table of its rows).
+
+    ``count_item`` / ``rows_item`` are ``NUMBER OF ATOMS`` / ``ATOMS`` for ``dump custom``
+    and ``NUMBER OF ENTRIES`` / ``ENTRIES`` for ``dump local``.
+    """
     try:
-        head, body = chunk.split("ITEM: ATOMS", 1)
+        head, body = chunk.split(f"ITEM: {rows_item}", 1)
         h = head.split("\n")
         timestep = int(h[1])
-        i_n = next(i for i, line in enumerate(h) if line.startswith("ITEM: NUMBER OF ATOMS"))
-        natoms = int(h[i_n + 1])
+        i_n = next(i for i, line in enumerate(h) if line.startswith(f"ITEM: {count_item}"))
+        n = int(h[i_n + 1])
+    except (ValueError, StopIteration, IndexError):
+        raise DumpError(f"{path}: malformed frame header") from None
+    line_end = body.find("\n")
+    if line_end < 0:  # the column line is the file's last: no rows follow
+        line_end = len(body)
+    cols, rows = body[:line_end].split(), body[line_end + 1:]
+    if n == 0 or not rows.strip():
+        table = pd.DataFrame({c: np.empty(0) for c in cols})
+    else:
+        table = pd.read_csv(io.StringIO(rows), sep=r"\s+", header=None, names=cols, nrows=n,
+                            dtype=np.float64, engine="c")
+    if len(table) != n or table.isna().any().any():
+        raise DumpError(f"{path}: frame at step {timestep} has {len(table)} complete rows, header says {n}")
+    return timestep, n, h, table
+
+
+def _parse_frame(chunk: str, path: Path) -> Frame:
+    timestep, natoms, h, atoms = _parse_block(chunk, path, "NUMBER OF ATOMS", "ATOMS")
+    try:
         i_b = next(i for i, line in enumerate(h) if line.startswith("ITEM: BOX BOUNDS"))
         box = np.array([[float(v) for v in h[i_b + 1 + k].split()[:2]] for k in range(3)])
     except (ValueError, StopIteration, IndexError):
         raise DumpError(f"{path}: malformed frame header") from None
-    line_end = body.find("\n")
-    cols = body[:line_end].split()
-    data = body[line_end + 1:]
-    if natoms == 0:
-        atoms = pd.DataFrame({c: np.empty(0) for c in cols})
-    else:
-        atoms = pd.read_csv(io.StringIO(data), sep=r"\s+", header=None, names=cols, nrows=natoms,
-                            dtype=np.float64, engine="c")
-    if len(atoms) != natoms or atoms.isna().any().any():
-        raise DumpError(f"{path}: frame at step {timestep} has {len(atoms)} complete rows, header says {natoms}")
-    for c in cols:
+    for c in atoms.columns:
         if c in _INT_COLS:
             atoms[c] = atoms[c].astype(np.int64)
     return Frame(timestep, natoms, box, atoms)
+
+
+def read_local(path: Path | str) -> pd.DataFrame:
+    """Read every block of a LAMMPS ``dump local`` text file into one table.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Column ``timestep`` plus one float column per dumped quantity (named as in the
+        ``ITEM: ENTRIES`` line); no rows when no block has entries.
+
+    Raises
+    ------
+    DumpError
+        The file is missing or a block is malformed.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DumpError(f"{path}: cannot read dump: {exc.strerror}") from None
+    tables = []
+    for chunk in text.split("ITEM: TIMESTEP")[1:]:
+        timestep, _, _, table = _parse_block(chunk, path, "NUMBER OF ENTRIES", "ENTRIES")
+        table.insert(0, "timestep", np.full(len(table), timestep, dtype=np.int64))
+        tables.append(table)
+    if not tables:
+        return pd.DataFrame({"timestep": np.empty(0, dtype=np.int64)})
+    return pd.concat(tables, ignore_index=True)
 
 
 _MARK = re.compile(r"^BARLEYDEM_(\w+)\s*(.*)$", re.MULTILINE)

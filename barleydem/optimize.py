@@ -256,20 +256,8 @@ def solve_target(
     -------
     TargetSolution
     """
-    if box is not None:
-        low, high = box.low, box.high
-    if lower is not None:
-        k = len(lower)
-    elif low is not None:
-        k = len(low)
-    if k is None:
-        raise ValueError("give k, lower/upper or low/high to fix the number of factors")
-    lo = -np.ones(k) if lower is None else np.asarray(lower, dtype=float)
-    up = np.ones(k) if upper is None else np.asarray(upper, dtype=float)
-    if (low is None) != (high is None):
-        raise ValueError("give both low and high, or neither")
-    names = box.names if box is not None else tuple(f"x{i + 1}" for i in range(k))
-    nat_box = Box.unit(names) if low is None else Box(names, low, high)  # default natural = coded
+    lo, up, nat_box = _boxes(k, lower, upper, low, high, box)
+    k = lo.size
     pref = np.zeros(k) if preferred is None else np.asarray(preferred, dtype=float)
     f = _scalar(predict)
     rng = np.random.default_rng(seed)
@@ -299,6 +287,24 @@ def solve_target(
     return TargetSolution("ok", True, msg, target, fmin, fmax, xmin, xmax, x, xn, pred, dist,
                           sample, nat_box.to_natural(sample) if sample.size else np.empty((0, k)), rng_c, rng_n,
                           rn, rc, f(rc), in_box, x)
+
+
+def _boxes(k, lower, upper, low, high, box) -> tuple[np.ndarray, np.ndarray, Box]:
+    """The coded search box (lower, upper) and the natural coding (default natural = coded)."""
+    if box is not None:
+        low, high = box.low, box.high
+    if lower is not None:
+        k = len(lower)
+    elif low is not None:
+        k = len(low)
+    if k is None:
+        raise ValueError("give k, lower/upper or low/high to fix the number of factors")
+    lo = -np.ones(k) if lower is None else np.asarray(lower, dtype=float)
+    up = np.ones(k) if upper is None else np.asarray(upper, dtype=float)
+    if (low is None) != (high is None):
+        raise ValueError("give both low and high, or neither")
+    names = box.names if box is not None else tuple(f"x{i + 1}" for i in range(k))
+    return lo, up, (Box.unit(names) if low is None else Box(names, low, high))
 
 
 def _unreachable(target, fmin, xmin, fmax, xmax, k) -> TargetSolution:

@@ -55,3 +55,35 @@ def test_markers():
     assert sum(m["inserted"].values()) == 12 and set(m["inserted"]) == {1, 2, 3}
     assert m["events"]["END"]["ended_by"] in ("static", "max_time")
     assert [e for e, _ in m["progress"]][0] == "FILL"
+
+
+def test_dump_local_blocks_read_in_one_table(tmp_path):
+    from barleydem.dumps import read_local
+
+    t = read_local(DUMPS / "broken_local.lammps")
+    assert list(t.columns) == ["timestep"] + [f"f_brk[{i}]" for i in range(1, 7)]
+    assert t["timestep"].tolist() == [2000, 2000, 3000]          # the empty block adds no row
+    assert t["f_brk[2]"].tolist() == [12.0, 40.0, 7.0] and t["f_brk[4]"].iloc[1] == 0.0505
+    empty = tmp_path / "empty.lammps"
+    empty.write_text((DUMPS / "broken_local.lammps").read_text().split("ITEM: TIMESTEP\n2000")[0])
+    assert len(read_local(empty)) == 0
+    cut = tmp_path / "cut.lammps"
+    cut.write_text((DUMPS / "broken_local.lammps").read_text().rsplit("\n", 2)[0])
+    with pytest.raises(DumpError, match="header says 1"):
+        read_local(cut)
+    with pytest.raises(DumpError, match="cannot read"):
+        read_local(tmp_path / "missing")
+
+
+def test_broken_bonds_from_dump_local():
+    import pandas as pd
+
+    from barleydem.virtual.bend import read_broken
+
+    curve = pd.DataFrame({"time_s": [0.0, 1.0], "disp_mm": [0.0, 2.0]})
+    b = read_broken(DUMPS / "broken_local.lammps", 1e-4, curve)
+    assert b["step"].tolist() == [1500, 1980, 2500] and b["id1"].tolist() == [12, 40, 7]
+    assert b["x_mm"].tolist() == pytest.approx([49.5, 50.5, 50.0])
+    assert b["disp_mm"].tolist() == pytest.approx([0.3, 0.396, 0.5])     # 2 mm/s x step x dt
+    assert list(b.columns) == ["step", "time_s", "disp_mm", "id1", "id2", "x_mm", "y_mm", "z_mm"]
+    assert len(read_broken(DUMPS / "no_such_file", 1e-4, curve)) == 0

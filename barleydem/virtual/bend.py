@@ -78,7 +78,7 @@ import numpy as np
 import pandas as pd
 
 from .. import stem as stemgen
-from ..dumps import DumpError, read_columns, read_markers
+from ..dumps import DumpError, read_columns, read_local, read_markers
 from ..engines.base import LostAtoms, tail
 from ..responses import bend as reducer
 from ..fields import ScenarioError, spec
@@ -412,27 +412,17 @@ def check_atom_count(log: Path | Mapping[str, Any], run_dir: Path | None = None)
 
 def read_broken(path: Path, dt: float, curve: pd.DataFrame) -> pd.DataFrame:
     """Broken bonds from the ``dump local`` file: step, time, indenter travel, atom ids, position."""
-    cols = ["step", "id1", "id2", "x_mm", "y_mm", "z_mm"]
-    rows = []
     try:
-        lines = path.read_text().splitlines()
-    except OSError:
-        lines = []
-    i = 0
-    while i < len(lines):
-        if lines[i].startswith("ITEM: NUMBER OF ENTRIES"):
-            n = int(lines[i + 1])
-            j = i + 2
-            while j < len(lines) and not lines[j].startswith("ITEM: ENTRIES"):
-                j += 1
-            for line in lines[j + 1:j + 1 + n]:
-                v = line.split()
-                rows.append((int(float(v[0])), int(float(v[1])), int(float(v[2])),
-                             1e3 * float(v[3]), 1e3 * float(v[4]), 1e3 * float(v[5])))
-            i = j + 1 + n
-        else:
-            i += 1
-    df = pd.DataFrame(rows, columns=cols)
+        entries = read_local(path)
+    except DumpError:
+        entries = pd.DataFrame()
+    cols = list(entries.columns[1:7])  # f_brk[1..6]: step, id1, id2, x, y, z (SI)
+    if len(cols) == 6 and len(entries):
+        df = pd.DataFrame({"step": entries[cols[0]].astype(np.int64), "id1": entries[cols[1]].astype(np.int64),
+                           "id2": entries[cols[2]].astype(np.int64), "x_mm": 1e3 * entries[cols[3]],
+                           "y_mm": 1e3 * entries[cols[4]], "z_mm": 1e3 * entries[cols[5]]})
+    else:
+        df = pd.DataFrame(columns=["step", "id1", "id2", "x_mm", "y_mm", "z_mm"])
     df.insert(1, "time_s", df["step"] * dt)
     t, disp = curve["time_s"].to_numpy(), curve["disp_mm"].to_numpy()
     df.insert(2, "disp_mm", np.interp(df["time_s"], t, disp) if len(t) else np.nan)
