@@ -145,7 +145,9 @@ class Campaign:
     max_retries : int
         New seeds tried per failed replicate under ``retry``; after that it is dropped.
     progress : callable, optional
-        ``progress(stage, done, total, eta_s, counts)`` after every finished run.
+        ``progress(stage, done, total, eta_s, counts)`` after every finished run
+        (:class:`barleydem.progress.StageProgress`; ``eta_s`` is None: the display
+        estimates the remaining time from the rate).
     execute : callable, optional
         Replacement for :func:`barleydem.runner.execute` (tests).
     """
@@ -320,8 +322,6 @@ class Campaign:
     def _run_batch(self, stage: StageResult, records: Sequence[RunRecord], label: str) -> None:
         total = len(records)
         done = 0
-        fresh_walls: list[float] = []
-        t0 = time.monotonic()
         counts = {"cached": 0, "failed": 0, "retried": 0}
         pending = list(records)
         with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="barleydem-run") as pool:
@@ -340,7 +340,6 @@ class Campaign:
                                 counts["cached"] += 1
                             else:
                                 stage.n_engine_runs += 1
-                                fresh_walls.append(rec.wall_s)
                             done += 1
                         else:
                             if not info.get("cached"):
@@ -356,20 +355,11 @@ class Campaign:
                                     stage.n_dropped += 1
                                 done += 1
                         if self.progress is not None:
-                            self.progress(label, done, total, self._eta(t0, done, total, fresh_walls),
-                                          dict(counts))
+                            self.progress(label, done, total, None, dict(counts))
             except BaseException:
                 for f in futs:
                     f.cancel()
                 raise
-
-    def _eta(self, t0: float, done: int, total: int, walls: list[float]) -> float | None:
-        left = total - done
-        if left <= 0:
-            return 0.0
-        if not walls:
-            return None
-        return left * float(np.mean(walls)) / self.jobs
 
     def _accept(self, rec: RunRecord, res: Mapping[str, Any]) -> None:
         resp = self.sc.target.response if self.sc.target else None

@@ -13,13 +13,13 @@ import json
 import logging
 import os
 import sys
-import time
 from pathlib import Path
 
 import click
 
 from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
 from .engines import EngineNotFound
+from .progress import StageProgress
 from .scenario import ScenarioError, load
 from .virtual import get_test
 
@@ -30,29 +30,6 @@ TESTS: dict[str, tuple[str, str]] = {"rigid": ("repose", "quick-rigid"), "flexib
 #: rigid-calibration parameters that carry over to the bend test as stem-steel contacts
 CONTACT_PARAMS = ("restitution_sw", "friction_sw", "rolling_sw")
 EXIT_STOPPED = 3
-
-
-def _fmt_eta(s: float | None) -> str:
-    if s is None:
-        return "ETA ?"
-    s = int(round(s))
-    return f"ETA {s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
-
-
-class _Progress:
-    """Per-stage progress on stderr: runs done / total, cached, failed, ETA."""
-
-    def __init__(self) -> None:
-        self.last = 0.0
-
-    def __call__(self, stage, done, total, eta, counts) -> None:
-        now = time.monotonic()
-        if done < total and now - self.last < 1.0:
-            return
-        self.last = now
-        extra = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
-        click.echo(f"[{stage}] {done}/{total} runs done{' (' + extra + ')' if extra else ''}, {_fmt_eta(eta)}",
-                   err=True)
 
 
 def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
@@ -156,7 +133,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     click.echo(f"barleydem: calibrate {mode} with scenario {sc.name} in {root} ({jobs} jobs, "
                f"on failure: {policy})", err=True)
     try:
-        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=_Progress())
+        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=StageProgress())
         record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None

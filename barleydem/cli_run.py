@@ -7,8 +7,8 @@ from pathlib import Path
 
 import click
 
-from .dumps import read_markers
 from .engines import EngineError
+from .progress import RunStatus
 from .scenario import ScenarioError, load, parse_overrides
 from .templates import TemplateError
 from .virtual.base import ResultError
@@ -25,17 +25,6 @@ def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
         return sc.with_params(parse_overrides(overrides))
     except ScenarioError as exc:
         raise click.UsageError(str(exc)) from None
-
-
-def _progress(log_path: Path) -> None:
-    try:
-        ev = read_markers(log_path)["progress"]
-    except Exception:  # noqa: BLE001 - progress display must never kill a run
-        return
-    if ev:
-        name, kv = ev[-1]
-        click.echo(f"  [{log_path.parent.name}] {name.lower()} " + " ".join(f"{k}={v}" for k, v in kv.items()),
-                   err=True)
 
 
 @click.command("run")
@@ -56,14 +45,18 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
 
     sc = load_scenario(test, scenario_name, overrides)
     click.echo(f"barleydem: {test} with scenario {sc.name}, seed {seed}", err=True)
+    status = None if as_json else RunStatus()
     try:
-        res = execute(sc, seed, out, force=force, progress=None if as_json else _progress)
+        res = execute(sc, seed, out, force=force, progress=status)
     except EngineError as exc:
         click.echo(f"error: {exc}\n--- log tail ---\n{exc.log_tail}", err=True)
         sys.exit(1)
     except (ResultError, TemplateError) as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
+    finally:
+        if status is not None:
+            status.close()
     if as_json:
         click.echo(json.dumps(res, sort_keys=True, default=str))
     else:

@@ -34,12 +34,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy >= 2.0 renamed trapz
-
+import pandas as pd
+from scipy.integrate import trapezoid
 
 def smooth(x_mm: np.ndarray, y: np.ndarray, window_mm: float) -> np.ndarray:
-    """Centred moving average of ``y`` over a travel window ``window_mm`` (shrinking at the ends)."""
+    """Centred moving average of ``y`` over a travel window ``window_mm`` (shrinking at the ends).
+
+    pandas ``rolling(2 h + 1, center=True, min_periods=1).mean()`` with ``h`` the half window
+    in samples (the median sample spacing sets it): at the ends the window holds only the
+    samples that exist, so the end values are the mean of ``h + 1`` .. ``2 h`` samples.
+    """
     y = np.asarray(y, dtype=float)
     x = np.asarray(x_mm, dtype=float)
     if window_mm <= 0 or len(y) < 3:
@@ -48,11 +52,7 @@ def smooth(x_mm: np.ndarray, y: np.ndarray, window_mm: float) -> np.ndarray:
     half = int(round(0.5 * window_mm / step)) if step > 0 else 0
     if half < 1:
         return y.copy()
-    c = np.concatenate([[0.0], np.cumsum(y)])
-    i = np.arange(len(y))
-    lo = np.clip(i - half, 0, len(y))
-    hi = np.clip(i + half + 1, 0, len(y))
-    return (c[hi] - c[lo]) / (hi - lo)
+    return pd.Series(y).rolling(2 * half + 1, center=True, min_periods=1).mean().to_numpy()
 
 
 def _rising_window(ys: np.ndarray, ipk: int, lo: float, hi: float) -> tuple[int, int]:
@@ -100,7 +100,7 @@ def analyse(disp_mm: np.ndarray, load_N: np.ndarray, deflection_mm: np.ndarray |
         "stiffness_N_per_m": k,
         "fit_window_mm": [float(x[a]), float(x[b])],
         "load_drop_fraction": float(np.clip(1.0 - ys[ipk:].min() / peak, 0.0, 1.0)) if peak > 0 else 0.0,
-        "energy_to_peak_mJ": float(_trapezoid(y[: ipk + 1], x[: ipk + 1] * 1e-3) * 1e3) if ipk > 0 else 0.0,
+        "energy_to_peak_mJ": float(trapezoid(y[: ipk + 1], x[: ipk + 1] * 1e-3) * 1e3) if ipk > 0 else 0.0,
     }
     if deflection_mm is not None:
         w = smooth(x, np.asarray(deflection_mm, dtype=float), smooth_mm)

@@ -1,0 +1,60 @@
+"""Progress display: a tqdm bar on a terminal, plain lines elsewhere (CI, logs)."""
+from __future__ import annotations
+
+import io
+
+from barleydem.progress import RunStatus, StageProgress, is_terminal
+
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_plain_lines_when_not_a_terminal():
+    out = io.StringIO()
+    p = StageProgress(out, min_interval=0.0)
+    assert p.tty is False and not is_terminal(out)
+    for done in range(1, 5):
+        p("01_pb", done, 4, None, {"cached": 1, "failed": 0})
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 4 and "\r" not in out.getvalue() and "\x1b" not in out.getvalue()
+    assert lines[1].startswith("[01_pb] 2/4 runs done, 1 cached, elapsed 00:00, ETA ")
+    assert "failed" not in lines[1]                   # zero counts are not shown
+
+
+def test_plain_lines_are_throttled_but_the_last_is_written():
+    out = io.StringIO()
+    p = StageProgress(out, min_interval=3600.0)
+    for done in range(1, 11):
+        p("02_path step 1", done, 10, None, {})
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 2 and lines[-1].startswith("[02_path step 1] 10/10 runs done")
+
+
+def test_a_bar_on_a_terminal():
+    out = Terminal()
+    p = StageProgress(out)
+    assert p.tty is True
+    for done in range(1, 5):
+        p("03_bbd", done, 4, None, {"cached": 2})
+    text = out.getvalue()
+    assert "\r" in text and ("#" in text or "█" in text)   # redrawn in place, with a bar
+    assert "4/4 runs" in text and "2 cached" in text
+    assert not p._bars                                   # closed when the stage is done
+
+
+def test_run_status_plain_and_terminal(tmp_path):
+    run = tmp_path / "bend-abc"
+    run.mkdir()
+    log = run / "log.engine"
+    log.write_text("BARLEYDEM_PROGRESS disp=0.1 load=1.5 peak=1.5 broken=0\n")
+    out = io.StringIO()
+    RunStatus(out)(log)
+    assert out.getvalue() == "  [bend-abc] progress disp=0.1 load=1.5 peak=1.5 broken=0\n"
+    term = Terminal()
+    status = RunStatus(term)
+    status(log)
+    status.close()
+    assert "[bend-abc] progress disp=0.1" in term.getvalue() and "\r" in term.getvalue()
+    RunStatus(out)(tmp_path / "missing.log")           # never raises
