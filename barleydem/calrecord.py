@@ -337,32 +337,32 @@ def load_record(root: Path | str) -> CalibrationRecord:
         raise RecordError(f"{root}: not a finished calibration campaign (no calibration.json)")
     try:
         d = _in_scenario_order(json.loads(path.read_text()), root)
-        rec = CalibrationRecord(d["scenario"], d["target"], d["factors"], d["calibration_settings"],
+        record = CalibrationRecord(d["scenario"], d["target"], d["factors"], d["calibration_settings"],
                                 d["failure_policy"], d.get("contacts"), d["status"], d["message"],
                                 list(d["messages"]), list(d["significant"]), dict(d["fixed"]))
     except (ValueError, KeyError, TypeError) as exc:
         raise RecordError(f"{path}: not a calibration record ({exc!r})") from None
-    if rec.status == "running":
+    if record.status == "running":
         raise RecordError(f"{path}: the calibration has not finished (status running)")
     stages = d.get("stages", {})
-    alpha = float(rec.settings["alpha"])
+    alpha = float(record.settings["alpha"])
     if "pb" in stages:
         pb = stages["pb"]
-        box = Box(tuple(rec.factors), [f["low"] for f in rec.factors.values()],
-                  [f["high"] for f in rec.factors.values()])
-        fit = _refit(root, rec, pb["stage"], box, "linear") if "pb" in d.get("anova", {}) else None
-        rec.screening = Screening.from_dict(pb, fit)
+        box = Box(tuple(record.factors), [f["low"] for f in record.factors.values()],
+                  [f["high"] for f in record.factors.values()])
+        fit = _refit(root, record, pb["stage"], box, "linear") if "pb" in d.get("anova", {}) else None
+        record.screening = Screening.from_dict(pb, fit)
     if "path" in stages:
-        rec.path = SteepestPath.from_dict(stages["path"])
+        record.path = SteepestPath.from_dict(stages["path"])
     if "bbd" in stages:
-        rec.surfaces = [_surface_from_dict(root, rec, e, alpha) for e in stages["bbd"]]
+        record.surfaces = [_surface_from_dict(root, record, e, alpha) for e in stages["bbd"]]
     if "chosen" in d:
-        rec.choice = Choice.from_dict(d)
+        record.choice = Choice.from_dict(d)
     if "verification" in d:
-        rec.verification = {k: Verification.from_dict(v) for k, v in d["verification"].items()}
+        record.verification = {k: Verification.from_dict(v) for k, v in d["verification"].items()}
     if "run_counts" in d:
-        rec.totals = Totals.from_dict(d)
-    return rec
+        record.totals = Totals.from_dict(d)
+    return record
 
 
 def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
@@ -382,13 +382,13 @@ def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
     for key in ("factors", "fixed", "chosen", "rounded"):
         if isinstance(d.get(key), dict):
             d[key] = o(d[key])
-    st = d.get("stages", {})
+    stages = d.get("stages", {})
     for key in ("effects", "p"):
-        if key in st.get("pb", {}):
-            st["pb"][key] = o(st["pb"][key])
-    if "path" in st:
-        st["path"]["coef_coded"], st["path"]["fixed"] = o(st["path"]["coef_coded"]), o(st["path"]["fixed"])
-    for e in st.get("bbd", []):
+        if key in stages.get("pb", {}):
+            stages["pb"][key] = o(stages["pb"][key])
+    if "path" in stages:
+        stages["path"]["coef_coded"], stages["path"]["fixed"] = o(stages["path"]["coef_coded"]), o(stages["path"]["fixed"])
+    for e in stages.get("bbd", []):
         e["box"] = o(e["box"])
     if "solution_set" in d:
         d["solution_set"]["range"] = o(d["solution_set"]["range"])
@@ -400,25 +400,25 @@ def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
     return d
 
 
-def _surface_from_dict(root: Path, rec: CalibrationRecord, e: dict[str, Any], alpha: float) -> SurfaceStage:
+def _surface_from_dict(root: Path, record: CalibrationRecord, e: dict[str, Any], alpha: float) -> SurfaceStage:
     box = Box(tuple(e["box"]), [v[0] for v in e["box"].values()], [v[1] for v in e["box"].values()])
-    full = _refit(root, rec, e["stage"], box, "quadratic")
+    full = _refit(root, record, e["stage"], box, "quadratic")
     s = SurfaceStage(e["stage"], e["design"], box, full, surface.reduce_model(full, alpha=alpha), e["runs"],
                      e["centre_from_path_step"], e["extrapolated_neighbour"], e.get("lack_of_fit_note"),
                      optimisation=e.get("optimisation"))
-    if s.optimisation and s.optimisation["status"] == "ok" and rec.choice is not None:
-        s.point = box.to_coded([rec.choice.chosen[f] for f in box.names])
+    if s.optimisation and s.optimisation["status"] == "ok" and record.choice is not None:
+        s.point = box.to_coded([record.choice.chosen[f] for f in box.names])
     return s
 
 
-def _refit(root: Path, rec: CalibrationRecord, stage: str, box: Box, model: str):
+def _refit(root: Path, record: CalibrationRecord, stage: str, box: Box, model: str):
     """Fit ``model`` to a stage's finished runs, read from its design CSV and result.json files."""
     design = root / "designs" / f"{stage}.csv"
     if not design.is_file():
         raise RecordError(f"{root}: the design of stage {stage} is missing ({design})")
     df = pd.read_csv(design, dtype={"run_id": str})
     ok = df[df["status"] == "ok"]
-    resp, test = rec.target["response"], rec.scenario["test"]
+    resp, test = record.target["response"], record.scenario["test"]
     y = []
     for run_id in ok["run_id"]:
         res = root / "runs" / f"{test}-{run_id}" / "result.json"

@@ -209,11 +209,11 @@ class Campaign:
         return self.sc.with_params(dict(values), source="campaign")
 
     # -------------------------------------------------------------- one run
-    def _run_one(self, rec: RunRecord) -> tuple[RunRecord, dict | None, dict | None]:
-        sc = self.scenario_at(rec.values)
-        spec = RunSpec.create(self.test, sc.params, rec.seed, self.engine_version())
-        rec.run_id = spec.run_id
-        rdir = runner.run_folder(self.runs_dir, spec)
+    def _run_one(self, run: RunRecord) -> tuple[RunRecord, dict | None, dict | None]:
+        sc = self.scenario_at(run.values)
+        run_spec = RunSpec.create(self.test, sc.params, run.seed, self.engine_version())
+        run.run_id = run_spec.run_id
+        rdir = runner.run_folder(self.runs_dir, run_spec)
         failed = rdir / "FAILED.json"
         if failed.is_file() and not (rdir / "result.json").is_file():
             try:
@@ -222,17 +222,17 @@ class Campaign:
                 info = {"kind": "unreadable", "message": "FAILED.json unreadable"}
             if info.get("kind") not in RERUN_KINDS:
                 info["cached"] = True
-                return rec, None, info
+                return run, None, info
         try:
-            res = self._execute(sc, rec.seed, self.runs_dir)
+            res = self._execute(sc, run.seed, self.runs_dir)
         except EngineNotFound:
             raise
         except _RUN_ERRORS as exc:
             info = exc.to_dict() if isinstance(exc, EngineError) else {
                 "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc)}
             info["cached"] = False
-            return rec, None, info
-        return rec, res, None
+            return run, None, info
+        return run, res, None
 
     # -------------------------------------------------------------- a stage
     def run_stage(self, kind: str, points: Sequence[Mapping[str, float]], coded: np.ndarray | None = None,
@@ -298,8 +298,8 @@ class Campaign:
         new = [RunRecord(stage.name, first + p, r, 0, derive_seed(stage.name, first + p, r, 0), "", dict(pt))
                for p, pt in enumerate(points) for r in range(reps)]
         # the design with its run ids, before anything runs (an interrupted stage is documented)
-        for rec in new:
-            rec.run_id = RunSpec.create(self.test, self.scenario_at(rec.values).params, rec.seed,
+        for run in new:
+            run.run_id = RunSpec.create(self.test, self.scenario_at(run.values).params, run.seed,
                                         self.engine_version()).run_id
         stage.records.extend(new)
         self._write_design(stage)
@@ -325,17 +325,17 @@ class Campaign:
         counts = {"cached": 0, "failed": 0, "retried": 0}
         pending = list(records)
         with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="barleydem-run") as pool:
-            futs = {pool.submit(self._run_one, rec) for rec in pending}
+            futs = {pool.submit(self._run_one, run) for run in pending}
             try:
                 while futs:
                     finished, futs = wait(futs, return_when=FIRST_COMPLETED)
                     for fut in finished:
-                        rec, res, info = fut.result()
+                        run, res, info = fut.result()
                         if res is not None:
-                            self._accept(rec, res)
-                            if rec.status == "dropped":
+                            self._accept(run, res)
+                            if run.status == "dropped":
                                 stage.n_dropped += 1
-                            if rec.cached:
+                            if run.cached:
                                 stage.n_cached += 1
                                 counts["cached"] += 1
                             else:
@@ -346,12 +346,12 @@ class Campaign:
                                 stage.n_engine_runs += 1
                             stage.n_failed += 1
                             counts["failed"] += 1
-                            retry = self._on_failure(rec, info)
+                            retry = self._on_failure(run, info)
                             if retry:
                                 counts["retried"] += 1
-                                futs.add(pool.submit(self._run_one, rec))
+                                futs.add(pool.submit(self._run_one, run))
                             else:
-                                if rec.status == "dropped":
+                                if run.status == "dropped":
                                     stage.n_dropped += 1
                                 done += 1
                         if self.progress is not None:
@@ -361,54 +361,54 @@ class Campaign:
                     f.cancel()
                 raise
 
-    def _accept(self, rec: RunRecord, res: Mapping[str, Any]) -> None:
+    def _accept(self, run: RunRecord, res: Mapping[str, Any]) -> None:
         resp = self.sc.target.response if self.sc.target else None
-        rec.status = "ok"
-        rec.cached = bool(res.get("cached", False))
-        rec.run_id = str(res.get("run_id", rec.run_id))
-        rec.responses = {k: v for k, v in res.items()
+        run.status = "ok"
+        run.cached = bool(res.get("cached", False))
+        run.run_id = str(res.get("run_id", run.run_id))
+        run.responses = {k: v for k, v in res.items()
                          if isinstance(v, (int, float, str, bool)) and k not in ("run_dir",)}
-        rec.wall_s = float(res.get("wall_s", 0.0) or 0.0)
-        rec.engine_cpu_s = float(res.get("engine_cpu_s", 0.0) or 0.0)
+        run.wall_s = float(res.get("wall_s", 0.0) or 0.0)
+        run.engine_cpu_s = float(res.get("engine_cpu_s", 0.0) or 0.0)
         val = res.get(resp) if resp else None
         try:
-            rec.response = float(val)
+            run.response = float(val)
         except (TypeError, ValueError):
-            rec.response = math.nan
-        if not math.isfinite(rec.response):
+            run.response = math.nan
+        if not math.isfinite(run.response):
             # a run without a usable response is a failed run for the analysis
-            rec.status = "dropped" if self.policy != "abort" else "failed"
-            rec.error_kind, rec.error = "no_response", f"response {resp!r} is {val!r}"
-            log.warning("run %s (seed %d) has no finite %s; %s", rec.run_id, rec.seed, resp, rec.status)
+            run.status = "dropped" if self.policy != "abort" else "failed"
+            run.error_kind, run.error = "no_response", f"response {resp!r} is {val!r}"
+            log.warning("run %s (seed %d) has no finite %s; %s", run.run_id, run.seed, resp, run.status)
 
-    def _on_failure(self, rec: RunRecord, info: Mapping[str, Any]) -> bool:
+    def _on_failure(self, run: RunRecord, info: Mapping[str, Any]) -> bool:
         """Apply the policy to a failed attempt; True when a new seed is to be tried."""
         kind, msg = str(info.get("kind", "error")), str(info.get("message", ""))
-        rec.failed_attempts.append({"attempt": rec.attempt, "seed": rec.seed, "run_id": rec.run_id,
+        run.failed_attempts.append({"attempt": run.attempt, "seed": run.seed, "run_id": run.run_id,
                                     "kind": kind, "message": msg[:500]})
         log.warning("run %s (stage %s point %d replicate %d seed %d) failed: %s: %s",
-                    rec.run_id, rec.stage, rec.point, rec.replicate, rec.seed, kind, msg[:200])
-        rec.error_kind, rec.error = kind, msg
-        if self.policy == "retry" and rec.attempt < self.max_retries:
-            rec.attempt += 1
-            rec.seed = derive_seed(rec.stage, rec.point, rec.replicate, rec.attempt)
+                    run.run_id, run.stage, run.point, run.replicate, run.seed, kind, msg[:200])
+        run.error_kind, run.error = kind, msg
+        if self.policy == "retry" and run.attempt < self.max_retries:
+            run.attempt += 1
+            run.seed = derive_seed(run.stage, run.point, run.replicate, run.attempt)
             return True
-        rec.status = "failed" if self.policy == "abort" else "dropped"
+        run.status = "failed" if self.policy == "abort" else "dropped"
         return False
 
     # -------------------------------------------------------------- files
     def _design_frame(self, stage: StageResult) -> pd.DataFrame:
         resp = self.sc.target.response if self.sc.target else "response"
         rows = []
-        for rec in stage.records:
-            row = {"stage": stage.name, "point": rec.point, "replicate": rec.replicate,
-                   "attempt": rec.attempt, "seed": rec.seed, "run_id": rec.run_id, "status": rec.status}
+        for run in stage.records:
+            row = {"stage": stage.name, "point": run.point, "replicate": run.replicate,
+                   "attempt": run.attempt, "seed": run.seed, "run_id": run.run_id, "status": run.status}
             for j, fid in enumerate(stage.factors):
-                row[f"{fid}_coded"] = float(stage.coded[rec.point, j])
-            for fid, v in rec.values.items():
+                row[f"{fid}_coded"] = float(stage.coded[run.point, j])
+            for fid, v in run.values.items():
                 row[fid] = v
-            row[resp] = rec.response
-            row["failed_attempts"] = len(rec.failed_attempts)
+            row[resp] = run.response
+            row["failed_attempts"] = len(run.failed_attempts)
             rows.append(row)
         return pd.DataFrame(rows)
 
@@ -421,11 +421,11 @@ class Campaign:
         with self._lock:
             old = pd.read_csv(path) if path.is_file() and path.stat().st_size else pd.DataFrame()
             rows = []
-            for rec in stage.ok():
-                row = {"stage": stage.name, "point": rec.point, "replicate": rec.replicate,
-                       "attempt": rec.attempt, "seed": rec.seed, "run_id": rec.run_id}
-                row.update({fid: v for fid, v in rec.values.items()})
-                row.update({k: v for k, v in rec.responses.items()
+            for run in stage.ok():
+                row = {"stage": stage.name, "point": run.point, "replicate": run.replicate,
+                       "attempt": run.attempt, "seed": run.seed, "run_id": run.run_id}
+                row.update({fid: v for fid, v in run.values.items()})
+                row.update({k: v for k, v in run.responses.items()
                             if k not in row and k not in ("cached", "seed", "run_id")})
                 rows.append(row)
             new = pd.DataFrame(rows)
@@ -439,11 +439,11 @@ class Campaign:
     def failures(self) -> list[dict[str, Any]]:
         """Every failed attempt of every stage run so far (JSON-ready)."""
         out = []
-        for st in self.stages:
-            for rec in st.records:
-                for fa in rec.failed_attempts:
-                    out.append({"stage": st.name, "point": rec.point, "replicate": rec.replicate, **fa,
-                                "outcome": rec.status})
+        for stage in self.stages:
+            for run in stage.records:
+                for fa in run.failed_attempts:
+                    out.append({"stage": stage.name, "point": run.point, "replicate": run.replicate, **fa,
+                                "outcome": run.status})
         return out
 
 

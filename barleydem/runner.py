@@ -46,18 +46,18 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {o!r}")
 
 
-def run_folder(root: Path, spec: RunSpec) -> Path:
-    """The folder of ``spec`` under ``root`` (``<test>-<run_id>``)."""
-    return Path(root) / f"{spec.test}-{spec.run_id}"
+def run_folder(root: Path, run_spec: RunSpec) -> Path:
+    """The folder of ``run_spec`` under ``root`` (``<test>-<run_id>``)."""
+    return Path(root) / f"{run_spec.test}-{run_spec.run_id}"
 
 
-def load_result(run_dir: Path, spec: RunSpec) -> dict | None:
+def load_result(run_dir: Path, run_spec: RunSpec) -> dict | None:
     """The stored result of a finished run, or None; checks ``spec.json`` matches."""
     res = run_dir / "result.json"
     if not res.is_file():
         return None
     stored = json.loads((run_dir / "spec.json").read_text())
-    if stored != json.loads(spec.canonical()):
+    if stored != json.loads(run_spec.canonical()):
         raise ResultError(f"{run_dir}: spec.json does not match this run's spec (folder reused?)")
     return json.loads(res.read_text())
 
@@ -79,30 +79,30 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
     """
     test = get_test(scenario.test)
     engine = get_engine(test.engine, scenario.machine.executable)
-    spec = RunSpec.create(test, scenario.params, seed, engine.version())
-    run_dir = run_folder(root, spec)
+    run_spec = RunSpec.create(test, scenario.params, seed, engine.version())
+    run_dir = run_folder(root, run_spec)
     if not force:
-        done = load_result(run_dir, spec)
+        done = load_result(run_dir, run_spec)
         if done is not None:
             done["cached"] = True
             return done
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "FAILED.json").unlink(missing_ok=True)
     (run_dir / "result.json").unlink(missing_ok=True)
-    write_json_atomic(run_dir / "spec.json", json.loads(spec.canonical()))
+    write_json_atomic(run_dir / "spec.json", json.loads(run_spec.canonical()))
     t0 = time.monotonic()
     try:
         input_name = test.write_inputs(scenario.params, seed, run_dir)
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
         responses = test.read(run_dir, scenario.params, seed)
     except (EngineError, ResultError, OSError, ValueError) as exc:
-        rec = exc.to_dict() if isinstance(exc, EngineError) else {
+        failure = exc.to_dict() if isinstance(exc, EngineError) else {
             "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}
-        rec.update({"run_id": spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0})
-        write_json_atomic(run_dir / "FAILED.json", rec)
+        failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0})
+        write_json_atomic(run_dir / "FAILED.json", failure)
         raise
     result = dict(responses)
-    result.update({"run_id": spec.run_id, "run_dir": str(run_dir), "seed": seed, "test": test.name,
+    result.update({"run_id": run_spec.run_id, "run_dir": str(run_dir), "seed": seed, "test": test.name,
                    "scenario": scenario.name, "wall_s": round(er.wall_s, 3),
                    "engine_cpu_s": round(er.cpu_s, 3),
                    "engine": er.engine, "engine_version": er.version})

@@ -220,28 +220,28 @@ class BendTest(VirtualTest):
         return bond_coefficients(p.normal_stiffness_N_m3, p.shear_stiffness_N_m3, p.normal_strength_Pa,
                                  p.shear_strength_Pa, p.bond_radius_mm * 1e-3, p.breaking)
 
-    def time_step(self, p: BendParams, st: stemgen.Stem) -> float:
+    def time_step(self, p: BendParams, stem: stemgen.Stem) -> float:
         """``dt_fraction`` x 2/omega_max (Gershgorin bound over the most bonded sphere)."""
         c = self.coefficients(p)
-        d = st.diameter
+        d = stem.diameter
         m = p.density_kg_m3 * p.density_scale * math.pi * d ** 3 / 6.0
         ip = 0.1 * m * d ** 2
-        nb = int(st.bonds_per_atom().max())
+        nb = int(stem.bonds_per_atom().max())
         w2 = max(2 * nb * (c.kr + c.ks) / m, 2 * nb * (c.kb + c.kt + 0.5 * c.ks * d ** 2) / ip)
         return p.dt_fraction * 2.0 / math.sqrt(w2)
 
-    def derived(self, p: BendParams, st: stemgen.Stem) -> dict[str, float | int]:
+    def derived(self, p: BendParams, stem: stemgen.Stem) -> dict[str, float | int]:
         """Every number the template uses (all echoed into the engine log)."""
         mm = 1e-3
         c = self.coefficients(p)
-        d = st.diameter
+        d = stem.diameter
         rho = p.density_kg_m3 * p.density_scale
         m = rho * math.pi * d ** 3 / 6.0
         ip = 0.1 * m * d ** 2
         z = p.bond_damping
-        dt = self.time_step(p, st)
+        dt = self.time_step(p, stem)
         v = p.indenter_speed_m_s
-        zlo, zhi = st.surface_z()
+        zlo, zhi = stem.surface_z()
         rs, ri = p.support_radius_mm * mm, p.indenter_radius_mm * mm
         sample_steps = max(1, round(p.sample_mm * mm / (v * dt)))
         avg_n = min(10, sample_steps)
@@ -252,14 +252,14 @@ class BendTest(VirtualTest):
         ramp = p.ramp_mm * mm
         max_chunks = math.ceil((p.max_travel_mm * mm + ramp + p.gap_mm * mm) / chunk_travel) + 2
         half_w = 0.5 * p.stem_diameter_mm * mm + 10 * d
-        slab = 1.01 * st.pitch
+        slab = 1.01 * stem.pitch
         xs = 0.5 * p.span_mm * mm
         return {
             "kr": c.kr, "ks": c.ks, "kt": c.kt, "kb": c.kb,
             "fcr": c.fcr, "fcs": c.fcs, "tct": c.tct, "tcb": c.tcb,
             "gn": z * 2.0 * math.sqrt(c.kr * m / 2.0), "gs": z * 2.0 * math.sqrt(c.ks * m / 2.0),
             "gr": 2.0 * z * 2.0 * math.sqrt(c.kb * ip / 2.0) / d, "gt": 2.0 * z * 2.0 * math.sqrt(c.kt * ip / 2.0),
-            "n_atoms": st.n_atoms, "n_bonds": st.n_bonds, "density": rho, "dt": dt,
+            "n_atoms": stem.n_atoms, "n_bonds": stem.n_bonds, "density": rho, "dt": dt,
             "contact_E": p.contact_youngs_Pa, "contact_nu": p.contact_poisson,
             "e_sw": p.restitution_sw, "mu_sw": p.friction_sw, "e_ss": p.restitution_ss, "mu_ss": p.friction_ss,
             "skin": 0.3 * d, "comm_cutoff": 3.0 * p.bond_cutoff * d,
@@ -276,9 +276,9 @@ class BendTest(VirtualTest):
     def write_inputs(self, params: BendParams, seed: int, run_dir: Path) -> str:
         p = params
         run_dir = Path(run_dir)
-        st = self.build_stem(p, seed)
-        der = self.derived(p, st)
-        stemgen.write_data(run_dir / "stem.data", st, der["density"],
+        stem = self.build_stem(p, seed)
+        der = self.derived(p, stem)
+        stemgen.write_data(run_dir / "stem.data", stem, der["density"],
                            pad=p.stem_diameter_mm * 1e-3 + 2 * max(p.support_radius_mm, p.indenter_radius_mm) * 1e-3)
         text = render(TEMPLATE, {"echo": sorted(der.items())})
         (run_dir / "in.bend").write_text(text)
@@ -288,8 +288,8 @@ class BendTest(VirtualTest):
     def read(self, run_dir: Path, params: BendParams, seed: int) -> dict[str, Any]:
         run_dir = Path(run_dir)
         p = params
-        st = self.build_stem(p, seed)
-        der = self.derived(p, st)
+        stem = self.build_stem(p, seed)
+        der = self.derived(p, stem)
         markers = read_markers(run_dir / "log.engine")
         check_atom_count(markers, run_dir)
         check_echo(markers["params"], der, run_dir)
@@ -319,8 +319,8 @@ class BendTest(VirtualTest):
         bonds_end = int(float(end["bonds"]))
         self.check_tunnelling(end, der, run_dir)
         out = {
-            "n_particles": st.n_atoms, "n_bonds": st.n_bonds, "spheres_per_ring": st.spheres_per_ring,
-            "ring_pitch_mm": 1e3 * st.pitch,
+            "n_particles": stem.n_atoms, "n_bonds": stem.n_bonds, "spheres_per_ring": stem.spheres_per_ring,
+            "ring_pitch_mm": 1e3 * stem.pitch,
             "bonds_broken": bonds0 - bonds_end,
             "bonds_broken_listed": int(len(broken)),
             "ended_by": end.get("ended_by", "unknown"),
@@ -334,8 +334,8 @@ class BendTest(VirtualTest):
         out.update(res)
         if out["bonds_broken"] > 0 and len(broken):
             out["disp_first_break_mm"] = float(broken["disp_mm"].min())
-        if bonds0 != st.n_bonds:
-            raise ResultError(f"{run_dir}: LAMMPS read {bonds0} bonds, the generator wrote {st.n_bonds}")
+        if bonds0 != stem.n_bonds:
+            raise ResultError(f"{run_dir}: LAMMPS read {bonds0} bonds, the generator wrote {stem.n_bonds}")
         return out
 
     @staticmethod
@@ -376,7 +376,7 @@ class BendTest(VirtualTest):
         return {"ei_Nm2": ei, "stiffness_N_per_m": stemgen.three_point_stiffness(ei, span),
                 "peak_load_N": 4.0 * ei * kappa_break / span}
 
-    def beam_theory_stiffness(self, p: BendParams, st: stemgen.Stem | None = None) -> float:
+    def beam_theory_stiffness(self, p: BendParams, stem: stemgen.Stem | None = None) -> float:
         """48 E I / L^3 with E I of the bond lattice (see :meth:`beam_theory`)."""
         return self.beam_theory(p)["stiffness_N_per_m"]
 
