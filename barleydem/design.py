@@ -152,6 +152,15 @@ def plackett_burman(k: int, runs: int | None = None) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------- BBD
+def _sizes(k, centers, min_k: int, what: str) -> tuple[int, int]:
+    k, centers = int(k), int(centers)
+    if k < min_k:
+        raise ValueError(f"{what} needs at least {min_k} factors, got {k}")
+    if centers < 0:
+        raise ValueError(f"centers must be >= 0, got {centers}")
+    return k, centers
+
+
 def box_behnken(k: int, centers: int) -> np.ndarray:
     """Box-Behnken design in coded units with a given number of centre points.
 
@@ -173,11 +182,7 @@ def box_behnken(k: int, centers: int) -> np.ndarray:
     ValueError
         If ``k < 3`` or ``centers < 0``.
     """
-    k, centers = int(k), int(centers)
-    if k < 3:
-        raise ValueError(f"a Box-Behnken design needs at least 3 factors, got {k}")
-    if centers < 0:
-        raise ValueError(f"centers must be >= 0, got {centers}")
+    k, centers = _sizes(k, centers, 3, "a Box-Behnken design")
     design = np.asarray(bbdesign(k, center=centers), dtype=float)
     n_centre = int(np.sum(np.all(design == 0.0, axis=1)))
     if n_centre != centers:  # pragma: no cover - defensive against pyDOE3 changes
@@ -198,11 +203,7 @@ def face_centred(k: int, centers: int) -> np.ndarray:
     ValueError
         If ``k < 2`` or ``centers < 0``.
     """
-    k, centers = int(k), int(centers)
-    if k < 2:
-        raise ValueError(f"a face-centred composite design needs at least 2 factors, got {k}")
-    if centers < 0:
-        raise ValueError(f"centers must be >= 0, got {centers}")
+    k, centers = _sizes(k, centers, 2, "a face-centred composite design")
     d = np.asarray(ccdesign(k, center=(0, centers), face="ccf"), dtype=float) + 0.0
     centre = np.all(d == 0.0, axis=1)
     edge = d[~centre]

@@ -5,9 +5,9 @@ the same style as the virtual tests' (:func:`barleydem.virtual.register_test`).
 """
 from __future__ import annotations
 
-import importlib
 from typing import Callable
 
+from ..registry import Registry
 from .base import (Engine, EngineError, EngineFailed, EngineNotFound, EngineRun, EngineTimeout,
                    LostAtoms)
 
@@ -15,10 +15,10 @@ __all__ = ["Engine", "EngineError", "EngineFailed", "EngineNotFound", "EngineRun
            "LostAtoms", "get_engine", "register_engine", "engine_names"]
 
 #: engine name -> factory ``f(executable) -> Engine``, or ``"module:Class"`` imported when first used
-_REGISTRY: dict[str, Callable[[str], Engine] | str] = {
+_REGISTRY = Registry("engine", {
     "liggghts": "barleydem.engines.liggghts:Liggghts",
     "lammps": "barleydem.engines.lammps:Lammps",
-}
+})
 
 
 def register_engine(name: str, factory: Callable[[str], Engine] | str) -> None:
@@ -31,20 +31,14 @@ def register_engine(name: str, factory: Callable[[str], Engine] | str) -> None:
     factory : callable or str
         An Engine subclass or any callable taking the executable, or ``"module:Class"``.
     """
-    _REGISTRY[name] = factory
+    _REGISTRY.register(name, factory)
 
 
 def engine_names() -> list[str]:
     """Names of every registered engine."""
-    return list(_REGISTRY)
+    return _REGISTRY.names()
 
 
 def get_engine(name: str, executable: str = "") -> Engine:
     """The engine called ``name`` (e.g. "liggghts" or "lammps")."""
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown engine {name!r}; known: {', '.join(_REGISTRY)}")
-    factory = _REGISTRY[name]
-    if isinstance(factory, str):
-        mod, cls = factory.split(":")
-        factory = getattr(importlib.import_module(mod), cls)
-    return factory(executable)
+    return _REGISTRY.make(name, executable)

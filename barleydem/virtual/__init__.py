@@ -5,36 +5,29 @@ same style as the engines' (:func:`barleydem.engines.register_engine`).
 """
 from __future__ import annotations
 
-import importlib
-
+from ..registry import Registry
 from .base import VirtualTest
 
 #: test name -> VirtualTest subclass, or ``"module:Class"`` imported when first used
-_REGISTRY: dict[str, type | str] = {
+_REGISTRY = Registry("test", {
     "repose": "barleydem.virtual.repose:ReposeTest",
     "bend": "barleydem.virtual.bend:BendTest",
-}
+})
 
 
 def register_test(name: str, cls: type | str) -> None:
     """Make ``get_test(name)`` return ``cls()`` (a VirtualTest subclass, or ``"module:Class"``)."""
-    _REGISTRY[name] = cls
+    _REGISTRY.register(name, cls)
 
 
 def known_tests() -> list[str]:
     """Names of every registered test."""
-    return list(_REGISTRY)
+    return _REGISTRY.names()
 
 
 def get_test(name: object) -> VirtualTest:
     """The virtual test called ``name``."""
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown test {name!r}; known tests: {', '.join(_REGISTRY)}")
-    cls = _REGISTRY[name]
-    if isinstance(cls, str):
-        mod, attr = cls.split(":")
-        cls = getattr(importlib.import_module(mod), attr)
-    return cls()
+    return _REGISTRY.make(name)
 
 
 __all__ = ["VirtualTest", "get_test", "register_test", "known_tests"]
