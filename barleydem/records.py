@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from .box import Box
+
 __all__ = ["RunRecord", "StageResult"]
 
 
@@ -69,6 +71,11 @@ class StageResult:
     n_dropped: int = 0
     wall_s: float = 0.0
     replicates: int = 1
+
+    @property
+    def box(self) -> Box:
+        """The stage's own factors and their natural values at coded -1 / +1."""
+        return Box(tuple(self.factors), self.low, self.high)
 
     @property
     def n_runs(self) -> int:
