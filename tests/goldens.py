@@ -58,9 +58,10 @@ ANALYZE: dict[str, list[str]] = {
 }
 
 
-def scenario_file(name: str, folder: Path) -> Path:
-    """Write the fake-plane variant ``name`` into ``folder`` (as tests/test_calibrate.py does)."""
-    params, target, calibration = CAMPAIGNS[name]
+def fake_variant(folder: Path, name: str, params: str = "", target: float | None = None,
+                 calibration: str = "") -> Path:
+    """A copy of fake-plane named ``name`` in ``folder``: given ``[params]`` / ``[calibration]`` lines
+    replace the file's own, ``target`` the target value."""
     text = FAKE.read_text().replace('name = "fake-plane"', f'name = "{name}"')
     for line in (params + calibration).splitlines():  # a given key replaces the file's own
         text = re.sub(rf"(?m)^{line.split('=')[0].strip()} = .*\n", "", text)
@@ -71,6 +72,12 @@ def scenario_file(name: str, folder: Path) -> Path:
     path = folder / f"{name}.toml"
     path.write_text(text)
     return path
+
+
+def scenario_file(name: str, folder: Path) -> Path:
+    """Write the golden campaign ``name``'s scenario into ``folder``."""
+    params, target, calibration = CAMPAIGNS[name]
+    return fake_variant(folder, name, params, target, calibration)
 
 
 def run_campaign(name: str, folder: Path) -> dict[str, str]:

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 import fake_engine
+import goldens
 from fake_engine import invocations
 from barleydem import scenario
 from barleydem.calibrate import run_calibration
@@ -30,16 +30,7 @@ KEYS = {"scenario", "status", "message", "target", "significant", "chosen", "rou
 
 
 def variant(tmp_path, name, params="", target=None, calibration=""):
-    text = FAKE.read_text().replace('name = "fake-plane"', f'name = "{name}"')
-    for line in (params + calibration).splitlines():  # a given key replaces the file's own
-        text = re.sub(rf"(?m)^{line.split('=')[0].strip()} = .*\n", "", text)
-    text = text.replace("[params]\n", "[params]\n" + params)
-    if target is not None:
-        text = text.replace("value = 20.0", f"value = {target!r}")
-    text = text.replace("[calibration]\n", "[calibration]\n" + calibration)
-    f = tmp_path / f"{name}.toml"
-    f.write_text(text)
-    return f
+    return goldens.fake_variant(tmp_path, name, params, target, calibration)
 
 
 def calibrate(args):
