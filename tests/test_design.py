@@ -135,3 +135,16 @@ def test_bbd_box_from_path_at_the_end_extrapolates():
     assert box.best_index == 0 and not box.extrapolated
     np.testing.assert_allclose(box.low, [0.0, -0.1])
     np.testing.assert_allclose(box.high, [0.2, 0.3])
+
+
+def test_face_centred_is_the_3x3_factorial_in_run_order():
+    import itertools
+
+    d = design.face_centred(2, 3)
+    # the order the calibration has always run (run seeds follow the point index)
+    want = [p for p in itertools.product((-1.0, 0.0, 1.0), repeat=2) if p != (0.0, 0.0)] + [(0.0, 0.0)] * 3
+    assert d.tolist() == [list(p) for p in want]
+    d3 = design.face_centred(3, 2)
+    assert d3.shape == (8 + 6 + 2, 3) and set(np.unique(d3)) == {-1.0, 0.0, 1.0}
+    with pytest.raises(ValueError, match="at least 2 factors"):
+        design.face_centred(1, 3)

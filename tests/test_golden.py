@@ -64,3 +64,14 @@ def test_report_command_refuses_what_is_not_a_finished_campaign(counter, tmp_pat
     r = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert r.exit_code == 2 and "not a calibration record" in r.output
     assert not (tmp_path / "report.md").exists()
+
+
+def test_report_command_names_a_missing_stage_design(counter, tmp_path):
+    from click.testing import CliRunner
+
+    from barleydem.cli import main
+
+    goldens.run_campaign("fake-far", tmp_path)
+    (tmp_path / "camp" / "designs" / "01_pb.csv").unlink()
+    r = CliRunner().invoke(main, ["report", str(tmp_path / "camp")])
+    assert r.exit_code == 2 and "the design of stage 01_pb is missing" in r.output

@@ -58,3 +58,19 @@ def test_run_status_plain_and_terminal(tmp_path):
     status.close()
     assert "[bend-abc] progress disp=0.1" in term.getvalue() and "\r" in term.getvalue()
     RunStatus(out)(tmp_path / "missing.log")           # never raises
+
+
+def test_calibrate_prints_plain_progress_lines_in_a_log(counter, tmp_path):
+    """Not on a terminal (CliRunner, CI): one plain line per update, the stage's last one included."""
+    from click.testing import CliRunner
+
+    import goldens
+    from barleydem.cli import main
+
+    sc = goldens.fake_variant(tmp_path, "fake-far", target=500.0)
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(sc), "--campaign", str(tmp_path / "c"),
+                                  "--jobs", "2"])
+    assert r.exit_code == 3, r.output
+    lines = [line for line in r.output.splitlines() if line.startswith("[01_pb]")]
+    assert lines and lines[-1].startswith("[01_pb] 24/24 runs done, elapsed ") and "ETA" in lines[-1]
+    assert "\r" not in r.output
