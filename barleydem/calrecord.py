@@ -70,6 +70,7 @@ class Screening:
     steps_needed: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         d = {"stage": self.stage, "design": self.design, "effects": {f: num(v) for f, v in self.effects.items()},
              "p": {f: num(v) for f, v in self.p.items()}, "seed_sd": num(self.seed_sd),
              "seed_sd_from": self.seed_sd_from, "smallest_detectable_effect": num(self.threshold),
@@ -80,6 +81,7 @@ class Screening:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], fit=None) -> "Screening":
+        """Read back the JSON form."""
         return cls(d["stage"], d["design"], {k: _nan(v) for k, v in d["effects"].items()},
                    {k: _nan(v) for k, v in d["p"].items()}, _nan(d["seed_sd"]), d["seed_sd_from"],
                    _nan(d["smallest_detectable_effect"]), d["alpha"], list(d["significant"]), d["runs"], fit,
@@ -98,11 +100,13 @@ class PathPoint:
     n: int
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         return {"step": self.step, "coded": list(self.coded), **self.values, "mean": self.mean,
                 "sd": num(self.sd), "n": self.n}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], factors: list[str]) -> "PathPoint":
+        """Read back the JSON form."""
         return cls(d["step"], d["coded"], {f: d[f] for f in factors}, _nan(d["mean"]), _nan(d["sd"]), d["n"])
 
 
@@ -119,6 +123,7 @@ class SteepestPath:
     runs: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         d = {"stage": self.stage, "direction": self.direction, "step_coded": self.step_coded,
              "coef_coded": dict(self.coef_coded), "fixed": dict(self.fixed),
              "points": [p.to_dict() for p in self.points]}
@@ -126,6 +131,7 @@ class SteepestPath:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "SteepestPath":
+        """Read back the JSON form."""
         sig = list(d["coef_coded"])
         return cls(d["stage"], d["direction"], d["step_coded"], dict(d["coef_coded"]), dict(d["fixed"]),
                    [PathPoint.from_dict(p, sig) for p in d["points"]], d.get("runs"))
@@ -156,6 +162,7 @@ class SurfaceStage:
         self.point = None if sol.point_coded is None else np.asarray(sol.point_coded, float)
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         d = {"stage": self.stage, "design": self.design, "box": self.box.bounds(),
              "centre_from_path_step": self.centre_from_path_step,
              "extrapolated_neighbour": self.extrapolated_neighbour,
@@ -178,6 +185,7 @@ class Choice:
     params_rounded: dict[str, Any]
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         return {"chosen": self.chosen, "rounded": self.rounded, "rounded_in_box": self.rounded_in_box,
                 "predicted": self.predicted, "solution_set": self.solution_set,
                 "optimisation_message": self.message, "params_chosen": self.params_chosen,
@@ -185,6 +193,7 @@ class Choice:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Choice":
+        """Read back the JSON form."""
         return cls(d["chosen"], d["rounded"], d["rounded_in_box"], d["predicted"], d["solution_set"],
                    d["optimisation_message"], d["params_chosen"], d["params_rounded"])
 
@@ -199,13 +208,16 @@ class Verification:
 
     @property
     def values(self) -> list[float]:
+        """The responses of the verification runs."""
         return list(self.stats["values"])
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         return {**self.stats, "stage": self.stage, "runs": self.runs}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Verification":
+        """Read back the JSON form."""
         stats = {k: (_nan(v) if k in ("mean", "sd", "rel_error", "rel_error_percent") else v)
                  for k, v in d.items() if k not in ("stage", "runs")}
         return cls(d["stage"], d["runs"], stats)
@@ -224,6 +236,7 @@ class Totals:
     engine_runs_this_invocation: int
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
         return {"run_counts": self.run_counts, "runs_total": int(sum(self.run_counts.values())),
                 "stage_summaries": self.stage_summaries, "failures": self.failures, "wall_s": self.wall_s,
                 "engine_wall_s_total": self.engine_wall_s_total, "engine_cpu_s_total": self.engine_cpu_s_total,
@@ -231,6 +244,7 @@ class Totals:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Totals":
+        """Read back the JSON form."""
         return cls(d["run_counts"], d["stage_summaries"], d["failures"], d["wall_s"], d["engine_wall_s_total"],
                    d["engine_cpu_s_total"], d["engine_runs_this_invocation"])
 
@@ -260,6 +274,7 @@ class CalibrationRecord:
 
     @property
     def run_counts(self) -> dict[str, int]:
+        """Runs per stage (empty before the totals are known)."""
         return self.totals.run_counts if self.totals else {}
 
     def anova(self) -> dict[str, Any]:
