@@ -13,45 +13,23 @@ import json
 import logging
 import os
 import sys
-import time
 from pathlib import Path
 
 import click
 
 from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
 from .engines import EngineNotFound
+from .progress import StageProgress
 from .scenario import ScenarioError, load
+from .virtual import get_test
 
 log = logging.getLogger(__name__)
 
-#: mode -> (virtual test, default scenario)
+#: mode -> (virtual test, default scenario); a test whose ``calibration_mode`` is the mode is accepted too
 TESTS: dict[str, tuple[str, str]] = {"rigid": ("repose", "quick-rigid"), "flexible": ("bend", "quick-flexible")}
 #: rigid-calibration parameters that carry over to the bend test as stem-steel contacts
 CONTACT_PARAMS = ("restitution_sw", "friction_sw", "rolling_sw")
 EXIT_STOPPED = 3
-
-
-def _fmt_eta(s: float | None) -> str:
-    if s is None:
-        return "ETA ?"
-    s = int(round(s))
-    return f"ETA {s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
-
-
-class _Progress:
-    """Per-stage progress on stderr: runs done / total, cached, failed, ETA."""
-
-    def __init__(self) -> None:
-        self.last = 0.0
-
-    def __call__(self, stage, done, total, eta, counts) -> None:
-        now = time.monotonic()
-        if done < total and now - self.last < 1.0:
-            return
-        self.last = now
-        extra = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
-        click.echo(f"[{stage}] {done}/{total} runs done{' (' + extra + ')' if extra else ''}, {_fmt_eta(eta)}",
-                   err=True)
 
 
 def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
@@ -122,14 +100,14 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     command resumes: finished runs are read from disk, never repeated.
     """
     from . import report
-    from .calibrate import run_calibration, write_json
+    from .calibrate import run_calibration
 
     test, default = TESTS[mode]
     try:
         sc = load(scenario_name or default)
     except ScenarioError as exc:
         raise click.UsageError(str(exc)) from None
-    if sc.test != test:
+    if sc.test != test and get_test(sc.test).calibration_mode != mode:
         raise click.UsageError(f"{sc.source}: scenario {sc.name!r} is a {sc.test!r} scenario; "
                                f"`calibrate {mode}` needs test {test!r}")
     if sc.target is None or not sc.factors:
@@ -155,8 +133,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     click.echo(f"barleydem: calibrate {mode} with scenario {sc.name} in {root} ({jobs} jobs, "
                f"on failure: {policy})", err=True)
     try:
-        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=_Progress())
-        outcome = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=StageProgress())
+        record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
     except EngineNotFound as exc:
@@ -167,11 +145,11 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
         click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
                    err=True)
         sys.exit(1)
-    write_json(root / "calibration.json", outcome.record)
-    rpath = report.write_report(outcome, root)
-    click.echo(outcome.record["message"])
-    rc = outcome.record["run_counts"]
+    record.write(root / "calibration.json")
+    rpath = report.write_report(record, root)
+    click.echo(record.message)
+    rc = record.run_counts
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
-               f"wall time {outcome.record['wall_s']:.1f} s; report {rpath}", err=True)
-    if outcome.status != "calibrated":
+               f"wall time {record.totals.wall_s:.1f} s; report {rpath}", err=True)
+    if record.status != "calibrated":
         sys.exit(EXIT_STOPPED)

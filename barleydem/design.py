@@ -24,7 +24,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from pyDOE3 import bbdesign, pbdesign
+from pyDOE3 import bbdesign, ccdesign, pbdesign
+
+from .box import Box
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +35,7 @@ __all__ = [
     "valid_pb_sizes",
     "check_two_level_orthogonal",
     "box_behnken",
+    "face_centred",
     "coded_to_natural",
     "natural_to_coded",
     "steepest_path",
@@ -149,6 +152,15 @@ def plackett_burman(k: int, runs: int | None = None) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------- BBD
+def _sizes(k, centers, min_k: int, what: str) -> tuple[int, int]:
+    k, centers = int(k), int(centers)
+    if k < min_k:
+        raise ValueError(f"{what} needs at least {min_k} factors, got {k}")
+    if centers < 0:
+        raise ValueError(f"centers must be >= 0, got {centers}")
+    return k, centers
+
+
 def box_behnken(k: int, centers: int) -> np.ndarray:
     """Box-Behnken design in coded units with a given number of centre points.
 
@@ -170,11 +182,7 @@ def box_behnken(k: int, centers: int) -> np.ndarray:
     ValueError
         If ``k < 3`` or ``centers < 0``.
     """
-    k, centers = int(k), int(centers)
-    if k < 3:
-        raise ValueError(f"a Box-Behnken design needs at least 3 factors, got {k}")
-    if centers < 0:
-        raise ValueError(f"centers must be >= 0, got {centers}")
+    k, centers = _sizes(k, centers, 3, "a Box-Behnken design")
     design = np.asarray(bbdesign(k, center=centers), dtype=float)
     n_centre = int(np.sum(np.all(design == 0.0, axis=1)))
     if n_centre != centers:  # pragma: no cover - defensive against pyDOE3 changes
@@ -182,13 +190,35 @@ def box_behnken(k: int, centers: int) -> np.ndarray:
     return design
 
 
+def face_centred(k: int, centers: int) -> np.ndarray:
+    """Face-centred central composite design (every factor at 3 levels) with ``centers`` centre points.
+
+    pyDOE3 ``ccdesign(k, center=(0, centers), face="ccf")``; the non-centre rows are put in
+    lexicographic order (-1 before 0 before +1, first factor slowest), the order the
+    calibration has always run them in (run seeds follow the point index), then the centres.
+    For k = 2 this is the 3^2 factorial: 8 edge and corner points + ``centers``.
+
+    Raises
+    ------
+    ValueError
+        If ``k < 2`` or ``centers < 0``.
+    """
+    k, centers = _sizes(k, centers, 2, "a face-centred composite design")
+    d = np.asarray(ccdesign(k, center=(0, centers), face="ccf"), dtype=float) + 0.0
+    centre = np.all(d == 0.0, axis=1)
+    edge = d[~centre]
+    edge = edge[np.lexsort(edge.T[::-1])]
+    return np.vstack([edge, np.zeros((centers, k))])
+
+
 # ----------------------------------------------------------------------- coding
-def _centre_half(low, high) -> tuple[np.ndarray, np.ndarray]:
-    low = np.asarray(low, dtype=float)
-    high = np.asarray(high, dtype=float)
-    if np.any(high == low):
-        raise ValueError("each factor needs low != high for coding")
-    return (low + high) / 2.0, (high - low) / 2.0
+def _box(low, high) -> Box:
+    k = np.broadcast(np.asarray(low, float), np.asarray(high, float)).size
+    return Box(tuple(f"x{i + 1}" for i in range(k)), np.broadcast_to(low, (k,)), np.broadcast_to(high, (k,)))
+
+
+def _shaped(out: np.ndarray, *args) -> np.ndarray:
+    return out.reshape(np.broadcast_shapes(*(np.shape(a) for a in args)))
 
 
 def coded_to_natural(coded, low, high) -> np.ndarray:
@@ -207,8 +237,7 @@ def coded_to_natural(coded, low, high) -> np.ndarray:
     ndarray
         ``centre + coded * half_range``.
     """
-    c, h = _centre_half(low, high)
-    return c + np.asarray(coded, dtype=float) * h
+    return _shaped(_box(low, high).to_natural(coded), coded, low, high)
 
 
 def natural_to_coded(nat, low, high) -> np.ndarray:
@@ -226,8 +255,7 @@ def natural_to_coded(nat, low, high) -> np.ndarray:
     ndarray
         ``(nat - centre) / half_range``.
     """
-    c, h = _centre_half(low, high)
-    return (np.asarray(nat, dtype=float) - c) / h
+    return _shaped(_box(low, high).to_coded(nat), nat, low, high)
 
 
 # ---------------------------------------------------------------- steepest path

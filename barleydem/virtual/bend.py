@@ -72,15 +72,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
 from .. import stem as stemgen
-from ..dumps import DumpError, read_columns, read_markers
+from ..dumps import DumpError, read_columns, read_local, read_markers
+from ..engines.base import LostAtoms, tail
 from ..responses import bend as reducer
-from ..scenario import ScenarioError, spec
+from ..fields import ScenarioError, spec
 from ..templates import render
 from .base import ResultError, VirtualTest, check_echo
 
@@ -219,28 +220,28 @@ class BendTest(VirtualTest):
         return bond_coefficients(p.normal_stiffness_N_m3, p.shear_stiffness_N_m3, p.normal_strength_Pa,
                                  p.shear_strength_Pa, p.bond_radius_mm * 1e-3, p.breaking)
 
-    def time_step(self, p: BendParams, st: stemgen.Stem) -> float:
+    def time_step(self, p: BendParams, stem: stemgen.Stem) -> float:
         """``dt_fraction`` x 2/omega_max (Gershgorin bound over the most bonded sphere)."""
         c = self.coefficients(p)
-        d = st.diameter
+        d = stem.diameter
         m = p.density_kg_m3 * p.density_scale * math.pi * d ** 3 / 6.0
         ip = 0.1 * m * d ** 2
-        nb = int(st.bonds_per_atom().max())
+        nb = int(stem.bonds_per_atom().max())
         w2 = max(2 * nb * (c.kr + c.ks) / m, 2 * nb * (c.kb + c.kt + 0.5 * c.ks * d ** 2) / ip)
         return p.dt_fraction * 2.0 / math.sqrt(w2)
 
-    def derived(self, p: BendParams, st: stemgen.Stem) -> dict[str, float | int]:
+    def derived(self, p: BendParams, stem: stemgen.Stem) -> dict[str, float | int]:
         """Every number the template uses (all echoed into the engine log)."""
         mm = 1e-3
         c = self.coefficients(p)
-        d = st.diameter
+        d = stem.diameter
         rho = p.density_kg_m3 * p.density_scale
         m = rho * math.pi * d ** 3 / 6.0
         ip = 0.1 * m * d ** 2
         z = p.bond_damping
-        dt = self.time_step(p, st)
+        dt = self.time_step(p, stem)
         v = p.indenter_speed_m_s
-        zlo, zhi = st.surface_z()
+        zlo, zhi = stem.surface_z()
         rs, ri = p.support_radius_mm * mm, p.indenter_radius_mm * mm
         sample_steps = max(1, round(p.sample_mm * mm / (v * dt)))
         avg_n = min(10, sample_steps)
@@ -251,14 +252,14 @@ class BendTest(VirtualTest):
         ramp = p.ramp_mm * mm
         max_chunks = math.ceil((p.max_travel_mm * mm + ramp + p.gap_mm * mm) / chunk_travel) + 2
         half_w = 0.5 * p.stem_diameter_mm * mm + 10 * d
-        slab = 1.01 * st.pitch
+        slab = 1.01 * stem.pitch
         xs = 0.5 * p.span_mm * mm
         return {
             "kr": c.kr, "ks": c.ks, "kt": c.kt, "kb": c.kb,
             "fcr": c.fcr, "fcs": c.fcs, "tct": c.tct, "tcb": c.tcb,
             "gn": z * 2.0 * math.sqrt(c.kr * m / 2.0), "gs": z * 2.0 * math.sqrt(c.ks * m / 2.0),
             "gr": 2.0 * z * 2.0 * math.sqrt(c.kb * ip / 2.0) / d, "gt": 2.0 * z * 2.0 * math.sqrt(c.kt * ip / 2.0),
-            "n_atoms": st.n_atoms, "n_bonds": st.n_bonds, "density": rho, "dt": dt,
+            "n_atoms": stem.n_atoms, "n_bonds": stem.n_bonds, "density": rho, "dt": dt,
             "contact_E": p.contact_youngs_Pa, "contact_nu": p.contact_poisson,
             "e_sw": p.restitution_sw, "mu_sw": p.friction_sw, "e_ss": p.restitution_ss, "mu_ss": p.friction_ss,
             "skin": 0.3 * d, "comm_cutoff": 3.0 * p.bond_cutoff * d,
@@ -275,9 +276,9 @@ class BendTest(VirtualTest):
     def write_inputs(self, params: BendParams, seed: int, run_dir: Path) -> str:
         p = params
         run_dir = Path(run_dir)
-        st = self.build_stem(p, seed)
-        der = self.derived(p, st)
-        stemgen.write_data(run_dir / "stem.data", st, der["density"],
+        stem = self.build_stem(p, seed)
+        der = self.derived(p, stem)
+        stemgen.write_data(run_dir / "stem.data", stem, der["density"],
                            pad=p.stem_diameter_mm * 1e-3 + 2 * max(p.support_radius_mm, p.indenter_radius_mm) * 1e-3)
         text = render(TEMPLATE, {"echo": sorted(der.items())})
         (run_dir / "in.bend").write_text(text)
@@ -287,9 +288,10 @@ class BendTest(VirtualTest):
     def read(self, run_dir: Path, params: BendParams, seed: int) -> dict[str, Any]:
         run_dir = Path(run_dir)
         p = params
-        st = self.build_stem(p, seed)
-        der = self.derived(p, st)
+        stem = self.build_stem(p, seed)
+        der = self.derived(p, stem)
         markers = read_markers(run_dir / "log.engine")
+        check_atom_count(markers, run_dir)
         check_echo(markers["params"], der, run_dir)
         end = markers["events"].get("END")
         start = markers["events"].get("START")
@@ -317,8 +319,8 @@ class BendTest(VirtualTest):
         bonds_end = int(float(end["bonds"]))
         self.check_tunnelling(end, der, run_dir)
         out = {
-            "n_particles": st.n_atoms, "n_bonds": st.n_bonds, "spheres_per_ring": st.spheres_per_ring,
-            "ring_pitch_mm": 1e3 * st.pitch,
+            "n_particles": stem.n_atoms, "n_bonds": stem.n_bonds, "spheres_per_ring": stem.spheres_per_ring,
+            "ring_pitch_mm": 1e3 * stem.pitch,
             "bonds_broken": bonds0 - bonds_end,
             "bonds_broken_listed": int(len(broken)),
             "ended_by": end.get("ended_by", "unknown"),
@@ -332,8 +334,8 @@ class BendTest(VirtualTest):
         out.update(res)
         if out["bonds_broken"] > 0 and len(broken):
             out["disp_first_break_mm"] = float(broken["disp_mm"].min())
-        if bonds0 != st.n_bonds:
-            raise ResultError(f"{run_dir}: LAMMPS read {bonds0} bonds, the generator wrote {st.n_bonds}")
+        if bonds0 != stem.n_bonds:
+            raise ResultError(f"{run_dir}: LAMMPS read {bonds0} bonds, the generator wrote {stem.n_bonds}")
         return out
 
     @staticmethod
@@ -374,34 +376,53 @@ class BendTest(VirtualTest):
         return {"ei_Nm2": ei, "stiffness_N_per_m": stemgen.three_point_stiffness(ei, span),
                 "peak_load_N": 4.0 * ei * kappa_break / span}
 
-    def beam_theory_stiffness(self, p: BendParams, st: stemgen.Stem | None = None) -> float:
+    def beam_theory_stiffness(self, p: BendParams, stem: stemgen.Stem | None = None) -> float:
         """48 E I / L^3 with E I of the bond lattice (see :meth:`beam_theory`)."""
         return self.beam_theory(p)["stiffness_N_per_m"]
 
 
+def check_atom_count(log: Path | Mapping[str, Any], run_dir: Path | None = None) -> None:
+    """Raise :class:`LostAtoms` when the template's ``BARLEYDEM_END atoms=`` differs from ``BARLEYDEM_START``.
+
+    The bend input uses ``thermo_modify lost/bond ignore`` (a broken bond keeps a type-0
+    entry whose partner may be far away), which hides lost bonds and, with ``lost ignore``,
+    lost atoms; so the template prints the atom count before and after the run.
+
+    Parameters
+    ----------
+    log : path or dict
+        The engine log, or its :func:`barleydem.dumps.read_markers` result.
+    run_dir : path, optional
+        Named in the error (its ``log.engine`` tail is attached).
+    Logs without the markers pass.
+    """
+    if not isinstance(log, Mapping):
+        try:
+            log = read_markers(log)
+        except DumpError:
+            return
+    start, end = log["events"].get("START", {}), log["events"].get("END", {})
+    if "atoms" not in start or "atoms" not in end:
+        return
+    n0, n1 = int(float(start["atoms"])), int(float(end["atoms"]))
+    if n0 != n1:
+        raise LostAtoms(f"lammps lost particles: {n0} atoms at the start, {n1} at the end",
+                        run_dir, tail(Path(run_dir) / "log.engine") if run_dir is not None else "")
+
+
 def read_broken(path: Path, dt: float, curve: pd.DataFrame) -> pd.DataFrame:
     """Broken bonds from the ``dump local`` file: step, time, indenter travel, atom ids, position."""
-    cols = ["step", "id1", "id2", "x_mm", "y_mm", "z_mm"]
-    rows = []
     try:
-        lines = path.read_text().splitlines()
-    except OSError:
-        lines = []
-    i = 0
-    while i < len(lines):
-        if lines[i].startswith("ITEM: NUMBER OF ENTRIES"):
-            n = int(lines[i + 1])
-            j = i + 2
-            while j < len(lines) and not lines[j].startswith("ITEM: ENTRIES"):
-                j += 1
-            for line in lines[j + 1:j + 1 + n]:
-                v = line.split()
-                rows.append((int(float(v[0])), int(float(v[1])), int(float(v[2])),
-                             1e3 * float(v[3]), 1e3 * float(v[4]), 1e3 * float(v[5])))
-            i = j + 1 + n
-        else:
-            i += 1
-    df = pd.DataFrame(rows, columns=cols)
+        entries = read_local(path)
+    except DumpError:
+        entries = pd.DataFrame()
+    cols = list(entries.columns[1:7])  # f_brk[1..6]: step, id1, id2, x, y, z (SI)
+    if len(cols) == 6 and len(entries):
+        df = pd.DataFrame({"step": entries[cols[0]].astype(np.int64), "id1": entries[cols[1]].astype(np.int64),
+                           "id2": entries[cols[2]].astype(np.int64), "x_mm": 1e3 * entries[cols[3]],
+                           "y_mm": 1e3 * entries[cols[4]], "z_mm": 1e3 * entries[cols[5]]})
+    else:
+        df = pd.DataFrame(columns=["step", "id1", "id2", "x_mm", "y_mm", "z_mm"])
     df.insert(1, "time_s", df["step"] * dt)
     t, disp = curve["time_s"].to_numpy(), curve["disp_mm"].to_numpy()
     df.insert(2, "disp_mm", np.interp(df["time_s"], t, disp) if len(t) else np.nan)
