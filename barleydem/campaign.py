@@ -42,6 +42,7 @@ from . import runner
 from .engines import EngineError, EngineNotFound
 from .records import RunRecord, StageResult
 from .runspec import RunSpec
+from .scenario import frozen_text
 from .templates import TemplateError
 from .virtual import get_test
 from .virtual.base import ResultError
@@ -187,10 +188,7 @@ class Campaign:
             return
         runner.write_json_atomic(sj, {"name": self.sc.name, "hash": self.hash, "source": self.sc.source,
                                       "scenario": scenario_dict(self.sc)})
-        try:
-            text = Path(self.sc.source).read_text()
-        except OSError:
-            text = ""
+        text = frozen_text(self.sc)  # a file with a base is frozen fully resolved
         header = (f"# frozen copy of {self.sc.source}\n# campaign scenario hash {self.hash}\n"
                   f"# scenario.json holds the effective scenario (after any --contacts overrides)\n")
         (self.root / "scenario.toml").write_text(header + text)

@@ -2,7 +2,7 @@
 
 A scenario describes one virtual test set-up and its calibration::
 
-    [scenario]   name, test ("repose" | "bend"), description
+    [scenario]   name, test ("repose" | "bend"), description, base (optional)
     [params]     every physical and numerical parameter of the virtual test;
                  the allowed keys, types, units and ranges are the fields of the
                  test's ``Params`` dataclass (see ``barleydem.virtual``)
@@ -10,6 +10,13 @@ A scenario describes one virtual test set-up and its calibration::
     [target]     response, value, cv_percent, repeats, values
     [calibration] replicates, pb_runs, ...
     [machine]    timeout_s, executable
+
+A file with ``base = "NAME"`` (a scenario in ``scenarios/``) or ``base = "FILE.toml"``
+(relative to the file) states only what differs from its base: tables merge key by key,
+``[factors.ID]`` by id and then key by key (a child adds factors or changes one key of an
+inherited one; it cannot remove one), and any other value, lists included, replaces the
+base's value whole.  Chains are allowed; a cycle, a missing base or a based file without
+its own ``name`` is refused.
 
 Every error names the file, the key and the allowed range or choices
 (:class:`ScenarioError`); the CLI turns it into exit status 2.
@@ -23,6 +30,8 @@ import typing
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
+
+import tomli_w
 
 from .paths import SCENARIO_DIR
 
@@ -210,6 +219,8 @@ class Scenario:
     target: Target | None
     calibration: Calibration
     machine: Machine
+    #: the base files merged under this one (its base first), empty without ``base``
+    bases: tuple[str, ...] = ()
 
     def factor(self, fid: str) -> Factor:
         """The factor with id ``fid``."""
@@ -237,6 +248,7 @@ class Scenario:
 
 
 _SECTIONS = ("scenario", "params", "factors", "target", "calibration", "machine")
+_HEAD_KEYS = ("base", "description", "name", "test")
 
 
 def resolve(name_or_path: str) -> Path:
@@ -248,20 +260,177 @@ def resolve(name_or_path: str) -> Path:
         return p
     cand = SCENARIO_DIR / f"{name_or_path}.toml"
     if not cand.is_file():
-        names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
-        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {', '.join(names)}")
+        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {_known_names()}")
     return cand
 
 
-def load(name_or_path: str) -> Scenario:
-    """Load and validate a scenario by name or path."""
-    path = resolve(name_or_path)
-    source = str(path)
+def _known_names() -> str:
+    return ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
+
+
+def _read(path: Path) -> dict[str, Any]:
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "syntax", str(exc)) from None
-    return from_dict(data, source)
+        raise ScenarioError(str(path), "syntax", str(exc)) from None
+
+
+def _base_path(base: Any, path: Path) -> Path:
+    """The file named by ``[scenario] base`` of the scenario file ``path``.
+
+    A value ending in ``.toml`` is a path relative to the folder of ``path``; any other
+    value is a scenario name in ``scenarios/``.
+    """
+    source = str(path)
+    if not isinstance(base, str) or not base.strip():
+        raise ScenarioError(source, "scenario.base", f"expected a scenario name or a path to a .toml file "
+                                                     f"(relative to this file), got {base!r}")
+    if base.endswith(".toml"):
+        cand = path.parent / base
+        if not cand.is_file():
+            raise ScenarioError(source, "scenario.base", f"no such file {base!r} (looked for {cand}, "
+                                                         f"relative to this file's folder)")
+        return cand
+    cand = SCENARIO_DIR / f"{base}.toml"
+    if not cand.is_file():
+        raise ScenarioError(source, "scenario.base", f"no such scenario {base!r}; known names: {_known_names()}")
+    return cand
+
+
+def _merge(base: Mapping[str, Any], child: Mapping[str, Any], origin: dict[str, str], source: str,
+           prefix: str = "") -> dict[str, Any]:
+    """``child`` over ``base``: tables merge key by key (recursively), any other value replaces.
+
+    ``origin`` maps every dotted key that ``child`` sets to ``source`` (so a bad value can
+    be reported in the file that holds it).
+    """
+    out = dict(base)
+    for key, value in child.items():
+        dotted = f"{prefix}{key}"
+        old = out.get(key)
+        if isinstance(value, Mapping) and isinstance(old, Mapping):
+            out[key] = _merge(old, value, origin, source, dotted + ".")
+        else:
+            out[key] = value
+            _mark(value, dotted, origin, source)
+    return out
+
+
+def _mark(value: Any, dotted: str, origin: dict[str, str], source: str) -> None:
+    origin[dotted] = source
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            _mark(v, f"{dotted}.{k}", origin, source)
+
+
+def _resolved_data(path: Path) -> tuple[dict[str, Any], dict[str, str], tuple[str, ...]]:
+    """The scenario table of ``path`` with its ``base`` chain merged in.
+
+    Returns
+    -------
+    data : dict
+        The merged table, without ``scenario.base``.
+    origin : dict
+        Dotted key -> the file that set it.
+    chain : tuple of str
+        The files, the scenario's own first, then its base, its base's base, ...
+    """
+    chain: list[Path] = []
+    tables: list[dict[str, Any]] = []
+    p = path
+    while True:
+        chain.append(p)
+        data = _read(p)
+        tables.append(data)
+        head = data.get("scenario")
+        if not isinstance(head, Mapping) or "base" not in head:
+            break
+        nxt = _base_path(head["base"], p)
+        if any(nxt.resolve() == q.resolve() for q in chain):
+            loop = " -> ".join(str(q) for q in [*chain, nxt])
+            raise ScenarioError(str(p), "scenario.base", f"inheritance cycle: {loop}")
+        if "name" not in head:
+            raise ScenarioError(str(p), "scenario.name", "missing; a scenario with a base states its own name")
+        p = nxt
+    merged: dict[str, Any] = {}
+    origin: dict[str, str] = {}
+    for p, data in zip(reversed(chain), reversed(tables)):
+        merged = _merge(merged, data, origin, str(p))
+    head = merged.get("scenario")
+    if isinstance(head, Mapping):
+        merged["scenario"] = {k: v for k, v in head.items() if k != "base"}
+    return merged, origin, tuple(str(q) for q in chain)
+
+
+def _origin_of(key: str, origin: Mapping[str, str]) -> str | None:
+    """The file that set ``key`` (``params.x`` / ``factors.x5.low`` / ``params.y[2]``), if known."""
+    key = key.split("[", 1)[0]
+    parts = key.split(".")
+    for n in range(len(parts), 0, -1):
+        hit = origin.get(".".join(parts[:n]))
+        if hit is not None:
+            return hit
+    return None
+
+
+def load(name_or_path: str) -> Scenario:
+    """Load and validate a scenario by name or path, with its ``base`` chain merged in.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file that holds the bad value (for a scenario with a base, the base
+        file when the value comes from there) and the key.
+    """
+    path = resolve(name_or_path)
+    data, origin, chain = _resolved_data(path)
+    try:
+        sc = from_dict(data, str(path))
+    except ScenarioError as exc:
+        if len(chain) == 1:
+            raise
+        where = _origin_of(exc.key, origin) or str(path)
+        via = "" if where == str(path) else f" (base of {path})"
+        message = str(exc)[len(f"{exc.source}: {exc.key}: "):]
+        raise ScenarioError(f"{where}{via}", exc.key, message) from None
+    return dataclasses.replace(sc, bases=chain[1:])
+
+
+def to_toml(sc: Scenario) -> str:
+    """The fully resolved scenario as TOML text (every table explicit, no ``base``).
+
+    Loading the text gives a scenario with the same values (and the same campaign hash).
+    """
+    def plain(v):
+        return list(v) if isinstance(v, tuple) else v
+
+    doc: dict[str, Any] = {"scenario": {"name": sc.name, "test": sc.test, "description": sc.description},
+                           "params": {k: plain(v) for k, v in dataclasses.asdict(sc.params).items()}}
+    factors = {}
+    for f in sc.factors:
+        factors[f.id] = {"param": f.param, "low": f.low, "high": f.high, "label": f.label}
+    if factors:
+        doc["factors"] = factors
+    if sc.target is not None:
+        doc["target"] = {k: plain(v) for k, v in dataclasses.asdict(sc.target).items()}
+    doc["calibration"] = {k: plain(v) for k, v in dataclasses.asdict(sc.calibration).items()}
+    doc["machine"] = dataclasses.asdict(sc.machine)
+    return tomli_w.dumps(doc)
+
+
+def frozen_text(sc: Scenario) -> str:
+    """What a campaign freezes as its ``scenario.toml``: the file itself, or resolved.
+
+    A file without a base is copied as written (comments kept); a file with a base is
+    written fully resolved, so that the copy does not depend on the base files.
+    """
+    if not sc.bases:
+        try:
+            return Path(sc.source).read_text()
+        except OSError:
+            return to_toml(sc)
+    chain = " -> ".join((sc.source, *sc.bases))
+    return f"# resolved from the base chain {chain}\n" + to_toml(sc)
 
 
 def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
@@ -275,8 +444,11 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
     if not isinstance(head, Mapping):
         raise ScenarioError(source, "scenario", "missing [scenario] table with name and test")
     for key in head:
-        if key not in ("name", "test", "description"):
-            raise ScenarioError(source, f"scenario.{key}", "unknown key; allowed keys are: description, name, test")
+        if key not in _HEAD_KEYS:
+            raise ScenarioError(source, f"scenario.{key}", f"unknown key; allowed keys are: {', '.join(_HEAD_KEYS)}")
+        if key == "base":
+            raise ScenarioError(source, "scenario.base", "a base is merged by scenario.load(); "
+                                                         "from_dict() takes an already resolved table")
     name = head.get("name")
     if not isinstance(name, str) or not name:
         raise ScenarioError(source, "scenario.name", "expected a non-empty string")
