@@ -3,7 +3,8 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper precision-paper-300 bend-speed-study
+.PHONY: install test test-slow bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
+        calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 bend-speed-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -20,11 +21,11 @@ bench:              ## pipeline overhead vs bare engine, side by side
 precision-quick:    ## seed-to-seed scatter of quick-rigid (12 seeds, 2 at a time)
 	$(PYTHON) benchmarks/repose_precision.py --scenario quick-rigid --seeds 12 --jobs 2
 
-precision-paper:    ## seed-to-seed scatter of paper-rigid (5 seeds, all 450 stems; hours)
-	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid --seeds 5 --jobs 2
-
-precision-paper-300: ## seed-to-seed scatter of paper-rigid-300 (5 seeds, the physical 300 stems; ~75 CPU-min)
+precision-paper:    ## seed-to-seed scatter of paper-rigid-300, the paper scenario (5 seeds, the physical 300 stems; ~75 CPU-min)
 	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid-300 --seeds 5 --jobs 2
+
+precision-paper-450: ## the study's 450-stem reproduction, paper-rigid (5 seeds; hours; the compacted column stands)
+	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid --seeds 5 --jobs 2
 
 calibrate-rigid:    ## the rigid calibration (repose, quick-rigid) on LIGGGHTS; rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario quick-rigid --campaign campaigns/quick-rigid $(if $(JOBS),--jobs $(JOBS))
@@ -32,12 +33,30 @@ calibrate-rigid:    ## the rigid calibration (repose, quick-rigid) on LIGGGHTS; 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
 	$(BARLEYDEM) calibrate flexible --scenario quick-flexible --campaign campaigns/quick-flexible $(if $(JOBS),--jobs $(JOBS))
 
-calibrate-tiny:     ## real-engine end-to-end calibration on a 12-stem, 2-factor case (up to 76 short runs)
-	$(BARLEYDEM) calibrate rigid --scenario tests/data/scenarios/tiny-calibrate-rigid.toml \
-	    --campaign campaigns/tiny-calibrate-rigid $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
-	  $(PYTHON) -c "import json; d = json.load(open('campaigns/tiny-calibrate-rigid/calibration.json')); \
-	    print(d['status'], '|', d['message']); print('runs per stage:', d['run_counts'], 'wall s:', d['wall_s'])"; \
-	  test $$rc -eq 0 -o $$rc -eq 3
+calibrate-rigid-paper: ## the rigid calibration on the paper scenario paper-rigid-300 (days on 2 cores); rerun to resume
+	$(BARLEYDEM) calibrate rigid --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300 $(if $(JOBS),--jobs $(JOBS))
+
+# The two tiny real-engine calibrations (CI runs both): each starts a fresh campaign, runs the
+# whole sequence and then checks its outcome (scripts/check_campaign.py): the status must be one
+# of those its scenario file explains, and the record must be consistent.
+TINY_RIGID = tests/data/scenarios/tiny-calibrate-rigid.toml
+TINY_FLEXIBLE = tests/data/scenarios/tiny-calibrate-flexible.toml
+
+calibrate-tiny: calibrate-tiny-rigid calibrate-tiny-flexible ## both tiny real-engine calibrations
+
+calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, up to 76 short runs; stops (no significant BBD term) or calibrates
+	rm -rf campaigns/tiny-calibrate-rigid
+	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
+	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
+	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
+	    --min-runs 16 --expect no_significant_effect --expect calibrated
+
+calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~22 runs of a few seconds; must calibrate
+	rm -rf campaigns/tiny-calibrate-flexible
+	$(BARLEYDEM) calibrate flexible --scenario $(TINY_FLEXIBLE) --campaign campaigns/tiny-calibrate-flexible \
+	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
+	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-flexible --exit-code $$rc --engine lammps \
+	    --min-runs 20 --expect calibrated
 
 bend-speed-study:   ## quasi-static check: bend peak load vs indenter speed (halving), quick-flexible
 	$(PYTHON) benchmarks/bend_speed_study.py --scenario quick-flexible --factors 2,1,0.5,0.25

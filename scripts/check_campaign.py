@@ -1,0 +1,136 @@
+"""Check a finished calibration campaign's OUTCOME, not only its exit status.
+
+Used by the make targets ``calibrate-tiny-rigid`` / ``calibrate-tiny-flexible`` (and so by
+CI) after ``barleydem calibrate``::
+
+    python scripts/check_campaign.py CAMPAIGN --expect calibrated [--expect STATUS ...]
+        [--min-runs N] [--engine liggghts|lammps] [--exit-code RC]
+
+It reads ``CAMPAIGN/calibration.json`` and fails (exit status 1, one line per problem)
+when the status is not one of the expected ones, or when the record is not internally
+consistent: an empty message, a stage with no runs, a total that is not the sum of the
+stages, a calibrated record without its verification, an exit status that does not match
+the status (0 calibrated, 3 stopped), runs made by another engine than the one named.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Mapping
+
+EXIT_BY_STATUS = {"calibrated": 0}
+EXIT_STOPPED = 3
+
+
+def check_record(rec: Mapping[str, Any], expect: set[str], min_runs: int = 1,
+                 exit_code: int | None = None) -> list[str]:
+    """Problems found in a ``calibration.json`` record (empty: all is well).
+
+    Parameters
+    ----------
+    rec : mapping
+        The parsed ``calibration.json``.
+    expect : set of str
+        Acceptable final statuses.
+    min_runs : int
+        Least number of runs the campaign must have made in total.
+    exit_code : int, optional
+        The exit status of ``barleydem calibrate``; checked against the status.
+    """
+    problems = []
+    status = rec.get("status")
+    message = rec.get("message")
+    if status not in expect:
+        problems.append(f"status {status!r} is not one of the expected {', '.join(sorted(expect))} "
+                        f"(message: {message!r})")
+    if not isinstance(message, str) or not message.strip():
+        problems.append("the record has no message saying how the campaign ended")
+    counts = rec.get("run_counts")
+    if not isinstance(counts, Mapping) or not counts:
+        problems.append("run_counts is missing or empty: no stage ran")
+        counts = {}
+    for stage, n in counts.items():
+        if not isinstance(n, int) or n <= 0:
+            problems.append(f"stage {stage} was reached but has {n!r} runs")
+    total = rec.get("runs_total")
+    if total != sum(v for v in counts.values() if isinstance(v, int)):
+        problems.append(f"runs_total {total!r} is not the sum of the stage counts {dict(counts)}")
+    if isinstance(total, int) and total < min_runs:
+        problems.append(f"only {total} runs in total, expected at least {min_runs}")
+    if status == "calibrated":
+        problems += _check_calibrated(rec, counts)
+    if exit_code is not None:
+        want = EXIT_BY_STATUS.get(status, EXIT_STOPPED)
+        if exit_code != want:
+            problems.append(f"barleydem calibrate exited with {exit_code}, but status {status!r} means {want}")
+    return problems
+
+
+def _check_calibrated(rec: Mapping[str, Any], counts: Mapping[str, Any]) -> list[str]:
+    problems = []
+    if not any("verify" in s for s in counts):
+        problems.append("status calibrated, but no verification stage ran")
+    if not rec.get("chosen"):
+        problems.append("status calibrated, but no chosen parameter set")
+    ver = rec.get("verification")
+    if not isinstance(ver, Mapping):
+        return problems + ["status calibrated, but the record has no verification"]
+    for key in ("chosen", "rounded"):
+        v = ver.get(key)
+        if not isinstance(v, Mapping):
+            problems.append(f"status calibrated, but no verification at the {key} point")
+            continue
+        n, mean = v.get("n"), v.get("mean")
+        if not isinstance(n, int) or n < 1:
+            problems.append(f"verification at the {key} point has {n!r} runs")
+        if not isinstance(mean, (int, float)) or not math.isfinite(mean):
+            problems.append(f"verification at the {key} point has no finite mean ({mean!r})")
+    return problems
+
+
+def check_engine(campaign: Path, engine: str) -> list[str]:
+    """Problems if the campaign's runs were not made by ``engine`` (from each run's result.json)."""
+    results = sorted((campaign / "runs").glob("*/result.json"))
+    if not results:
+        return [f"{campaign / 'runs'} holds no finished run (result.json)"]
+    used = {json.loads(p.read_text()).get("engine") for p in results}
+    if used != {engine}:
+        return [f"runs were made by {', '.join(sorted(map(str, used)))}, expected only {engine}"]
+    return []
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("campaign", type=Path, help="campaign folder (holds calibration.json)")
+    ap.add_argument("--expect", action="append", required=True, metavar="STATUS",
+                    help="an acceptable final status (repeat for several)")
+    ap.add_argument("--min-runs", type=int, default=1, help="least number of runs in total (default 1)")
+    ap.add_argument("--engine", help="every run must have been made by this engine (liggghts, lammps)")
+    ap.add_argument("--exit-code", type=int, help="exit status of `barleydem calibrate`, checked against the status")
+    args = ap.parse_args(argv)
+    path = args.campaign / "calibration.json"
+    try:
+        rec = json.loads(path.read_text())
+    except FileNotFoundError:
+        print(f"check_campaign: {path}: no such file (did the calibration run?)", file=sys.stderr)
+        return 1
+    except json.JSONDecodeError as exc:
+        print(f"check_campaign: {path}: not valid JSON: {exc}", file=sys.stderr)
+        return 1
+    problems = check_record(rec, set(args.expect), args.min_runs, args.exit_code)
+    if args.engine:
+        problems += check_engine(args.campaign, args.engine)
+    counts = rec.get("run_counts") or {}
+    print(f"{path}: status {rec.get('status')} | {rec.get('message')}")
+    print(f"runs per stage: {counts} (total {rec.get('runs_total')}); wall {rec.get('wall_s')} s; "
+          f"engine CPU {rec.get('engine_cpu_s_total')} s")
+    for p in problems:
+        print(f"check_campaign: {path}: {p}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
