@@ -362,15 +362,25 @@ def _resolved_data(path: Path) -> tuple[dict[str, Any], dict[str, str], tuple[st
     return merged, origin, tuple(str(q) for q in chain)
 
 
-def _origin_of(key: str, origin: Mapping[str, str]) -> str | None:
-    """The file that set ``key`` (``params.x`` / ``factors.x5.low`` / ``params.y[2]``), if known."""
+def _origins_of(key: str, origin: Mapping[str, str]) -> set[str]:
+    """The files that set ``key`` (``params.x`` / ``factors.x5`` / ``params.y[2]``) or its parts."""
     key = key.split("[", 1)[0]
+    found = {src for k, src in origin.items() if k == key or k.startswith(key + ".")}
     parts = key.split(".")
-    for n in range(len(parts), 0, -1):
-        hit = origin.get(".".join(parts[:n]))
-        if hit is not None:
-            return hit
-    return None
+    for n in range(len(parts) - 1, 0, -1):  # a table set whole by one file
+        if not found and ".".join(parts[:n]) in origin:
+            found = {origin[".".join(parts[:n])]}
+    return found
+
+
+def _where(key: str, origin: Mapping[str, str], chain: tuple[str, ...]) -> str:
+    """How an error of ``key`` names its file: the file itself, a base of it, or both."""
+    files = [c for c in chain if c in _origins_of(key, origin)]
+    if len(files) == 1 and files[0] != chain[0]:
+        return f"{files[0]} (base of {chain[0]})"
+    if len(files) > 1:
+        return f"{chain[0]} (with values from {', '.join(f for f in files if f != chain[0])})"
+    return chain[0]
 
 
 def load(name_or_path: str) -> Scenario:
@@ -389,10 +399,8 @@ def load(name_or_path: str) -> Scenario:
     except ScenarioError as exc:
         if len(chain) == 1:
             raise
-        where = _origin_of(exc.key, origin) or str(path)
-        via = "" if where == str(path) else f" (base of {path})"
         message = str(exc)[len(f"{exc.source}: {exc.key}: "):]
-        raise ScenarioError(f"{where}{via}", exc.key, message) from None
+        raise ScenarioError(_where(exc.key, origin, chain), exc.key, message) from None
     return dataclasses.replace(sc, bases=chain[1:])
 
 
