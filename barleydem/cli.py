@@ -26,3 +26,5 @@ from .cli_run import run_cmd  # noqa: E402
 main.add_command(run_cmd)
 from .cli_calibrate import calibrate_cmd  # noqa: E402
 main.add_command(calibrate_cmd)
+from .cli_params import params_cmd  # noqa: E402
+main.add_command(params_cmd)
