@@ -44,7 +44,7 @@ TINY_FLEXIBLE = tests/data/scenarios/tiny-calibrate-flexible.toml
 
 calibrate-tiny: calibrate-tiny-rigid calibrate-tiny-flexible ## both tiny real-engine calibrations
 
-calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, up to 76 short runs; stops (no significant BBD term) or calibrates
+calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, ~36 short runs; stops (no significant BBD term) or calibrates
 	rm -rf campaigns/tiny-calibrate-rigid
 	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \

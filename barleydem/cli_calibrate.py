@@ -104,7 +104,10 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
 @click.command("calibrate")
 @click.argument("mode", type=click.Choice(sorted(TESTS)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="Scenario name or TOML file (default: quick-rigid / quick-flexible).")
+              help="Scenario name or TOML file (default: quick-rigid / quick-flexible; the paper "
+                   "scenarios are paper-rigid-300, the study's set-up with the physical 300 stems, and "
+                   "paper-flexible; paper-rigid is the study's 450-stem reproduction, whose column stands). "
+                   "List a scenario's parameters with `barleydem params --scenario NAME`.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Campaign folder (default: campaigns/<scenario name>); rerun to resume.")
 @click.option("--jobs", type=click.IntRange(1, 1024), default=None,
@@ -119,7 +122,12 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
-    command resumes: finished runs are read from disk, never repeated.
+    command resumes: finished runs are read from disk, never repeated.  Exit status: 0
+    calibrated, 3 stopped with a reason, 1 runs failed or engine missing, 2 bad usage.
+
+    \b
+    barleydem calibrate flexible                            # quick-flexible, ~50 runs of ~1 CPU-min
+    barleydem calibrate rigid --scenario paper-rigid-300    # the paper scenario (days on 2 cores)
     """
     from . import report
     from .calibrate import run_calibration, write_json

@@ -14,8 +14,8 @@ def tube_mesh(radius: float, z0: float, z1: float, nseg: int = 72, nz: int = 1
     The vertices lie on the circumscribed circle ``radius / cos(pi/nseg)`` so that the
     flat facets sit exactly at ``radius`` from the axis (the inner wall particles see).
     The height may be split into ``nz`` rings; one ring (long thin facets) is the default
-    because it is the fastest: rings as tall as a facet is wide doubled the engine CPU
-    time of a 36-stem run (34 s -> 68 s, measured side by side).
+    because it is the fastest: rings as tall as a facet is wide about doubled the engine
+    CPU time of a small run (docs/measurements.md, "the tube mesh").
 
     Returns
     -------
