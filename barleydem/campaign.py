@@ -42,7 +42,7 @@ from . import runner
 from .engines import EngineError, EngineNotFound
 from .records import RunRecord, StageResult
 from .runspec import RunSpec
-from .scenario import frozen_text
+from .scenario_toml import frozen_text
 from .templates import TemplateError
 from .virtual import get_test
 from .virtual.base import ResultError

@@ -31,8 +31,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-import tomli_w
-
 from .paths import SCENARIO_DIR
 
 
@@ -402,43 +400,6 @@ def load(name_or_path: str) -> Scenario:
         message = str(exc)[len(f"{exc.source}: {exc.key}: "):]
         raise ScenarioError(_where(exc.key, origin, chain), exc.key, message) from None
     return dataclasses.replace(sc, bases=chain[1:])
-
-
-def to_toml(sc: Scenario) -> str:
-    """The fully resolved scenario as TOML text (every table explicit, no ``base``).
-
-    Loading the text gives a scenario with the same values (and the same campaign hash).
-    """
-    def plain(v):
-        return list(v) if isinstance(v, tuple) else v
-
-    doc: dict[str, Any] = {"scenario": {"name": sc.name, "test": sc.test, "description": sc.description},
-                           "params": {k: plain(v) for k, v in dataclasses.asdict(sc.params).items()}}
-    factors = {}
-    for f in sc.factors:
-        factors[f.id] = {"param": f.param, "low": f.low, "high": f.high, "label": f.label}
-    if factors:
-        doc["factors"] = factors
-    if sc.target is not None:
-        doc["target"] = {k: plain(v) for k, v in dataclasses.asdict(sc.target).items()}
-    doc["calibration"] = {k: plain(v) for k, v in dataclasses.asdict(sc.calibration).items()}
-    doc["machine"] = dataclasses.asdict(sc.machine)
-    return tomli_w.dumps(doc)
-
-
-def frozen_text(sc: Scenario) -> str:
-    """What a campaign freezes as its ``scenario.toml``: the file itself, or resolved.
-
-    A file without a base is copied as written (comments kept); a file with a base is
-    written fully resolved, so that the copy does not depend on the base files.
-    """
-    if not sc.bases:
-        try:
-            return Path(sc.source).read_text()
-        except OSError:
-            return to_toml(sc)
-    chain = " -> ".join((sc.source, *sc.bases))
-    return f"# resolved from the base chain {chain}\n" + to_toml(sc)
 
 
 def from_dict(data: Mapping[str, Any], source: str) -> Scenario:

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from barleydem import scenario
+from barleydem import scenario, scenario_toml
 from barleydem.campaign import Campaign, scenario_dict, scenario_hash
 from barleydem.cli import main
 from barleydem.scenario import ScenarioError
@@ -201,6 +201,6 @@ def test_to_toml_round_trips_every_shipped_scenario(tmp_path):
     for f in sorted(scenario.SCENARIO_DIR.glob("*.toml")):
         sc = scenario.load(str(f))
         out = tmp_path / f.name
-        out.write_text(scenario.to_toml(sc))
+        out.write_text(scenario_toml.to_toml(sc))
         again = scenario.load(str(out))
         assert scenario_hash(again) == scenario_hash(sc) and again.machine == sc.machine, f.name
