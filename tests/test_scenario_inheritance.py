@@ -204,3 +204,15 @@ def test_to_toml_round_trips_every_shipped_scenario(tmp_path):
         out.write_text(scenario_toml.to_toml(sc))
         again = scenario.load(str(out))
         assert scenario_hash(again) == scenario_hash(sc) and again.machine == sc.machine, f.name
+
+
+def test_cli_cycle_exits_2_naming_file_and_key(tmp_path):
+    a = _child(tmp_path, "a", "", base="b.toml")
+    _child(tmp_path, "b", "", base="a.toml")
+    for args in (["params", "--scenario", str(a)], ["calibrate", "rigid", "--scenario", str(a),
+                                                    "--campaign", str(tmp_path / "camp")]):
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 2, res.output
+        assert f"{tmp_path / 'b.toml'}: scenario.base: inheritance cycle:" in res.output, res.output
+        assert "Traceback" not in res.output
+    assert not (tmp_path / "camp").exists()
