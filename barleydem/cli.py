@@ -28,3 +28,5 @@ from .cli_calibrate import calibrate_cmd  # noqa: E402
 main.add_command(calibrate_cmd)
 from .cli_report import report_cmd  # noqa: E402
 main.add_command(report_cmd)
+from .cli_params import params_cmd  # noqa: E402
+main.add_command(params_cmd)

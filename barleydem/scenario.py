@@ -2,7 +2,7 @@
 
 A scenario describes one virtual test set-up and its calibration::
 
-    [scenario]   name, test ("repose" | "bend"), description
+    [scenario]   name, test ("repose" | "bend"), description, base (optional)
     [params]     every physical and numerical parameter of the virtual test;
                  the allowed keys, types, units and ranges are the fields of the
                  test's ``Params`` dataclass (see ``barleydem.virtual``)
@@ -10,6 +10,13 @@ A scenario describes one virtual test set-up and its calibration::
     [target]     response, value, cv_percent, repeats, values
     [calibration] replicates, pb_runs, ...
     [machine]    timeout_s, executable
+
+A file with ``base = "NAME"`` (a scenario in ``scenarios/``) or ``base = "FILE.toml"``
+(relative to the file) states only what differs from its base: tables merge key by key,
+``[factors.ID]`` by id and then key by key (a child adds factors or changes one key of an
+inherited one; it cannot remove one), and any other value, lists included, replaces the
+base's value whole.  Chains are allowed; a cycle, a missing base or a based file without
+its own ``name`` is refused.
 
 Every error names the file, the key and the allowed range or choices
 (:class:`ScenarioError`); the CLI turns it into exit status 2.
@@ -97,6 +104,8 @@ class Scenario:
     target: Target | None
     calibration: Calibration
     machine: Machine
+    #: the base files merged under this one (its base first), empty without ``base``
+    bases: tuple[str, ...] = ()
 
     @property
     def box(self) -> Box:
@@ -129,6 +138,7 @@ class Scenario:
 
 
 _SECTIONS = ("scenario", "params", "factors", "target", "calibration", "machine")
+_HEAD_KEYS = ("base", "description", "name", "test")
 
 
 def resolve(name_or_path: str) -> Path:
@@ -140,20 +150,148 @@ def resolve(name_or_path: str) -> Path:
         return p
     cand = SCENARIO_DIR / f"{name_or_path}.toml"
     if not cand.is_file():
-        names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
-        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {', '.join(names)}")
+        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {_known_names()}")
     return cand
 
 
-def load(name_or_path: str) -> Scenario:
-    """Load and validate a scenario by name or path."""
-    path = resolve(name_or_path)
-    source = str(path)
+def _known_names() -> str:
+    return ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
+
+
+def _read(path: Path) -> dict[str, Any]:
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "syntax", str(exc)) from None
-    return from_dict(data, source)
+        raise ScenarioError(str(path), "syntax", str(exc)) from None
+
+
+def _base_path(base: Any, path: Path) -> Path:
+    """The file named by ``[scenario] base`` of the scenario file ``path``.
+
+    A value ending in ``.toml`` is a path relative to the folder of ``path``; any other
+    value is a scenario name in ``scenarios/``.
+    """
+    source = str(path)
+    if not isinstance(base, str) or not base.strip():
+        raise ScenarioError(source, "scenario.base", f"expected a scenario name or a path to a .toml file "
+                                                     f"(relative to this file), got {base!r}")
+    if base.endswith(".toml"):
+        cand = path.parent / base
+        if not cand.is_file():
+            raise ScenarioError(source, "scenario.base", f"no such file {base!r} (looked for {cand}, "
+                                                         f"relative to this file's folder)")
+        return cand
+    cand = SCENARIO_DIR / f"{base}.toml"
+    if not cand.is_file():
+        raise ScenarioError(source, "scenario.base", f"no such scenario {base!r}; known names: {_known_names()}")
+    return cand
+
+
+def _merge(base: Mapping[str, Any], child: Mapping[str, Any], origin: dict[str, str], source: str,
+           prefix: str = "") -> dict[str, Any]:
+    """``child`` over ``base``: tables merge key by key (recursively), any other value replaces.
+
+    ``origin`` maps every dotted key that ``child`` sets to ``source`` (so a bad value can
+    be reported in the file that holds it).
+    """
+    out = dict(base)
+    for key, value in child.items():
+        dotted = f"{prefix}{key}"
+        old = out.get(key)
+        if isinstance(value, Mapping) and isinstance(old, Mapping):
+            out[key] = _merge(old, value, origin, source, dotted + ".")
+        else:
+            out[key] = value
+            _mark(value, dotted, origin, source)
+    return out
+
+
+def _mark(value: Any, dotted: str, origin: dict[str, str], source: str) -> None:
+    origin[dotted] = source
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            _mark(v, f"{dotted}.{k}", origin, source)
+
+
+def _resolved_data(path: Path) -> tuple[dict[str, Any], dict[str, str], tuple[str, ...]]:
+    """The scenario table of ``path`` with its ``base`` chain merged in.
+
+    Returns
+    -------
+    data : dict
+        The merged table, without ``scenario.base``.
+    origin : dict
+        Dotted key -> the file that set it.
+    chain : tuple of str
+        The files, the scenario's own first, then its base, its base's base, ...
+    """
+    chain: list[Path] = []
+    tables: list[dict[str, Any]] = []
+    p = path
+    while True:
+        chain.append(p)
+        data = _read(p)
+        tables.append(data)
+        head = data.get("scenario")
+        if not isinstance(head, Mapping) or "base" not in head:
+            break
+        nxt = _base_path(head["base"], p)
+        if any(nxt.resolve() == q.resolve() for q in chain):
+            loop = " -> ".join(str(q) for q in [*chain, nxt])
+            raise ScenarioError(str(p), "scenario.base", f"inheritance cycle: {loop}")
+        if "name" not in head:
+            raise ScenarioError(str(p), "scenario.name", "missing; a scenario with a base states its own name")
+        p = nxt
+    merged: dict[str, Any] = {}
+    origin: dict[str, str] = {}
+    for p, data in zip(reversed(chain), reversed(tables)):
+        merged = _merge(merged, data, origin, str(p))
+    head = merged.get("scenario")
+    if isinstance(head, Mapping):
+        merged["scenario"] = {k: v for k, v in head.items() if k != "base"}
+    return merged, origin, tuple(str(q) for q in chain)
+
+
+def _origins_of(key: str, origin: Mapping[str, str]) -> set[str]:
+    """The files that set ``key`` (``params.x`` / ``factors.x5`` / ``params.y[2]``) or its parts."""
+    key = key.split("[", 1)[0]
+    found = {src for k, src in origin.items() if k == key or k.startswith(key + ".")}
+    parts = key.split(".")
+    for n in range(len(parts) - 1, 0, -1):  # a table set whole by one file
+        if not found and ".".join(parts[:n]) in origin:
+            found = {origin[".".join(parts[:n])]}
+    return found
+
+
+def _where(key: str, origin: Mapping[str, str], chain: tuple[str, ...]) -> str:
+    """How an error of ``key`` names its file: the file itself, a base of it, or both."""
+    files = [c for c in chain if c in _origins_of(key, origin)]
+    if len(files) == 1 and files[0] != chain[0]:
+        return f"{files[0]} (base of {chain[0]})"
+    if len(files) > 1:
+        return f"{chain[0]} (with values from {', '.join(f for f in files if f != chain[0])})"
+    return chain[0]
+
+
+def load(name_or_path: str) -> Scenario:
+    """Load and validate a scenario by name or path, with its ``base`` chain merged in.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file that holds the bad value (for a scenario with a base, the base
+        file when the value comes from there) and the key.
+    """
+    path = resolve(name_or_path)
+    data, origin, chain = _resolved_data(path)
+    try:
+        sc = from_dict(data, str(path))
+    except ScenarioError as exc:
+        if len(chain) == 1:
+            raise
+        message = str(exc)[len(f"{exc.source}: {exc.key}: "):]
+        raise ScenarioError(_where(exc.key, origin, chain), exc.key, message) from None
+    return dataclasses.replace(sc, bases=chain[1:])
 
 
 def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
@@ -167,8 +305,11 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
     if not isinstance(head, Mapping):
         raise ScenarioError(source, "scenario", "missing [scenario] table with name and test")
     for key in head:
-        if key not in ("name", "test", "description"):
-            raise ScenarioError(source, f"scenario.{key}", "unknown key; allowed keys are: description, name, test")
+        if key not in _HEAD_KEYS:
+            raise ScenarioError(source, f"scenario.{key}", f"unknown key; allowed keys are: {', '.join(_HEAD_KEYS)}")
+        if key == "base":
+            raise ScenarioError(source, "scenario.base", "a base is merged by scenario.load(); "
+                                                         "from_dict() takes an already resolved table")
     name = head.get("name")
     if not isinstance(name, str) or not name:
         raise ScenarioError(source, "scenario.name", "expected a non-empty string")
