@@ -5,6 +5,8 @@ Usage: ``python fake_dem.py INPUT LOG``.  INPUT holds ``key = value`` lines (wri
 
     y = c0 + ca a + cb b + cc c + cd d + caa a^2 + cab a b + N(0, noise_sd)   (noise seeded)
 
+(the noise is drawn from the run seed and ``noise_set``: each set is an independent realisation)
+
 written to ``fake_result.txt``.  A run fails (``ERROR:`` line, exit 1) when the seeded
 uniform draw is below ``fail_rate``.  Each invocation appends its run folder name to the
 file named by ``$FAKE_DEM_COUNTER`` (the tests count engine invocations with it).
@@ -28,7 +30,8 @@ if counter:
         fh.write(os.path.basename(os.getcwd()) + "\n")
 if p.get("sleep_s", 0) > 0:
     time.sleep(p["sleep_s"])
-rng = random.Random(int(p["seed"]))
+# noise_set 0 draws from the run seed alone; another set shifts the stream (independent draws)
+rng = random.Random(int(p["seed"]) + int(p.get("noise_set", 0)) * 2**32)
 fail_draw = rng.random()
 noise = rng.gauss(0.0, 1.0) * p["noise_sd"]
 with open(logname, "w") as log:

@@ -41,6 +41,9 @@ class FakeParams:
     caa: float = spec(-1e6, 1e6, default=-4.0)
     cab: float = spec(-1e6, 1e6, default=0.0)
     noise_sd: float = spec(0.0, 1e6, default=0.3)
+    # which noise realisation: 0 keeps the campaign-derived seeds' own draws; another value
+    # gives an independent set (coverage studies repeat a whole campaign over noise sets)
+    noise_set: float = spec(0.0, 1e9, default=0.0)
     fail_rate: float = spec(0.0, 1.0, default=0.0)
     sleep_s: float = spec(0.0, 60.0, default=0.0)
 
