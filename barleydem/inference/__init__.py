@@ -1,0 +1,41 @@
+"""Statistics that tell the truth under noise (issue 9): the decision rules, as pure functions.
+
+Submodules, each built on statsmodels / scipy rather than hand-written formulas:
+
+* :mod:`.power` - replicate planning for a stated power, detectable effect at a power;
+* :mod:`.screening` - Holm / Benjamini-Hochberg screening decisions, post-selection flags,
+  curvature test with centre runs, pure error from the cell-means model;
+* :mod:`.assumptions` - deterministic responses (identical replicates) and the equal-variance
+  check with HC3 / WLS errors;
+* :mod:`.anova` - the ANOVA of :func:`barleydem.surface.fit_coded` from statsmodels' results;
+* :mod:`.verify` - verification by an equivalence test (TOST) with an interval;
+* :mod:`.answer` - response interval, inverse-prediction region, bootstrap of the answer;
+* :mod:`.path` - the steepest path that holds factors at their allowed bounds.
+
+The rules, with references, are in ``docs/statistics.md``.
+"""
+from .anova import AnovaStats, anova_statsmodels
+from .answer import (BootstrapAnswer, InverseRegion, bootstrap_answer, closest_solution,
+                     inverse_prediction_region, plot_region, response_interval)
+from .assumptions import (ReplicateStructure, VarianceCheck, coefficient_table, collapse_replicates,
+                          replicate_structure, variance_check)
+from .path import BoundedPath, bounded_steepest_path
+from .power import (ReplicatePlan, detectable_effect_at_power, detectable_effect_from_fit, effect_power,
+                    planning_alpha, relevant_effect, replicates_for_power)
+from .screening import (MULTIPLICITY, CurvatureTest, ScreeningDecision, curvature_test, pure_error,
+                        screening_decisions, selection_statement, with_centre_runs)
+from .verify import Verification, verify_against_target
+
+__all__ = [
+    "AnovaStats", "anova_statsmodels",
+    "BootstrapAnswer", "InverseRegion", "bootstrap_answer", "closest_solution", "inverse_prediction_region",
+    "plot_region", "response_interval",
+    "ReplicateStructure", "VarianceCheck", "coefficient_table", "collapse_replicates", "replicate_structure",
+    "variance_check",
+    "BoundedPath", "bounded_steepest_path",
+    "ReplicatePlan", "detectable_effect_at_power", "detectable_effect_from_fit", "effect_power",
+    "planning_alpha", "relevant_effect", "replicates_for_power",
+    "MULTIPLICITY", "CurvatureTest", "ScreeningDecision", "curvature_test", "pure_error",
+    "screening_decisions", "selection_statement", "with_centre_runs",
+    "Verification", "verify_against_target",
+]
