@@ -1,0 +1,177 @@
+"""Issue 9's defects 1-6, reproduced on the current decision code (strict xfail until phase 2).
+
+Each test runs the code path that takes the decision today (``barleydem.surface`` /
+``barleydem.calibrate`` functions, or a fake-engine campaign) and asserts what it must do once
+phase 2 wires :mod:`barleydem.inference` in.  ``strict=True`` makes an unexpected pass an
+error, so the day a defect is fixed its marker has to come off.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+import fake_engine
+from barleydem import inference, scenario, surface
+from barleydem.calibrate import rsm_design, run_calibration, verification_stats
+from barleydem.campaign import Campaign
+from barleydem.cli import main
+
+FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
+PENDING = "issue 9 defect {}; fixed when phase 2 wires barleydem.inference in"
+
+
+def defect(n):
+    return pytest.mark.xfail(strict=True, reason=PENDING.format(n))
+
+
+def fake_variant(tmp_path, name, params: dict, c_box=None) -> Path:
+    """fake-plane with some [params] replaced and, optionally, factor c's box moved."""
+    text = FAKE.read_text().replace('name = "fake-plane"', f'name = "{name}"')
+    for key, value in params.items():
+        text = re.sub(rf"(?m)^{key} = .*\n", "", text)
+        text = text.replace("[params]\n", f"[params]\n{key} = {value!r}\n")
+    if c_box is not None:
+        text = text.replace('[factors.c]\nparam = "c"\nlow = 0.2\nhigh = 0.4',
+                            f'[factors.c]\nparam = "c"\nlow = {c_box[0]!r}\nhigh = {c_box[1]!r}')
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def sd03_campaign(tmp_path_factory):
+    """One calibrated fake-plane campaign at the file's noise (sd 0.3), through the CLI (report too)."""
+    camp = tmp_path_factory.mktemp("defects") / "camp"
+    with pytest.MonkeyPatch.context() as mp:
+        fake_engine.install(mp)
+        r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(FAKE), "--campaign", str(camp),
+                                      "--jobs", "2"], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    return camp, json.loads((camp / "calibration.json").read_text())
+
+
+# ------------------------------------------------------------------ defect 1
+@defect(1)
+def test_defect1_identical_replicates_are_not_counted_as_observations():
+    """A deterministic response: 5 identical BBD centre rows are one observation, not 5."""
+    D, _ = rsm_design(3, 5)
+    terms = surface.model_terms(list("abc"))
+    rng = np.random.default_rng(5)
+    c = rng.normal(0, 1, 10) * (rng.random(10) < 0.5)
+    _, first, inv = np.unique(D, axis=0, return_index=True, return_inverse=True)
+    misfit = rng.normal(0, 1, D.shape[0])[first[inv.ravel()]]      # the same value at every copy of a point
+    y = surface.term_matrix(D, list("abc"), terms) @ c + misfit
+    assert np.ptp(y[np.all(D == 0, axis=1)]) == 0.0                 # the centre rows are identical
+    fit17 = surface.fit_coded(D, y, list("abc"))
+    fit13 = surface.fit_coded(D[first], y[first], list("abc"))
+    # today: 7 residual df (4 from copies), model p 8e-5; on the 13 observations: 3 df, p 0.029
+    assert fit17.anova.loc["residual", "df"] == fit13.anova.loc["residual", "df"] == 3
+    assert fit17.anova.loc["model", "p"] == pytest.approx(fit13.anova.loc["model", "p"], rel=1e-9)
+    assert surface.reduce_model(fit17).terms == surface.reduce_model(fit13).terms
+    assert "lack_of_fit" in getattr(fit17, "untestable", {})       # and it says what cannot be tested
+
+
+# ------------------------------------------------------------------ defect 2
+@defect(2)
+def test_defect2_a_factor_at_its_bound_does_not_make_the_target_unreachable(counter, tmp_path):
+    """c's box [0.01, 0.21] puts its allowed bound 0 two path steps away; holding c at 0 and going
+    on with a and b reaches 20 (the true surface reaches 28 with b alone), yet today the campaign
+    stops after screening with "the model (or the factor ranges) cannot produce the target"."""
+    sc = scenario.load(str(fake_variant(tmp_path, "fake-c-near-bound", {"noise_sd": 0.1}, c_box=(0.01, 0.21))))
+    out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
+    assert out.status not in ("outside_box", "path_limit"), out.record["message"]
+    for pt in out.record["stages"]["path"]["points"]:              # the walked path stays allowed
+        assert all(0.0 <= pt[f] <= 2.0 for f in out.record["significant"])
+
+
+@defect(2)
+def test_defect2_issue_reproduction_sd1_path_limit(counter, tmp_path):
+    """The issue's case: fake-plane at noise sd 1.0 (noise set 1): the path stops at step 6 when the
+    weak factor c would go below 0 and claims the target cannot be reached with allowed values."""
+    sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 1.0})
+    out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
+    assert out.status != "path_limit", out.record["message"]
+
+
+# ------------------------------------------------------------------ defect 3
+@defect(3)
+def test_defect3_verification_accounts_for_sampling_error():
+    """4 verification seeds at sd 1 against a +-0.4 band: a perfect answer is "outside" 42 % of the time."""
+    tgt = scenario.Target(response="y", value=20.0, cv_percent=2.0, repeats=5)
+    rng = np.random.default_rng(33)
+    called_outside, intervals = 0, 0
+    for _ in range(300):
+        v = verification_stats(20.0 + rng.normal(0, 1.0, 4), tgt)
+        verdict = v.get("verdict", "equivalent" if v["within_scatter"] else "not equivalent")
+        called_outside += verdict == "not equivalent"
+        intervals += "interval" in v
+    assert called_outside / 300 < 0.05
+    assert intervals == 300
+
+
+# ------------------------------------------------------------------ defect 4
+@defect(4)
+def test_defect4_the_answer_comes_with_its_uncertainty(sd03_campaign):
+    camp, rec = sd03_campaign
+    assert rec["status"] == "calibrated"
+    u = rec["uncertainty"]
+    lo, hi = u["response_interval"]
+    assert lo < rec["predicted"]["chosen"] < hi
+    region = u["inverse_region"]
+    for f, v in rec["chosen"].items():
+        assert region["range"][f][0] <= v <= region["range"][f][1]
+    assert 0 < region["fraction"] <= 1
+    boot = u["bootstrap"]
+    assert boot["n_reached"] > 0 and all(math.isfinite(s) and s > 0 for s in boot["sd"].values())
+    assert (camp / "report" / "inverse_region.png").stat().st_size > 1000
+    assert "inverse-prediction region" in (camp / "report.md").read_text()
+
+
+# ------------------------------------------------------------------ defect 5
+@defect(5)
+def test_defect5_power_and_multiplicity_are_planned_and_stated(sd03_campaign):
+    camp, rec = sd03_campaign
+    pb = rec["stages"]["pb"]
+    res = rec["anova"]["pb"]["anova"]["residual"]
+    rows = pd.read_csv(camp / "designs" / "01_pb.csv")
+    rows = rows[rows["status"] == "ok"]
+    n_rows = int((rows[[f"{f}_coded" for f in rec["factors"]]] != 0).any(axis=1).sum())   # two-level rows
+    alpha = rec["calibration_settings"]["alpha"]
+    per_test = pb.get("multiplicity", {}).get("alpha_per_test", alpha)
+    power = inference.effect_power(pb["smallest_detectable_effect"], math.sqrt(res["ms"]), n_rows, res["df"],
+                                   per_test)
+    assert power == pytest.approx(0.8, abs=0.02)                 # today 0.5: the 50 %-power threshold
+    dec = inference.screening_decisions(pb["p"], alpha, pb["multiplicity"]["method"])
+    assert rec["significant"] == dec.significant and pb["multiplicity"]["controlled"] == dec.controlled
+    assert pb["replicate_plan"]["power"] >= 0.8 or pb["replicate_plan"]["capped"]
+    for key, fit in rec["anova"].items():
+        if key.endswith("_reduced"):
+            assert fit["post_selection"] is True
+
+
+# ------------------------------------------------------------------ defect 6
+@defect(6)
+def test_defect6_curvature_and_equal_variance_are_checked(sd03_campaign):
+    camp, rec = sd03_campaign
+    pb = pd.read_csv(camp / "designs" / "01_pb.csv")
+    pb = pb[pb["status"] == "ok"]
+    zc = pb[[f"{f}_coded" for f in rec["factors"]]].to_numpy(float)
+    assert np.all(zc == 0, axis=1).sum() >= 2                     # centre runs in the screening design
+    curv = inference.curvature_test(zc, pb["y"].to_numpy(float))
+    assert rec["stages"]["pb"]["curvature"]["p"] == pytest.approx(curv.p, rel=1e-9)
+    bbd = pd.read_csv(camp / "designs" / "03_bbd.csv")
+    bbd = bbd[bbd["status"] == "ok"]
+    sig = rec["significant"]
+    z = bbd[[f"{f}_coded" for f in sig]].to_numpy(float)
+    y = bbd["y"].to_numpy(float)
+    X = surface.term_matrix(z, sig, surface.model_terms(sig))
+    chk = inference.variance_check(X, y, z, ["Intercept", *surface.model_terms(sig)])
+    vc = rec["stages"]["bbd"][0]["variance_check"]
+    assert vc["p"] == pytest.approx(chk.p, rel=1e-9) and vc["errors"] == chk.errors
