@@ -5,8 +5,8 @@ coefficient.  When one factor (often a weak, noisily estimated one) would leave 
 (physical) range, stopping there and saying "the target cannot be reached" is a claim the
 data do not support: the other factors may still get there.  :func:`bounded_steepest_path`
 is the projected-gradient path (the steepest direction projected onto the feasible box, as
-in bound-constrained ascent; Box & Draper, *Response Surfaces, Mixtures and Ridge Analyses*,
-2007, ch. 6 on constrained paths): a factor reaching its bound is held there, the direction
+in bound-constrained ascent; steepest ascent as in Box & Draper, *Response Surfaces, Mixtures,
+and Ridge Analyses*, 2nd ed., 2007, ch. 6): a factor reaching its bound is held there, the direction
 is re-normalised over the factors still free, and unreachability is claimed only when every
 factor that moves the response toward the target is at its bound and the first-order
 prediction still misses the target.
