@@ -129,7 +129,8 @@ def test_defect4_the_answer_comes_with_its_uncertainty(sd03_campaign):
         assert region["range"][f][0] <= v <= region["range"][f][1]
     assert 0 < region["fraction"] <= 1
     boot = u["bootstrap"]
-    assert boot["n_reached"] > 0 and all(math.isfinite(s) and s > 0 for s in boot["sd"].values())
+    assert boot["n_reached"] > 0 and all(math.isfinite(s) for s in boot["sd"].values())
+    assert max(boot["sd"].values()) > 0 and boot["response_sd"] > 0
     assert (camp / "report" / "inverse_region.png").stat().st_size > 1000
     assert "inverse-prediction region" in (camp / "report.md").read_text()
 

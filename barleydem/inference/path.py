@@ -122,20 +122,24 @@ def bounded_steepest_path(coefs: Sequence[float], b0: float, target: float, lowe
             if stop_at_pass:
                 break
     P = np.array(pts) if pts else np.empty((0, k))
-    pr = np.array(preds)
-    y_end = float(b0 + b @ x)
+    moving = ((d_full > 0) & (x < up - 1e-12)) | ((d_full < 0) & (x > lo + 1e-12))
+    return _result(P, np.array(preds), held, passed, bool(moving.any()), float(b0 + b @ x), x, names,
+                   direction, target)
+
+
+def _result(P, pr, held, passed, moving, y_end, x, names, direction, target) -> BoundedPath:
+    """The path's status and statement: reaches, unreachable (only with nothing left to move), max_steps."""
     if passed is not None:
         st = (f"the first-order prediction passes the target {target:g} at step {passed + 1} "
               f"({pr[passed]:.4g})" + (f"; held at their allowed bounds: {', '.join(held[passed])}"
                                        if held[passed] else ""))
         return BoundedPath(P, pr, held, "reaches", passed, st)
-    moving = ((d_full > 0) & (x < up - 1e-12)) | ((d_full < 0) & (x > lo + 1e-12))
-    if not moving.any():
+    if not moving:
         at = ", ".join(f"{n} = {v:.4g}" for n, v in zip(names, x))
         st = (f"every factor that moves {'up' if direction > 0 else 'down'} toward the target is at its allowed "
               f"bound ({at}, coded) and the first-order prediction there, {y_end:.4g}, still misses the target "
               f"{target:g}: the target cannot be reached with allowed values according to the first-order model")
         return BoundedPath(P, pr, held, "unreachable", None, st)
-    st = (f"after {len(pts)} steps the first-order prediction {y_end:.4g} has not passed the target {target:g}; "
+    st = (f"after {len(P)} steps the first-order prediction {y_end:.4g} has not passed the target {target:g}; "
           f"more steps (or a larger step) are needed")
     return BoundedPath(P, pr, held, "max_steps", None, st)
