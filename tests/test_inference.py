@@ -68,6 +68,17 @@ def test_replicates_for_power_is_the_smallest_count_and_matches_simulation():
     assert hit == pytest.approx(plan.power, abs=0.025)
 
 
+def test_power_of_a_large_effect_is_one_where_scipys_noncentral_t_gives_nan():
+    from statsmodels.stats.power import TTestIndPower
+
+    raw = TTestIndPower().power(4.0, nobs1=12, alpha=0.0125, df=19)          # NaN in scipy 1.17
+    pw = inf.effect_power(1.2, 0.3, 24, 19, 0.0125)
+    assert (math.isnan(raw) or raw == pytest.approx(pw, abs=1e-6)) and pw == pytest.approx(1.0, abs=1e-6)
+    assert inf.effect_power(0.6, 1.0, 96, 91, 0.05) == pytest.approx(
+        TTestIndPower().power(0.6, nobs1=48, alpha=0.05, df=91))              # the library where it works
+    assert inf.replicates_for_power(1.2, 0.3, 12, 4).replicates == 2
+
+
 def test_replicate_plan_holm_plans_at_alpha_over_m_and_reports_a_cap():
     plan = inf.replicates_for_power(0.6, 1.0, 12, 4, method="holm")
     assert plan.alpha_per_test == pytest.approx(0.0125) and plan.replicates > 8

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from scipy import optimize
+from scipy import optimize, stats
 from statsmodels.stats.power import TTestIndPower
 
 __all__ = ["ReplicatePlan", "effect_power", "detectable_effect_at_power", "detectable_effect_from_fit",
@@ -45,7 +45,15 @@ def effect_power(effect: float, sd: float, n_rows: int, df_resid: int, alpha: fl
     """
     if df_resid < 1 or not sd > 0:
         return math.nan
-    return float(_POWER.power(abs(effect) / sd, nobs1=n_rows / 2.0, alpha=alpha, ratio=1.0, df=df_resid))
+    pw = float(_POWER.power(abs(effect) / sd, nobs1=n_rows / 2.0, alpha=alpha, ratio=1.0, df=df_resid))
+    if math.isnan(pw):
+        # scipy's noncentral t returns NaN far in its tail (large noncentrality); there the
+        # normal approximation of the noncentral t (Abramowitz & Stegun 26.7.10) is accurate
+        nc = abs(effect) / (2.0 * sd / math.sqrt(n_rows))
+        t = float(stats.t.ppf(1.0 - alpha / 2.0, df_resid))
+        pw = float(stats.norm.sf((t * (1.0 - 1.0 / (4.0 * df_resid)) - nc)
+                                 / math.sqrt(1.0 + t * t / (2.0 * df_resid))))
+    return pw
 
 
 def detectable_effect_at_power(sd: float, n_rows: int, df_resid: int, alpha: float = 0.05,
