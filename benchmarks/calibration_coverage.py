@@ -124,7 +124,7 @@ def one_campaign(args: tuple) -> dict:
     import fake_engine
 
     fake_engine.install()
-    from barleydem.calibrate import run_calibration, write_json
+    from barleydem.calibrate import run_calibration
     from barleydem.campaign import Campaign
 
     folder = Path(out) / f"sd{sd:g}" / f"set{noise_set:03d}"
@@ -132,8 +132,8 @@ def one_campaign(args: tuple) -> dict:
     if summ.is_file():
         return json.loads(summ.read_text())
     sc = _scenario(path, sd, noise_set, overrides)
-    rec = run_calibration(Campaign(folder, sc, jobs=1)).record
-    write_json(folder / "calibration.json", rec)
+    run_calibration(Campaign(folder, sc, jobs=1)).write(folder / "calibration.json")
+    rec = json.loads((folder / "calibration.json").read_text())
     row = {"sd": sd, "set": noise_set, "status": rec["status"], "kind": classify(sc, rec),
            "runs": rec["runs_total"], "cpu_s": rec.get("engine_cpu_s_total", math.nan),
            "true_at_answer": None, "covered": None, "message": rec["message"][:300]}

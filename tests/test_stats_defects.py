@@ -85,10 +85,10 @@ def test_defect2_a_factor_at_its_bound_does_not_make_the_target_unreachable(coun
     on with a and b reaches 20 (the true surface reaches 28 with b alone), yet today the campaign
     stops after screening with "the model (or the factor ranges) cannot produce the target"."""
     sc = scenario.load(str(fake_variant(tmp_path, "fake-c-near-bound", {"noise_sd": 0.1}, c_box=(0.01, 0.21))))
-    out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
-    assert out.status not in ("outside_box", "path_limit"), out.record["message"]
-    for pt in out.record["stages"]["path"]["points"]:              # the walked path stays allowed
-        assert all(0.0 <= pt[f] <= 2.0 for f in out.record["significant"])
+    out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2)).to_dict()
+    assert out["status"] not in ("outside_box", "path_limit"), out["message"]
+    for pt in out["stages"]["path"]["points"]:                     # the walked path stays allowed
+        assert all(0.0 <= pt[f] <= 2.0 for f in out["significant"])
 
 
 @defect(2)
@@ -97,7 +97,7 @@ def test_defect2_issue_reproduction_sd1_path_limit(counter, tmp_path):
     weak factor c would go below 0 and claims the target cannot be reached with allowed values."""
     sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 1.0})
     out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
-    assert out.status != "path_limit", out.record["message"]
+    assert out.status != "path_limit", out.message
 
 
 # ------------------------------------------------------------------ defect 3
