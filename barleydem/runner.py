@@ -6,6 +6,9 @@ rendered inputs, the engine's log and outputs, and exactly one of ``result.json`
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import fcntl
 import json
 import logging
 import os
@@ -62,6 +65,35 @@ def load_result(run_dir: Path, spec: RunSpec) -> dict | None:
     return json.loads(res.read_text())
 
 
+@contextlib.contextmanager
+def _locked(run_dir: Path):
+    """Hold an exclusive lock on ``run_dir`` (two processes asking for one run run it once)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / ".lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _prerequisites(test, scenario, seed: int, root: Path, spec: RunSpec, run_dir: Path) -> dict[str, dict]:
+    """Run (or reuse) the runs this one starts from; link their files into ``run_dir``."""
+    done = {}
+    for pre in test.prerequisites(scenario.params):
+        res = execute(dataclasses.replace(scenario, test=pre.test, params=pre.params), seed, root)
+        if res["run_id"] != spec.requires[pre.test]:
+            raise ResultError(f"{run_dir}: prerequisite {pre.test} ran as {res['run_id']}, "
+                              f"the spec expects {spec.requires[pre.test]}")
+        for name in pre.files:
+            link = run_dir / name
+            link.unlink(missing_ok=True)
+            link.symlink_to(Path("..") / Path(res["run_dir"]).name / name)
+        done[pre.test] = {"run_id": res["run_id"], "engine_cpu_s": res.get("engine_cpu_s"),
+                          "cached": res.get("cached", False)}
+    return done
+
+
 def execute(scenario, seed: int, root: Path, force: bool = False,
             progress: Callable[[Path], None] | None = None) -> dict[str, Any]:
     """Run the scenario's virtual test once with ``seed`` (or return the stored result).
@@ -71,6 +103,10 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
     dict
         The responses plus ``run_id``, ``run_dir``, ``wall_s``, ``engine_version`` and
         ``cached`` (True when the run had finished before).
+
+    A run whose test declares prerequisites (:meth:`VirtualTest.prerequisites`) first
+    runs them into the same ``root`` (each once, under a lock) and records them under
+    ``requires`` in its result.
 
     Raises
     ------
@@ -86,12 +122,23 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
         if done is not None:
             done["cached"] = True
             return done
-    run_dir.mkdir(parents=True, exist_ok=True)
+    with _locked(run_dir):
+        if not force:
+            done = load_result(run_dir, spec)  # finished by another process while we waited
+            if done is not None:
+                done["cached"] = True
+                return done
+        return _run(test, engine, spec, scenario, seed, root, run_dir, progress)
+
+
+def _run(test, engine, spec: RunSpec, scenario, seed: int, root: Path, run_dir: Path, progress) -> dict[str, Any]:
     (run_dir / "FAILED.json").unlink(missing_ok=True)
     (run_dir / "result.json").unlink(missing_ok=True)
     write_json_atomic(run_dir / "spec.json", json.loads(spec.canonical()))
     t0 = time.monotonic()
+    requires: dict[str, dict] = {}
     try:
+        requires = _prerequisites(test, scenario, seed, root, spec, run_dir)
         input_name = test.write_inputs(scenario.params, seed, run_dir)
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
         responses = test.read(run_dir, scenario.params, seed)
@@ -106,6 +153,8 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
                    "scenario": scenario.name, "wall_s": round(er.wall_s, 3),
                    "engine_cpu_s": round(er.cpu_s, 3),
                    "engine": er.engine, "engine_version": er.version})
+    if requires:
+        result["requires"] = requires
     write_json_atomic(run_dir / "result.json", result)
     result["cached"] = False
     return result

@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from . import __version__
@@ -25,17 +25,31 @@ class RunSpec:
     engine: str
     engine_version: str
     barleydem_version: str = __version__
+    requires: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
     def create(cls, test, params: Any, seed: int, engine_version: str) -> "RunSpec":
-        """Build the spec of a run of virtual test ``test`` with a params dataclass."""
+        """Build the spec of a run of virtual test ``test`` with a params dataclass.
+
+        The run ids of the test's prerequisites (same seed and engine) are part of it, so
+        a run's id changes whenever a run it starts from changes.
+        """
+        from .virtual import get_test
+
+        requires = {pre.test: cls.create(get_test(pre.test), pre.params, seed, engine_version).run_id
+                    for pre in test.prerequisites(params)}
         return cls(test.name, _plain(dataclasses.asdict(params)), int(seed), test.template_hash(),
-                   test.engine, engine_version)
+                   test.engine, engine_version, requires=requires)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (the content of ``spec.json``)."""
+        """Plain dict (the content of ``spec.json``); ``requires`` only when not empty,
+        so the ids of runs without prerequisites are those of earlier versions."""
         d = dataclasses.asdict(self)
         d["params"] = dict(self.params)
+        if d["requires"]:
+            d["requires"] = dict(self.requires)
+        else:
+            del d["requires"]
         return d
 
     def canonical(self) -> str:

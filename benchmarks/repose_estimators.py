@@ -1,78 +1,193 @@
-"""Re-analyse finished repose run folders with variants of the angle estimators.
+"""Figure of merit of every repose angle estimator, re-analysed from finished run folders.
 
-Reads each folder's final.liggghts (no engine run) and prints, per estimator variant, the
-per-seed values, mean, sd and robust sd (1.4826 MAD) across the folders, so estimators
-can be compared on the same heaps.
+Reads the final dumps of the repose runs under the given roots (no engine run), computes
+every estimator (:data:`ESTIMATORS`) and the collapse classification, and prints per set of
+seeds and estimator:
 
-    python benchmarks/repose_estimators.py runs/precision/quick-rigid
+* per design point (the stem-stem friction x2): runs, collapsed runs, mean and sd over the
+  collapsed runs;
+* the single-run seed sd pooled over the points, and the figure of merit
+  ``sd x sqrt(engine CPU-min per run)``; the CPU per run is the point's own engine CPU
+  plus its packing's CPU shared by ``--amortise`` points (the points that start from one
+  packing: 2 in a two-point study, one stage's design points in a campaign);
+* the x2 signal ``(mean at the high x2 - mean at the low x2) / pooled sd``;
+* the correlation between the two points over the seeds they share a packing with
+  (common random numbers help a difference only as far as this is positive).
+
+Every run's row (scenario, template hash, commit, seed, set, point, all estimators,
+collapse, engine CPU per phase) is written to ``--csv`` (appended rows replace rows of the
+same run id).  Engine CPU per phase = the run's engine CPU split in proportion to the
+LIGGGHTS loop times of its phases (benchmarks/repose_profile.py).
+
+    python benchmarks/repose_estimators.py /work/runs/rigid/pairs --set A=1001-1004 --set B=2001-2012 \\
+        --csv docs/data/repose_runs.csv
 """
 from __future__ import annotations
 
 import argparse
+import csv
+import hashlib
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from barleydem.dumps import read_dump
-from barleydem.responses import repose
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-VARIANTS = {
-    "image mean 20-80 (default)": dict(kind="image", lo=0.2, hi=0.8, stat="mean"),
-    "image median 20-80": dict(kind="image", lo=0.2, hi=0.8, stat="median"),
-    "image mean 10-90": dict(kind="image", lo=0.1, hi=0.9, stat="mean"),
-    "image mean 30-70": dict(kind="image", lo=0.3, hi=0.7, stat="mean"),
-    "image mean, opening 3 mm": dict(kind="image", lo=0.2, hi=0.8, stat="mean", opening=3e-3),
-    "cone 20-80 (default)": dict(kind="cone", lo=0.2, hi=0.8),
-    "cone 10-90": dict(kind="cone", lo=0.1, hi=0.9),
-    "cone sector median": dict(kind="cone_sector_median", lo=0.2, hi=0.8),
-    "h/r (h99.5 / r95)": dict(kind="hr"),
-}
+from repose_profile import profile  # noqa: E402
+
+from barleydem import scenario  # noqa: E402
+from barleydem.dumps import read_dump  # noqa: E402
+from barleydem.responses import repose  # noqa: E402
+
+ESTIMATORS = ("angle_profile_deg", "angle_profile_trim_deg", "angle_profile_mean_deg", "angle_image_ts_deg",
+              "angle_image_median_deg", "angle_image_deg", "angle_deg", "angle_hr_deg")
+PHASES = ("fill", "settle", "resettle", "lift", "runout")
 
 
-def evaluate(atoms, v: dict) -> float:
-    d = atoms[atoms["z"] > -1e-3]
-    x, y, z, r = (d[c].to_numpy(float) for c in ("x", "y", "z", "radius"))
-    if v["kind"] == "image":
-        res = repose.image_angle(x, y, z, r, lo=v["lo"], hi=v["hi"], opening=v.get("opening", 1.2e-3))
-        f = np.array(res["angle_image_flanks"], float)
-        f = f[np.isfinite(f)]
-        return float(np.mean(f) if v["stat"] == "mean" else np.median(f))
-    if v["kind"] == "hr":
-        return repose.height_over_radius(x, y, z, r)["angle_hr_deg"]
-    H, gx, gy = repose.height_map(x, y, z, r)
-    res = repose.cone_fit(H, gx, gy, v["lo"], v["hi"])
-    if v["kind"] == "cone_sector_median":
-        return float(np.median(res["angle_sectors_deg"]))
-    return res["angle_deg"]
+def _phase_cpu(run_dir: Path, cpu: float) -> dict[str, float]:
+    prof = profile((run_dir / "log.engine").read_text(errors="replace"))
+    tot = prof["total"].get("loop_s", 0.0)
+    return {ph: cpu * prof[ph]["loop_s"] / tot for ph in PHASES if ph in prof and tot > 0}
 
 
-def main() -> None:
+def analyse_run(run_dir: Path) -> dict:
+    """One repose run folder -> a CSV row (estimators re-computed from its final dump)."""
+    res = json.loads((run_dir / "result.json").read_text())
+    spec = json.loads((run_dir / "spec.json").read_text())
+    p = spec["params"]
+    final = read_dump(run_dir / "final.liggghts")[-1].atoms
+    packed = read_dump(run_dir / "packed.liggghts")[-1].atoms
+    top = float((packed["z"] + packed["radius"]).max())
+    est = repose.analyse(final, tube_radius=0.5e-3 * p["tube_diameter_mm"], packed_height=top)
+    row = {"run_id": res["run_id"], "scenario": res["scenario"], "template_hash": spec["template_hash"],
+           "seed": res["seed"], "packing": p.get("packing", "per_run"), "x2": p["friction_ss"],
+           "collapsed": est["collapsed"], "height_ratio": round(est["height_ratio"], 4),
+           "outside_tube_fraction": round(est["outside_tube_fraction"], 4),
+           "heap_height_mm": round(est["heap_height_mm"], 2), "packed_height_mm": round(1e3 * top, 2),
+           "ended_by": res["ended_by"], "point_cpu_s": res["engine_cpu_s"]}
+    row.update({k: round(est[k], 3) for k in ESTIMATORS})
+    pre = res.get("requires", {}).get("repose-packing")
+    pdir = (run_dir / "packed.restart").resolve().parent
+    pres = json.loads((pdir / "result.json").read_text()) if (pdir / "result.json").is_file() else {}
+    row["packing_id"] = pre["run_id"] if pre else ""
+    row["packing_cpu_s"] = pres.get("engine_cpu_s", math.nan)
+    phases = _phase_cpu(run_dir, res["engine_cpu_s"])
+    if pres:
+        phases.update(_phase_cpu(pdir, pres["engine_cpu_s"]))
+    row.update({f"cpu_{ph}_s": round(phases.get(ph, math.nan), 1) for ph in PHASES})
+    return row
+
+
+def _sets(items: list[str]) -> dict[int, str]:
+    out = {}
+    for it in items:
+        name, rng = it.split("=")
+        lo, hi = (int(v) for v in rng.split("-"))
+        out.update({s: name for s in range(lo, hi + 1)})
+    return out
+
+
+def table(rows: list[dict], amortise: list[int]) -> None:
+    """Print the per-estimator table of one set of rows (see the module doc)."""
+    pts = sorted({r["x2"] for r in rows})
+    seeds = sorted({r["seed"] for r in rows})
+    cpu_pt = np.mean([r["point_cpu_s"] for r in rows]) / 60
+    packs = {r["packing_id"]: r["packing_cpu_s"] for r in rows}
+    cpu_pack = np.nanmean(list(packs.values())) / 60 if packs else 0.0
+    n_pack_share = len(rows) / max(1, len(packs))
+    print(f"  {len(rows)} runs on {len(seeds)} seeds, points x2 = {pts}; collapsed "
+          f"{sum(r['collapsed'] for r in rows)}; engine CPU per run {cpu_pt:.2f} min + packing {cpu_pack:.2f} min "
+          f"(measured: {n_pack_share:.1f} runs per packing)")
+    cost = {a: cpu_pt + cpu_pack / a for a in amortise}
+    head = "  ".join(f"merit/{a}" for a in amortise)
+    print(f"  {'estimator':24s} " + " ".join(f"{'x2=' + str(x):>16s}" for x in pts)
+          + f" {'pooled sd':>9s}  {head}  {'signal':>6s}  {'r(pair)':>7s}")
+    for key in ESTIMATORS:
+        cells, ss, dof, means = [], 0.0, 0, []
+        for x in pts:
+            v = np.array([r[key] for r in rows if r["x2"] == x and r["collapsed"]], float)
+            v = v[np.isfinite(v)]
+            means.append(v.mean() if len(v) else math.nan)
+            if len(v) > 1:
+                ss += ((v - v.mean()) ** 2).sum()
+                dof += len(v) - 1
+            cells.append(f"{v.mean():6.2f}+-{v.std(ddof=1) if len(v) > 1 else math.nan:5.2f}({len(v)})")
+        sd = math.sqrt(ss / dof) if dof else math.nan
+        merits = "  ".join(f"{sd * math.sqrt(c):8.2f}" for c in cost.values())
+        signal = (means[-1] - means[0]) / sd if len(pts) > 1 and sd > 0 else math.nan
+        r = _pair_corr(rows, key, pts)
+        print(f"  {key:24s} " + " ".join(f"{c:>16s}" for c in cells) + f" {sd:9.2f}  {merits}  {signal:6.2f}"
+              f"  {r:7.2f}")
+
+
+def _pair_corr(rows: list[dict], key: str, pts: list) -> float:
+    if len(pts) < 2:
+        return math.nan
+    by = {}
+    for r in rows:
+        if r["collapsed"] and r["packing"] == "shared" and math.isfinite(r[key]):
+            by.setdefault(r["seed"], {})[r["x2"]] = r[key]
+    pairs = np.array([(d[pts[0]], d[pts[-1]]) for d in by.values() if pts[0] in d and pts[-1] in d])
+    return float(np.corrcoef(pairs.T)[0, 1]) if len(pairs) > 2 else math.nan
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Merge ``rows`` into the CSV at ``path`` (rows with the same run id are replaced)."""
+    old = []
+    if path.is_file():
+        with open(path) as fh:
+            old = [r for r in csv.DictReader(fh) if r["run_id"] not in {x["run_id"] for x in rows}]
+    allrows = old + rows
+    keys = list(rows[0].keys()) if rows else list(old[0].keys())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        for r in sorted(allrows, key=lambda r: (str(r["scenario"]), str(r["set"]), int(r["seed"]), float(r["x2"]))):
+            w.writerow(r)
+
+
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("folders", nargs="+", type=Path, help="run folders or folders holding run folders")
-    ap.add_argument("--json", type=Path)
+    ap.add_argument("roots", nargs="+", type=Path, help="run roots (folders holding repose-* run folders)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=FIRST-LAST", help="seed sets")
+    ap.add_argument("--amortise", type=int, action="append", default=[], help="points per packing (merit)")
+    ap.add_argument("--csv", type=Path)
     a = ap.parse_args()
-    runs = []
-    for f in a.folders:
-        runs += [f] if (f / "result.json").exists() else sorted(p.parent for p in f.glob("*/result.json"))
-    seeds, heaps = [], []
-    for r in runs:
-        seeds.append(json.loads((r / "result.json").read_text())["seed"])
-        heaps.append(read_dump(r / "final.liggghts")[-1].atoms)
-    out = {"runs": [str(r) for r in runs], "seeds": seeds}
-    print(f"{len(runs)} heaps, seeds {seeds}")
-    for name, v in VARIANTS.items():
-        vals = np.array([evaluate(h, v) for h in heaps])
-        ok = vals[np.isfinite(vals)]
-        sd = float(ok.std(ddof=1)) if len(ok) > 1 else math.nan
-        rsd = float(1.4826 * np.median(np.abs(ok - np.median(ok))))
-        out[name] = {"values": vals.round(2).tolist(), "mean": float(ok.mean()), "sd": sd, "robust_sd": rsd}
-        print(f"  {name:28s} mean {ok.mean():6.2f}  sd {sd:5.2f}  robust sd {rsd:5.2f}  "
-              f"values {' '.join(f'{x:.1f}' for x in vals)}")
-    if a.json:
-        a.json.write_text(json.dumps(out, indent=2))
+    sets = _sets(a.set)
+    amortise = a.amortise or [2, 12]
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).parent).stdout.strip()
+    rows = []
+    for root in a.roots:
+        for d in sorted(root.glob("repose-*/result.json")):
+            run_dir = d.parent
+            if run_dir.name.startswith("repose-packing-"):
+                continue
+            row = analyse_run(run_dir)
+            row["set"] = sets.get(row["seed"], "-")
+            try:
+                sc_path = scenario.resolve(row["scenario"])
+                row["scenario_hash"] = hashlib.sha256(sc_path.read_bytes()).hexdigest()[:12]
+            except scenario.ScenarioError:  # a test's own scenario file
+                row["scenario_hash"] = ""
+            row["commit"] = commit
+            rows.append(row)
+    for name in sorted({r["set"] for r in rows}):
+        for scen in sorted({r["scenario"] for r in rows}):
+            sub = [r for r in rows if r["set"] == name and r["scenario"] == scen]
+            if sub:
+                print(f"\n{scen}, set {name}:")
+                table(sub, amortise)
+    if a.csv and rows:
+        write_csv(a.csv, rows)
+        print(f"\n{len(rows)} rows merged into {a.csv}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

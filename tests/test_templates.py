@@ -45,15 +45,20 @@ def test_engine_dollar_syntax_is_left_alone(tmp_path):
 
 def test_rendered_repose_input_matches_golden_file(tmp_path):
     """Regenerate with ``python tests/golden/regenerate.py`` after a deliberate template change."""
+    from barleydem.virtual.repose import packing_params
+
     sc = scenario.load("quick-rigid")
     name = get_test("repose").write_inputs(sc.params, 1, tmp_path)
     assert (tmp_path / name).read_text() == (GOLDEN / "repose_quick-rigid_seed1.liggghts").read_text()
+    name = get_test("repose-packing").write_inputs(packing_params(sc.params), 1, tmp_path)
+    assert (tmp_path / name).read_text() == (GOLDEN / "repose-packing_quick-rigid_seed1.liggghts").read_text()
     assert (tmp_path / "stem3.txt").read_text() == (GOLDEN / "repose_quick-rigid_stem3.txt").read_text()
 
 
-def test_every_parameter_is_echoed(tmp_path):
+@pytest.mark.parametrize("test_name", ["repose", "repose-packing"])
+def test_every_parameter_is_echoed(tmp_path, test_name):
     sc = scenario.load("paper-rigid")
-    test = get_test("repose")
+    test = get_test(test_name)
     text = (tmp_path / test.write_inputs(sc.params, 5, tmp_path)).read_text()
     for key in test.derived(sc.params):
         assert f'print "BARLEYDEM_PARAM {key} ${{p_{key}}}"' in text, key

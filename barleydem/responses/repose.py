@@ -30,14 +30,18 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Mapping, Sequence
 
 import cv2
 import numpy as np
 import pandas as pd
-from scipy import optimize
+from scipy import optimize, stats
 
 FIT_LO = 0.2
 FIT_HI = 0.8
+# the photo-faithful robust estimators (see profile_angles) and the collapse outcome
+ROBUST_RESPONSES: tuple[str, ...] = ("angle_profile_deg", "angle_profile_trim_deg", "angle_profile_mean_deg",
+                                     "angle_image_median_deg", "angle_image_ts_deg")
 
 
 def _disc_offsets(radius_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -227,6 +231,98 @@ def image_angle(x, y, z, rad, n_views: int = 12, px: float = 2e-4, opening: floa
             "angle_image_flanks_valid": int(ok.sum()), "angle_image_flanks": [round(v, 3) for v in f]}
 
 
+def _upper_contour(img: np.ndarray) -> np.ndarray:
+    """Height (rows, floor = 0) of the highest filled pixel of every image column; 0 if none."""
+    filled = img > 0
+    top = img.shape[0] - 1 - np.argmax(filled[::-1], axis=0)
+    return np.where(filled.any(axis=0), top + 1, 0).astype(float)
+
+
+def half_profiles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12, px: float = 2e-4,
+                  opening: float = 1.2e-3) -> np.ndarray:
+    """The right and left upper contours of ``n_views`` side silhouettes, about one centre.
+
+    Each side view (azimuths over 180 deg, rendered as in :func:`silhouette`) gives two
+    half-profiles: contour height against horizontal distance ``s`` from the heap centre's
+    projection, to the right and to the left.  Returns a ``(2 n_views, n_s)`` array of
+    heights in metres at ``s = j px`` (0 beyond the silhouette's foot).
+    """
+    rows = []
+    for k in range(n_views):
+        ph = math.pi * k / n_views
+        u = x * math.cos(ph) + y * math.sin(ph)
+        img, u0 = silhouette(u, z, rad, px, opening)
+        top = _upper_contour(img) * px
+        jc = int(round((centre[0] * math.cos(ph) + centre[1] * math.sin(ph) - u0) / px))
+        jc = min(max(jc, 0), len(top) - 1)
+        rows += [top[jc:], top[jc::-1]]
+    n = max(len(r) for r in rows)
+    return np.array([np.pad(r, (0, n - len(r))) for r in rows])
+
+
+def _theil_sen_window(s: np.ndarray, h: np.ndarray, lo: float, hi: float, max_points: int = 400
+                      ) -> tuple[float, float] | None:
+    """Theil-Sen line ``h = a + b s`` over the window ``[lo, hi]`` of the line's own apex height.
+
+    The first window is on the measured heights (below ``hi`` of the profile's top, down to
+    where it first falls below ``lo``); then, iterated, the window is re-selected on the
+    fitted line (the regressor), whose intercept ``a`` is the apex height, so a stem standing
+    up at the apex does not set the window.  Returns ``(a, b)`` or None (too few points).
+    """
+    ok = np.isfinite(h)
+    if ok.sum() < 5:
+        return None
+    top = float(np.max(h[ok]))
+    below = np.nonzero(ok & (h < lo * top) & (s > s[np.argmax(np.where(ok, h, -1))]))[0]
+    end = below[0] if len(below) else len(s)
+    sel = ok & (h <= hi * top) & (h >= lo * top) & (np.arange(len(s)) < end)
+    line = None
+    for _ in range(4):
+        idx = np.nonzero(sel)[0]
+        if len(idx) < 5 or np.ptp(s[idx]) <= 0:
+            return line
+        if len(idx) > max_points:  # Theil-Sen is quadratic in the points: thin evenly
+            idx = idx[np.linspace(0, len(idx) - 1, max_points).astype(int)]
+        b, a, _, _ = stats.theilslopes(h[idx], s[idx])
+        line = (float(a), float(b))
+        if not (a > 0 and b < 0):
+            return line
+        pred = a + b * s
+        sel = ok & (pred >= lo * a) & (pred <= hi * a)
+    return line
+
+
+def _angle(line: tuple[float, float] | None) -> float:
+    if line is None or not line[1] < 0:
+        return math.nan
+    return math.degrees(math.atan(-line[1]))
+
+
+def profile_angles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12, px: float = 2e-4,
+                   opening: float = 1.2e-3, lo: float = FIT_LO, hi: float = FIT_HI, trim: float = 0.25) -> dict:
+    """Photo-faithful angles made robust to single stems (see the module doc).
+
+    ``angle_profile_deg``: the 2 x ``n_views`` half-profiles of the side silhouettes about the
+    heap centre are reduced to one profile by their median at every distance (a stem sticking
+    out in one view moves one of the 24), and a Theil-Sen line is fitted to it in the window.
+    ``angle_profile_trim_deg`` and ``angle_profile_mean_deg`` reduce by a ``trim``-trimmed
+    mean and by the mean instead.  ``angle_image_ts_deg``: a Theil-Sen line per half-profile,
+    then the median over the flanks.
+    """
+    P = half_profiles(x, y, z, rad, centre, n_views, px, opening)
+    s = np.arange(P.shape[1]) * px
+    out = {}
+    for key, prof in (("angle_profile_deg", np.median(P, axis=0)),
+                      ("angle_profile_trim_deg", stats.trim_mean(P, trim, axis=0)),
+                      ("angle_profile_mean_deg", P.mean(axis=0))):
+        out[key] = _angle(_theil_sen_window(s, prof, lo, hi))
+    flanks = np.array([_angle(_theil_sen_window(s, row, lo, hi)) for row in P])
+    ok = np.isfinite(flanks)
+    out["angle_image_ts_deg"] = float(np.median(flanks[ok])) if ok.any() else math.nan
+    out["angle_image_ts_flanks_valid"] = int(ok.sum())
+    return out
+
+
 def _write_image(img: np.ndarray, lines: dict, path: Path | str) -> None:
     pic = cv2.cvtColor(255 - img, cv2.COLOR_GRAY2BGR)
     for (a, b), u0, u1 in lines.values():
@@ -245,19 +341,86 @@ def height_over_radius(x, y, z, rad) -> dict:
             "com_offset_mm": 1e3 * math.hypot(cxm, cym)}
 
 
-def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, image_path: Path | str | None = None,
+# collapse rule (see classify_collapse); checked on the measured runs in docs/measurements.md
+COLLAPSE_MAX_HEIGHT_RATIO = 0.6
+COLLAPSE_MIN_OUTSIDE = 0.2
+
+
+def classify_collapse(height: float, packed_height: float | None, outside_fraction: float | None) -> bool:
+    """Did the column collapse into a heap?  A documented rule on height and spread.
+
+    Collapsed when the final heap (99.5th percentile of the sphere tops) is lower than
+    ``COLLAPSE_MAX_HEIGHT_RATIO`` of the packed column's top *and* more than
+    ``COLLAPSE_MIN_OUTSIDE`` of the spheres lie outside the tube's radius.  A standing
+    column keeps its height and its spheres inside the footprint; a column that only sheds
+    its top keeps most of its height.  Either quantity may be None (not known): the rule
+    then rests on the other one.
+    """
+    checks = []
+    if packed_height is not None and packed_height > 0:
+        checks.append(height / packed_height < COLLAPSE_MAX_HEIGHT_RATIO)
+    if outside_fraction is not None:
+        checks.append(outside_fraction > COLLAPSE_MIN_OUTSIDE)
+    if not checks:
+        raise ValueError("classify_collapse needs the packed height or the outside fraction")
+    return bool(all(checks))
+
+
+def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, packed_height: float | None = None,
+            image_path: Path | str | None = None,
             lo: float = FIT_LO, hi: float = FIT_HI, n_views: int = 12, n_sectors: int = 8) -> dict:
-    """All repose responses of a final heap (columns x, y, z and radius, SI units)."""
+    """All repose responses of a final heap (columns x, y, z and radius, SI units).
+
+    ``packed_height`` (m, the packed column's top) and ``tube_radius`` feed the collapse
+    classification (:func:`classify_collapse`).
+    """
     d = atoms[atoms["z"] > -1e-3]
     x, y, z = (d[c].to_numpy(float) for c in ("x", "y", "z"))
     rad = d["radius"].to_numpy(float) if "radius" in d else np.full(len(d), 8e-4)
     H, gx, gy = height_map(x, y, z, rad)
     out = cone_fit(H, gx, gy, lo, hi, n_sectors)
     out.update(image_angle(x, y, z, rad, n_views=n_views, lo=lo, hi=hi, image_path=image_path))
+    f = np.array(out["angle_image_flanks"], float)
+    out["angle_image_median_deg"] = float(np.median(f[np.isfinite(f)])) if np.isfinite(f).any() else math.nan
+    centre = (1e-3 * out["apex_x_mm"], 1e-3 * out["apex_y_mm"])
+    if not all(map(math.isfinite, centre)):
+        centre = (float(x.mean()), float(y.mean()))
+    out.update(profile_angles(x, y, z, rad, centre, n_views=n_views, lo=lo, hi=hi))
     out.update(height_over_radius(x, y, z, rad))
-    if tube_radius is not None:
-        outside = float(np.mean(np.hypot(x, y) > tube_radius))
+    h995 = float(np.quantile(z + rad, 0.995))
+    out["heap_height_mm"] = 1e3 * h995
+    outside = float(np.mean(np.hypot(x, y) > tube_radius)) if tube_radius is not None else None
+    if outside is not None:
         out["outside_tube_fraction"] = outside
-        # a standing column keeps (nearly) everything inside the tube's footprint
-        out["collapsed"] = bool(outside > 0.2)
+    if packed_height is not None:
+        out["height_ratio"] = h995 / packed_height
+    if outside is not None or packed_height is not None:
+        out["collapsed"] = classify_collapse(h995, packed_height, outside)
     return out
+
+
+def summarise_point(rows: Sequence[Mapping], response: str) -> dict:
+    """A design point's responses from its replicate rows: standing columns are an outcome.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        The point's run results (each with ``collapsed`` and ``response``).
+    response : str
+        The angle to average.
+
+    Returns
+    -------
+    dict
+        ``n_runs``, ``n_collapsed``, ``collapse_fraction`` (a response of its own), and
+        over the collapsed runs only: ``mean`` (NaN if none), ``sd`` (NaN if fewer than 2)
+        and ``se``; ``n_mean`` is the number of runs the mean stands on.
+    """
+    n = len(rows)
+    vals = np.array([float(r[response]) for r in rows if r.get("collapsed")], float)
+    vals = vals[np.isfinite(vals)]
+    k = int(sum(bool(r.get("collapsed")) for r in rows))
+    sd = float(vals.std(ddof=1)) if len(vals) > 1 else math.nan
+    return {"n_runs": n, "n_collapsed": k, "collapse_fraction": k / n if n else math.nan,
+            "n_mean": int(len(vals)), "mean": float(vals.mean()) if len(vals) else math.nan,
+            "sd": sd, "se": sd / math.sqrt(len(vals)) if len(vals) > 1 else math.nan}

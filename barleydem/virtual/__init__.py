@@ -5,6 +5,7 @@ from .base import VirtualTest
 
 _REGISTRY: dict[str, str] = {
     "repose": "barleydem.virtual.repose:ReposeTest",
+    "repose-packing": "barleydem.virtual.repose:ReposePackingTest",
     "bend": "barleydem.virtual.bend:BendTest",
 }
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -14,6 +15,20 @@ class ResultError(RuntimeError):
     """A finished engine run did not produce a readable, consistent result."""
 
     kind = "result_error"
+
+
+@dataclass(frozen=True)
+class Prerequisite:
+    """A run another run starts from: same seed, same engine, same run root.
+
+    The runner runs it first (once, under a lock, reusing a finished one), records its
+    run id in the dependent run's spec (so the dependent's id changes with it), and links
+    ``files`` from its folder into the dependent run's folder.
+    """
+
+    test: str
+    params: Any
+    files: tuple[str, ...] = ()
 
 
 class VirtualTest(ABC):
@@ -32,6 +47,10 @@ class VirtualTest(ABC):
             h.update(t.encode())
             h.update((TEMPLATE_DIR / t).read_bytes())
         return h.hexdigest()[:16]
+
+    def prerequisites(self, params: Any) -> tuple[Prerequisite, ...]:
+        """Runs this one starts from (none by default)."""
+        return ()
 
     @abstractmethod
     def write_inputs(self, params: Any, seed: int, run_dir: Path) -> str:

@@ -1,6 +1,8 @@
 """The rigid angle-of-repose test (cylinder lifting) on LIGGGHTS multisphere stems."""
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,7 +15,7 @@ from ..dumps import read_dump, read_markers
 from ..responses import repose as reducer
 from ..scenario import ScenarioError, spec
 from ..templates import render
-from .base import ResultError, VirtualTest, check_echo
+from .base import Prerequisite, ResultError, VirtualTest, check_echo
 
 TEMPLATE = "repose.liggghts"
 
@@ -57,15 +59,32 @@ class ReposeParams:
     dt_rayleigh_fraction: float = spec(0.01, 0.5, default=0.25, doc="time step as a fraction of the Rayleigh time")
     fill_friction_factor: float = spec(0.0, 1.0, default=1.0,
                                        doc="friction and rolling friction while filling, as a fraction of the "
-                                           "test's values (compaction; 1 = none); restored before the lift")
+                                           "packing's values (compaction; 1 = none); the test's own values "
+                                           "apply from the brief settle before the lift")
     resettle_s: float = spec(0.0, 10.0, default=0.05, unit="s",
-                             doc="settling time with the test's friction restored, before the lift")
+                             doc="settling time with the test's own contact values, after the packing and "
+                                 "before the lift")
     settle_max_s: float = spec(0.01, 100.0, default=1.0, unit="s", doc="longest settling before the lift")
     rest_speed_m_s: float = spec(1e-6, 1.0, default=0.005, unit="m/s",
-                                 doc="settled when the rms body speed is below this")
+                                 doc="settled when the rms body speed is below this (or see settle_fraction)")
+    settle_fraction: float = spec(0.0, 1.0, default=0.02,
+                                  doc="settled also when at most this fraction of spheres is faster than "
+                                      "static_speed_m_s (rattling stems keep the rms speed up after the column "
+                                      "has come to rest)")
+    packing: str = spec(default="per_run", choices=("per_run", "shared"),
+                        doc="per_run: each run pours and settles its stems with its own contact values; "
+                            "shared: every run of a seed starts from one packing poured with the pack_* "
+                            "recipe (common random numbers across design points, and the fill is paid once)")
+    pack_restitution_ss: float = spec(0.05, 0.95, default=0.35, doc="shared packing recipe: restitution stem-stem")
+    pack_friction_ss: float = spec(0.0, 2.0, default=0.63, doc="shared packing recipe: friction stem-stem")
+    pack_rolling_ss: float = spec(0.0, 1.0, default=0.12, doc="shared packing recipe: rolling friction stem-stem")
+    pack_restitution_sw: float = spec(0.05, 0.95, default=0.35, doc="shared packing recipe: restitution stem-steel")
+    pack_friction_sw: float = spec(0.0, 2.0, default=0.53, doc="shared packing recipe: friction stem-steel")
+    pack_rolling_sw: float = spec(0.0, 1.0, default=0.2, doc="shared packing recipe: rolling friction stem-steel")
     lift_speed_m_s: float = spec(1e-4, 10.0, default=0.1, unit="m/s", doc="tube lift speed")
     lift_margin_mm: float = spec(0.0, 1000.0, default=10.0, unit="mm",
-                                 doc="lift until the tube bottom is this far above the packed top")
+                                 doc="lift until the tube bottom is this far above the heap's current top "
+                                     "(at most this far above the packed top)")
     runout_max_s: float = spec(0.01, 100.0, default=2.0, unit="s", doc="longest run-out after the lift")
     static_speed_m_s: float = spec(1e-6, 1.0, default=0.01, unit="m/s", doc="a sphere faster than this is moving")
     static_fraction: float = spec(0.0, 1.0, default=0.01,
@@ -104,53 +123,81 @@ def rayleigh_time(radius: float, density: float, shear_modulus: float, poisson: 
 
 
 N_AZIMUTHS = 6  # horizontal fill: stem axes at 0, 30, ..., 150 deg
+PACKING_TEMPLATE = "repose_packing.liggghts"
+CONTACT = ("restitution_ss", "friction_ss", "rolling_ss", "restitution_sw", "friction_sw", "rolling_sw")
+# parameters that act only after the packing: set to their defaults in the packing's own
+# parameters, so that runs differing only in these share a packing (anything not listed
+# here, including future fields, keeps its value: the safe side is an unneeded re-packing)
+POINT_ONLY = ("resettle_s", "lift_speed_m_s", "runout_max_s", "static_fraction", "dwell_s", "dump_every_s")
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(ReposeParams)}
 
 
-class ReposeTest(VirtualTest):
-    """Angle of repose by lifting a tube filled with rigid sphere-chain stems."""
+def packing_params(p: ReposeParams) -> ReposeParams:
+    """The parameters of the packing a repose run starts from.
 
-    name = "repose"
+    ``packing = "shared"``: the contact values are the ``pack_*`` recipe, so every design
+    point of a seed starts from the same packing.  ``"per_run"``: the run's own contact
+    values (the stems are poured as they are tested), so each point has its own packing.
+    The post-packing parameters are reset to their defaults (see ``POINT_ONLY``).
+    """
+    recipe = {c: getattr(p, ("pack_" if p.packing == "shared" else "") + c) for c in CONTACT}
+    return dataclasses.replace(p, packing="shared", **recipe, **{"pack_" + c: v for c, v in recipe.items()},
+                               **{k: _DEFAULTS[k] for k in POINT_ONLY})
+
+
+def _common(p: ReposeParams) -> dict[str, float | int]:
+    mm = 1e-3
+    r = 0.5 * p.sphere_diameter_mm * mm
+    dt = p.dt_rayleigh_fraction * rayleigh_time(r, p.density_kg_m3, p.shear_modulus_Pa, p.poisson_stem)
+    check_steps = max(1, round(p.check_every_s / dt))
+    return {
+        "youngs_stem": 2.0 * p.shear_modulus_Pa * (1.0 + p.poisson_stem),
+        "youngs_steel": p.youngs_steel_Pa, "poisson_stem": p.poisson_stem, "poisson_steel": p.poisson_steel,
+        **{c: getattr(p, c) for c in CONTACT},
+        "cohesion_ss": p.cohesion_ss_J_m3, "dt": dt, "skin": r, "binsize": 3.0 * p.sphere_diameter_mm * mm,
+        "check_steps": check_steps, "thermo_every": 10 * check_steps, "static_speed": p.static_speed_m_s,
+    }
+
+
+def _stl_files(p: ReposeParams, run_dir: Path) -> None:
+    mm = 1e-3
+    geometry.write_tube_stl(run_dir / "tube.stl", 0.5 * p.tube_diameter_mm * mm, 0.0, p.tube_height_mm * mm)
+    geometry.write_tube_stl(run_dir / "fill_extension.stl", 0.5 * p.tube_diameter_mm * mm,
+                            p.tube_height_mm * mm, p.fill_height_mm * mm)
+
+
+class ReposePackingTest(VirtualTest):
+    """The prepared packing of the repose test: stems poured into the tube and settled.
+
+    Its run folder holds ``packed.restart`` (LIGGGHTS binary restart, read by the test) and
+    ``packed.liggghts``; its result the inserted counts and the packed height.
+    """
+
+    name = "repose-packing"
     engine = "liggghts"
-    templates = (TEMPLATE,)
+    templates = (PACKING_TEMPLATE,)
     Params = ReposeParams
-    RESPONSES = ("angle_deg", "angle_image_deg", "angle_spread_deg", "height_mm", "spread_radius_mm",
-                 "angle_hr_deg")
+    RESPONSES = ("packed_height_mm",)
 
-    # ------------------------------------------------------------------ inputs
     def derived(self, p: ReposeParams) -> dict[str, float | int]:
         """Numbers computed from the parameters (all echoed into the engine log)."""
         mm = 1e-3
-        r = 0.5 * p.sphere_diameter_mm * mm
-        dt = p.dt_rayleigh_fraction * rayleigh_time(r, p.density_kg_m3, p.shear_modulus_Pa, p.poisson_stem)
-        check_steps = max(1, round(p.check_every_s / dt))
+        d = _common(p)
+        r = d["skin"]
         lift_max = (p.tube_height_mm + p.lift_margin_mm) * mm
-        box_top = max(p.fill_height_mm * mm, p.tube_height_mm * mm + lift_max) + 0.01
-        return {
-            "n_stems": p.n_stems,
-            "youngs_stem": 2.0 * p.shear_modulus_Pa * (1.0 + p.poisson_stem),
-            "youngs_steel": p.youngs_steel_Pa, "poisson_stem": p.poisson_stem, "poisson_steel": p.poisson_steel,
-            "restitution_ss": p.restitution_ss, "restitution_sw": p.restitution_sw,
-            "friction_ss": p.friction_ss, "friction_sw": p.friction_sw,
-            "rolling_ss": p.rolling_ss, "rolling_sw": p.rolling_sw,
-            "cohesion_ss": p.cohesion_ss_J_m3,
-            "density": p.density_kg_m3, "dt": dt,
-            "box_half": p.box_half_width_mm * mm, "box_top": box_top,
-            "skin": r, "binsize": 3.0 * p.sphere_diameter_mm * mm,
+        d.update({
+            "n_stems": p.n_stems, "density": p.density_kg_m3,
+            "box_half": p.box_half_width_mm * mm,
+            "box_top": max(p.fill_height_mm * mm, p.tube_height_mm * mm + lift_max) + 0.01,
             "ins_radius": 0.5 * p.tube_diameter_mm * mm - 1.5 * r,
             "ins_zlo": 2.0 * r, "ins_zhi": p.fill_height_mm * mm - r,
-            "insert_every": max(1, round(0.02 / dt)), "insert_speed": p.insert_speed_m_s,
-            "check_steps": check_steps, "thermo_every": 10 * check_steps,
+            "insert_every": max(1, round(0.02 / d["dt"])), "insert_speed": p.insert_speed_m_s,
             "fill_chunks": max(1, math.ceil(p.fill_max_s / p.check_every_s)),
             "settle_chunks": max(1, math.ceil(p.settle_max_s / p.check_every_s)),
-            "rest_speed": p.rest_speed_m_s,
+            "rest_speed": p.rest_speed_m_s, "settle_fraction": p.settle_fraction,
             "fill_friction_factor": p.fill_friction_factor,
-            "resettle_steps": max(1, round(p.resettle_s / dt)),
-            "lift_speed": p.lift_speed_m_s, "lift_margin": p.lift_margin_mm * mm,
-            "runout_chunks": max(1, math.ceil(p.runout_max_s / p.check_every_s)),
-            "static_speed": p.static_speed_m_s, "static_fraction": p.static_fraction,
-            "dwell_chunks": max(1, math.ceil(p.dwell_s / p.check_every_s)),
-            "dump_steps": max(1, round(p.dump_every_s / dt)) if p.dump_every_s > 0 else 0,
-        }
+        })
+        return d
 
     def write_inputs(self, params: ReposeParams, seed: int, run_dir: Path) -> str:
         p = params
@@ -161,9 +208,7 @@ class ReposeTest(VirtualTest):
         k = len(p.stem_lengths_mm)
         n_orient = 1 if p.fill_orientation == "random" else N_AZIMUTHS
         seeds = iter(geometry.primes(rng, 2 * k + k * n_orient))
-        geometry.write_tube_stl(run_dir / "tube.stl", 0.5 * p.tube_diameter_mm * mm, 0.0, p.tube_height_mm * mm)
-        geometry.write_tube_stl(run_dir / "fill_extension.stl", 0.5 * p.tube_diameter_mm * mm,
-                                p.tube_height_mm * mm, p.fill_height_mm * mm)
+        _stl_files(p, run_dir)
         der = self.derived(p)
         per_class = p.n_stems // k
         classes, inserts = [], []
@@ -186,15 +231,70 @@ class ReposeTest(VirtualTest):
                                 "q0": math.cos(th / 2), "q3": math.sin(th / 2)})
             classes.append({"i": i, "file": fname, "nspheres": n_sph, "seed_template": next(seeds),
                             "seed_dist": next(seeds), "fixes": names})
-        values = {
-            "echo": sorted(der.items()),
-            "classes": classes, "inserts": inserts,
-            "rolling_model": p.rolling_model,
-            "cohesion": p.cohesion_ss_J_m3 > 0,
-            "trajectory": p.dump_every_s > 0,
-        }
-        text = render(TEMPLATE, values)
-        (run_dir / "in.repose").write_text(text)
+        values = {"echo": sorted(der.items()), "classes": classes, "inserts": inserts,
+                  "rolling_model": p.rolling_model, "cohesion": p.cohesion_ss_J_m3 > 0}
+        (run_dir / "in.packing").write_text(render(PACKING_TEMPLATE, values))
+        return "in.packing"
+
+    def read(self, run_dir: Path, params: ReposeParams, seed: int) -> dict[str, Any]:
+        run_dir = Path(run_dir)
+        p = params
+        markers = read_markers(run_dir / "log.engine")
+        check_echo(markers["params"], self.derived(p), run_dir)
+        end = markers["events"].get("END")
+        if end is None or not (run_dir / "packed.restart").is_file():
+            raise ResultError(f"{run_dir}: the packing did not reach its end (no BARLEYDEM_END or packed.restart)")
+        per_class = [int(round(float(v))) for _, v in sorted(markers["inserted"].items())]
+        packed = read_dump(run_dir / "packed.liggghts")[-1].atoms
+        top = float((packed["z"] + packed["radius"]).max())
+        out = {"stems_requested": p.n_stems, "stems_inserted": sum(per_class),
+               "stems_inserted_per_class": per_class,
+               "bodies_packed": int(packed["id_multisphere"].nunique()), "spheres": int(len(packed)),
+               "packed_height_mm": 1e3 * top, "overfilled": bool(top > p.tube_height_mm * 1e-3),
+               "settled_by": end.get("ended_by", "unknown"), "packed_at_s": float(end.get("t", "nan"))}
+        if out["stems_inserted"] < p.n_stems:
+            out["warning"] = f"only {out['stems_inserted']} of {p.n_stems} stems were inserted within fill_max_s"
+        return out
+
+
+class ReposeTest(VirtualTest):
+    """Angle of repose by lifting a tube filled with rigid sphere-chain stems.
+
+    Every run starts from a prepared packing (a prerequisite run of
+    :class:`ReposePackingTest`, shared by the design points of a seed when
+    ``packing = "shared"``).
+    """
+
+    name = "repose"
+    engine = "liggghts"
+    templates = (PACKING_TEMPLATE, TEMPLATE)
+    Params = ReposeParams
+    RESPONSES = ("angle_deg", "angle_image_deg", "angle_spread_deg", "height_mm", "spread_radius_mm",
+                 "angle_hr_deg", *reducer.ROBUST_RESPONSES, "collapsed")
+
+    def prerequisites(self, params: ReposeParams) -> tuple[Prerequisite, ...]:
+        return (Prerequisite(ReposePackingTest.name, packing_params(params), ("packed.restart",)),)
+
+    def derived(self, p: ReposeParams) -> dict[str, float | int]:
+        """Numbers computed from the parameters (all echoed into the engine log)."""
+        d = _common(p)
+        d.update({
+            "resettle_steps": max(1, round(p.resettle_s / d["dt"])),
+            "lift_speed": p.lift_speed_m_s, "lift_margin": p.lift_margin_mm * 1e-3,
+            "runout_chunks": max(1, math.ceil(p.runout_max_s / p.check_every_s)),
+            "static_fraction": p.static_fraction,
+            "dwell_chunks": max(1, math.ceil(p.dwell_s / p.check_every_s)),
+            "dump_steps": max(1, round(p.dump_every_s / d["dt"])) if p.dump_every_s > 0 else 0,
+        })
+        return d
+
+    def write_inputs(self, params: ReposeParams, seed: int, run_dir: Path) -> str:
+        p = params
+        run_dir = Path(run_dir)
+        _stl_files(p, run_dir)
+        values = {"echo": sorted(self.derived(p).items()), "rolling_model": p.rolling_model,
+                  "cohesion": p.cohesion_ss_J_m3 > 0, "trajectory": p.dump_every_s > 0}
+        (run_dir / "in.repose").write_text(render(TEMPLATE, values))
         return "in.repose"
 
     # ------------------------------------------------------------------ results
@@ -207,28 +307,37 @@ class ReposeTest(VirtualTest):
         end = markers["events"].get("END")
         if end is None:
             raise ResultError(f"{run_dir}: the run did not reach its end (no BARLEYDEM_END in {log_path.name})")
-        per_class = [int(round(float(v))) for _, v in sorted(markers["inserted"].items())]
-        inserted = sum(per_class)
+        packing = _packing_result(run_dir)
         final = read_dump(run_dir / "final.liggghts")[-1].atoms
         packed = read_dump(run_dir / "packed.liggghts")[-1].atoms
         bodies = final["id_multisphere"].nunique() if "id_multisphere" in final else None
-        res = reducer.analyse(final, tube_radius=0.5 * p.tube_diameter_mm * 1e-3,
-                              image_path=run_dir / "heap_side.png")
         packed_top = float((packed["z"] + packed["radius"]).max())
+        res = reducer.analyse(final, tube_radius=0.5 * p.tube_diameter_mm * 1e-3,
+                              packed_height=packed_top, image_path=run_dir / "heap_side.png")
+        lifted = markers["events"].get("LIFTED", {})
         out = {
             "stems_requested": p.n_stems,
-            "stems_inserted": inserted,
-            "stems_inserted_per_class": per_class,
+            "stems_inserted": packing["stems_inserted"],
+            "stems_inserted_per_class": packing["stems_inserted_per_class"],
             "bodies_in_final_state": bodies,
             "spheres": int(len(final)),
             "packed_height_mm": 1e3 * packed_top,
             "overfilled": bool(packed_top > p.tube_height_mm * 1e-3),
             "ended_by": end.get("ended_by", "unknown"),
             "sim_time_s": float(end.get("t", "nan")),
+            "lift_end_s": float(lifted.get("t", "nan")),
             "dt_s": float(markers["params"]["dt"]),
         }
         out.update(res)
-        if inserted < p.n_stems:
-            out["warning"] = f"only {inserted} of {p.n_stems} stems were inserted within fill_max_s"
+        if packing.get("warning"):
+            out["warning"] = packing["warning"]
         return out
 
+
+def _packing_result(run_dir: Path) -> dict[str, Any]:
+    """The result of the packing a run started from (through its linked ``packed.restart``)."""
+    link = run_dir / "packed.restart"
+    res = link.resolve().parent / "result.json"
+    if not res.is_file():
+        raise ResultError(f"{run_dir}: the packing this run started from has no result ({res})")
+    return json.loads(res.read_text())
