@@ -44,7 +44,10 @@ from barleydem.dumps import read_dump  # noqa: E402
 from barleydem.responses import repose  # noqa: E402
 
 ESTIMATORS = ("angle_profile_deg", "angle_profile_trim_deg", "angle_profile_mean_deg", "angle_image_ts_deg",
-              "angle_image_median_deg", "angle_image_deg", "angle_deg", "angle_hr_deg")
+              "angle_image_median_deg", "angle_image_deg", "angle_deg", "angle_hr_deg",
+              "angle_profile_deg@10-90", "angle_profile_deg@30-70")
+# other fit windows of the median profile (lo, hi fractions of the apex height)
+WINDOWS = {"angle_profile_deg@10-90": (0.1, 0.9), "angle_profile_deg@30-70": (0.3, 0.7)}
 PHASES = ("fill", "settle", "resettle", "lift", "runout")
 
 
@@ -63,6 +66,11 @@ def analyse_run(run_dir: Path) -> dict:
     packed = read_dump(run_dir / "packed.liggghts")[-1].atoms
     top = float((packed["z"] + packed["radius"]).max())
     est = repose.analyse(final, tube_radius=0.5e-3 * p["tube_diameter_mm"], packed_height=top)
+    d = final[final["z"] > -1e-3]
+    xyzr = [d[c].to_numpy(float) for c in ("x", "y", "z", "radius")]
+    centre = (1e-3 * est["apex_x_mm"], 1e-3 * est["apex_y_mm"])
+    for key, (lo, hi) in WINDOWS.items():
+        est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi)["angle_profile_deg"]
     row = {"run_id": res["run_id"], "scenario": res["scenario"], "template_hash": spec["template_hash"],
            "seed": res["seed"], "packing": p.get("packing", "per_run"), "x2": p["friction_ss"],
            "collapsed": est["collapsed"], "height_ratio": round(est["height_ratio"], 4),

@@ -7,7 +7,8 @@ variants of that input alternately, ``--repeats`` times each.  Engine CPU is mea
 per run (child-process rusage, so other load on the machine does not count); the table
 gives each variant's CPU against the unchanged input, and the end state's difference
 from the unchanged input (max sphere displacement) as a sanity check that the variant
-does the same physics.
+does the same physics.  (A coarser tube mesh cannot be tried here: the mesh nodes come
+from the restart, so it is a property of the packing.)
 
     python benchmarks/repose_settings.py /work/runs/rigid/pairs/repose-packing-<id> \\
         --scenario paper-rigid-300 --chunks 4 --repeats 2
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from barleydem import geometry, scenario
+from barleydem import scenario
 from barleydem.dumps import read_dump
 from barleydem.virtual.repose import ReposeTest
 
@@ -47,24 +48,17 @@ def window(text: str, chunks: int) -> str:
     return head + "label lifted\nwrite_dump all custom end.liggghts id x y z\n"
 
 
+NEIGHBOR = r"^neighbor .*$"
+SORT = r"^atom_modify     sort .*$"
 VARIANTS = {
     "unchanged": lambda t, d: t,
-    "skin r/2": lambda t, d: _set_line(t, r"^neighbor .*$", "neighbor 0.0004 bin"),
-    "skin 2r": lambda t, d: _set_line(t, r"^neighbor .*$", "neighbor 0.0016 bin"),
-    "binsize d": lambda t, d: _set_line(t, r"^neigh_modify .*$", "neigh_modify delay 0 binsize 0.0016"),
+    "skin r, unsorted (before)": lambda t, d: _set_line(_set_line(t, NEIGHBOR, "neighbor 0.0008 bin"), SORT, ""),
+    "skin r": lambda t, d: _set_line(t, NEIGHBOR, "neighbor 0.0008 bin"),
+    "unsorted": lambda t, d: _set_line(t, SORT, ""),
+    "skin 2r": lambda t, d: _set_line(t, NEIGHBOR, "neighbor 0.0016 bin"),
     "binsize 6d": lambda t, d: _set_line(t, r"^neigh_modify .*$", "neigh_modify delay 0 binsize 0.0096"),
-    "atom sort every 1000": lambda t, d: _set_line(t, r"^neigh_modify .*$",
-                                                   r"\g<0>\natom_modify sort 1000 0.0048"),
-    "tube 36 facets": lambda t, d: (_tube(d, 36), t)[1],
     "no tube wall (share only)": lambda t, d: _set_line(t, r"^fix tubew all wall/gran .* meshes tube$", ""),
 }
-
-
-def _tube(run_dir: Path, nseg: int) -> None:
-    sc = scenario.load(_tube.scenario)
-    p = sc.params
-    geometry.write_tube_stl(run_dir / "tube.stl", 0.5e-3 * p.tube_diameter_mm, 0.0, 1e-3 * p.tube_height_mm,
-                            nseg=nseg)
 
 
 def run_variant(name: str, base: Path, packing: Path, work: Path, chunks: int) -> tuple[float, Path]:
@@ -90,7 +84,6 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--only", action="append", default=[], help="run only these variants (and 'unchanged')")
     a = ap.parse_args()
-    _tube.scenario = a.scenario
     sc = scenario.load(a.scenario).with_params({"packing": "shared"})
     work = Path(tempfile.mkdtemp(prefix="bdem-settings-"))
     base = work / "base"

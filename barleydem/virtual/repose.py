@@ -154,7 +154,9 @@ def _common(p: ReposeParams) -> dict[str, float | int]:
         "youngs_stem": 2.0 * p.shear_modulus_Pa * (1.0 + p.poisson_stem),
         "youngs_steel": p.youngs_steel_Pa, "poisson_stem": p.poisson_stem, "poisson_steel": p.poisson_steel,
         **{c: getattr(p, c) for c in CONTACT},
-        "cohesion_ss": p.cohesion_ss_J_m3, "dt": dt, "skin": r, "binsize": 3.0 * p.sphere_diameter_mm * mm,
+        "cohesion_ss": p.cohesion_ss_J_m3, "dt": dt,
+        # half-radius skin: fewer neighbour pairs, rebuilt when a sphere moved skin/2 (checked every step)
+        "skin": 0.5 * r, "binsize": 3.0 * p.sphere_diameter_mm * mm,
         "check_steps": check_steps, "thermo_every": 10 * check_steps, "static_speed": p.static_speed_m_s,
     }
 
