@@ -3,7 +3,7 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper precision-paper-300 bend-speed-study
+.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper precision-paper-300 merit-paper-300 bend-speed-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -25,6 +25,10 @@ precision-paper:    ## seed-to-seed scatter of paper-rigid (5 seeds, all 450 ste
 
 precision-paper-300: ## seed-to-seed scatter of paper-rigid-300 (5 seeds, the physical 300 stems; ~75 CPU-min)
 	$(PYTHON) benchmarks/repose_precision.py --scenario paper-rigid-300 --seeds 5 --jobs 2
+
+merit-paper-300:    ## repose estimators' figure of merit: x2 0.5 vs 0.9 on shared packings, seeds 2001-2012 (~4 CPU-h; resumable)
+	$(PYTHON) benchmarks/repose_pairs.py --scenario paper-rigid-300 --factor x2 --points 0.5 0.9 --seeds 2001-2012 --set packing=shared --out runs/merit --jobs $(or $(JOBS),1)
+	$(PYTHON) benchmarks/repose_estimators.py runs/merit --set B=2001-2012
 
 calibrate-rigid:    ## the rigid calibration (repose, quick-rigid) on LIGGGHTS; rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario quick-rigid --campaign campaigns/quick-rigid $(if $(JOBS),--jobs $(JOBS))

@@ -1,7 +1,8 @@
 """Pipeline overhead: `barleydem run` vs the bare `liggghts` command on the same input.
 
 Both run the identical rendered input of the tiny-rigid scenario, alternately, in one
-process, and the ratio (pipeline wall / bare wall) is printed side by side.
+process, and the ratio (pipeline wall / bare wall) is printed side by side.  Both start
+from the same prepared packing (made once by the first pipeline run, not timed again).
 
     python benchmarks/overhead_repose.py [--repeats 3]
 """
@@ -35,8 +36,10 @@ def main() -> None:
         src = Path(res["run_dir"])
         bdir = work / f"bare{i}"
         bdir.mkdir()
-        for f in ("in.repose", "tube.stl", "fill_extension.stl", "stem1.txt", "stem2.txt", "stem3.txt"):
+        for f in ("in.repose", "tube.stl", "fill_extension.stl"):
             shutil.copy(src / f, bdir / f)
+        # the test starts from its packing (a prerequisite run, reused after the first repeat)
+        (bdir / "packed.restart").symlink_to((src / "packed.restart").resolve())
         t0 = time.perf_counter()
         subprocess.run(["liggghts", "-in", "in.repose", "-log", "log.bare", "-echo", "log"], cwd=bdir,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)

@@ -22,7 +22,7 @@ import numpy as np
 from barleydem import scenario
 from barleydem.runner import execute
 
-ESTIMATORS = ("angle_deg", "angle_image_deg", "angle_hr_deg")
+ESTIMATORS = ("angle_profile_deg", "angle_image_deg", "angle_deg", "angle_hr_deg")
 
 
 def main() -> int:
@@ -48,7 +48,8 @@ def main() -> int:
                 print(f"seed {s}: FAILED {exc}", file=sys.stderr)
                 continue
             rows.append(r)
-            print(f"seed {s:3d}: angle {r['angle_deg']:6.2f}  image {r['angle_image_deg']:6.2f}  "
+            print(f"seed {s:3d}: profile {r['angle_profile_deg']:6.2f}  angle {r['angle_deg']:6.2f}  "
+                  f"image {r['angle_image_deg']:6.2f}  "
                   f"h/r {r['angle_hr_deg']:6.2f}  inserted {r['stems_inserted']}  {r['ended_by']:8s}  "
                   f"collapsed {r['collapsed']}  wall {r['wall_s']:7.1f} s  cpu {r.get('engine_cpu_s', 0):7.1f} s"
                   f"{'  (cached)' if r['cached'] else ''}", flush=True)

@@ -272,7 +272,7 @@ class ReposeTest(VirtualTest):
     templates = (PACKING_TEMPLATE, TEMPLATE)
     Params = ReposeParams
     RESPONSES = ("angle_deg", "angle_image_deg", "angle_spread_deg", "height_mm", "spread_radius_mm",
-                 "angle_hr_deg", *reducer.ROBUST_RESPONSES, "collapsed")
+                 "angle_hr_deg", *reducer.ROBUST_RESPONSES)
 
     def prerequisites(self, params: ReposeParams) -> tuple[Prerequisite, ...]:
         return (Prerequisite(ReposePackingTest.name, packing_params(params), ("packed.restart",)),)
