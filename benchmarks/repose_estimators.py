@@ -69,8 +69,9 @@ def analyse_run(run_dir: Path) -> dict:
     d = final[final["z"] > -1e-3]
     xyzr = [d[c].to_numpy(float) for c in ("x", "y", "z", "radius")]
     centre = (1e-3 * est["apex_x_mm"], 1e-3 * est["apex_y_mm"])
+    views = repose.side_views(*xyzr)
     for key, (lo, hi) in WINDOWS.items():
-        est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi)["angle_profile_deg"]
+        est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi, views=views)["angle_profile_deg"]
     row = {"run_id": res["run_id"], "scenario": res["scenario"], "template_hash": spec["template_hash"],
            "seed": res["seed"], "packing": p.get("packing", "per_run"), "x2": p["friction_ss"],
            "collapsed": est["collapsed"], "height_ratio": round(est["height_ratio"], 4),

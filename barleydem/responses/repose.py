@@ -212,14 +212,24 @@ def flank_angles(img: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI) -> tup
     return out[0], out[1], lines
 
 
-def image_angle(x, y, z, rad, n_views: int = 12, px: float = 2e-4, opening: float = 1.2e-3,
-                lo: float = FIT_LO, hi: float = FIT_HI, image_path: Path | str | None = None) -> dict:
-    """Photo-like silhouette angle over ``n_views`` azimuths (see module doc)."""
-    flanks = []
+def side_views(x, y, z, rad, n_views: int = 12, px: float = 2e-4, opening: float = 1.2e-3
+               ) -> list[tuple[float, np.ndarray, float]]:
+    """``n_views`` side silhouettes over 180 deg: (azimuth, image, u of column 0) each."""
+    out = []
     for k in range(n_views):
         ph = math.pi * k / n_views
-        u = x * math.cos(ph) + y * math.sin(ph)
-        img, _ = silhouette(u, z, rad, px, opening)
+        img, u0 = silhouette(x * math.cos(ph) + y * math.sin(ph), z, rad, px, opening)
+        out.append((ph, img, u0))
+    return out
+
+
+def image_angle(x, y, z, rad, n_views: int = 12, px: float = 2e-4, opening: float = 1.2e-3,
+                lo: float = FIT_LO, hi: float = FIT_HI, image_path: Path | str | None = None,
+                views: list | None = None) -> dict:
+    """Photo-like silhouette angle over ``n_views`` azimuths (see module doc)."""
+    flanks = []
+    views = views if views is not None else side_views(x, y, z, rad, n_views, px, opening)
+    for k, (_, img, _) in enumerate(views):
         left, right, lines = flank_angles(img, lo, hi)
         flanks += [left, right]
         if k == 0 and image_path is not None:
@@ -239,7 +249,7 @@ def _upper_contour(img: np.ndarray) -> np.ndarray:
 
 
 def half_profiles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12, px: float = 2e-4,
-                  opening: float = 1.2e-3) -> np.ndarray:
+                  opening: float = 1.2e-3, views: list | None = None) -> np.ndarray:
     """The right and left upper contours of ``n_views`` side silhouettes, about one centre.
 
     Each side view (azimuths over 180 deg, rendered as in :func:`silhouette`) gives two
@@ -248,10 +258,8 @@ def half_profiles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12, 
     heights in metres at ``s = j px`` (0 beyond the silhouette's foot).
     """
     rows = []
-    for k in range(n_views):
-        ph = math.pi * k / n_views
-        u = x * math.cos(ph) + y * math.sin(ph)
-        img, u0 = silhouette(u, z, rad, px, opening)
+    views = views if views is not None else side_views(x, y, z, rad, n_views, px, opening)
+    for ph, img, u0 in views:
         top = _upper_contour(img) * px
         jc = int(round((centre[0] * math.cos(ph) + centre[1] * math.sin(ph) - u0) / px))
         jc = min(max(jc, 0), len(top) - 1)
@@ -299,7 +307,8 @@ def _angle(line: tuple[float, float] | None) -> float:
 
 
 def profile_angles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12, px: float = 2e-4,
-                   opening: float = 1.2e-3, lo: float = FIT_LO, hi: float = FIT_HI, trim: float = 0.25) -> dict:
+                   opening: float = 1.2e-3, lo: float = FIT_LO, hi: float = FIT_HI, trim: float = 0.25,
+                   views: list | None = None) -> dict:
     """Photo-faithful angles made robust to single stems (see the module doc).
 
     ``angle_profile_deg``: the 2 x ``n_views`` half-profiles of the side silhouettes about the
@@ -309,7 +318,7 @@ def profile_angles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12,
     mean and by the mean instead.  ``angle_image_ts_deg``: a Theil-Sen line per half-profile,
     then the median over the flanks.
     """
-    P = half_profiles(x, y, z, rad, centre, n_views, px, opening)
+    P = half_profiles(x, y, z, rad, centre, n_views, px, opening, views)
     s = np.arange(P.shape[1]) * px
     out = {}
     for key, prof in (("angle_profile_deg", np.median(P, axis=0)),
@@ -379,13 +388,14 @@ def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, packed_height
     rad = d["radius"].to_numpy(float) if "radius" in d else np.full(len(d), 8e-4)
     H, gx, gy = height_map(x, y, z, rad)
     out = cone_fit(H, gx, gy, lo, hi, n_sectors)
-    out.update(image_angle(x, y, z, rad, n_views=n_views, lo=lo, hi=hi, image_path=image_path))
+    views = side_views(x, y, z, rad, n_views)
+    out.update(image_angle(x, y, z, rad, lo=lo, hi=hi, image_path=image_path, views=views))
     f = np.array(out["angle_image_flanks"], float)
     out["angle_image_median_deg"] = float(np.median(f[np.isfinite(f)])) if np.isfinite(f).any() else math.nan
     centre = (1e-3 * out["apex_x_mm"], 1e-3 * out["apex_y_mm"])
     if not all(map(math.isfinite, centre)):
         centre = (float(x.mean()), float(y.mean()))
-    out.update(profile_angles(x, y, z, rad, centre, n_views=n_views, lo=lo, hi=hi))
+    out.update(profile_angles(x, y, z, rad, centre, lo=lo, hi=hi, views=views))
     out.update(height_over_radius(x, y, z, rad))
     h995 = float(np.quantile(z + rad, 0.995))
     out["heap_height_mm"] = 1e3 * h995
