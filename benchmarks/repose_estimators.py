@@ -168,7 +168,7 @@ def main() -> int:
     ap.add_argument("--csv", type=Path)
     a = ap.parse_args()
     sets = _sets(a.set)
-    amortise = a.amortise or [2, 12]
+    amortise = a.amortise or [1, 2, 12]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=Path(__file__).parent).stdout.strip()
     rows = []

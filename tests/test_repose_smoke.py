@@ -29,6 +29,13 @@ def test_tiny_run_produces_a_heap_and_a_complete_run_folder(tiny_repose_run):
               "heap_side.png", "tube.stl", "traj.liggghts"):
         assert (run_dir / f).is_file(), f
     assert not (run_dir / "FAILED.json").exists()
+    # the lift ended once the tube had cleared the heap, before the run-out
+    assert res["tube_cleared"] and res["lift_end_s"] < res["sim_time_s"]
+    assert isinstance(res["collapsed"], bool) and 0 < res["height_ratio"] < 1.2
+    # the run started from its own packing (per_run), linked from the packing's folder
+    pre = res["requires"]["repose-packing"]
+    assert (root / f"repose-packing-{pre['run_id']}" / "packed.restart").is_file()
+    assert (run_dir / "packed.restart").resolve() == (root / f"repose-packing-{pre['run_id']}" / "packed.restart")
     # the run-out loops until static (for the dwell) or until its time limit
     from barleydem.dumps import read_markers
     n_runout = sum(1 for e, _ in read_markers(run_dir / "log.engine")["progress"] if e == "RUNOUT")

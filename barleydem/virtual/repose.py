@@ -328,6 +328,9 @@ class ReposeTest(VirtualTest):
             "ended_by": end.get("ended_by", "unknown"),
             "sim_time_s": float(end.get("t", "nan")),
             "lift_end_s": float(lifted.get("t", "nan")),
+            # False if something rose with the tube (then dropped when the tube is removed)
+            "tube_cleared": bool(float(lifted.get("tube", "nan"))
+                                 > float(lifted.get("zmax", "nan")) + p.lift_margin_mm * 1e-3),
             "dt_s": float(markers["params"]["dt"]),
         }
         out.update(res)
