@@ -34,6 +34,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -45,7 +46,7 @@ from barleydem.responses import repose  # noqa: E402
 
 ESTIMATORS = ("angle_profile_deg", "angle_profile_trim_deg", "angle_profile_mean_deg", "angle_image_ts_deg",
               "angle_image_median_deg", "angle_image_deg", "angle_deg", "angle_hr_deg",
-              "angle_profile_deg@10-90", "angle_profile_deg@30-70")
+              "angle_profile_deg@10-90", "angle_profile_deg@30-70", "angle_image_trim_deg")
 # other fit windows of the median profile (lo, hi fractions of the apex height)
 WINDOWS = {"angle_profile_deg@10-90": (0.1, 0.9), "angle_profile_deg@30-70": (0.3, 0.7)}
 PHASES = ("fill", "settle", "resettle", "lift", "runout")
@@ -69,6 +70,8 @@ def analyse_run(run_dir: Path) -> dict:
     d = final[final["z"] > -1e-3]
     xyzr = [d[c].to_numpy(float) for c in ("x", "y", "z", "radius")]
     centre = (1e-3 * est["apex_x_mm"], 1e-3 * est["apex_y_mm"])
+    f = np.array(est["angle_image_flanks"], float)
+    est["angle_image_trim_deg"] = float(stats.trim_mean(f[np.isfinite(f)], 0.25))  # 25 % off each end
     views = repose.side_views(*xyzr)
     for key, (lo, hi) in WINDOWS.items():
         est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi, views=views)["angle_profile_deg"]
@@ -80,8 +83,9 @@ def analyse_run(run_dir: Path) -> dict:
            "ended_by": res["ended_by"], "point_cpu_s": res["engine_cpu_s"]}
     row.update({k: round(est[k], 3) for k in ESTIMATORS})
     pre = res.get("requires", {}).get("repose-packing")
-    pdir = (run_dir / "packed.restart").resolve().parent
-    pres = json.loads((pdir / "result.json").read_text()) if (pdir / "result.json").is_file() else {}
+    link = run_dir / "packed.restart"  # absent in runs of the older, single-input template
+    pdir = link.resolve().parent if link.exists() else None
+    pres = json.loads((pdir / "result.json").read_text()) if pdir and (pdir / "result.json").is_file() else {}
     row["packing_id"] = pre["run_id"] if pre else ""
     row["packing_cpu_s"] = pres.get("engine_cpu_s", math.nan)
     phases = _phase_cpu(run_dir, res["engine_cpu_s"])
@@ -105,9 +109,9 @@ def table(rows: list[dict], amortise: list[int]) -> None:
     pts = sorted({r["x2"] for r in rows})
     seeds = sorted({r["seed"] for r in rows})
     cpu_pt = np.mean([r["point_cpu_s"] for r in rows]) / 60
-    packs = {r["packing_id"]: r["packing_cpu_s"] for r in rows}
+    packs = {r["packing_id"]: r["packing_cpu_s"] for r in rows if r["packing_id"]}
     cpu_pack = np.nanmean(list(packs.values())) / 60 if packs else 0.0
-    n_pack_share = len(rows) / max(1, len(packs))
+    n_pack_share = sum(1 for r in rows if r["packing_id"]) / max(1, len(packs))
     print(f"  {len(rows)} runs on {len(seeds)} seeds, points x2 = {pts}; collapsed "
           f"{sum(r['collapsed'] for r in rows)}; engine CPU per run {cpu_pt:.2f} min + packing {cpu_pack:.2f} min "
           f"(measured: {n_pack_share:.1f} runs per packing)")
