@@ -1,6 +1,6 @@
 """Angle of repose from the final state of a heap of spheres.
 
-Two estimators, both reported, because they answer different questions:
+Several estimators, all reported, because they answer different questions:
 
 ``angle_deg`` (surface cone fit)
     A 1 mm height map of the sphere tops is built (the upper envelope seen from above).
@@ -21,8 +21,18 @@ Two estimators, both reported, because they answer different questions:
     silhouette height, as the physical test fits the contour of its side photo.  The angle is the mean over all 2 x ``n_views`` flanks;
     ``angle_image_spread_deg`` their standard deviation.  View 0 is written as an image.
 
+``angle_profile_deg`` (photo-faithful and robust)
+    The same side silhouettes, but their 2 x ``n_views`` half-contours (height against
+    distance from the heap centre, the cone fit's apex) are reduced to one profile by the
+    median at each distance before a Theil-Sen line is fitted in the window (see
+    :func:`profile_angles`, which also gives trimmed-mean, mean and per-flank variants).
+
 ``angle_hr_deg`` = atan(h99.5 / r95) about the heap's centre of mass is a crude index
 kept for comparison with the prototypes.
+
+``collapsed`` (:func:`classify_collapse`): whether the column collapsed into a heap at all;
+:func:`summarise_point` turns a design point's runs into its collapse fraction and its
+angle over the collapsed runs.
 
 All three are validated on synthetic cones of known slope in ``tests/test_repose_angle.py``.
 """
