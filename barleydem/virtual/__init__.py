@@ -11,6 +11,7 @@ from .base import VirtualTest
 #: test name -> VirtualTest subclass, or ``"module:Class"`` imported when first used
 _REGISTRY = Registry("test", {
     "repose": "barleydem.virtual.repose:ReposeTest",
+    "repose-packing": "barleydem.virtual.repose:ReposePackingTest",
     "bend": "barleydem.virtual.bend:BendTest",
 })
 
