@@ -21,7 +21,8 @@ TINY = ROOT / "tests" / "data" / "scenarios" / "tiny-rigid.toml"
 
 @pytest.mark.parametrize("path", sorted(GOLDEN))
 def test_rewritten_scenarios_resolve_exactly_as_before(path):
-    """Golden values were generated from the files before they used ``base`` (commit 412b1c6)."""
+    """Golden values: first from the flat files of 412b1c6 (before ``base``); regenerated only for deliberate
+    value changes (``regenerate.py scenarios``), so run ids never change silently."""
     sc = scenario.load(str(ROOT / path))
     old = GOLDEN[path]
     assert scenario_dict(sc) == old["scenario"]

@@ -3,6 +3,7 @@
     python tests/golden/regenerate.py            # everything
     python tests/golden/regenerate.py templates  # only the rendered repose template
     python tests/golden/regenerate.py behaviour  # only the fake campaigns and analyze outputs
+    python tests/golden/regenerate.py scenarios  # only the resolved values of the listed scenarios
 
 The behaviour goldens (``campaigns/*``, ``analyze/*``) are produced by the functions of
 ``tests/goldens.py`` (see its docstring for what is normalised); ``tests/test_golden.py``
@@ -51,8 +52,30 @@ def behaviour() -> None:
         (folder / f"{name}.json").write_text(goldens.run_analyze(name, as_json=True))
 
 
+def scenarios() -> None:
+    """Resolved values and hashes of the scenarios listed in scenarios_resolved.json.
+
+    First written from the flat files of commit 412b1c6 (before ``base``); rewrite only when a
+    scenario's values change on purpose, so that run ids never change silently.
+    """
+    import dataclasses
+    import json
+
+    from barleydem import scenario
+    from barleydem.campaign import scenario_dict, scenario_hash
+
+    path = HERE / "scenarios_resolved.json"
+    root = HERE.parents[1]
+    out = {}
+    for rel in json.loads(path.read_text()):
+        sc = scenario.load(str(root / rel))
+        out[rel] = {"description": sc.description, "hash": scenario_hash(sc),
+                    "machine": dataclasses.asdict(sc.machine), "scenario": scenario_dict(sc)}
+    path.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+
+
 if __name__ == "__main__":
-    which = sys.argv[1:] or ["templates", "behaviour"]
+    which = sys.argv[1:] or ["templates", "behaviour", "scenarios"]
     for w in which:
-        {"templates": templates, "behaviour": behaviour}[w]()
+        {"templates": templates, "behaviour": behaviour, "scenarios": scenarios}[w]()
     print("golden files written to", HERE)
