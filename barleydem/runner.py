@@ -77,14 +77,14 @@ def _locked(run_dir: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _prerequisites(test, scenario, seed: int, root: Path, spec: RunSpec, run_dir: Path) -> dict[str, dict]:
+def _prerequisites(test, scenario, seed: int, root: Path, run_spec: RunSpec, run_dir: Path) -> dict[str, dict]:
     """Run (or reuse) the runs this one starts from; link their files into ``run_dir``."""
     done = {}
     for pre in test.prerequisites(scenario.params):
         res = execute(dataclasses.replace(scenario, test=pre.test, params=pre.params), seed, root)
-        if res["run_id"] != spec.requires[pre.test]:
+        if res["run_id"] != run_spec.requires[pre.test]:
             raise ResultError(f"{run_dir}: prerequisite {pre.test} ran as {res['run_id']}, "
-                              f"the spec expects {spec.requires[pre.test]}")
+                              f"the spec expects {run_spec.requires[pre.test]}")
         for name in pre.files:
             link = run_dir / name
             link.unlink(missing_ok=True)
@@ -124,21 +124,21 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
             return done
     with _locked(run_dir):
         if not force:
-            done = load_result(run_dir, spec)  # finished by another process while we waited
+            done = load_result(run_dir, run_spec)  # finished by another process while we waited
             if done is not None:
                 done["cached"] = True
                 return done
-        return _run(test, engine, spec, scenario, seed, root, run_dir, progress)
+        return _run(test, engine, run_spec, scenario, seed, root, run_dir, progress)
 
 
-def _run(test, engine, spec: RunSpec, scenario, seed: int, root: Path, run_dir: Path, progress) -> dict[str, Any]:
+def _run(test, engine, run_spec: RunSpec, scenario, seed: int, root: Path, run_dir: Path, progress) -> dict[str, Any]:
     (run_dir / "FAILED.json").unlink(missing_ok=True)
     (run_dir / "result.json").unlink(missing_ok=True)
     write_json_atomic(run_dir / "spec.json", json.loads(run_spec.canonical()))
     t0 = time.monotonic()
     requires: dict[str, dict] = {}
     try:
-        requires = _prerequisites(test, scenario, seed, root, spec, run_dir)
+        requires = _prerequisites(test, scenario, seed, root, run_spec, run_dir)
         input_name = test.write_inputs(scenario.params, seed, run_dir)
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
         responses = test.read(run_dir, scenario.params, seed)

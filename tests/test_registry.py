@@ -31,5 +31,5 @@ def test_tests_and_engines_register_the_same_way():
     register_test("fake-too", "fake_engine:FakeTest")
     assert isinstance(get_engine("fakedem-too"), fake_engine.FakeEngine)
     assert get_test("fake-too").name == "fake"
-    with pytest.raises(KeyError, match="known tests: repose, bend"):
+    with pytest.raises(KeyError, match="known tests: repose, repose-packing, bend"):
         get_test("no-such-test")
