@@ -1,0 +1,246 @@
+"""Measured against the peers: the same target, the same engine, the same budget (issue 14).
+
+Runs one scenario's target with barleydem's methods (the study's sequence, once: it is
+deterministic; the adaptive method, one start design per repeat, once ``barleydem.adaptive``
+exists) and with the peers a user would otherwise pick (uniform random search, CMA-ES,
+GrainLearning), every run through barleydem's own engine and ONE shared run store
+(``<out>/runs``), each method capped at the same budget of runs.  Methods are registered by name
+(``peers_methods``); one whose module is missing is skipped with a printed note.
+
+Printed per method (and written to ``<out>/peers.csv`` and ``<out>/peers.json``):
+
+* ``first hit median / p90``: runs (in the order the method asked for them, cached ones included)
+  to the first run whose response is within ``--tolerance`` of the target; a repeat that never
+  gets there counts as more than the budget (``>80``); p90 is the nearest-rank 90th percentile;
+* ``hit``: fraction of repeats with such a run within the budget;
+* ``verified``: the answer each repeat returns (one set: random search and CMA-ES their best
+  run, GrainLearning its most probable sample, barleydem's methods their chosen set), run on
+  new seeds: the median |error| in percent, and the fraction of repeats whose verified answer is
+  within the tolerance.  barleydem's methods verify inside their own runs (and budget); the
+  peers' answers are verified by the harness, outside their budget (``verify runs``), with one
+  seed when a new seed reproduces the value exactly (a deterministic response);
+* ``runs``: median runs a repeat spent (<= budget); ``CPU s``: engine CPU of the method's
+  distinct runs (each run once, however many repeats asked for it); the last line gives the
+  whole benchmark's distinct runs and CPU (each run once overall);
+* ``reports``: what the method states beyond one set (solution set, posterior, or nothing).
+
+Resume: rerun the same command.  Finished repeats are read from ``<out>/results``; an unfinished
+one replays from the run store (every method is deterministic given its seed), so no finished
+run is run again.  The full quick-flexible table (about 800 runs, ~4+ CPU hours on 2 cores;
+docs/measurements.md) in the background::
+
+    nohup python benchmarks/peers.py --scenario quick-flexible --out runs/peers-quick-flexible \\
+        --budget 80 --repeats 5 --gl-repeats 2 --jobs 2 > runs/peers-quick-flexible.log 2>&1 &
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import logging
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+for _p in (str(ROOT), str(HERE)):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+import peers_methods  # noqa: E402,F401  (registers the methods)
+from peers_harness import METHODS, Outcome, Settings, distinct_cpu, missing_modules, run_repeat  # noqa: E402
+
+log = logging.getLogger("peers")
+
+DEFAULT_METHODS = ("study", "adaptive", "random", "cma-es", "grainlearning")
+COLUMNS = ("method", "repeats", "hit_fraction", "first_hit_median", "first_hit_p90", "verified_error_median_percent",
+           "verified_within_tolerance", "runs_median", "verify_runs", "engine_cpu_s", "reports")
+
+
+def repeats_of(method, repeats: int, gl_repeats: int) -> int:
+    """Repeats a method gets: 1 for a deterministic one, else its repeats option."""
+    if not method.stochastic:
+        return 1
+    return gl_repeats if method.repeats_option == "gl_repeats" else repeats
+
+
+def run_benchmark(settings: Settings, methods: Sequence[str], repeats: int = 5,
+                  gl_repeats: int = 2) -> tuple[list[Outcome], list[str]]:
+    """Every repeat of every available method; the outcomes and the notes on skipped methods.
+
+    Seeds: repeat ``k`` (1-based) of a stochastic method uses seed ``k``; a deterministic method
+    runs once, without a seed.
+    """
+    outcomes, notes = [], []
+    for name in methods:
+        if name not in METHODS:
+            raise KeyError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
+        m = METHODS[name]
+        missing = missing_modules(m)
+        if missing:
+            notes.append(f"{name}: skipped: {', '.join(missing)} not importable here ({m.install_hint})")
+            continue
+        for k in range(1, repeats_of(m, repeats, gl_repeats) + 1):
+            seed = k if m.stochastic else None
+            t0 = time.monotonic()
+            o = run_repeat(settings, m, k, seed)
+            outcomes.append(o)
+            log.info("%s repeat %d: first hit %s, %d runs, verified %s (%.0f s)", name, k,
+                     o.first_hit(settings.target, settings.tolerance), len(o.runs()),
+                     None if not o.verified else o.verified.get("rel_error_percent"), time.monotonic() - t0)
+    return outcomes, notes
+
+
+def _nearest_rank(values: Sequence[float], q: float) -> float:
+    v = sorted(values)
+    return v[max(0, math.ceil(q * len(v)) - 1)]
+
+
+def summarise(outcomes: Sequence[Outcome], settings: Settings) -> list[dict[str, Any]]:
+    """One row per method (the table's columns, :data:`COLUMNS`)."""
+    rows = []
+    tol_pct = 100.0 * settings.tolerance
+    for name in dict.fromkeys(o.method for o in outcomes):
+        os_ = [o for o in outcomes if o.method == name]
+        hits = [o.first_hit(settings.target, settings.tolerance) for o in os_]
+        to_hit = [math.inf if h is None else float(h) for h in hits]
+        errs = [abs(o.verified["rel_error_percent"]) for o in os_
+                if o.verified and o.verified.get("rel_error_percent") is not None]
+        _, cpu = distinct_cpu(os_)
+        rows.append({
+            "method": name, "repeats": len(os_),
+            "hit_fraction": sum(h is not None for h in hits) / len(os_),
+            "first_hit_median": float(np.median(to_hit)), "first_hit_p90": _nearest_rank(to_hit, 0.9),
+            "verified_error_median_percent": float(np.median(errs)) if errs else None,
+            "verified_within_tolerance": sum(e <= tol_pct for e in errs) / len(os_),
+            "runs_median": float(np.median([len(o.runs()) for o in os_])),
+            "verify_runs": sum(e.kind == "verify" for o in os_ for e in o.evaluations),
+            "engine_cpu_s": round(cpu, 1),
+            "reports": os_[0].uncertainty.split(":")[0] if os_[0].uncertainty else "none",
+        })
+    return rows
+
+
+def table(rows: Sequence[dict[str, Any]], budget: int, tolerance: float) -> str:
+    """The Markdown table of :func:`summarise` rows."""
+    def runs(v):
+        return f">{budget}" if not math.isfinite(v) else f"{v:g}"
+
+    out = [f"| method | repeats | hit within {budget} | first hit median | first hit p90 | verified |error| median "
+           f"| verified within {100 * tolerance:g} % | runs median | verify runs | engine CPU s | reports |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        err = "-" if r["verified_error_median_percent"] is None else f"{r['verified_error_median_percent']:.2f} %"
+        out.append(f"| {r['method']} | {r['repeats']} | {r['hit_fraction']:.2f} | {runs(r['first_hit_median'])} | "
+                   f"{runs(r['first_hit_p90'])} | {err} | {r['verified_within_tolerance']:.2f} | "
+                   f"{r['runs_median']:g} | {r['verify_runs']} | {r['engine_cpu_s']:.0f} | {r['reports']} |")
+    return "\n".join(out)
+
+
+def repeat_lines(outcomes: Sequence[Outcome], settings: Settings) -> list[str]:
+    """One line per repeat: first hit, runs, cached runs, verified error, how it ended."""
+    lines = []
+    for o in outcomes:
+        v = o.verified or {}
+        err = v.get("rel_error_percent")
+        lines.append(f"{o.method:14s} r{o.repeat} seed {o.seed}: first hit {o.first_hit(settings.target, settings.tolerance)}"
+                     f", {len(o.runs())} runs ({sum(e.cached for e in o.runs())} cached), verified "
+                     f"{'-' if err is None else f'{err:+.2f} %'} ({v.get('n', 0)} runs), {o.status}")
+    return lines
+
+
+def ran_now(outcomes: Sequence[Outcome]) -> int:
+    """Engine runs this invocation started (not read from the store or from stored results)."""
+    return sum(not e.cached for o in outcomes if not o.from_results for e in o.evaluations if e.run_id)
+
+
+def write_outputs(out: Path, rows, outcomes: Sequence[Outcome], settings: Settings, notes: Sequence[str]) -> None:
+    """``peers.csv`` (the table) and ``peers.json`` (table, settings, repeats, totals)."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "peers.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    n, cpu = distinct_cpu(outcomes)
+    doc = {"date": datetime.date.today().isoformat(), "commit": _commit(), "scenario": settings.scenario.name,
+           "target": {"response": settings.response, "value": settings.target}, "budget": settings.budget,
+           "tolerance": settings.tolerance, "engine_seed": settings.engine_seed, "notes": list(notes),
+           "rows": [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
+                    for r in rows],
+           "totals": {"distinct_runs": n, "engine_cpu_s": round(cpu, 1),
+                      "run_requests": sum(len(o.evaluations) for o in outcomes)},
+           "repeats": [{"method": o.method, "repeat": o.repeat, "seed": o.seed,
+                        "first_hit": o.first_hit(settings.target, settings.tolerance), "runs": len(o.runs()),
+                        "answer": o.answer, "verified": o.verified, "status": o.status,
+                        "uncertainty": o.uncertainty} for o in outcomes]}
+    (out / "peers.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="quick-flexible", help="scenario name or TOML file (with a [target])")
+    ap.add_argument("--out", type=Path, default=Path("runs/peers"), help="benchmark folder (run store, results)")
+    ap.add_argument("--methods", default=",".join(DEFAULT_METHODS), help="comma-separated method names")
+    ap.add_argument("--budget", type=int, default=80, help="runs per repeat at most, every method")
+    ap.add_argument("--tolerance", type=float, default=0.01, help="relative tolerance of a hit (0.01 = 1 %%)")
+    ap.add_argument("--repeats", type=int, default=5, help="repeats of a stochastic method (seeds 1..N)")
+    ap.add_argument("--gl-repeats", type=int, default=2, help="repeats of GrainLearning")
+    ap.add_argument("--gl-samples", type=int, default=27, help="GrainLearning samples per iteration")
+    ap.add_argument("--verify-runs", type=int, default=None,
+                    help="new seeds at a peer's answer (default: the scenario's calibration.verify_runs)")
+    ap.add_argument("--engine-seed", type=int, default=1, help="seed of every black-box run")
+    ap.add_argument("--jobs", type=int, default=1, help="engine runs side by side")
+    ap.add_argument("--fake", action="store_true", help="register the tests' fake engine (fake-plane scenarios)")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if a.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    logging.getLogger("peers").setLevel(logging.INFO)
+    if a.fake:
+        sys.path.insert(0, str(ROOT / "tests"))
+        import fake_engine
+
+        fake_engine.install()
+    from barleydem import scenario
+
+    sc = scenario.load(a.scenario)
+    if sc.target is None:
+        print(f"error: {sc.source} has no [target]", file=sys.stderr)
+        return 2
+    settings = Settings(sc, a.out, budget=a.budget, tolerance=a.tolerance, engine_seed=a.engine_seed,
+                        verify_runs=a.verify_runs or sc.calibration.verify_runs, jobs=a.jobs,
+                        gl_samples=a.gl_samples)
+    t0 = time.monotonic()
+    outcomes, notes = run_benchmark(settings, [m.strip() for m in a.methods.split(",") if m.strip()],
+                                    a.repeats, a.gl_repeats)
+    rows = summarise(outcomes, settings)
+    write_outputs(a.out, rows, outcomes, settings, notes)
+    for note in notes:
+        print(f"note: {note}")
+    print("\n".join(repeat_lines(outcomes, settings)))
+    print(f"\n{sc.name}: target {settings.response} = {settings.target:g}, tolerance {100 * a.tolerance:g} %, "
+          f"budget {a.budget} runs\n")
+    print(table(rows, a.budget, a.tolerance))
+    n, cpu = distinct_cpu(outcomes)
+    print(f"\n{n} distinct runs, engine CPU {cpu:.0f} s (each run once); "
+          f"{ran_now(outcomes)} run by this invocation; "
+          f"wall {time.monotonic() - t0:.0f} s; tables in {a.out}/peers.csv, peers.json")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
