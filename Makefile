@@ -4,7 +4,8 @@ BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
 .PHONY: install test test-slow bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
-        calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 bend-speed-study
+        calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 bend-speed-study \
+        peers-flexible
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -17,6 +18,9 @@ test-slow:          ## long studies behind the `slow` marker
 
 bench:              ## pipeline overhead vs bare engine, side by side
 	$(PYTHON) benchmarks/overhead_repose.py
+
+peers-flexible:     ## barleydem vs random search, CMA-ES, GrainLearning on quick-flexible (~750 runs, ~11 CPU-hours; needs .[bench]); rerun to resume
+	$(PYTHON) benchmarks/peers.py --scenario quick-flexible --out runs/peers-quick-flexible --budget 80 --repeats 5 --gl-repeats 2 --jobs 2
 
 precision-quick:    ## seed-to-seed scatter of quick-rigid (12 seeds, 2 at a time)
 	$(PYTHON) benchmarks/repose_precision.py --scenario quick-rigid --seeds 12 --jobs 2

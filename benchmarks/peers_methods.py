@@ -228,21 +228,29 @@ def _budgeted_campaign(folder: Path, sc, led: Ledger):
 
 
 def _answer_from_record(led: Ledger, record) -> None:
+    """The answer a campaign returned, read from its record's JSON form (``calibration.json``,
+    the public contract of both drivers): the chosen set, or the last refinement step's point
+    where the record has a refinement, with that point's own verification runs."""
     out = led.out
-    out.status = record.status
-    if record.choice is None:
+    d = record.to_dict()
+    out.status = d.get("status", "")
+    if not d.get("chosen"):
         out.uncertainty = "none (no answer)"
         return
-    out.answer = {**{k: float(v) for k, v in record.fixed.items()},
-                  **{k: float(v) for k, v in record.choice.chosen.items()}}
-    v = (record.verification or {}).get("chosen")
+    fixed = {k: float(v) for k, v in (d.get("fixed") or {}).items()}
+    answer, v = {**fixed, **{k: float(x) for k, x in d["chosen"].items()}}, (d.get("verification") or {}).get("chosen")
+    how = f"its own verification stage {v.get('stage')}" if v else ""
+    steps = (d.get("refinement") or {}).get("steps") or []
+    if steps:
+        last = steps[-1]
+        answer, v = {**fixed, **{k: float(x) for k, x in last["point"].items()}}, last["verification"]
+        how = f"its own verification after refinement step {last['step']} (stage {last.get('stage')})"
+    out.answer = answer
     if v is not None:
-        vals = [float(x) for x in v.stats.get("values", [])]
-        out.verified = verification(vals, led.s.target, f"its own verification stage {v.stage}")
-    ss = record.choice.solution_set or {}
-    rng = ss.get("range", {})
-    out.uncertainty = ("solution set: " + ", ".join(f"{f} {a:.4g}..{b:.4g}" for f, (a, b) in rng.items())
-                       if rng else "solution set")
+        out.verified = verification([float(x) for x in v.get("values", [])], led.s.target, how)
+    rng = (d.get("solution_set") or {}).get("range") or {}
+    out.uncertainty = ("solution set: " + ", ".join(f"{f} {lo:.4g}..{hi:.4g}" for f, (lo, hi) in rng.items())
+                       if rng else "solution set" if d.get("solution_set") else "none")
 
 
 def _study(camp):

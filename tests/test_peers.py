@@ -25,8 +25,8 @@ sys.path.insert(0, str(BENCH))
 
 import peers  # noqa: E402
 import peers_methods  # noqa: E402
-from peers_harness import (METHODS, Evaluation, Ledger, Method, Outcome, Settings, distinct_cpu,  # noqa: E402
-                           register, run_repeat)
+from peers_harness import (METHODS, Evaluation, Method, Outcome, Settings, distinct_cpu, register,  # noqa: E402
+                           run_repeat)
 
 SCENARIO = TESTS / "data" / "scenarios" / "fake-peers.toml"
 BUDGET, TOL, TARGET = 8, 0.01, 13.0
@@ -44,6 +44,7 @@ def require(module: str, extra: str) -> None:
         pytest.skip(f"{module} is not installed: pip install -e '.[{extra}]'")
 
 
+fake_engine.install()          # fake-peers is a scenario of the fake test
 register(Method("random-again", peers_methods.run_random, description="random search again, same seeds (tests)"))
 
 
@@ -58,8 +59,7 @@ def settings(out: Path, budget: int = BUDGET, **kw) -> Settings:
 
 def bench(out: Path, execute=runner.execute, store: Path | None = None):
     """The module's benchmark: the study (its own budget), then the black-box methods."""
-    methods = ["random", "random-again"] + (["cma-es"] if "cma-es" in METHODS and
-                                             not __import__("peers_harness").missing_modules(METHODS["cma-es"]) else [])
+    methods = ["random", "random-again", "cma-es"]          # without cma, CMA-ES is skipped with a note
     o_study, _ = peers.run_benchmark(settings(out, STUDY_BUDGET, execute=execute, store_dir=store), ["study"])
     o_rest, notes = peers.run_benchmark(settings(out, execute=execute, store_dir=store), methods, repeats=2)
     return o_study + o_rest, notes
@@ -241,7 +241,7 @@ def test_summary_median_p90_and_misses():
     s = settings(Path("unused"))
     outs = [_outcome("m", [20.0] * (h - 1) + [13.0], {"rel_error_percent": e}, k)
             for k, (h, e) in enumerate([(3, 0.5), (5, -2.0), (9, 0.1), (4, 0.9)], 1)]
-    outs.append(_outcome("m", [20.0] * BUDGET, None, 5))       # a miss: counts as more than the budget
+    outs.append(_outcome("m", [20.0] * 10, None, 5))           # a miss: counts as more than the budget
     (row,) = peers.summarise(outs, s)
     assert row["hit_fraction"] == 0.8 and row["first_hit_median"] == 5.0
     assert math.isinf(row["first_hit_p90"])                     # nearest rank: the 5th of 5
@@ -249,7 +249,7 @@ def test_summary_median_p90_and_misses():
     assert row["verified_within_tolerance"] == pytest.approx(3 / 5)
     assert row["verify_runs"] == 5 and row["engine_cpu_s"] == pytest.approx(sum(len(o.evaluations) - 1 for o in outs)
                                                                              + 2.0 * 5)
-    assert ">10" in peers.table([row], BUDGET, TOL)
+    assert "| m | 5 | 0.80 | 5 | >10 | 0.70 % | 0.60 |" in peers.table([row], 10, TOL)
 
 
 def test_missing_module_skips_with_a_note(tmp_path):
