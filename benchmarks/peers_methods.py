@@ -102,25 +102,7 @@ def run_grainlearning(led: Ledger, seed: int) -> None:
         sim = [y if math.isfinite(y) else s.target * (1.0 + FAILED_REL_ERROR) for y in ys]
         calib.system.set_sim_data(np.asarray(sim, float).reshape(-1, 1, 1))
 
-    calib = _scalar_calibration_class().from_dict({
-        "num_iter": max(1, math.ceil(s.budget / s.gl_samples)),
-        "callback": callback,
-        "error_tol": s.tolerance,
-        "save_fig": -1,
-        "system": {"param_names": list(box.names), "param_min": [float(v) for v in box.low],
-                   "param_max": [float(v) for v in box.high], "num_samples": s.gl_samples,
-                   "obs_data": [s.target], "ctrl_data": [1.0],
-                   # Workaround 2: sigma_tol is a floor on the filter's normalised uncertainty and a
-                   # stopping rule (stop when the optimised sigma falls below it).  With one scalar
-                   # observation the ESS-optimised sigma is small as soon as a few samples land near
-                   # the target (0.0035 after one iteration of a toy plane), so the 0.01 a user
-                   # first tried stopped it after iteration 0.  Setting it to the filter's own
-                   # sigma_lower_bound disables that stop; the calibration then stops on its
-                   # error tolerance (the benchmark's) or the budget.
-                   "sigma_tol": 1.0e-6, "sigma_lower_bound": 1.0e-6},
-        "inference": {"Bayes_filter": {"ess_target": 0.3},
-                      "sampling": {"max_num_components": 2, "covariance_type": "full", "random_state": seed}},
-    })
+    calib = _scalar_calibration_class().from_dict(_gl_config(s, box, callback, seed))
     calib.on_iteration = lambda c: state.update(_gl_state(c))
     status = "budget used"
     buf = io.StringIO()
@@ -141,6 +123,30 @@ def run_grainlearning(led: Ledger, seed: int) -> None:
     best = min(led.out.runs(), key=lambda e: float(np.sum((np.asarray(e.coded) - z) ** 2)))
     _finish_black_box(led, best, led.out.status, "posterior mean (cv): " + ", ".join(
         f"{n} {m:.4g} ({cv:.2f})" for n, m, cv in zip(box.names, state["mean"], state["cv"])))
+
+
+def _gl_config(s, box, callback, seed: int) -> dict[str, Any]:
+    """GrainLearning's settings: ESS target 0.3 (its default), a seeded mixture of at most 2
+    full-covariance components, iterations enough for the budget, and workaround 2."""
+    return {
+        "num_iter": max(1, math.ceil(s.budget / s.gl_samples)),
+        "callback": callback,
+        "error_tol": s.tolerance,
+        "save_fig": -1,
+        "system": {"param_names": list(box.names), "param_min": [float(v) for v in box.low],
+                   "param_max": [float(v) for v in box.high], "num_samples": s.gl_samples,
+                   "obs_data": [s.target], "ctrl_data": [1.0],
+                   # Workaround 2: sigma_tol is a floor on the filter's normalised uncertainty and a
+                   # stopping rule (stop when the optimised sigma falls below it).  With one scalar
+                   # observation the ESS-optimised sigma drops below 0.01 as soon as a few samples
+                   # land near the target, so the 0.01 a user first tried stopped it after
+                   # iteration 0.  Setting it to the filter's own sigma_lower_bound disables that
+                   # stop; the calibration then stops on its error tolerance (the benchmark's) or
+                   # the budget.
+                   "sigma_tol": 1.0e-6, "sigma_lower_bound": 1.0e-6},
+        "inference": {"Bayes_filter": {"ess_target": 0.3},
+                      "sampling": {"max_num_components": 2, "covariance_type": "full", "random_state": seed}},
+    }
 
 
 def _gl_state(calib) -> dict[str, Any]:
