@@ -109,8 +109,12 @@ def run_grainlearning(led: Ledger, seed: int) -> None:
     try:
         with contextlib.redirect_stdout(buf):   # GrainLearning prints its progress
             calib.run()
-        status = ("hit its error tolerance" if min(calib.error_array) < s.tolerance
-                  else f"ran its {calib.num_iter} iterations")
+        if min(calib.error_array) < s.tolerance:
+            status = "hit its error tolerance"
+        elif calib.system.sigma_max < calib.system.sigma_tol:
+            status = "stopped by sigma_tol"
+        else:
+            status = f"ran its {calib.num_iter} iterations"
     except BudgetExhausted:
         pass
     log.debug("grainlearning output:\n%s", buf.getvalue())
@@ -137,12 +141,12 @@ def _gl_config(s, box, callback, seed: int) -> dict[str, Any]:
                    "param_max": [float(v) for v in box.high], "num_samples": s.gl_samples,
                    "obs_data": [s.target], "ctrl_data": [1.0],
                    # Workaround 2: sigma_tol is a floor on the filter's normalised uncertainty and a
-                   # stopping rule (stop when the optimised sigma falls below it).  With one scalar
-                   # observation the ESS-optimised sigma drops below 0.01 as soon as a few samples
-                   # land near the target, so the 0.01 a user first tried stopped it after
-                   # iteration 0.  Setting it to the filter's own sigma_lower_bound disables that
-                   # stop; the calibration then stops on its error tolerance (the benchmark's) or
-                   # the budget.
+                   # stopping rule (stop when the ESS-optimised sigma falls below it).  With one
+                   # scalar observation that sigma can be small from the first iteration on (on
+                   # quick-flexible the 0.01 a user first tried stopped the filter after iteration
+                   # 0, issue 14), long before any sample is near the target.  Setting it to the
+                   # filter's own sigma_lower_bound disables that stop; the calibration then stops
+                   # on its error tolerance (the benchmark's) or the budget.
                    "sigma_tol": 1.0e-6, "sigma_lower_bound": 1.0e-6},
         "inference": {"Bayes_filter": {"ess_target": 0.3},
                       "sampling": {"max_num_components": 2, "covariance_type": "full", "random_state": seed}},
@@ -166,7 +170,8 @@ def _scalar_calibration_class():
 
         Workaround 1: ``BayesianCalibration.compute_errors`` divides the error by the
         observation range (max - min over the observation), which is 0 for a single scalar
-        target, so every sample's error is inf/NaN and its ``error_tol`` stop never fires.
+        target: the scaled data are inf, which scikit-learn's ``mean_absolute_error`` refuses
+        (ValueError) after the first iteration's runs.
         Here the error of a sample is |sim - obs| / |obs| (the relative error the benchmark's
         tolerance is stated in); the ensemble error is its posterior-weighted mean, as
         GrainLearning's.  The hook also records the iteration's most probable sample while

@@ -275,7 +275,12 @@ def test_grainlearning_with_its_workarounds(tmp_path, counter):
     for o in outs:
         assert len(o.runs()) <= 12 and o.first_hit(TARGET, TOL) == true_first_hit(o)
         assert o.answer is not None and o.uncertainty.startswith("posterior mean")
-        assert "iterations finished" in o.status
+        # workaround 1 (the error report): its error tolerance stops it at the end of the iteration
+        # holding the first hit (GrainLearning's own error divides by the observation's range, 0 for
+        # one scalar, and scikit-learn's mean_absolute_error then refuses the inf: ValueError)
+        hit = o.first_hit(TARGET, TOL)
+        assert hit is not None and len(o.runs()) == math.ceil(hit / 6) * 6
+        assert o.status.startswith("hit its error tolerance") and "iterations finished" in o.status
     # the unscrambled Halton start is the same for both seeds: run once, counted in both repeats
     a, b = ([e.run_id for e in o.runs()[:6]] for o in outs)
     assert a == b and all(e.cached for e in outs[1].runs()[:6])
