@@ -3,9 +3,9 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
+.PHONY: install test test-slow test-bench bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
         calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
-        bend-speed-study
+        bend-speed-study peers-flexible
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -16,8 +16,14 @@ test:               ## default test run (real engines on tiny cases; < 15 min)
 test-slow:          ## long studies behind the `slow` marker
 	$(PYTHON) -m pytest -q -m slow
 
+test-bench:         ## tests of optional benchmark peers (needs pip install -e '.[bench]')
+	$(PYTHON) -m pytest -q -m bench
+
 bench:              ## pipeline overhead vs bare engine, side by side
 	$(PYTHON) benchmarks/overhead_repose.py
+
+peers-flexible:     ## barleydem vs random search, CMA-ES, GrainLearning on quick-flexible (~750 runs, ~11 CPU-hours; needs .[bench]); rerun to resume
+	$(PYTHON) benchmarks/peers.py --scenario quick-flexible --out runs/peers-quick-flexible --budget 80 --repeats 5 --gl-repeats 2 --jobs 2
 
 precision-quick:    ## seed-to-seed scatter of quick-rigid (12 seeds, 2 at a time)
 	$(PYTHON) benchmarks/repose_precision.py --scenario quick-rigid --seeds 12 --jobs 2
