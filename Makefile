@@ -3,7 +3,7 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper precision-paper-300 bend-speed-study
+.PHONY: install test test-slow bench calibrate-rigid calibrate-flexible calibrate-tiny precision-quick precision-paper precision-paper-300 bend-speed-study diagnose-twin-tiny diagnose-twins diagnose-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -41,3 +41,19 @@ calibrate-tiny:     ## real-engine end-to-end calibration on a 12-stem, 2-factor
 
 bend-speed-study:   ## quasi-static check: bend peak load vs indenter speed (halving), quick-flexible
 	$(PYTHON) benchmarks/bend_speed_study.py --scenario quick-flexible --factors 2,1,0.5,0.25
+
+diagnose-twin-tiny: ## real-engine twin on tiny-flexible: withhold a 1 mm sag, diagnose it (~40 short runs)
+	$(BARLEYDEM) synth flexible --scenario tests/data/scenarios/tiny-flexible.toml --effect initial_bow=-1 \
+	    --store campaigns/store --out campaigns/twin-tiny/bow.csv $(if $(JOBS),--jobs $(JOBS))
+	$(BARLEYDEM) diagnose flexible --scenario tests/data/scenarios/tiny-flexible.toml --physical campaigns/twin-tiny/bow.csv \
+	    --store campaigns/store --campaign campaigns/twin-tiny $(if $(JOBS),--jobs $(JOBS))
+	$(PYTHON) -c "import json, sys; d = json.load(open('campaigns/twin-tiny/gap.json')); print(d['verdict']); \
+	    print('runs', d['runs']['total'], 'wall s', d['wall_s']); sys.exit(0 if d['cause'] == 'initial_bow' else 1)"
+
+diagnose-twins:     ## the flexible twin study on diagnose-flexible (one twin per candidate + a null twin)
+	$(PYTHON) benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \
+	    --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs $(or $(JOBS),2)
+
+diagnose-study:     ## the diagnosis on the study's published physical data (quick-flexible, 40 mm span)
+	$(BARLEYDEM) diagnose flexible --scenario quick-flexible --physical barleydem/data/study_physical.csv \
+	    --store campaigns/store --campaign campaigns/diagnose-study $(if $(JOBS),--jobs $(JOBS))

@@ -26,3 +26,7 @@ from .cli_run import run_cmd  # noqa: E402
 main.add_command(run_cmd)
 from .cli_calibrate import calibrate_cmd  # noqa: E402
 main.add_command(calibrate_cmd)
+from .cli_diagnose import diagnose_cmd  # noqa: E402
+main.add_command(diagnose_cmd)
+from .cli_synth import synth_cmd  # noqa: E402
+main.add_command(synth_cmd)

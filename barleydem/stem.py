@@ -14,6 +14,13 @@ Geometry (SI units, stem axis = x, centred at x = 0, axis at y = z = 0):
     The same outer rings plus concentric inner rings (radius ``Rc - k d``) while they fit,
     and a central chain of spheres on the axis at every ring position.
 
+Initial bow (``bow``, ``bow_span``): the straight lattice is bent onto a circular arc in
+the x-z plane whose centre line rises by ``bow`` at x = 0 above its points at arc length
+``+-bow_span/2`` (the supports); negative = sagging.  Sections stay normal to the centre
+line (a rigid-section bend: ring spacing and the neutral axis keep their length), and the
+bond list is that of the straight lattice, so the bowed stem is stress-free in its bowed
+shape (LAMMPS ``bpm/rotational`` takes the reference state of every bond at set-up).
+
 Bonds join every pair of sphere centres closer than ``bond_cutoff * d`` in the unperturbed
 lattice (a k-d tree query, so the bond list is known, counted and written to the data
 file; LAMMPS's ``create_bonds`` is not needed).
@@ -31,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import sparse
+from scipy import optimize, sparse
 from scipy.sparse import linalg as splinalg
 from scipy.spatial import cKDTree
 
@@ -98,7 +105,7 @@ def auto_ring_count(ring_radius: float, d: float) -> int:
 
 def make_stem(length: float, outer_diameter: float, d: float, section: str = "hollow",
               spheres_per_ring: int = 0, bond_cutoff: float = 1.05, jitter: float = 0.0,
-              rng: np.random.Generator | None = None) -> Stem:
+              rng: np.random.Generator | None = None, bow: float = 0.0, bow_span: float = 0.0) -> Stem:
     """Build a bonded stem.
 
     Parameters
@@ -114,6 +121,11 @@ def make_stem(length: float, outer_diameter: float, d: float, section: str = "ho
         Standard deviation (m) of a random displacement of every sphere (after the bonds
         are found, so the topology does not depend on the seed); 0 = a perfect lattice.
     rng : numpy Generator, needed when ``jitter > 0``.
+    bow, bow_span : float
+        Mid-span rise (m, negative = sag) of the centre line over the chord of length
+        ``bow_span`` (see the module docstring); 0 = straight.  ``|bow|`` must not exceed
+        ``bow_span / 4`` (a half circle at most ``bow_span / 2``; beyond a quarter the arc
+        is no longer a bow of a stem on two supports).
 
     Raises
     ------
@@ -161,11 +173,49 @@ def make_stem(length: float, outer_diameter: float, d: float, section: str = "ho
     bonds = bonds[np.lexsort((bonds[:, 1], bonds[:, 0]))]
     if np.any(np.bincount(bonds.ravel(), minlength=len(pos)) == 0):
         raise StemError("some spheres have no bond: raise bond_cutoff or change the lattice")
+    if bow != 0.0:
+        pos = bow_positions(pos, bow, bow_span)
     if jitter > 0:
         if rng is None:
             raise StemError("jitter needs a random generator")
         pos = pos + rng.normal(0.0, jitter, pos.shape)
     return Stem(pos, float(d), bonds, float(pitch), ring_x, int(n), section)
+
+
+def bow_curvature(bow: float, span: float) -> float:
+    """Signed curvature k (1/m) of the arc whose centre line rises ``bow`` over arc length ``+-span/2``.
+
+    Solves ``bow = (1 - cos(k span / 2)) / k`` (positive k: upward bow, centre of curvature
+    below); small bows give ``k ~ 8 bow / span^2``.
+    """
+    if bow == 0.0:
+        return 0.0
+    if span <= 0 or abs(bow) > 0.25 * span:
+        raise StemError(f"bow {bow} must satisfy |bow| <= span/4 with span > 0 (span {span})")
+    h = 0.5 * span
+    b = abs(bow)
+    # (1 - cos(k h)) / k rises monotonically from 0 to 2h/pi on (0, pi/h], which brackets |bow| <= h/2
+    k = optimize.brentq(lambda q: (1.0 - math.cos(q * h)) / q - b, 1e-12 / h, (math.pi - 1e-9) / h, xtol=1e-15)
+    return math.copysign(k, bow)
+
+
+def bow_positions(pos: np.ndarray, bow: float, span: float) -> np.ndarray:
+    """Positions of a straight stem (axis x, centre x = 0) bent onto the arc of :func:`bow_curvature`.
+
+    A point at axial coordinate x and height z above the axis goes to
+    ``X = (1/k + z) sin(k x)``, ``Z = (1/k + z) cos(k x) - 1/k + bow``: the centre line
+    (z = 0) keeps its length, sections stay normal to it, and the axis point at x = 0
+    moves to height ``bow``.
+    """
+    k = bow_curvature(bow, span)
+    if k == 0.0:
+        return pos.copy()
+    x, z = pos[:, 0], pos[:, 2]
+    rho = 1.0 / k + z
+    out = pos.copy()
+    out[:, 0] = rho * np.sin(k * x)
+    out[:, 2] = rho * np.cos(k * x) - 1.0 / k + bow
+    return out
 
 
 def write_data(path: Path | str, stem: Stem, density: float, pad: float) -> None:

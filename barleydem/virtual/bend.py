@@ -103,6 +103,9 @@ class BendParams:
     jitter_mm: float = spec(0.0, 0.05, default=0.0, unit="mm",
                             doc="random displacement (sd) of every sphere, seeded; 0 = perfect lattice")
     density_kg_m3: float = spec(1.0, 20000.0, default=125.0, unit="kg/m3", doc="stem (sphere) density")
+    initial_bow_mm: float = spec(-10.0, 10.0, default=0.0, unit="mm",
+                                 doc="mid-span bow of the unloaded stem over the supports (negative = sagging); "
+                                     "|bow| <= span/4")
     # --- bonds: the study's factors x7..x11
     normal_stiffness_N_m3: float = spec(1e6, 1e18, default=2.5e10, unit="N/m3", doc="x7 normal stiffness per area")
     shear_stiffness_N_m3: float = spec(1e6, 1e18, default=6.0e9, unit="N/m3", doc="x8 tangential stiffness per area")
@@ -152,6 +155,10 @@ class BendParams:
             raise ScenarioError(source, f"{section}.fit_hi", f"must exceed fit_lo ({self.fit_lo})")
         if self.check_mm < self.sample_mm:
             raise ScenarioError(source, f"{section}.check_mm", f"must be >= sample_mm ({self.sample_mm})")
+        if abs(self.initial_bow_mm) > 0.25 * self.span_mm:
+            raise ScenarioError(source, f"{section}.initial_bow_mm",
+                                f"{self.initial_bow_mm} is out of range: |bow| must be <= span_mm/4 "
+                                f"({0.25 * self.span_mm:g} mm)")
         if self.ramp_mm >= self.max_travel_mm:
             raise ScenarioError(source, f"{section}.ramp_mm", "must be shorter than max_travel_mm")
 
@@ -213,7 +220,8 @@ class BendTest(VirtualTest):
         mm = 1e-3
         rng = np.random.default_rng(seed)
         return stemgen.make_stem(p.stem_length_mm * mm, p.stem_diameter_mm * mm, p.particle_diameter_mm * mm,
-                                 p.section, p.spheres_per_ring, p.bond_cutoff, p.jitter_mm * mm, rng)
+                                 p.section, p.spheres_per_ring, p.bond_cutoff, p.jitter_mm * mm, rng,
+                                 bow=p.initial_bow_mm * mm, bow_span=p.span_mm * mm)
 
     def coefficients(self, p: BendParams) -> BondCoefficients:
         return bond_coefficients(p.normal_stiffness_N_m3, p.shear_stiffness_N_m3, p.normal_strength_Pa,
@@ -241,6 +249,8 @@ class BendTest(VirtualTest):
         dt = self.time_step(p, st)
         v = p.indenter_speed_m_s
         zlo, zhi = st.surface_z()
+        if p.initial_bow_mm != 0.0:
+            zlo, zhi = tool_heights(st, 0.5 * p.span_mm * mm)
         rs, ri = p.support_radius_mm * mm, p.indenter_radius_mm * mm
         sample_steps = max(1, round(p.sample_mm * mm / (v * dt)))
         avg_n = min(10, sample_steps)
@@ -377,6 +387,20 @@ class BendTest(VirtualTest):
     def beam_theory_stiffness(self, p: BendParams, st: stemgen.Stem | None = None) -> float:
         """48 E I / L^3 with E I of the bond lattice (see :meth:`beam_theory`)."""
         return self.beam_theory(p)["stiffness_N_per_m"]
+
+
+def tool_heights(st: stemgen.Stem, xs: float) -> tuple[float, float]:
+    """(lowest sphere surface within a ring pitch of the supports at +-xs, highest within one of x = 0).
+
+    A bowed stem is not lowest at its supports nor highest under the indenter; the tools
+    are placed against these local surfaces, as on a straight stem (where both equal
+    :meth:`Stem.surface_z`).
+    """
+    x, z = st.positions[:, 0], st.positions[:, 2]
+    r = 0.5 * st.diameter
+    near_sup = np.abs(np.abs(x) - xs) <= st.pitch
+    near_mid = np.abs(x) <= st.pitch
+    return float(z[near_sup].min() - r), float(z[near_mid].max() + r)
 
 
 def read_broken(path: Path, dt: float, curve: pd.DataFrame) -> pd.DataFrame:

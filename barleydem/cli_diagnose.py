@@ -1,0 +1,93 @@
+"""``barleydem diagnose flexible``: where the sim-to-real gap lies, which effect causes it, how far it shrinks.
+
+Exit status: 0 diagnosis written (whatever its verdict); 1 runs failed or the engine is
+missing (rerun to resume: finished runs are kept in the store); 2 usage errors (bad
+scenario, bad physical data file -- named with row and column --, unknown candidate).
+"""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from . import effects as fx
+from .cli_run import load_scenario
+from .cli_synth import parse_conditions
+from .engines import EngineNotFound
+from .gap_runs import RunFailed, RunPool
+from .physical import PhysicalDataError
+from .physical import read as read_physical
+from .scenario import ScenarioError
+
+TESTS = {"flexible": "bend", "rigid": "repose"}
+
+
+@click.command("diagnose")
+@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
+              help="Scenario (default: quick-flexible, the study's geometry).")
+@click.option("--physical", "physical", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Physical data CSV (see barleydem.physical; the study's: barleydem/data/study_physical.csv).")
+@click.option("--candidates", default="", metavar="a,b",
+              help="Candidate effects (default: all of the test: tool_friction, initial_bow, solid_core).")
+@click.option("--calibrate", "calibrate", default="", metavar="p,q",
+              help="Calibrated parameters (names or factor ids; default: x7 normal stiffness, x9 normal strength).")
+@click.option("--calibrate-at", "calibrate_at", default="", metavar="KEY=VALUE[,KEY=VALUE]",
+              help="Calibration condition (default: the scenario's own).")
+@click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder for gap.json and report.md (default: campaigns/diagnose-<scenario>-<data>).")
+@click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run store (default: campaigns/store, shared by every diagnosis and twin).")
+@click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
+@click.option("--bootstrap", "n_boot", type=click.IntRange(0, 100000), default=300, show_default=True,
+              help="Bootstrap draws for the shrinkage interval.")
+@click.option("--json", "as_json", is_flag=True, help="Print gap.json.")
+def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, calibrate_at, campaign_dir, store, jobs,
+                 n_boot, as_json):
+    """Diagnose the sim-to-real gap of the MODE model against physical data (resumable)."""
+    from . import gap_report
+    from .diagnose import Diagnosis, DiagnosisError
+
+    test = TESTS[mode]
+    if mode == "rigid":
+        raise click.UsageError("diagnose rigid is not built yet: it waits for the repose precision work "
+                               f"(its effects are registered: {', '.join(fx.for_test('repose'))})")
+    sc = load_scenario(test, scenario_name or "quick-flexible", ())
+    try:
+        data = read_physical(physical, {"smooth_mm": sc.params.smooth_mm, "fit_lo": sc.params.fit_lo,
+                                        "fit_hi": sc.params.fit_hi})
+        names = [c.strip() for c in candidates.split(",") if c.strip()]
+        for n in names:
+            fx.get(n, test, "--candidates")
+        at = parse_conditions([calibrate_at], test)[0] if calibrate_at else None
+        cal = [c.strip() for c in calibrate.split(",") if c.strip()] or None
+        root = campaign_dir or Path("campaigns") / f"diagnose-{sc.name}-{physical.stem}"
+        pool = RunPool(store or Path("campaigns/store"), jobs or os.cpu_count() or 1,
+                       progress=lambda lab, d, t: click.echo(f"[{lab}] {d}/{t} runs done", err=True))
+        diag = Diagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at, n_boot=n_boot)
+    except (PhysicalDataError, ScenarioError, DiagnosisError) as exc:
+        raise click.UsageError(str(exc)) from None
+    click.echo(f"barleydem: diagnose {mode} with scenario {sc.name}, data {physical}, "
+               f"{len(diag.rows)} observations at {len(diag.conds)} condition(s), candidates "
+               f"{', '.join(e.name for e in diag.effects)}; output {root}", err=True)
+    try:
+        rec = diag.run()
+    except EngineNotFound as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    except RunFailed as exc:
+        click.echo(f"error: {exc}\nrerun the same command to resume (finished runs are kept)", err=True)
+        sys.exit(1)
+    except DiagnosisError as exc:
+        raise click.UsageError(str(exc)) from None
+    path = gap_report.write_gap(rec, root)
+    rpath = gap_report.write_report(rec, root)
+    if as_json:
+        click.echo(path.read_text())
+    else:
+        click.echo(rec["verdict"])
+    r = rec["runs"]
+    click.echo(f"runs {r['total']} ({r['fresh']} fresh, {r['cached']} from the store; engine CPU "
+               f"{r['engine_cpu_s_fresh']:.0f} s), wall {rec['wall_s']:.0f} s; {path}, {rpath}", err=True)

@@ -1,0 +1,159 @@
+"""``barleydem synth flexible``: twin "physical" data from real runs, with an effect withheld.
+
+The twin runs the scenario (optionally with ``--set`` overrides as the twin's true
+parameters and ``--effect NAME=VALUE`` switched on) at every ``--condition`` and writes
+``--replicates`` noisy copies of every physical observable in the physical-data format
+(:mod:`barleydem.physical`).  Noise: each replicate is ``value * exp(cv * N(0, 1))`` (a
+log-normal of CV ~ ``--noise-cv``), seeded by ``--seed``.  ``load_drop_fraction`` is left
+out when the runs saturate it at 0 or 1 (a bounded observable at its bound carries no
+information and cannot take multiplicative noise).  The twin's truth is written into the
+CSV's comment lines (the reader skips them) so that a twin study can score a diagnosis.
+
+Conditions: each ``--condition`` is one test condition, ``KEY=VALUE[,KEY=VALUE]``; the
+first is the calibration condition.  Default: the scenario's span, then 0.75x and 1.15x of
+it (those the stem's length allows).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from . import effects as fx
+from .cli_run import load_scenario
+from .engines import EngineNotFound
+from .gap_runs import RunFailed, RunPool
+from .observables import BEND, CONDITIONS
+from .scenario import ScenarioError, parse_overrides
+
+TESTS = {"flexible": "bend"}
+
+
+def parse_conditions(items, test: str) -> list[dict[str, float]]:
+    """``KEY=VALUE[,KEY=VALUE]`` strings -> condition dicts (keys checked against the test's conditions)."""
+    out = []
+    for item in items:
+        cond = {}
+        for part in item.split(","):
+            if "=" not in part:
+                raise ScenarioError("--condition", item, "expected KEY=VALUE[,KEY=VALUE]")
+            k, v = (s.strip() for s in part.split("=", 1))
+            if k not in CONDITIONS[test]:
+                raise ScenarioError("--condition", k, f"not a condition of the {test} test; "
+                                    f"allowed: {', '.join(CONDITIONS[test])}")
+            try:
+                cond[k] = float(v)
+            except ValueError:
+                raise ScenarioError("--condition", k, f"expected a number, got {v!r}") from None
+        out.append(cond)
+    return out
+
+
+def default_conditions(sc) -> list[dict[str, float]]:
+    """The scenario's span, then 0.75x and 1.15x of it where the stem is long enough."""
+    span = float(sc.params.span_mm)
+    out = [{"span_mm": span}]
+    for f in (0.75, 1.15):
+        c = {"span_mm": round(f * span, 1)}
+        try:
+            sc.with_params(c)
+        except ScenarioError:
+            continue
+        out.append(c)
+    return out
+
+
+def twin_rows(results, conds, replicates: int, cv: float, seed: int):
+    """Noisy replicate rows ``(condition, observable, replicate, value, unit)`` from real-run observables."""
+    rng = np.random.default_rng(seed)
+    units = {o.name: o.unit for o in BEND}
+    rows = []
+    names = [o.name for o in BEND if not o.sim_only]
+    drop = [r["observables"]["load_drop_fraction"] for r in results]
+    if all(d <= 0.0 or d >= 1.0 for d in drop):
+        names.remove("load_drop_fraction")
+    for cond, res in zip(conds, results):
+        for name in names:
+            v = float(res["observables"][name])
+            for k in range(1, replicates + 1):
+                rows.append((cond, name, k, v * math.exp(cv * rng.standard_normal()), units[name]))
+    return rows, names
+
+
+def write_twin_csv(path: Path, rows, header_comments) -> None:
+    """Write the twin data (atomically) in the physical-data format."""
+    cols = ["test", "span_mm", "indenter_speed_m_s", "observable", "replicate", "value", "unit", "kind"]
+    lines = [f"# {c}" for c in header_comments] + [",".join(cols)]
+    for cond, name, rep, val, unit in rows:
+        lines.append(",".join(["bend", _c(cond, "span_mm"), _c(cond, "indenter_speed_m_s"), name, str(rep),
+                               repr(float(val)), unit, "value"]))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+
+
+def _c(cond, key) -> str:
+    return repr(float(cond[key])) if key in cond else ""
+
+
+@click.command("synth")
+@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.option("--scenario", "scenario_name", metavar="NAME|FILE", help="Scenario (default: diagnose-flexible).")
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+              help="The twin's true parameters (overrides of the scenario); repeatable.")
+@click.option("--effect", "effect_items", multiple=True, metavar="NAME=VALUE",
+              help="Switch a candidate effect on at this magnitude (withheld from the diagnosis).")
+@click.option("--condition", "cond_items", multiple=True, metavar="KEY=VALUE[,KEY=VALUE]",
+              help="One test condition (repeatable); the first is the calibration condition.")
+@click.option("--replicates", type=click.IntRange(1, 1000), default=5, show_default=True,
+              help="Noisy replicates per observable and condition.")
+@click.option("--noise-cv", type=click.FloatRange(0.0, 0.5), default=0.03, show_default=True,
+              help="Relative measurement noise (sd / value), e.g. 0.03 for 3 %.")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True, help="Noise seed.")
+@click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=Path("campaigns/store"),
+              show_default=True, help="Run store shared with `diagnose` (finished runs are reused).")
+@click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="CSV file to write.")
+def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, seed, store, jobs,
+              out):
+    """Write twin "physical" data of the MODE (flexible) model, with an effect switched on or none."""
+    test = TESTS[mode]
+    sc0 = load_scenario(test, scenario_name or "diagnose-flexible", ())
+    try:
+        sc = sc0.with_params(parse_overrides(overrides)) if overrides else sc0
+        eff = fx.parse_assignments(effect_items, test)
+        for name, val in eff.items():
+            sc = fx.get(name, test).apply(sc, val)
+        conds = parse_conditions(cond_items, test) if cond_items else default_conditions(sc0)
+        scs = [sc.with_params(c, source="--condition") for c in conds]
+    except ScenarioError as exc:
+        raise click.UsageError(str(exc)) from None
+    pool = RunPool(store, jobs or os.cpu_count() or 1,
+                   progress=lambda lab, d, t: click.echo(f"[{lab}] {d}/{t} runs done", err=True))
+    click.echo(f"barleydem: synth {mode} from {sc.name}, effect {eff or 'none'}, {len(conds)} condition(s)", err=True)
+    try:
+        results = pool.run([(s, "twin") for s in scs], "twin")
+    except EngineNotFound as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    except RunFailed as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    rows, names = twin_rows(results, conds, replicates, noise_cv, seed)
+    truth = {"scenario": sc0.name, "set": parse_overrides(overrides), "effect": eff, "conditions": conds,
+             "noise_cv": noise_cv, "replicates": replicates, "seed": seed,
+             "runs": [r["run_id"] for r in results],
+             "model_values": [{k: r["observables"][k] for k in names} for r in results]}
+    write_twin_csv(out, rows, ["barleydem synth twin data (the diagnosis reads no comment line)",
+                               "twin truth: " + json.dumps(truth, sort_keys=True)])
+    log = pool.log.as_dict()
+    click.echo(f"wrote {out}: {len(rows)} rows; runs {log['total']} ({log['fresh']} fresh, engine CPU "
+               f"{log['engine_cpu_s_fresh']:.0f} s)", err=True)

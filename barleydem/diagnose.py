@@ -1,0 +1,478 @@
+"""The sim-to-real gap diagnosis of the flexible (bend) model: where, which, how far.
+
+Design (cost is the constraint: a run costs 15-60 s of engine CPU)
+
+1. **Observations.**  The physical data (:mod:`barleydem.physical`) give, per observable
+   and condition, a mean and its variance ``sd^2 / n``; a single value without a sd takes
+   the pooled CV of the other observations (stated in ``notes``).  Compared in the
+   observables' transformed space (:mod:`barleydem.observables`: log for scale-like ones).
+2. **Surrogate, shared.**  One anchor run per condition at the scenario's parameters, one
+   run per calibrated parameter per condition (forward step :data:`STEP` in log space)
+   for the Jacobian, and one run per probe magnitude of every candidate per condition for
+   its fingerprint (:class:`barleydem.gap.EffectModel`).  These depend on the scenario
+   and the conditions only, not on the data, so every diagnosis on the same scenario
+   shares them through the run store (:mod:`barleydem.gap_runs`).
+3. **Calibration and verification.**  The baseline is fitted to the observations at the
+   calibration condition on the surrogate (:func:`barleydem.gap.fit`, with a Gaussian prior
+   of sd :data:`PRIOR_SD` in log units toward the scenario's values, which decides only what
+   the data leave undetermined); a real run at the fitted point checks it, and while the
+   surrogate misses a calibration observable by more than :data:`MISS_TOL` sigma the
+   surrogate is re-anchored at the real run (same slopes) and refitted (at most
+   :data:`MAX_CORRECTIONS` times).  Then real runs at the fitted point at every other
+   condition.  Every final number (z, chi2, BIC, gap, shrinkage) is from real runs.
+4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
+   physical variance of the mean + simulation variance (0: deterministic model) +
+   surrogate variance (the last verification's miss at the calibration condition) +
+   the calibrated parameters' uncertainty propagated to the held-out conditions
+   (``J_h Cov(u) J_h^T`` with ``Cov(u)`` from the weighted least squares).
+5. **Which.**  Per candidate: identifiability ratio ``r`` at the calibration condition;
+   if identifiable, recalibration with the magnitude as an extra parameter (binary
+   effects: switched on, parameters refitted), real verification as in 3, and the model
+   comparison (BIC, likelihood ratio) on the calibration observations.
+6. **How far.**  Held-out gap (RMS z over the other conditions) before / after, shrinkage
+   and a bootstrap interval (:func:`barleydem.gap.bootstrap_shrinkage`).
+
+The calibration uses only the calibration condition; the other conditions are held out,
+so the shrinkage is an out-of-sample test of the chosen effect.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import effects as fx
+from . import gap
+from .gap_runs import RunPool
+from .observables import OBSERVABLES, model_conditions
+from .physical import PhysicalData
+from .scenario import ScenarioError
+
+log = logging.getLogger(__name__)
+
+STEP = math.log(1.25)
+PRIOR_SD = 1.0
+MISS_TOL = 0.5
+MAX_CORRECTIONS = 2
+#: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
+#: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
+#: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
+DEFAULT_CALIBRATED = {"bend": ("normal_stiffness_N_m3", "normal_strength_Pa")}
+
+
+class DiagnosisError(ValueError):
+    """The diagnosis cannot be set up from this scenario and data (a usage error)."""
+
+
+@dataclass
+class Row:
+    """One comparison: an observable under a condition."""
+
+    name: str
+    cond: int
+    label: str
+    y: float
+    var_obs: float
+    mean: float
+    sd: float | None
+    n: int
+    log: bool
+    segment: str
+
+
+def _cond_label(c: Mapping[str, float]) -> str:
+    return ",".join(f"{k}={v:g}" for k, v in sorted(c.items())) or "scenario"
+
+
+def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
+    """Rows, the model condition of each data condition, and their labels."""
+    obs = data.for_test(test)
+    if not obs:
+        raise DiagnosisError(f"{data.path}: no {test} observations")
+    known = OBSERVABLES[test]
+    conds: list[dict[str, float]] = []
+    rows: list[Row] = []
+    cvs = [o.sd / abs(o.mean) for o in obs if o.sd is not None and o.n > 1 and o.mean != 0]
+    pooled = float(np.sqrt(np.mean(np.square(cvs)))) if cvs else None
+    for o in obs:
+        mc, n2 = model_conditions(test, sc, dict(o.condition))
+        for s in n2:
+            if s not in notes:
+                notes.append(s)
+        for k, v in mc.items():
+            try:
+                sc.with_params({k: v}, source=f"{data.path} condition")
+            except ScenarioError as exc:
+                raise DiagnosisError(str(exc)) from None
+        if mc not in conds:
+            conds.append(mc)
+        ob = known[o.observable]
+        sd = o.sd
+        if sd is None:
+            if pooled is None:
+                raise DiagnosisError(f"{data.path}: {o.label()} has a single value and no sd, and no other "
+                                     f"observation has replicates to pool a CV from")
+            sd = pooled * abs(o.mean)
+            notes.append(f"{o.label()}: single value; sd from the pooled CV {100 * pooled:.2f} % of the others")
+        if ob.log:
+            if o.mean <= 0:
+                raise DiagnosisError(f"{data.path}: {o.label()} must be positive (mean {o.mean:g})")
+            y, var = math.log(o.mean), (sd / o.mean) ** 2 / o.n
+        else:
+            y, var = o.mean, sd ** 2 / o.n
+        if var <= 0:
+            raise DiagnosisError(f"{data.path}: {o.label()} has zero scatter; a comparison needs its uncertainty")
+        ci = conds.index(mc)
+        rows.append(Row(o.observable, ci, f"{o.observable}@{_cond_label(mc)}", y, var, o.mean, sd, o.n,
+                        ob.log, ob.segment))
+    return rows, conds
+
+
+class Diagnosis:
+    """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
+
+    def __init__(self, sc, data: PhysicalData, pool: RunPool, candidates: Sequence[str] | None = None,
+                 calibrated: Sequence[str] | None = None, calibrate_at: Mapping[str, float] | None = None,
+                 n_boot: int = 300) -> None:
+        self.sc = sc
+        self.test = sc.test
+        if self.test != "bend":
+            raise DiagnosisError(f"{sc.source}: the diagnosis is built for the bend test (flexible); "
+                                 f"the rigid one waits for the repose precision work")
+        if getattr(sc.params, "jitter_mm", 0.0) > 0:
+            raise DiagnosisError(f"{sc.source}: params.jitter_mm > 0 makes runs seed-dependent; the diagnosis "
+                                 f"assumes the deterministic model (jitter_mm = 0)")
+        self.data = data
+        self.pool = pool
+        self.notes: list[str] = []
+        known = fx.for_test(self.test)
+        names = list(candidates) if candidates else list(known)
+        self.effects = [fx.get(n, self.test, "--candidates") for n in names]
+        self.params = list(calibrated or DEFAULT_CALIBRATED[self.test])
+        by_factor = {f.id: f.param for f in sc.factors}
+        self.params = [by_factor.get(p, p) for p in self.params]
+        for p in self.params:
+            if not hasattr(sc.params, p):
+                raise DiagnosisError(f"--calibrate: {p!r} is not a parameter of the {self.test} test")
+        self.rows, self.conds = build_rows(sc, data, self.test, self.notes)
+        self.cal = self._calibration_condition(calibrate_at)
+        self.n_boot = n_boot
+        self.u0 = np.array([math.log(float(getattr(sc.params, p))) for p in self.params])
+        self.bounds = self._bounds()
+
+    # ------------------------------------------------------------------ set-up
+    def _calibration_condition(self, at: Mapping[str, float] | None) -> int:
+        if at:
+            want, _ = model_conditions(self.test, self.sc, dict(at))
+            for i, c in enumerate(self.conds):
+                if all(math.isclose(c.get(k, getattr(self.sc.params, k)), v) for k, v in want.items()):
+                    return i
+            raise DiagnosisError(f"--calibrate-at {_cond_label(dict(at))}: no observations at that condition; "
+                                 f"the data have {', '.join(_cond_label(c) for c in self.conds)}")
+        # default: the condition of the scenario itself, else the one with most observations
+        for i, c in enumerate(self.conds):
+            if all(math.isclose(v, getattr(self.sc.params, k)) for k, v in c.items()):
+                return i
+        counts = [sum(r.cond == i for r in self.rows) for i in range(len(self.conds))]
+        return int(np.argmax(counts))
+
+    def _bounds(self):
+        from .campaign import param_limits
+
+        lo, hi = [], []
+        for p in self.params:
+            a, b = param_limits(self.sc, p)
+            lo.append(math.log(a) if a > 0 else -np.inf)
+            hi.append(math.log(b) if math.isfinite(b) else np.inf)
+        return np.array(lo), np.array(hi)
+
+    def scenario_at(self, u, cond: int, effect: fx.Effect | None = None, m: float | None = None):
+        """The scenario with calibrated parameters ``exp(u)``, condition ``cond`` and an effect."""
+        ov: dict[str, Any] = {p: float(math.exp(v)) for p, v in zip(self.params, u)}
+        ov.update(self.conds[cond])
+        sc = self.sc.with_params(ov, source="diagnosis")
+        if effect is not None:
+            sc = effect.apply(sc, m, source="diagnosis")
+        return sc
+
+    # ------------------------------------------------------------------ runs
+    def evaluate(self, points: Sequence[tuple], label: str) -> list[np.ndarray]:
+        """Real runs at ``(u, cond, effect, m, purpose)``; every row's transformed value per point.
+
+        Returns one vector over all rows per point (nan for rows of other conditions).
+        """
+        items = [(self.scenario_at(u, c, e, m), purpose) for (u, c, e, m, purpose) in points]
+        results = self.pool.run(items, label)
+        out = []
+        for (u, c, e, m, _), res in zip(points, results):
+            v = np.full(len(self.rows), np.nan)
+            for i, r in enumerate(self.rows):
+                if r.cond == c:
+                    val = res["observables"][r.name]
+                    v[i] = math.log(val) if r.log and val > 0 else (val if not r.log else math.nan)
+            out.append(v)
+            self._raw.append({"u": list(map(float, u)), "cond": c, "effect": e.name if e else None, "m": m,
+                              "run_id": res["run_id"], "observables": res["observables"]})
+        self._last_dirs = [res["run_dir"] for res in results]
+        return out
+
+    def _combine(self, vecs: Sequence[np.ndarray]) -> np.ndarray:
+        """Merge per-condition vectors (each finite on its condition's rows)."""
+        out = np.full(len(self.rows), np.nan)
+        for v in vecs:
+            ok = np.isfinite(v)
+            out[ok] = v[ok]
+        return out
+
+    def build_surrogate(self) -> gap.Surrogate:
+        """Anchor, Jacobian and fingerprint runs at every condition (shared by all diagnoses)."""
+        C, p = len(self.conds), len(self.params)
+        pts = []
+        for c in range(C):
+            pts.append((self.u0, c, None, None, "anchor"))
+            for j in range(p):
+                u = self.u0.copy()
+                u[j] += STEP
+                pts.append((u, c, None, None, "jacobian"))
+            for e in self.effects:
+                for m in e.probe:
+                    pts.append((self.u0, c, e, m, f"fingerprint {e.name}"))
+        vals = self.evaluate(pts, "surrogate (anchor, Jacobian, fingerprints)")
+        per = 1 + p + sum(len(e.probe) for e in self.effects)
+        y0 = self._combine([vals[c * per] for c in range(C)])
+        J = np.zeros((len(self.rows), p))
+        effects = {}
+        for j in range(p):
+            J[:, j] = (self._combine([vals[c * per + 1 + j] for c in range(C)]) - y0) / STEP
+        k = 1 + p
+        for e in self.effects:
+            dys = []
+            for q in range(len(e.probe)):
+                dys.append(self._combine([vals[c * per + k + q] for c in range(C)]) - y0)
+            k += len(e.probe)
+            effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe, dys, e.kind == "binary")
+        bad = ~np.isfinite(y0) | ~np.all(np.isfinite(J), axis=1)
+        if bad.any():
+            raise DiagnosisError("the model gives no finite value for " + ", ".join(
+                self.rows[i].label for i in np.flatnonzero(bad)) + " at the scenario's parameters")
+        return gap.Surrogate(y0, self.u0.copy(), J, effects)
+
+    # ------------------------------------------------------------------ one model
+    def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str) -> dict[str, Any]:
+        """Fit on the calibration rows, verify with real runs (corrections), run the held-out conditions."""
+        ci = self.cal_idx
+        y, s = self.y[ci], self.s_obs[ci]
+        name = effect.name if effect else None
+        m_bounds = self._m_bounds(effect) if effect else None
+        sc = sur.rows(ci)
+        history = []
+        f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds)
+        miss = np.zeros(len(ci))
+        for step in range(MAX_CORRECTIONS + 1):
+            m = f.m if effect is not None else None
+            pred = sc.predict(f.u, name, m) if effect else sc.predict(f.u)
+            real = self.evaluate([(f.u, self.cal, effect, m, f"verify {label}")], f"verify {label}")[0][ci]
+            dirs = {self.cal: self._last_dirs[0]}
+            miss = real - pred
+            history.append({"u": f.u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
+            if np.all(np.abs(miss) <= MISS_TOL * s) or step == MAX_CORRECTIONS:
+                break
+            sc = sc.reanchored(f.u, real, name, m)
+            f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds,
+                        m_start=m)
+        m = f.m if effect is not None else None
+        others = [c for c in range(len(self.conds)) if c != self.cal]
+        vals = self.evaluate([(f.u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}")
+        dirs.update({c: d for c, d in zip(others, self._last_dirs if others else [])})
+        f_all = self._combine(vals)
+        f_all[ci] = real
+        cov = self._param_cov(sur, ci, s, effect, m)
+        return {"fit": f, "f": f_all, "miss": miss, "history": history, "cov": cov, "m": m,
+                "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
+
+    def _param_cov(self, sur, ci, s, effect, m) -> np.ndarray:
+        J = sur.J[ci] / s[:, None]
+        A = J.T @ J + np.eye(J.shape[1]) / PRIOR_SD ** 2
+        return np.linalg.inv(A)
+
+    def _m_bounds(self, e: fx.Effect) -> tuple[float, float]:
+        if e.name == "initial_bow":
+            q = 0.25 * float(self.sc.params.span_mm)
+            for c in self.conds:
+                q = min(q, 0.25 * float(c.get("span_mm", self.sc.params.span_mm)))
+            return max(e.lo, -q), min(e.hi, q)
+        return e.lo, e.hi
+
+    def sigmas(self, res: Mapping[str, Any], sur: gap.Surrogate) -> dict[str, np.ndarray]:
+        """Components of sigma^2 for every row (see the module docstring)."""
+        ci = self.cal_idx
+        var_sur = np.zeros(len(self.rows))
+        var_sur[ci] = res["miss"] ** 2
+        var_par = np.einsum("ij,jk,ik->i", sur.J, res["cov"], sur.J)
+        var_par[ci] = 0.0
+        return {"var_obs": self.var_obs, "var_sim": np.zeros(len(self.rows)), "var_surrogate": var_sur,
+                "var_param": var_par}
+
+    # ------------------------------------------------------------------ the whole diagnosis
+    def run(self) -> dict[str, Any]:
+        t0 = time.monotonic()
+        self._raw: list[dict] = []
+        self.y = np.array([r.y for r in self.rows])
+        self.var_obs = np.array([r.var_obs for r in self.rows])
+        self.s_obs = np.sqrt(self.var_obs)
+        self.cal_idx = np.array([i for i, r in enumerate(self.rows) if r.cond == self.cal])
+        self.held_idx = np.array([i for i, r in enumerate(self.rows) if r.cond != self.cal], dtype=int)
+        sur = self.build_surrogate()
+        base = self.calibrate(sur, None, "baseline")
+        comp = self.sigmas(base, sur)
+        sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
+        z0 = gap.standardised(self.y, base["f"], sig)
+        chi2_0 = float(np.sum(z0[self.cal_idx] ** 2))
+        k0, n_cal = len(self.params), len(self.cal_idx)
+        base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)
+        cands = [self.candidate(e, sur, base, base_fit, sig, z0) for e in self.effects]
+        ranked = sorted(cands, key=lambda c: (-(c["score"] if c["score"] is not None else -np.inf)))
+        for i, c in enumerate(ranked, 1):
+            c["rank"] = i
+        winner = next((c for c in ranked if c["identifiable"] and c["beats_baseline"]), None)
+        return self.record(sur, base, sig, comp, z0, chi2_0, ranked, winner, time.monotonic() - t0)
+
+    def candidate(self, e: fx.Effect, sur, base, base_fit, sig0, z0) -> dict[str, Any]:
+        ci, hi = self.cal_idx, self.held_idx
+        em = sur.effects[e.name]
+        probe = e.probe[-1] if e.kind == "binary" else max(e.probe, key=lambda m: abs(m - em.m0))
+        s_cal = em.fingerprint(probe)[ci]
+        r = gap.identifiability_ratio(sur.J[ci], s_cal, sig0[ci])
+        r_all = gap.identifiability_ratio(sur.J, em.fingerprint(probe), sig0)
+        moved = [self.rows[i].label for i in np.flatnonzero(np.abs(em.fingerprint(probe) / sig0) > 1.0)]
+        out: dict[str, Any] = {"effect": e.name, "kind": e.kind, "param": e.param, "unit": e.unit,
+                               "baseline_value": em.m0, "probe": probe,
+                               "r": r, "r_all_conditions": r_all, "identifiable": bool(np.isfinite(r) and r >= gap.R_MIN),
+                               "fingerprint_z": {self.rows[i].label: float(em.fingerprint(probe)[i] / sig0[i])
+                                                 for i in range(len(self.rows))},
+                               "moves": moved, "score": None, "delta_bic": None, "lr_p": None, "fitted_value": None,
+                               "gap_before": None, "gap_after": None, "shrinkage": None,
+                               "shrinkage_interval": None, "beats_baseline": False}
+        if not out["identifiable"]:
+            out["note"] = (f"not identifiable from these data: recalibrating {', '.join(self.params)} absorbs "
+                           f"{100 * (1 - (r if np.isfinite(r) else 0)):.0f} % of its fingerprint at the calibration "
+                           f"condition (r = {r:.3g} < {gap.R_MIN})")
+            return out
+        res = self.calibrate(sur, e, e.name)
+        comp = self.sigmas(res, sur)
+        sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
+        z = gap.standardised(self.y, res["f"], sig)
+        chi2 = float(np.sum(z[ci] ** 2))
+        k = len(self.params) + (0 if e.kind == "binary" else 1)
+        cf = gap.Fit(res["fit"].u, res["m"], chi2, z[ci], k, len(ci), True)
+        cmp = gap.compare(base_fit, cf)
+        out.update({"delta_bic": cmp["delta_bic"], "delta_chi2": cmp["delta_chi2"], "lr_p": cmp["lr_p"],
+                    "score": -cmp["delta_bic"], "fitted_value": res["m"], "beats_baseline": gap.beats_baseline(cmp),
+                    "chi2": chi2, "params_fitted": self._natural(res["fit"].u), "verification": res["history"],
+                    "run_dirs": res["run_dirs"],
+                    "sim": res["f"].tolist(), "z": z.tolist()})
+        if len(hi):
+            # one sigma for before and after (the baseline's), so the two gaps compare like with like
+            za = gap.standardised(self.y, res["f"], sig0)
+            gb, ga = gap.gap(z0[hi]), gap.gap(za[hi])
+            out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
+                        "shrinkage_interval": self._interval(sur, base, res, e, sig0)})
+        return out
+
+    def _interval(self, sur, base, res, e, sig0):
+        """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs."""
+        ci, hi = self.cal_idx, self.held_idx
+        m = res["m"] if res["m"] is not None else 1.0
+        sb_cal, sa_cal = base["sur_cal"], res["sur_cal"]
+        cal = gap.Surrogate(sb_cal.y0, sb_cal.u0, sb_cal.J, {e.name: self._effect_through(sb_cal, sa_cal, e, m)})
+        sb = sur.rows(hi).reanchored(base["fit"].u, base["f"][hi])
+        sa = sur.rows(hi).reanchored(res["fit"].u, res["f"][hi], e.name, m)
+        held = gap.Surrogate(sb.y0, sb.u0, sb.J, {e.name: self._effect_through(sb, sa, e, m)})
+        lo, up = gap.bootstrap_shrinkage(cal, held, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
+                                         self._m_bounds(e), n_boot=self.n_boot, prior_sd=PRIOR_SD,
+                                         u_bounds=self.bounds, rng=np.random.default_rng(20261215),
+                                         scale_held=sig0[hi])
+        return [lo, up]
+
+    @staticmethod
+    def _effect_through(sb: gap.Surrogate, sa: gap.Surrogate, e: fx.Effect, m: float) -> gap.EffectModel:
+        """The effect model shifted so that baseline-anchored surrogate + effect passes the candidate's real run."""
+        em = sa.effects[e.name]
+        shift = (sa.y0 - sb.y0)
+        # sa.y0 = y_real_e - J(u_e - u0) - delta(m): adding shift at m keeps the same slopes
+        return gap.EffectModel(em.a + (shift / (m - em.m0) if m != em.m0 else 0.0), em.b, em.m0, em.binary)
+
+    def _natural(self, u) -> dict[str, float]:
+        return {p: float(math.exp(v)) for p, v in zip(self.params, u)}
+
+    # ------------------------------------------------------------------ the record
+    def record(self, sur, base, sig, comp, z0, chi2_0, ranked, winner, wall) -> dict[str, Any]:
+        imp = gap.implausibility(z0)
+        obs = []
+        for i, r in enumerate(self.rows):
+            sim_nat = math.exp(base["f"][i]) if r.log else base["f"][i]
+            obs.append({"name": r.name, "condition": self.conds[r.cond] or {"scenario": True},
+                        "label": r.label, "segment": r.segment,
+                        "calibration": bool(r.cond == self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
+                        "n": r.n, "sim_mean": sim_nat, "sim_sd": 0.0, "z": float(z0[i]),
+                        "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items()},
+                        "implausibility": float(imp[i]), "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF)})
+        where = [o["label"] for o in obs if o["flagged"]]
+        segs = sorted({o["segment"] for o in obs if o["flagged"]})
+        notes = list(self.notes)
+        notes.append("simulation variance is 0: the bend model is deterministic (no jitter; the seed changes "
+                     "nothing), so every scatter is the physical replicates'")
+        for o in self.data.for_test(self.test):
+            if o.n > 1 and o.sd is not None and o.mean:
+                notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "
+                             f"{o.n} physical replicates; the model has no specimen-to-specimen variation")
+                break
+        if not len(self.held_idx):
+            notes.append("no held-out condition: every observation is at the calibration condition, so the "
+                         "shrinkage of the gap cannot be measured")
+        if len(self.cal_idx) <= len(self.params):
+            notes.append(f"{len(self.cal_idx)} calibration observation(s) for {len(self.params)} calibrated "
+                         f"parameters: the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect "
+                         f"that moves only these observables is absorbed (not identifiable)")
+        cause = winner["effect"] if winner else None
+        undetermined = [c["effect"] for c in ranked if not c["identifiable"]]
+        base_params = self._natural(base["fit"].u)
+        log_runs = self.pool.log.as_dict()
+        return {
+            "test": self.test, "scenario": self.sc.name, "physical": str(self.data.path),
+            "calibrated_params": self.params, "calibration_condition": self.conds[self.cal] or {"scenario": True},
+            "conditions": [c or {"scenario": True} for c in self.conds],
+            "baseline": {"params": base_params, "chi2": chi2_0, "n_cal": int(len(self.cal_idx)),
+                         "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),
+                         "verification": base["history"], "run_dirs": base["run_dirs"]},
+            "observables": obs, "where": where, "where_segments": segs,
+            "candidates": ranked, "cause": cause,
+            "not_identifiable": undetermined,
+            "fitted_value": winner["fitted_value"] if winner else None,
+            "shrinkage": winner["shrinkage"] if winner else None,
+            "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
+            "verdict": self.verdict(cause, ranked, where),
+            "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
+                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
+                           "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL},
+            "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
+        }
+
+    def verdict(self, cause, ranked, where) -> str:
+        if cause:
+            c = next(c for c in ranked if c["effect"] == cause)
+            s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
+            return (f"cause: {cause} (fitted {c['fitted_value']:g} {c['unit']}, delta BIC {c['delta_bic']:.1f}"
+                    f"{s})")
+        parts = ["cause: none beats the baseline by more than noise"]
+        ni = [c["effect"] for c in ranked if not c["identifiable"]]
+        if ni:
+            parts.append(f"not identifiable from these data: {', '.join(ni)}")
+        if where:
+            parts.append(f"unexplained gap at {', '.join(where)}")
+        return "; ".join(parts)

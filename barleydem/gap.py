@@ -1,0 +1,330 @@
+"""Statistics of the sim-to-real gap diagnosis (no engines here; :mod:`barleydem.diagnose` runs them).
+
+Notation: ``y`` physical observation means (transformed, :mod:`barleydem.observables`),
+``f`` model values, ``sigma`` the standard uncertainty of each comparison, all vectors
+over (observable, condition) pairs.
+
+Where (history matching, Craig et al. 1997; Vernon et al. 2010)
+    standardised discrepancy ``z = (y - f) / sigma`` with
+    ``sigma^2 = Var_obs + Var_sim + Var_surrogate`` (``Var_obs`` the variance of the
+    physical mean, ``Var_sim`` 0 for the deterministic bend model), implausibility
+    ``I = |z|``, flagged when ``I > 3`` (Pukelsheim's three-sigma rule).
+Which: identifiability of an unmodelled effect
+    ``r = ||(I - J J^+) s|| / ||s||`` with ``J`` the sensitivities of the calibration
+    observables to the calibrated parameters and ``s`` the effect's fingerprint, both
+    scaled by ``sigma`` (:func:`identifiability_ratio`).  ``r = 0``: recalibration absorbs
+    the effect completely.  The threshold ``R_MIN = 0.05`` is the single-column version
+    of FME's collinearity index limit of 20 (Brun et al. 2001: ``1/r`` for one column
+    against an orthonormal span).
+Recalibration and comparison
+    weighted least squares on a linearised surrogate (:class:`Surrogate`, solved by
+    :func:`scipy.optimize.least_squares`) with a Gaussian prior toward the baseline
+    parameters (``prior_sd`` in log units) that decides only what the data leave
+    undetermined; ``chi2`` is the data part.  With Gaussian errors of known variance
+    ``-2 ln L = chi2 + const``, so ``BIC = chi2 + k ln n`` (Schwarz 1978) and the
+    likelihood ratio of nested models is ``chi2_0 - chi2_1 ~ chi^2(dk)`` under the
+    baseline (Wilks 1938).
+How far it shrinks
+    ``gap = sqrt(mean z^2)`` over held-out observations, ``shrinkage = 1 - after/before``,
+    interval by a parametric bootstrap of the physical means with refits
+    (:func:`bootstrap_shrinkage`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+IMPLAUSIBILITY_CUTOFF = 3.0
+R_MIN = 0.05
+#: an effect "beats the baseline by more than noise" when its BIC is lower by at least this
+#: (Kass & Raftery 1995: a difference of 6-10 is strong evidence) and the likelihood-ratio
+#: test rejects the baseline at P_MAX
+DELTA_BIC_MIN = 6.0
+P_MAX = 0.01
+
+
+def standardised(y: np.ndarray, f: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """``(y - f) / sigma`` (nan where sigma is not positive)."""
+    y, f, sigma = (np.asarray(a, float) for a in (y, f, sigma))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sigma > 0, (y - f) / sigma, np.nan)
+
+
+def implausibility(z: np.ndarray) -> np.ndarray:
+    """History-matching implausibility ``|z|``."""
+    return np.abs(np.asarray(z, float))
+
+
+def total_sigma(var_obs, var_sim=0.0, var_surrogate=0.0) -> np.ndarray:
+    """``sqrt(Var_obs + Var_sim + Var_surrogate)``."""
+    return np.sqrt(np.asarray(var_obs, float) + np.asarray(var_sim, float) + np.asarray(var_surrogate, float))
+
+
+def identifiability_ratio(J: np.ndarray, s: np.ndarray, sigma: np.ndarray | None = None) -> float:
+    """Part of a fingerprint that recalibration cannot absorb, ``||(I - J J^+) s|| / ||s||``.
+
+    Parameters
+    ----------
+    J : (m, p) array
+        Sensitivities of the m observables to the p calibrated parameters.
+    s : (m,) array
+        The effect's fingerprint (change of the observables).
+    sigma : (m,) array, optional
+        Uncertainties; rows of J and s are divided by them first.
+
+    Returns
+    -------
+    float
+        In [0, 1]; nan for a zero fingerprint.
+    """
+    J = np.atleast_2d(np.asarray(J, float))
+    s = np.asarray(s, float)
+    if J.shape[0] != s.shape[0]:
+        J = J.T if J.shape[1] == s.shape[0] else J
+    if sigma is not None:
+        w = 1.0 / np.asarray(sigma, float)
+        J, s = J * w[:, None], s * w
+    ns = float(np.linalg.norm(s))
+    if ns == 0.0:
+        return math.nan
+    if J.size == 0:
+        return 1.0
+    resid = s - J @ (np.linalg.pinv(J) @ s)
+    return float(np.linalg.norm(resid) / ns)
+
+
+def bic(chi2: float, k: int, n: int) -> float:
+    """Schwarz's criterion for Gaussian errors of known variance, ``chi2 + k ln n``."""
+    return float(chi2 + k * math.log(max(n, 1)))
+
+
+def lr_pvalue(chi2_0: float, chi2_1: float, dk: int) -> float:
+    """P-value of the likelihood ratio ``chi2_0 - chi2_1`` against ``chi^2(dk)`` (nan for dk < 1)."""
+    if dk < 1:
+        return math.nan
+    return float(stats.chi2.sf(max(chi2_0 - chi2_1, 0.0), dk))
+
+
+def gap(z: np.ndarray) -> float:
+    """Root mean square standardised discrepancy (nan for no observations)."""
+    z = np.asarray(z, float)
+    z = z[np.isfinite(z)]
+    return float(np.sqrt(np.mean(z ** 2))) if len(z) else math.nan
+
+
+def shrinkage(before: float, after: float) -> float:
+    """``1 - after / before`` (nan when there was no gap)."""
+    return 1.0 - after / before if before > 0 else math.nan
+
+
+@dataclass
+class EffectModel:
+    """An effect's fingerprint: ``df = a dm + b dm^2`` with ``dm`` the magnitude minus its baseline."""
+
+    a: np.ndarray
+    b: np.ndarray
+    m0: float
+    binary: bool = False
+
+    @classmethod
+    def from_probes(cls, m0: float, mags, dys, binary: bool = False) -> "EffectModel":
+        """Fit through the baseline and one (linear) or two (quadratic) probe runs.
+
+        ``dys[i]`` is the observables' change at magnitude ``mags[i]``.
+        """
+        mags = [float(m) - m0 for m in mags]
+        dys = [np.asarray(d, float) for d in dys]
+        if len(mags) == 1 or binary:
+            return cls(dys[0] / mags[0], np.zeros_like(dys[0]), m0, binary)
+        (h1, h2), (d1, d2) = mags[:2], dys[:2]
+        if h1 == h2 or h1 == 0 or h2 == 0:
+            raise ValueError("probe magnitudes must differ from each other and from the baseline")
+        det = h1 * h2 * (h2 - h1)
+        a = (d1 * h2 ** 2 - d2 * h1 ** 2) / det
+        b = (d2 * h1 - d1 * h2) / det
+        return cls(a, b, m0, binary)
+
+    def delta(self, m: float) -> np.ndarray:
+        dm = float(m) - self.m0
+        return self.a * dm + self.b * dm * dm
+
+    def fingerprint(self, m: float) -> np.ndarray:
+        """Change of the observables from the baseline to magnitude ``m`` (the vector ``s``)."""
+        return self.delta(m)
+
+
+@dataclass
+class Surrogate:
+    """Linearised model around an anchor: ``f(u, m) = y0 + J (u - u0) + effect.delta(m)``.
+
+    ``u`` are the calibrated parameters in log space; rows are (observable, condition) pairs.
+    """
+
+    y0: np.ndarray
+    u0: np.ndarray
+    J: np.ndarray
+    effects: dict[str, EffectModel] = field(default_factory=dict)
+
+    def predict(self, u, effect: str | None = None, m: float | None = None) -> np.ndarray:
+        f = self.y0 + self.J @ (np.asarray(u, float) - self.u0)
+        if effect is not None:
+            f = f + self.effects[effect].delta(m)
+        return f
+
+    def reanchored(self, u_new, y_new, effect: str | None = None, m: float | None = None) -> "Surrogate":
+        """The same slopes through a real run ``y_new`` at ``(u_new, m)`` (a simplified-Newton step)."""
+        y0 = np.asarray(y_new, float) - self.J @ (np.asarray(u_new, float) - self.u0)
+        if effect is not None:
+            y0 = y0 - self.effects[effect].delta(m)
+        return Surrogate(y0, self.u0.copy(), self.J, self.effects)
+
+    def rows(self, idx) -> "Surrogate":
+        """The surrogate restricted to rows ``idx``."""
+        idx = np.asarray(idx)
+        eff = {k: EffectModel(e.a[idx], e.b[idx], e.m0, e.binary) for k, e in self.effects.items()}
+        return Surrogate(self.y0[idx], self.u0, self.J[idx], eff)
+
+
+@dataclass
+class Fit:
+    """Result of :func:`fit`."""
+
+    u: np.ndarray
+    m: float | None
+    chi2: float
+    z: np.ndarray
+    k: int
+    n: int
+    success: bool
+    message: str = ""
+
+    @property
+    def bic(self) -> float:
+        return bic(self.chi2, self.k, self.n)
+
+
+def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = None,
+        m_bounds: tuple[float, float] | None = None, prior_sd: float = 1.0,
+        u_bounds: tuple[np.ndarray, np.ndarray] | None = None, m_start: float | None = None) -> Fit:
+    """Weighted least squares of the surrogate to ``y`` over the parameters (and a magnitude).
+
+    Parameters
+    ----------
+    sur : Surrogate
+        Restricted to the rows fitted.
+    y, sigma : (n,) arrays
+    effect : str, optional
+        Fit this effect's magnitude as well (fixed at 1 for a binary effect).
+    m_bounds : (lo, hi)
+        Allowed magnitudes.
+    prior_sd : float
+        Standard deviation (log units) of the Gaussian prior of every parameter around the
+        surrogate's anchor; it only decides directions the data do not determine.
+    u_bounds : (lo, hi) arrays, optional
+        Parameter bounds in log space.
+
+    Returns
+    -------
+    Fit
+        ``chi2`` of the data (the prior excluded), ``k`` the number of fitted parameters
+        (calibrated parameters + 1 for a continuous effect).
+    """
+    y, sigma = np.asarray(y, float), np.asarray(sigma, float)
+    p = len(sur.u0)
+    eff = sur.effects.get(effect) if effect else None
+    free_m = eff is not None and not eff.binary
+    m_fixed = 1.0 if eff is not None and eff.binary else None
+
+    def unpack(x):
+        return x[:p], (x[p] if free_m else m_fixed)
+
+    def resid(x):
+        u, m = unpack(x)
+        f = sur.predict(u, effect, m) if eff is not None else sur.predict(u)
+        return np.concatenate([(y - f) / sigma, (u - sur.u0) / prior_sd])
+
+    lo = np.full(p, -np.inf) if u_bounds is None else np.asarray(u_bounds[0], float)
+    hi = np.full(p, np.inf) if u_bounds is None else np.asarray(u_bounds[1], float)
+    x0 = np.clip(sur.u0.copy(), lo + 1e-12, hi - 1e-12) if u_bounds is not None else sur.u0.copy()
+    if free_m:
+        mlo, mhi = m_bounds if m_bounds else (-np.inf, np.inf)
+        lo, hi = np.append(lo, mlo), np.append(hi, mhi)
+        starts = [m_start] if m_start is not None else _m_starts(eff, mlo, mhi)
+    else:
+        starts = [None]
+    best = None
+    for ms in starts:
+        xs = x0 if ms is None else np.append(x0, ms)
+        # several starts: the magnitude enters quadratically, so chi2 may have two minima
+        r = optimize.least_squares(resid, xs, bounds=(lo, hi), method="trf", x_scale="jac")
+        if best is None or r.cost < best.cost:
+            best = r
+    u, m = unpack(best.x)
+    f = sur.predict(u, effect, m) if eff is not None else sur.predict(u)
+    z = standardised(y, f, sigma)
+    return Fit(u, None if m is None else float(m), float(np.sum(z ** 2)), z, p + (1 if free_m else 0), len(y),
+               bool(best.success), str(best.message))
+
+
+def _m_starts(eff: EffectModel, lo: float, hi: float) -> list[float]:
+    m0 = eff.m0
+    pts = [m0]
+    for frac in (0.25, 0.75):
+        if math.isfinite(lo) and math.isfinite(hi):
+            pts.append(lo + frac * (hi - lo))
+    return [float(np.clip(p, lo, hi)) for p in pts]
+
+
+def compare(base: Fit, cand: Fit) -> dict[str, float]:
+    """Model comparison of a candidate fit against the baseline fit on the same data."""
+    d_bic = cand.bic - base.bic
+    dk = cand.k - base.k
+    p = lr_pvalue(base.chi2, cand.chi2, dk)
+    return {"delta_bic": float(d_bic), "delta_chi2": float(base.chi2 - cand.chi2), "lr_p": p, "dk": dk}
+
+
+def beats_baseline(cmp: dict[str, float]) -> bool:
+    """True when the candidate is better than the baseline by more than noise.
+
+    BIC lower by :data:`DELTA_BIC_MIN` or more, and (for a fitted magnitude) the likelihood
+    ratio significant at :data:`P_MAX`.
+    """
+    ok = cmp["delta_bic"] <= -DELTA_BIC_MIN
+    if cmp["dk"] >= 1:
+        ok = ok and cmp["lr_p"] < P_MAX
+    return bool(ok)
+
+
+def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y_held, s_held,
+                        effect: str, m_bounds, n_boot: int = 400, prior_sd: float = 1.0,
+                        u_bounds=None, rng: np.random.Generator | None = None, level: float = 0.9,
+                        scale_held=None) -> tuple[float, float]:
+    """Interval of the held-out shrinkage by a parametric bootstrap of the physical means.
+
+    Every draw replaces the physical means by ``y + sigma * N(0, 1)`` (calibration and
+    held-out rows), refits the baseline and the candidate on the calibration rows, predicts
+    the held-out rows with the surrogates (re-anchored at the real runs by the caller), and
+    computes the shrinkage.  ``s_cal``, ``s_held`` are the noise of the physical means;
+    ``scale_held`` (default ``s_held``) the sigma of the held-out gap.  Returns the central
+    ``level`` interval.
+    """
+    rng = rng or np.random.default_rng(0)
+    sh = s_held if scale_held is None else np.asarray(scale_held, float)
+    vals = []
+    for _ in range(n_boot):
+        yc = y_cal + s_cal * rng.standard_normal(len(y_cal))
+        yh = y_held + s_held * rng.standard_normal(len(y_held))
+        f0 = fit(sur_cal, yc, s_cal, prior_sd=prior_sd, u_bounds=u_bounds)
+        f1 = fit(sur_cal, yc, s_cal, effect=effect, m_bounds=m_bounds, prior_sd=prior_sd, u_bounds=u_bounds)
+        g0 = gap(standardised(yh, sur_held.predict(f0.u), sh))
+        g1 = gap(standardised(yh, sur_held.predict(f1.u, effect, f1.m if f1.m is not None else 1.0), sh))
+        vals.append(shrinkage(g0, g1))
+    vals = np.asarray(vals)
+    vals = vals[np.isfinite(vals)]
+    if not len(vals):
+        return math.nan, math.nan
+    a = 0.5 * (1.0 - level)
+    return float(np.quantile(vals, a)), float(np.quantile(vals, 1.0 - a))

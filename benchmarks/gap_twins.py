@@ -1,0 +1,104 @@
+"""Twin study of the flexible gap diagnosis: withhold an effect, diagnose, score.
+
+For every twin (one per flexible candidate at a chosen magnitude, plus a null twin) this
+writes twin data with ``barleydem synth flexible`` (true parameters off the scenario's, so
+the calibration has to move), runs ``barleydem diagnose flexible`` on it, and scores the
+diagnosis: the named cause, the flagged observables, the recovered magnitude, the
+held-out shrinkage, runs and wall time.  All runs share one run store, so the surrogate
+(anchor, Jacobian, fingerprints) is run once for all twins.
+
+Usage::
+
+    python benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \
+        --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs 2
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from barleydem.cli import main
+
+DEFAULT_TWINS = {"null": None, "tool_friction": 0.25, "initial_bow": -2.5, "solid_core": 1}
+
+
+def run_cli(args: list[str]) -> str:
+    r = CliRunner().invoke(main, args, catch_exceptions=False)
+    if r.exit_code != 0:
+        sys.exit(f"barleydem {' '.join(args)} failed ({r.exit_code}):\n{r.output}")
+    return r.output
+
+
+def main_(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="diagnose-flexible")
+    ap.add_argument("--out", type=Path, default=Path("campaigns/twins"))
+    ap.add_argument("--store", type=Path, default=Path("campaigns/store"))
+    ap.add_argument("--condition", action="append", default=None)
+    ap.add_argument("--set", dest="sets", action="append", default=None,
+                    help="the twins' true parameters (default: x7 x1.2, x9 x0.9 of the scenario's)")
+    ap.add_argument("--twins", default=",".join(DEFAULT_TWINS), help="which twins (names of DEFAULT_TWINS)")
+    ap.add_argument("--noise-cv", type=float, default=0.03)
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--bootstrap", type=int, default=300)
+    a = ap.parse_args(argv)
+    from barleydem import scenario
+
+    sc = scenario.load(a.scenario)
+    sets = a.sets or [f"normal_stiffness_N_m3={1.2 * sc.params.normal_stiffness_N_m3!r}",
+                      f"normal_strength_Pa={0.9 * sc.params.normal_strength_Pa!r}"]
+    conds = a.condition or []
+    a.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for name in a.twins.split(","):
+        mag = DEFAULT_TWINS[name]
+        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}"
+        csv = a.out / f"{tag}.csv"
+        args = ["synth", "flexible", "--scenario", a.scenario, "--store", str(a.store), "--jobs", str(a.jobs),
+                "--noise-cv", str(a.noise_cv), "--replicates", str(a.replicates), "--seed", str(a.seed),
+                "--out", str(csv)]
+        for s in sets:
+            args += ["--set", s]
+        for c in conds:
+            args += ["--condition", c]
+        if mag is not None:
+            args += ["--effect", f"{name}={mag}"]
+        t0 = time.monotonic()
+        run_cli(args)
+        t_synth = time.monotonic() - t0
+        droot = a.out / tag
+        t0 = time.monotonic()
+        run_cli(["diagnose", "flexible", "--scenario", a.scenario, "--physical", str(csv), "--store", str(a.store),
+                 "--campaign", str(droot), "--jobs", str(a.jobs), "--bootstrap", str(a.bootstrap)])
+        t_diag = time.monotonic() - t0
+        g = json.loads((droot / "gap.json").read_text())
+        truth = None if mag is None else name
+        cand = {c["effect"]: c for c in g["candidates"]}
+        base = cand.get(name) if mag is not None else None
+        m0 = base["baseline_value"] if base else None
+        rec = {"twin": name, "magnitude": mag, "cause": g["cause"], "correct": g["cause"] == truth,
+               "not_identifiable": g["not_identifiable"], "fitted_value": g["fitted_value"],
+               "shrinkage": g["shrinkage"], "shrinkage_interval": g["shrinkage_interval"],
+               "where": g["where"], "verdict": g["verdict"], "runs": g["runs"], "wall_s": g["wall_s"],
+               "wall_synth_s": round(t_synth, 1), "wall_diagnose_s": round(t_diag, 1),
+               "candidates": {k: {x: c.get(x) for x in ("r", "delta_bic", "lr_p", "fitted_value", "gap_before",
+                                                        "gap_after", "shrinkage", "identifiable", "moves")}
+                              for k, c in cand.items()}}
+        if mag is not None and g["fitted_value"] is not None and g["cause"] == name and m0 is not None:
+            # relative to the true magnitude and to the true departure from the model's assumed value
+            rec["magnitude_rel_error"] = (g["fitted_value"] - mag) / mag if mag else None
+            rec["departure_rel_error"] = (g["fitted_value"] - mag) / (mag - m0) if mag != m0 else None
+        rows.append(rec)
+        print(json.dumps({k: rec[k] for k in ("twin", "cause", "fitted_value", "shrinkage", "wall_s")}), flush=True)
+        (a.out / f"twins-cv{a.noise_cv:g}-s{a.seed}.json").write_text(json.dumps(rows, indent=2, default=str))
+
+
+if __name__ == "__main__":
+    main_()

@@ -1,0 +1,143 @@
+"""The diagnosis pipeline on an analytic stand-in for the bend model (no engine; the real twins run
+behind ``make diagnose-twin-tiny`` and benchmarks/gap_twins.py).
+
+The stand-in has the structure the diagnosis relies on and nothing more: stiffness ~ x7 / span^3,
+peak ~ x9 / span, travel and energy from both; tool friction and the bow act on the peak, the
+travel and the energy with a span dependence the parameters cannot copy; the solid core scales
+stiffness and peak only (so recalibration absorbs it exactly: not identifiable).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from barleydem import scenario
+from barleydem.cli import main
+from barleydem.diagnose import Diagnosis
+from barleydem.gap_runs import RunPool
+from barleydem.physical import read as read_physical
+
+CONDS = (30.0, 22.0, 34.0)
+
+
+def model(p) -> dict[str, float]:
+    s = p.span_mm / 30.0
+    mu, bow = p.friction_sw - 0.6, p.initial_bow_mm
+    solid = p.section == "solid"
+    k = 600.0 * (p.normal_stiffness_N_m3 / 2.5e12) / s ** 3 * (1.6 if solid else 1.0)
+    peak = 3.8 * (p.normal_strength_Pa / 1e8) / s * (1.7 if solid else 1.0)
+    peak *= (1 + 0.2 * mu * s ** 2) * (1 + 0.02 * bow + 0.006 * bow ** 2)
+    disp = 0.9e3 * peak / k * (1 - 0.15 * mu * s) * (1 - 0.04 * bow)
+    return {"stiffness_N_per_m": k, "slope_20_60_N_per_m": 1.05 * k, "peak_load_N": peak,
+            "disp_at_peak_mm": disp, "load_drop_fraction": 1.0, "energy_to_peak_mJ": 0.5 * peak * disp,
+            "bonds_broken": 6.0}
+
+
+class FakePool(RunPool):
+    def _one(self, sc, purpose):
+        rid = hashlib.sha256(json.dumps(sc.params.__dict__, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        with self._lock:
+            self.log.fresh += 1
+            self.log.by_purpose[purpose] = self.log.by_purpose.get(purpose, 0) + 1
+        return {"observables": model(sc.params), "run_id": rid, "run_dir": str(self.store / rid), "cached": False}
+
+
+def twin_csv(path, sc, effect=None, cv=0.02, n=5, seed=3):
+    rng = np.random.default_rng(seed)
+    truth = sc.with_params({"normal_stiffness_N_m3": 3.0e12, "normal_strength_Pa": 0.9e8})
+    if effect:
+        truth = truth.with_params(effect)
+    lines = ["test,span_mm,observable,replicate,value,unit"]
+    for span in CONDS:
+        obs = model(truth.with_params({"span_mm": span}).params)
+        for name in ("stiffness_N_per_m", "slope_20_60_N_per_m", "peak_load_N", "disp_at_peak_mm",
+                     "energy_to_peak_mJ"):
+            for r in range(n):
+                lines.append(f"bend,{span},{name},{r + 1},{obs[name] * math.exp(cv * rng.standard_normal())!r},")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def sc():
+    return scenario.load("diagnose-flexible")
+
+
+def diagnose(sc, tmp_path, effect=None, **kw):
+    data = read_physical(twin_csv(tmp_path / "twin.csv", sc, effect, **kw))
+    d = Diagnosis(sc, data, FakePool(tmp_path / "store", jobs=2), n_boot=60)
+    return d.run()
+
+
+def test_withheld_bow_is_named_recovered_and_shrinks_the_held_out_gap(sc, tmp_path):
+    g = diagnose(sc, tmp_path, {"initial_bow_mm": -2.5})
+    assert g["cause"] == "initial_bow"
+    assert g["fitted_value"] == pytest.approx(-2.5, rel=0.25)
+    assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] < g["shrinkage"] <= g["shrinkage_interval"][1] + 1e-9
+    assert any(w.startswith("peak_load_N@") or w.startswith("disp_at_peak_mm@") for w in g["where"])
+    solid = next(c for c in g["candidates"] if c["effect"] == "solid_core")
+    assert not solid["identifiable"] and solid["r"] < 1e-6 and "not identifiable" in solid["note"]
+    assert "solid_core" in g["not_identifiable"]
+    # the calibration condition is span 30 (the scenario's); every number comes from "runs"
+    assert g["calibration_condition"] == {"span_mm": 30.0}
+    assert g["runs"]["by_purpose"]["jacobian"] == 2 * len(CONDS)
+
+
+def test_withheld_friction_is_named(sc, tmp_path):
+    # friction hides mostly behind x9 (the peak); only its travel signature names it: low noise here
+    g = diagnose(sc, tmp_path, {"friction_sw": 0.25}, cv=0.005)
+    assert g["cause"] == "tool_friction"
+    assert g["fitted_value"] == pytest.approx(0.25, rel=0.25)
+
+
+def test_null_twin_names_no_cause(sc, tmp_path):
+    g = diagnose(sc, tmp_path, None)
+    assert g["cause"] is None and g["fitted_value"] is None
+    assert "none beats the baseline" in g["verdict"]
+    assert not g["where"]
+    base = g["baseline"]["params"]
+    assert base["normal_stiffness_N_m3"] == pytest.approx(3.0e12, rel=0.05)
+    assert base["normal_strength_Pa"] == pytest.approx(0.9e8, rel=0.05)
+
+
+def test_absorbed_solid_core_is_reported_not_identifiable_not_guessed(sc, tmp_path):
+    g = diagnose(sc, tmp_path, {"section": "solid"})
+    assert g["cause"] is None and "not identifiable from these data: solid_core" in g["verdict"]
+
+
+def test_one_observable_at_one_condition_cannot_name_anything(sc, tmp_path):
+    p = tmp_path / "one.csv"
+    p.write_text("test,span_mm,observable,replicate,value\n" + "".join(
+        f"bend,30,peak_load_N,{i},{v}\n" for i, v in enumerate([2.41, 2.52, 2.63, 2.73, 2.81], 1)))
+    d = Diagnosis(sc, read_physical(p), FakePool(tmp_path / "s1", jobs=1), n_boot=10)
+    g = d.run()
+    assert g["cause"] is None and set(g["not_identifiable"]) == {"tool_friction", "initial_bow", "solid_core"}
+    assert any("no held-out condition" in n for n in g["notes"])
+    assert any("variance gap" in n for n in g["notes"])
+    assert g["observables"][0]["z"] == pytest.approx(0.0, abs=0.05)
+
+
+def test_cli_errors_exit_2_with_the_file_row_and_column(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("test,span_mm,observable,replicate,value\nbend,30,peak_load_N,1,2.4\nbend,30,peak_load_N,2,x\n")
+    r = CliRunner().invoke(main, ["diagnose", "flexible", "--scenario", "diagnose-flexible", "--physical", str(bad),
+                                  "--store", str(tmp_path / "s")])
+    assert r.exit_code == 2 and "bad.csv: row 3: column 'value'" in r.output
+    good = twin_csv(tmp_path / "g.csv", scenario.load("diagnose-flexible"))
+    r = CliRunner().invoke(main, ["diagnose", "flexible", "--scenario", "diagnose-flexible", "--physical", str(good),
+                                  "--candidates", "tool_friction,glue", "--store", str(tmp_path / "s")])
+    assert r.exit_code == 2 and "glue" in r.output and "known: initial_bow, solid_core, tool_friction" in r.output
+    r = CliRunner().invoke(main, ["diagnose", "rigid", "--physical", str(good)])
+    assert r.exit_code == 2 and "not built yet" in r.output
+    r = CliRunner().invoke(main, ["diagnose", "flexible", "--scenario", "diagnose-flexible", "--physical", str(good),
+                                  "--calibrate-at", "span_mm=50", "--store", str(tmp_path / "s")])
+    assert r.exit_code == 2 and "no observations at that condition" in r.output
+    r = CliRunner().invoke(main, ["synth", "flexible", "--effect", "initial_bow=20", "--out", str(tmp_path / "t.csv")])
+    assert r.exit_code == 2 and "out of range" in r.output and not (tmp_path / "t.csv").exists()
+    r = CliRunner().invoke(main, ["synth", "flexible", "--condition", "speed=3", "--out", str(tmp_path / "t.csv")])
+    assert r.exit_code == 2 and "not a condition" in r.output

@@ -1,0 +1,101 @@
+"""Candidate effects: the registry, the scenario switches, and the bowed stem's geometry (no engine)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from barleydem import effects as fx
+from barleydem import scenario
+from barleydem import stem as S
+from barleydem.scenario import ScenarioError
+from barleydem.virtual.bend import BendTest, tool_heights
+
+MM = 1e-3
+TINY = str(Path(__file__).resolve().parent / "data" / "scenarios" / "tiny-flexible.toml")
+
+
+def test_registry_has_the_issue_names_and_maps_rigid_ones_to_repose_params():
+    assert set(fx.for_test("bend")) == {"tool_friction", "initial_bow", "solid_core"}
+    assert {k: e.param for k, e in fx.for_test("repose").items()} == {
+        "cohesion": "cohesion_ss_J_m3", "curvature": "curvature_radius_mm"}
+    from barleydem.virtual.bend import BendParams
+    from barleydem.virtual.repose import ReposeParams
+    for e in fx.EFFECTS.values():
+        cls = BendParams if e.test == "bend" else ReposeParams
+        assert e.param in cls.__dataclass_fields__
+    with pytest.raises(ScenarioError, match="not available yet"):
+        fx.get("length_spread", "repose")
+    with pytest.raises(ScenarioError, match="known: initial_bow, solid_core, tool_friction"):
+        fx.get("glue", "bend")
+
+
+def test_effects_switch_the_scenario_and_validate_magnitudes():
+    sc = scenario.load(TINY)
+    tf = fx.get("tool_friction", "bend")
+    assert tf.baseline(sc) == sc.params.friction_sw
+    assert tf.apply(sc, 0.2).params.friction_sw == 0.2
+    assert fx.get("initial_bow", "bend").apply(sc, -1.5).params.initial_bow_mm == -1.5
+    sol = fx.get("solid_core", "bend")
+    assert sol.apply(sc, 1).params.section == "solid" and sol.apply(sc, 0).params.section == "hollow"
+    with pytest.raises(ScenarioError, match="expected 0 or 1"):
+        sol.apply(sc, 0.5)
+    with pytest.raises(ScenarioError, match=r"out of range: allowed is \[0, 2\]"):
+        tf.apply(sc, 3.0)
+    # the bow is limited to a quarter of the span (tiny: 14 mm -> 3.5 mm), by the scenario check
+    with pytest.raises(ScenarioError, match=r"initial_bow_mm.*span_mm/4"):
+        fx.get("initial_bow", "bend").apply(sc, 4.0)
+    assert fx.parse_assignments(["initial_bow=-1"], "bend") == {"initial_bow": -1.0}
+    with pytest.raises(ScenarioError, match="expected NAME=VALUE"):
+        fx.parse_assignments(["initial_bow"], "bend")
+
+
+def _centre_line(st):
+    """Mean position of each ring's spheres (the centre line; 3 spheres per ring here)."""
+    n = st.spheres_per_ring
+    return st.positions.reshape(-1, n, 3).mean(axis=1)
+
+
+@pytest.mark.parametrize("bow", [-2.0, -0.5, 1.0, 3.0])
+def test_bowed_stem_rises_by_the_bow_over_the_supports(bow):
+    span = 30 * MM
+    straight = S.make_stem(40 * MM, 1.8 * MM, 1 * MM)
+    st = S.make_stem(40 * MM, 1.8 * MM, 1 * MM, bow=bow * MM, bow_span=span)
+    assert np.array_equal(st.bonds, straight.bonds)
+    # the ring centroid sits off the axis by the same amount in both stems (stagger), so
+    # compare the bowed centre line against the straight one at the same ring
+    c, c0 = _centre_line(st), _centre_line(straight)
+    rise = c[:, 2] - c0[:, 2]
+    mid = np.argmin(np.abs(c0[:, 0]))
+    # independent estimate: a circular arc through (+-span/2, 0) and (0, bow), at arc length x
+    k = S.bow_curvature(bow * MM, span)
+    assert k == pytest.approx(8 * bow * MM / span ** 2, rel=0.05)   # small-bow limit
+    x = c0[:, 0]
+    assert rise[mid] == pytest.approx(bow * MM - (1 - math.cos(k * x[mid])) / k, abs=1e-9)
+    sup = np.argmin(np.abs(x - 0.5 * span))
+    assert rise[sup] == pytest.approx(bow * MM - (1 - math.cos(k * x[sup])) / k, abs=2e-3 * MM)
+    assert abs(rise[mid] - bow * MM) < 0.01 * MM and abs(bow * MM - (1 - math.cos(0.5 * k * span)) / k) < 1e-12
+    # a rigid-section bend: bonds keep their length to first order in (section height x curvature)
+    assert np.max(np.abs(st.bond_lengths() / straight.bond_lengths() - 1)) < abs(k) * 0.9 * MM * 1.05
+
+
+def test_bow_limits_and_tools_against_the_bowed_stem():
+    with pytest.raises(S.StemError):
+        S.make_stem(40 * MM, 1.8 * MM, 1 * MM, bow=8 * MM, bow_span=30 * MM)
+    sc = scenario.load(TINY)
+    t = BendTest()
+    straight = t.build_stem(sc.params)
+    # on a straight stem the tools sit where they always did (surface_z); heights change only with a bow
+    assert tool_heights(straight, 0.5 * sc.params.span_mm * MM) == pytest.approx(straight.surface_z(), abs=1e-12)
+    sag = sc.with_params({"initial_bow_mm": -1.0}).params
+    st = t.build_stem(sag)
+    zlo, zhi = tool_heights(st, 0.5 * sag.span_mm * MM)
+    der = t.derived(sag, st)
+    assert der["zs"] == pytest.approx(zlo - sag.support_radius_mm * MM)
+    assert der["zi"] == pytest.approx(zhi + sag.indenter_radius_mm * MM + sag.gap_mm * MM)
+    # the sagging stem's top under the indenter is ~1 mm lower than the straight one's
+    assert straight.surface_z()[1] - zhi == pytest.approx(1.0 * MM, abs=0.05 * MM)
+    # and it is not lowest at the supports, so the supports are not at its global minimum
+    assert zlo > st.surface_z()[0] + 0.5 * MM

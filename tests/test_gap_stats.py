@@ -1,0 +1,131 @@
+"""Statistics of the gap diagnosis on synthetic residuals with known answers (no engine)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from barleydem import gap
+
+
+def test_standardised_and_implausibility():
+    z = gap.standardised([1.0, 2.0, 3.0], [1.0, 1.0, 0.0], [0.5, 0.5, 1.0])
+    assert np.allclose(z, [0.0, 2.0, 3.0])
+    assert np.allclose(gap.implausibility([-4.0, 2.0]), [4.0, 2.0])
+    assert np.isnan(gap.standardised([1.0], [0.0], [0.0])[0])
+    assert np.allclose(gap.total_sigma([9.0], [0.0], [16.0]), [5.0])
+
+
+def test_identifiability_ratio_known_geometry():
+    J = np.array([[1.0], [0.0], [0.0]])
+    assert gap.identifiability_ratio(J, np.array([2.0, 0.0, 0.0])) == pytest.approx(0.0, abs=1e-12)
+    assert gap.identifiability_ratio(J, np.array([0.0, 3.0, 0.0])) == pytest.approx(1.0)
+    assert gap.identifiability_ratio(J, np.array([1.0, 1.0, 0.0])) == pytest.approx(1 / math.sqrt(2))
+    # scaling by the uncertainties changes the geometry: a precise second row dominates
+    r = gap.identifiability_ratio(J, np.array([1.0, 1.0, 0.0]), sigma=np.array([1.0, 0.1, 1.0]))
+    assert r == pytest.approx(10 / math.sqrt(101))
+    # two parameters spanning the fingerprint absorb it; no parameters absorb nothing
+    J2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    assert gap.identifiability_ratio(J2, np.array([0.3, -0.7, 0.0])) == pytest.approx(0.0, abs=1e-12)
+    assert gap.identifiability_ratio(np.zeros((3, 0)), np.array([1.0, 0, 0])) == 1.0
+    assert math.isnan(gap.identifiability_ratio(J, np.zeros(3)))
+
+
+def test_effect_model_through_two_probes_is_the_quadratic():
+    a, b, m0 = np.array([1.0, -2.0]), np.array([0.5, 0.0]), 0.6
+    truth = lambda m: a * (m - m0) + b * (m - m0) ** 2  # noqa: E731
+    em = gap.EffectModel.from_probes(m0, [0.2, 1.0], [truth(0.2), truth(1.0)])
+    assert np.allclose(em.a, a) and np.allclose(em.b, b)
+    assert np.allclose(em.delta(1.7), truth(1.7))
+    lin = gap.EffectModel.from_probes(0.0, [1.0], [np.array([3.0])], binary=True)
+    assert lin.delta(1.0)[0] == 3.0 and lin.binary
+    with pytest.raises(ValueError):
+        gap.EffectModel.from_probes(0.0, [1.0, 1.0], [np.zeros(1), np.zeros(1)])
+
+
+def _linear_world(rng, n=7, p=2):
+    J = rng.normal(size=(n, p))
+    y0 = rng.normal(size=n)
+    a = rng.normal(size=n)
+    b = 0.3 * rng.normal(size=n)
+    sur = gap.Surrogate(y0, np.zeros(p), J, {"e": gap.EffectModel(a, b, 0.0)})
+    return sur
+
+
+def test_fit_recovers_parameters_and_magnitude_without_noise():
+    rng = np.random.default_rng(3)
+    sur = _linear_world(rng)
+    u_true, m_true = np.array([0.4, -0.2]), 0.8
+    y = sur.predict(u_true, "e", m_true)
+    s = np.full(len(y), 0.01)
+    f = gap.fit(sur, y, s, effect="e", m_bounds=(-2, 2), prior_sd=100.0)
+    assert np.allclose(f.u, u_true, atol=1e-5) and f.m == pytest.approx(m_true, abs=1e-5)
+    assert f.chi2 < 1e-6 and f.k == 3 and f.n == 7
+    f0 = gap.fit(sur, y, s, prior_sd=100.0)
+    assert f0.chi2 > 100 and f0.k == 2
+
+
+def test_prior_decides_only_the_undetermined_direction():
+    # one observation, two parameters: the data fix u0 + u1; the prior splits it evenly
+    sur = gap.Surrogate(np.zeros(1), np.zeros(2), np.array([[1.0, 1.0]]))
+    f = gap.fit(sur, np.array([1.0]), np.array([1e-3]), prior_sd=1.0)
+    assert f.u.sum() == pytest.approx(1.0, abs=1e-5) and f.u[0] == pytest.approx(f.u[1], abs=1e-6)
+
+
+def test_bic_and_likelihood_ratio_known_values():
+    assert gap.bic(10.0, 2, 7) == pytest.approx(10 + 2 * math.log(7))
+    assert gap.lr_pvalue(5.0, 5.0 - 3.841458820694124, 1) == pytest.approx(0.05, rel=1e-6)
+    assert math.isnan(gap.lr_pvalue(5.0, 1.0, 0))
+    base = gap.Fit(np.zeros(2), None, 20.0, np.zeros(7), 2, 7, True)
+    cand = gap.Fit(np.zeros(2), 1.0, 2.0, np.zeros(7), 3, 7, True)
+    cmp = gap.compare(base, cand)
+    assert cmp["delta_bic"] == pytest.approx(-18 + math.log(7))
+    assert cmp["lr_p"] == pytest.approx(2.2090496998585482e-05, rel=1e-6) and gap.beats_baseline(cmp)
+    weak = gap.compare(base, gap.Fit(np.zeros(2), 1.0, 17.0, np.zeros(7), 3, 7, True))
+    assert not gap.beats_baseline(weak)
+
+
+def test_null_data_rarely_beat_the_baseline_and_a_real_effect_does():
+    rng = np.random.default_rng(11)
+    sur = _linear_world(rng)
+    s = np.full(7, 1.0)
+    u_true = np.array([0.3, 0.1])
+    false_pos, hits = 0, 0
+    n = 200
+    for _ in range(n):
+        y = sur.predict(u_true) + rng.standard_normal(7)
+        f0 = gap.fit(sur, y, s, prior_sd=100.0)
+        f1 = gap.fit(sur, y, s, effect="e", m_bounds=(-3, 3), prior_sd=100.0)
+        false_pos += gap.beats_baseline(gap.compare(f0, f1))
+        y = sur.predict(u_true, "e", 2.0) + rng.standard_normal(7)
+        f0 = gap.fit(sur, y, s, prior_sd=100.0)
+        f1 = gap.fit(sur, y, s, effect="e", m_bounds=(-3, 3), prior_sd=100.0)
+        hits += gap.beats_baseline(gap.compare(f0, f1))
+    # chi2(1) above 6 + ln 7 = 7.95 has probability 0.005; quadratic fits leave some slack
+    assert false_pos / n < 0.03
+    assert hits / n > 0.8
+
+
+def test_gap_and_shrinkage():
+    assert gap.gap([3.0, -4.0]) == pytest.approx(math.sqrt(12.5))
+    assert math.isnan(gap.gap([]))
+    assert gap.shrinkage(4.0, 1.0) == pytest.approx(0.75)
+    assert math.isnan(gap.shrinkage(0.0, 1.0))
+
+
+def test_bootstrap_interval_brackets_the_true_shrinkage():
+    rng = np.random.default_rng(5)
+    sur = _linear_world(rng, n=14)
+    cal, held = sur.rows(np.arange(7)), sur.rows(np.arange(7, 14))
+    y = sur.predict(np.zeros(2), "e", 3.0)
+    s = np.full(14, 0.05)
+    f0 = gap.fit(cal, y[:7], s[:7], prior_sd=100.0)
+    f1 = gap.fit(cal, y[:7], s[:7], effect="e", m_bounds=(-5, 5), prior_sd=100.0)
+    g0 = gap.gap(gap.standardised(y[7:], held.predict(f0.u), s[7:]))
+    g1 = gap.gap(gap.standardised(y[7:], held.predict(f1.u, "e", f1.m), s[7:]))
+    point = gap.shrinkage(g0, g1)
+    assert point > 0.99  # noise-free data of the true model: the effect removes the whole gap
+    lo, hi = gap.bootstrap_shrinkage(cal, held, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5), n_boot=100,
+                                     prior_sd=100.0, rng=np.random.default_rng(1))
+    assert lo < hi and lo > 0.7 and hi <= 1.0
