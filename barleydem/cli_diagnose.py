@@ -34,8 +34,8 @@ TESTS = {"flexible": "bend", "rigid": "repose"}
               help="Candidate effects (default: all of the test: tool_friction, initial_bow, solid_core).")
 @click.option("--calibrate", "calibrate", default="", metavar="p,q",
               help="Calibrated parameters (names or factor ids; default: x7 normal stiffness, x9 normal strength).")
-@click.option("--calibrate-at", "calibrate_at", default="", metavar="KEY=VALUE[,KEY=VALUE]",
-              help="Calibration condition (default: the scenario's own).")
+@click.option("--calibrate-at", "calibrate_at", multiple=True, metavar="KEY=VALUE[,KEY=VALUE]",
+              help="A calibration condition (repeatable; default: the scenario's own); the rest are held out.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Output folder for gap.json and report.md (default: campaigns/diagnose-<scenario>-<data>).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -61,7 +61,7 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, calibrate
         names = [c.strip() for c in candidates.split(",") if c.strip()]
         for n in names:
             fx.get(n, test, "--candidates")
-        at = parse_conditions([calibrate_at], test)[0] if calibrate_at else None
+        at = parse_conditions(calibrate_at, test) if calibrate_at else None
         cal = [c.strip() for c in calibrate.split(",") if c.strip()] or None
         root = campaign_dir or Path("campaigns") / f"diagnose-{sc.name}-{physical.stem}"
         pool = RunPool(store or Path("campaigns/store"), jobs or os.cpu_count() or 1,

@@ -32,8 +32,12 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
 6. **How far.**  Held-out gap (RMS z over the other conditions) before / after, shrinkage
    and a bootstrap interval (:func:`barleydem.gap.bootstrap_shrinkage`).
 
-The calibration uses only the calibration condition; the other conditions are held out,
-so the shrinkage is an out-of-sample test of the chosen effect.
+The calibration uses only the calibration condition(s) (default: the scenario's own;
+``--calibrate-at`` names one or more); the other conditions are held out, so the shrinkage
+is an out-of-sample test of the chosen effect.  Identification draws only on the
+calibration conditions: an effect whose fingerprint there is a combination of the
+parameters' is not identifiable even if the held-out conditions would tell it apart
+(calibrating on two conditions is the remedy, at the price of fewer held-out ones).
 """
 from __future__ import annotations
 
@@ -137,7 +141,7 @@ class Diagnosis:
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
     def __init__(self, sc, data: PhysicalData, pool: RunPool, candidates: Sequence[str] | None = None,
-                 calibrated: Sequence[str] | None = None, calibrate_at: Mapping[str, float] | None = None,
+                 calibrated: Sequence[str] | None = None, calibrate_at: Sequence[Mapping[str, float]] | None = None,
                  n_boot: int = 300) -> None:
         self.sc = sc
         self.test = sc.test
@@ -160,26 +164,31 @@ class Diagnosis:
             if not hasattr(sc.params, p):
                 raise DiagnosisError(f"--calibrate: {p!r} is not a parameter of the {self.test} test")
         self.rows, self.conds = build_rows(sc, data, self.test, self.notes)
-        self.cal = self._calibration_condition(calibrate_at)
+        self.cal = self._calibration_conditions(calibrate_at)
         self.n_boot = n_boot
         self.u0 = np.array([math.log(float(getattr(sc.params, p))) for p in self.params])
         self.bounds = self._bounds()
 
     # ------------------------------------------------------------------ set-up
-    def _calibration_condition(self, at: Mapping[str, float] | None) -> int:
-        if at:
-            want, _ = model_conditions(self.test, self.sc, dict(at))
-            for i, c in enumerate(self.conds):
-                if all(math.isclose(c.get(k, getattr(self.sc.params, k)), v) for k, v in want.items()):
-                    return i
-            raise DiagnosisError(f"--calibrate-at {_cond_label(dict(at))}: no observations at that condition; "
-                                 f"the data have {', '.join(_cond_label(c) for c in self.conds)}")
+    def _calibration_conditions(self, at: Sequence[Mapping[str, float]] | None) -> list[int]:
+        """Indices of the calibration conditions (``at``; default the scenario's own condition)."""
+        out = []
+        for one in at or []:
+            want, _ = model_conditions(self.test, self.sc, dict(one))
+            hit = [i for i, c in enumerate(self.conds)
+                   if all(math.isclose(c.get(k, getattr(self.sc.params, k)), v) for k, v in want.items())]
+            if not hit:
+                raise DiagnosisError(f"--calibrate-at {_cond_label(dict(one))}: no observations at that condition; "
+                                     f"the data have {', '.join(_cond_label(c) for c in self.conds)}")
+            out += [i for i in hit if i not in out]
+        if out:
+            return out
         # default: the condition of the scenario itself, else the one with most observations
         for i, c in enumerate(self.conds):
             if all(math.isclose(v, getattr(self.sc.params, k)) for k, v in c.items()):
-                return i
+                return [i]
         counts = [sum(r.cond == i for r in self.rows) for i in range(len(self.conds))]
-        return int(np.argmax(counts))
+        return [int(np.argmax(counts))]
 
     def _bounds(self):
         from .campaign import param_limits
@@ -276,8 +285,9 @@ class Diagnosis:
         for step in range(MAX_CORRECTIONS + 1):
             m = f.m if effect is not None else None
             pred = sc.predict(f.u, name, m) if effect else sc.predict(f.u)
-            real = self.evaluate([(f.u, self.cal, effect, m, f"verify {label}")], f"verify {label}")[0][ci]
-            dirs = {self.cal: self._last_dirs[0]}
+            real = self._combine(self.evaluate([(f.u, c, effect, m, f"verify {label}") for c in self.cal],
+                                               f"verify {label}"))[ci]
+            dirs = dict(zip(self.cal, self._last_dirs))
             miss = real - pred
             history.append({"u": f.u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
             if np.all(np.abs(miss) <= MISS_TOL * s) or step == MAX_CORRECTIONS:
@@ -286,7 +296,7 @@ class Diagnosis:
             f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds,
                         m_start=m)
         m = f.m if effect is not None else None
-        others = [c for c in range(len(self.conds)) if c != self.cal]
+        others = [c for c in range(len(self.conds)) if c not in self.cal]
         vals = self.evaluate([(f.u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}")
         dirs.update({c: d for c, d in zip(others, self._last_dirs if others else [])})
         f_all = self._combine(vals)
@@ -325,8 +335,8 @@ class Diagnosis:
         self.y = np.array([r.y for r in self.rows])
         self.var_obs = np.array([r.var_obs for r in self.rows])
         self.s_obs = np.sqrt(self.var_obs)
-        self.cal_idx = np.array([i for i, r in enumerate(self.rows) if r.cond == self.cal])
-        self.held_idx = np.array([i for i, r in enumerate(self.rows) if r.cond != self.cal], dtype=int)
+        self.cal_idx = np.array([i for i, r in enumerate(self.rows) if r.cond in self.cal])
+        self.held_idx = np.array([i for i, r in enumerate(self.rows) if r.cond not in self.cal], dtype=int)
         sur = self.build_surrogate()
         base = self.calibrate(sur, None, "baseline")
         comp = self.sigmas(base, sur)
@@ -418,7 +428,7 @@ class Diagnosis:
             sim_nat = math.exp(base["f"][i]) if r.log else base["f"][i]
             obs.append({"name": r.name, "condition": self.conds[r.cond] or {"scenario": True},
                         "label": r.label, "segment": r.segment,
-                        "calibration": bool(r.cond == self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
+                        "calibration": bool(r.cond in self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
                         "n": r.n, "sim_mean": sim_nat, "sim_sd": 0.0, "z": float(z0[i]),
                         "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items()},
                         "implausibility": float(imp[i]), "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF)})
@@ -445,7 +455,8 @@ class Diagnosis:
         log_runs = self.pool.log.as_dict()
         return {
             "test": self.test, "scenario": self.sc.name, "physical": str(self.data.path),
-            "calibrated_params": self.params, "calibration_condition": self.conds[self.cal] or {"scenario": True},
+            "calibrated_params": self.params, "calibration_condition": self.conds[self.cal[0]] or {"scenario": True},
+            "calibration_conditions": [self.conds[c] or {"scenario": True} for c in self.cal],
             "conditions": [c or {"scenario": True} for c in self.conds],
             "baseline": {"params": base_params, "chi2": chi2_0, "n_cal": int(len(self.cal_idx)),
                          "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),

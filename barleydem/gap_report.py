@@ -146,7 +146,7 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
     curves = _fig_curves(rec, fig_dir / "curves.png")
     L = [f"# Gap diagnosis: {rec['test']} ({rec['scenario']})", "",
          f"Physical data: `{rec['physical']}`. Calibrated: {', '.join(rec['calibrated_params'])} at "
-         f"{_cond(rec['calibration_condition'])}; the other conditions are held out.", "",
+         f"{'; '.join(_cond(c) for c in rec['calibration_conditions'])}; the other conditions are held out.", "",
          f"**{rec['verdict']}**", "",
          "## Where", "", "![discrepancy](report/discrepancy.png)", "",
          "| observable@condition | segment | physical mean | sd | n | model | z | implausibility | flagged |",

@@ -48,6 +48,9 @@ def main_(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--bootstrap", type=int, default=300)
+    ap.add_argument("--calibrate-at", dest="cal_at", action="append", default=None,
+                    help="calibration condition(s) of the diagnosis (default: the scenario's own)")
+    ap.add_argument("--tag", default="", help="suffix of the output names (e.g. a calibration variant)")
     a = ap.parse_args(argv)
     from barleydem import scenario
 
@@ -59,7 +62,7 @@ def main_(argv=None) -> None:
     rows = []
     for name in a.twins.split(","):
         mag = DEFAULT_TWINS[name]
-        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}"
+        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}{a.tag}"
         csv = a.out / f"{tag}.csv"
         args = ["synth", "flexible", "--scenario", a.scenario, "--store", str(a.store), "--jobs", str(a.jobs),
                 "--noise-cv", str(a.noise_cv), "--replicates", str(a.replicates), "--seed", str(a.seed),
@@ -75,8 +78,11 @@ def main_(argv=None) -> None:
         t_synth = time.monotonic() - t0
         droot = a.out / tag
         t0 = time.monotonic()
-        run_cli(["diagnose", "flexible", "--scenario", a.scenario, "--physical", str(csv), "--store", str(a.store),
-                 "--campaign", str(droot), "--jobs", str(a.jobs), "--bootstrap", str(a.bootstrap)])
+        dargs = ["diagnose", "flexible", "--scenario", a.scenario, "--physical", str(csv), "--store", str(a.store),
+                 "--campaign", str(droot), "--jobs", str(a.jobs), "--bootstrap", str(a.bootstrap)]
+        for c in a.cal_at or []:
+            dargs += ["--calibrate-at", c]
+        run_cli(dargs)
         t_diag = time.monotonic() - t0
         g = json.loads((droot / "gap.json").read_text())
         truth = None if mag is None else name
@@ -97,7 +103,7 @@ def main_(argv=None) -> None:
             rec["departure_rel_error"] = (g["fitted_value"] - mag) / (mag - m0) if mag != m0 else None
         rows.append(rec)
         print(json.dumps({k: rec[k] for k in ("twin", "cause", "fitted_value", "shrinkage", "wall_s")}), flush=True)
-        (a.out / f"twins-cv{a.noise_cv:g}-s{a.seed}.json").write_text(json.dumps(rows, indent=2, default=str))
+        (a.out / f"twins-cv{a.noise_cv:g}-s{a.seed}{a.tag}.json").write_text(json.dumps(rows, indent=2, default=str))
 
 
 if __name__ == "__main__":

@@ -141,3 +141,14 @@ def test_cli_errors_exit_2_with_the_file_row_and_column(tmp_path):
     assert r.exit_code == 2 and "out of range" in r.output and not (tmp_path / "t.csv").exists()
     r = CliRunner().invoke(main, ["synth", "flexible", "--condition", "speed=3", "--out", str(tmp_path / "t.csv")])
     assert r.exit_code == 2 and "not a condition" in r.output
+
+
+def test_two_calibration_conditions_leave_one_held_out(sc, tmp_path):
+    data = read_physical(twin_csv(tmp_path / "twin.csv", sc, {"initial_bow_mm": -2.5}))
+    d = Diagnosis(sc, data, FakePool(tmp_path / "store", jobs=2), n_boot=20,
+                  calibrate_at=[{"span_mm": 30.0}, {"span_mm": 22.0}])
+    g = d.run()
+    assert g["calibration_conditions"] == [{"span_mm": 30.0}, {"span_mm": 22.0}]
+    held = [o for o in g["observables"] if not o["calibration"]]
+    assert held and all(o["condition"] == {"span_mm": 34.0} for o in held)
+    assert g["cause"] == "initial_bow" and g["baseline"]["n_cal"] == 10
