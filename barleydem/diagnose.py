@@ -28,7 +28,9 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
 5. **Which.**  Per candidate: identifiability ratio ``r`` at the calibration condition;
    if identifiable, recalibration with the magnitude as an extra parameter (binary
    effects: switched on, parameters refitted), real verification as in 3, and the model
-   comparison (BIC, likelihood ratio) on the calibration observations.
+   comparison (BIC, likelihood ratio) on the calibration observations, with the real runs'
+   chi-square under the physical noise alone (a candidate whose verification did not
+   converge is penalised, never helped, by its surrogate's miss).
 6. **How far.**  Held-out gap (RMS z over the other conditions) before / after, shrinkage
    and a bootstrap interval (:func:`barleydem.gap.bootstrap_shrinkage`).
 
@@ -305,6 +307,11 @@ class Diagnosis:
         return {"fit": f, "f": f_all, "miss": miss, "history": history, "cov": cov, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
 
+    def _chi2(self, f) -> float:
+        """Chi-square of real-run values ``f`` at the calibration rows with the physical noise."""
+        ci = self.cal_idx
+        return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
+
     def _param_cov(self, sur, ci, s, effect, m) -> np.ndarray:
         J = sur.J[ci] / s[:, None]
         A = J.T @ J + np.eye(J.shape[1]) / PRIOR_SD ** 2
@@ -342,7 +349,9 @@ class Diagnosis:
         comp = self.sigmas(base, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z0 = gap.standardised(self.y, base["f"], sig)
-        chi2_0 = float(np.sum(z0[self.cal_idx] ** 2))
+        # the model comparison uses the physical noise only: the real runs are the model's values, and
+        # inflating sigma by a surrogate miss would favour a candidate whose verification did not converge
+        chi2_0 = self._chi2(base["f"])
         k0, n_cal = len(self.params), len(self.cal_idx)
         base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)
         cands = [self.candidate(e, sur, base, base_fit, sig, z0) for e in self.effects]
@@ -377,7 +386,7 @@ class Diagnosis:
         comp = self.sigmas(res, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)
-        chi2 = float(np.sum(z[ci] ** 2))
+        chi2 = self._chi2(res["f"])
         k = len(self.params) + (0 if e.kind == "binary" else 1)
         cf = gap.Fit(res["fit"].u, res["m"], chi2, z[ci], k, len(ci), True)
         cmp = gap.compare(base_fit, cf)
