@@ -368,13 +368,16 @@ class Diagnosis:
         s_cal = em.fingerprint(probe)[ci]
         r = gap.identifiability_ratio(sur.J[ci], s_cal, sig0[ci])
         r_all = gap.identifiability_ratio(sur.J, em.fingerprint(probe), sig0)
-        moved = [self.rows[i].label for i in np.flatnonzero(np.abs(em.fingerprint(probe) / sig0) > 1.0)]
+        fp = em.fingerprint(probe)
+        moved = [self.rows[i].label for i in np.flatnonzero(np.abs(fp / sig0) > 1.0)]
+        # the change in the observable's own terms: percent for log-compared ones
+        change = {r.label: (100.0 * math.expm1(fp[i]) if r.log else float(fp[i])) for i, r in enumerate(self.rows)}
         out: dict[str, Any] = {"effect": e.name, "kind": e.kind, "param": e.param, "unit": e.unit,
                                "baseline_value": em.m0, "probe": probe,
                                "r": r, "r_all_conditions": r_all, "identifiable": bool(np.isfinite(r) and r >= gap.R_MIN),
                                "fingerprint_z": {self.rows[i].label: float(em.fingerprint(probe)[i] / sig0[i])
                                                  for i in range(len(self.rows))},
-                               "moves": moved, "score": None, "delta_bic": None, "lr_p": None, "fitted_value": None,
+                               "moves": moved, "change_at_probe": change, "score": None, "delta_bic": None, "lr_p": None, "fitted_value": None,
                                "gap_before": None, "gap_after": None, "shrinkage": None,
                                "shrinkage_interval": None, "beats_baseline": False}
         if not out["identifiable"]:
@@ -458,6 +461,7 @@ class Diagnosis:
             notes.append(f"{len(self.cal_idx)} calibration observation(s) for {len(self.params)} calibrated "
                          f"parameters: the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect "
                          f"that moves only these observables is absorbed (not identifiable)")
+        notes += self.scope_notes(ranked, z0)
         cause = winner["effect"] if winner else None
         undetermined = [c["effect"] for c in ranked if not c["identifiable"]]
         base_params = self._natural(base["fit"].u)
@@ -482,6 +486,24 @@ class Diagnosis:
                            "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL},
             "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
         }
+
+    def scope_notes(self, ranked, z0) -> list[str]:
+        """What these data can and cannot tell, in words (for data with few observables or conditions)."""
+        names = sorted({r.name for r in self.rows})
+        out = []
+        if len(names) == 1 and len(self.conds) == 1:
+            r = self.rows[0]
+            out.append(f"these data can tell whether the calibrated model matches the mean {r.name} at "
+                       f"{_cond_label(self.conds[0])} (z = {z0[0]:.2f}) and how far the physical replicates scatter; "
+                       f"they cannot tell where else the model is wrong (no other observable, no other condition) "
+                       f"nor which effect is missing: recalibrating {', '.join(self.params)} matches any change of "
+                       f"one number, so every candidate is absorbed")
+            for c in ranked:
+                ch = c.get("change_at_probe", {}).get(r.label)
+                if ch is not None:
+                    out.append(f"{c['effect']} at {c['probe']:g} {c['unit']} would move {r.name} by {ch:+.1f}"
+                               f"{' %' if r.log else ''} at the scenario's parameters; recalibration absorbs it")
+        return out
 
     def verdict(self, cause, ranked, where) -> str:
         if cause:
