@@ -359,6 +359,11 @@ class Diagnosis:
         for i, c in enumerate(ranked, 1):
             c["rank"] = i
         winner = next((c for c in ranked if c["identifiable"] and c["beats_baseline"]), None)
+        if winner:
+            # candidates the calibration data cannot tell from the winner (BIC within the evidence threshold)
+            winner["ambiguous_with"] = [c["effect"] for c in ranked if c is not winner and c["beats_baseline"]
+                                        and c["score"] is not None
+                                        and winner["score"] - c["score"] < gap.DELTA_BIC_MIN]
         return self.record(sur, base, sig, comp, z0, chi2_0, ranked, winner, time.monotonic() - t0)
 
     def candidate(self, e: fx.Effect, sur, base, base_fit, sig0, z0) -> dict[str, Any]:
@@ -403,6 +408,7 @@ class Diagnosis:
             za = gap.standardised(self.y, res["f"], sig0)
             gb, ga = gap.gap(z0[hi]), gap.gap(za[hi])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
+                        "rms_z_before": gap.rms(z0[hi]), "rms_z_after": gap.rms(za[hi]),
                         "shrinkage_interval": self._interval(sur, base, res, e, sig0)})
         return out
 
@@ -477,6 +483,7 @@ class Diagnosis:
             "observables": obs, "where": where, "where_segments": segs,
             "candidates": ranked, "cause": cause,
             "not_identifiable": undetermined,
+            "ambiguous_with": winner["ambiguous_with"] if winner else [],
             "fitted_value": winner["fitted_value"] if winner else None,
             "shrinkage": winner["shrinkage"] if winner else None,
             "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
@@ -509,8 +516,12 @@ class Diagnosis:
         if cause:
             c = next(c for c in ranked if c["effect"] == cause)
             s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
+            amb = ""
+            if c.get("ambiguous_with"):
+                amb = (f"; the calibration data barely tell it from {', '.join(c['ambiguous_with'])} "
+                       f"(delta BIC within {gap.DELTA_BIC_MIN:g})")
             return (f"cause: {cause} (fitted {c['fitted_value']:g} {c['unit']}, delta BIC {c['delta_bic']:.1f}"
-                    f"{s})")
+                    f"{s}{amb})")
         parts = ["cause: none beats the baseline by more than noise"]
         ni = [c["effect"] for c in ranked if not c["identifiable"]]
         if ni:

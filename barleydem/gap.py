@@ -25,7 +25,8 @@ Recalibration and comparison
     likelihood ratio of nested models is ``chi2_0 - chi2_1 ~ chi^2(dk)`` under the
     baseline (Wilks 1938).
 How far it shrinks
-    ``gap = sqrt(mean z^2)`` over held-out observations, ``shrinkage = 1 - after/before``,
+    ``gap = sqrt(max(mean z^2 - 1, 0))`` over held-out observations (the discrepancy beyond
+    noise, :func:`gap`; the raw RMS is :func:`rms`), ``shrinkage = 1 - after/before``,
     interval by a parametric bootstrap of the physical means with refits
     (:func:`bootstrap_shrinkage`).
 """
@@ -108,11 +109,23 @@ def lr_pvalue(chi2_0: float, chi2_1: float, dk: int) -> float:
     return float(stats.chi2.sf(max(chi2_0 - chi2_1, 0.0), dk))
 
 
-def gap(z: np.ndarray) -> float:
+def rms(z: np.ndarray) -> float:
     """Root mean square standardised discrepancy (nan for no observations)."""
     z = np.asarray(z, float)
     z = z[np.isfinite(z)]
     return float(np.sqrt(np.mean(z ** 2))) if len(z) else math.nan
+
+
+def gap(z: np.ndarray) -> float:
+    """The gap beyond noise, ``sqrt(max(mean z^2 - 1, 0))`` (nan for no observations).
+
+    With sigma holding every uncertainty, a model without discrepancy has ``E[z^2] = 1``;
+    the RMS z of such a model is ~1, not 0, so a shrinkage of the raw RMS could never
+    reach 1 and would mostly measure the noise.  The excess ``mean z^2 - 1`` is the part
+    of the squared discrepancy the noise does not explain.
+    """
+    m = rms(z)
+    return float(math.sqrt(max(m * m - 1.0, 0.0))) if math.isfinite(m) else math.nan
 
 
 def shrinkage(before: float, after: float) -> float:

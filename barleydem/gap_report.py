@@ -166,6 +166,9 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
         L.append(f"| {c['rank']} | {c['effect']} | {'yes' if c['identifiable'] else 'no'} ({_fmt(c['r'], '.3f')}) "
                  f"| {_fmt(c['fitted_value'])} | {_fmt(c['delta_bic'], '.1f')} | {_fmt(c['lr_p'], '.2g')} "
                  f"| {_fmt(c['gap_before'], '.2f')} | {_fmt(c['gap_after'], '.2f')} | {_fmt(c['shrinkage'], '.2f')}{ivs} |")
+    L.append("")
+    L.append("gap = sqrt(max(mean z^2 - 1, 0)) over the held-out observations, the discrepancy beyond noise "
+             "(a model without discrepancy has mean z^2 = 1); the raw RMS z is in gap.json (rms_z_before/after).")
     for c in rec["candidates"]:
         if c.get("note"):
             L.append(f"- {c['effect']}: {c['note']}")

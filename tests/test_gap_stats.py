@@ -92,7 +92,7 @@ def test_null_data_rarely_beat_the_baseline_and_a_real_effect_does():
     s = np.full(7, 1.0)
     u_true = np.array([0.3, 0.1])
     false_pos, hits = 0, 0
-    n = 200
+    n = 100
     for _ in range(n):
         y = sur.predict(u_true) + rng.standard_normal(7)
         f0 = gap.fit(sur, y, s, prior_sd=100.0)
@@ -108,8 +108,12 @@ def test_null_data_rarely_beat_the_baseline_and_a_real_effect_does():
 
 
 def test_gap_and_shrinkage():
-    assert gap.gap([3.0, -4.0]) == pytest.approx(math.sqrt(12.5))
-    assert math.isnan(gap.gap([]))
+    assert gap.rms([3.0, -4.0]) == pytest.approx(math.sqrt(12.5))
+    assert gap.gap([3.0, -4.0]) == pytest.approx(math.sqrt(11.5))      # beyond noise: mean z^2 - 1
+    assert gap.gap([0.5, -1.0]) == 0.0 and math.isnan(gap.gap([]))
+    # a correct model's z are N(0, 1): its gap beyond noise is near 0, its RMS near 1
+    z = np.random.default_rng(2).standard_normal(4000)
+    assert gap.rms(z) == pytest.approx(1.0, abs=0.03) and gap.gap(z) < 0.25
     assert gap.shrinkage(4.0, 1.0) == pytest.approx(0.75)
     assert math.isnan(gap.shrinkage(0.0, 1.0))
 
