@@ -55,7 +55,7 @@ def _fig_discrepancy(rec, path: Path) -> None:
         ax.axvline(x, color="k", ls="--", lw=0.8)
     ax.set_yticks(range(len(obs)), labels, fontsize=7)
     ax.invert_yaxis()
-    ax.set_xlabel("standardised discrepancy z = (physical - model) / sigma (calibrated baseline)")
+    ax.set_xlabel("z = (physical - model) / sigma, calibrated baseline", fontsize=8)
     ax.set_title("where: blue calibration condition, grey held-out, red flagged (|z| > 3)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
