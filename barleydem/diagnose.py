@@ -508,7 +508,7 @@ class Diagnosis:
             for c in ranked:
                 ch = c.get("change_at_probe", {}).get(r.label)
                 if ch is not None:
-                    out.append(f"{c['effect']} at {c['probe']:g} {c['unit']} would move {r.name} by {ch:+.1f}"
+                    out.append(f"{c['effect']} at {c['probe']:g}{' ' + c['unit'] if c['unit'] else ''} would move {r.name} by {ch:+.1f}"
                                f"{' %' if r.log else ''} at the scenario's parameters; recalibration absorbs it")
         return out
 
