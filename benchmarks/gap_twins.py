@@ -106,5 +106,31 @@ def main_(argv=None) -> None:
         (a.out / f"twins-cv{a.noise_cv:g}-s{a.seed}{a.tag}.json").write_text(json.dumps(rows, indent=2, default=str))
 
 
+def summary(rows) -> str:
+    """Markdown: confusion table, magnitude recovery, shrinkage, runs and wall time per twin."""
+    names = [r["twin"] for r in rows]
+    causes = sorted({str(r["cause"]) for r in rows} | {"None"} | {n for n in names if n != "null"})
+    L = ["| withheld \\ named | " + " | ".join(causes) + " |", "|---" * (len(causes) + 1) + "|"]
+    for r in rows:
+        L.append(f"| {r['twin']} | " + " | ".join("1" if str(r["cause"]) == c else "" for c in causes) + " |")
+    L += ["", "| twin | true | fitted | error vs true | error vs departure | shrinkage [90 %] | flagged (moved by the effect) | "
+          "runs (fresh) | engine CPU s (fresh) | wall s |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        iv = r.get("shrinkage_interval")
+        sh = "-" if r["shrinkage"] is None else f"{r['shrinkage']:.2f}" + (f" [{iv[0]:.2f}, {iv[1]:.2f}]" if iv else "")
+        fv = "-" if r["fitted_value"] is None else f"{r['fitted_value']:.3g}"
+        e1 = "-" if r.get("magnitude_rel_error") is None else f"{100 * r['magnitude_rel_error']:+.0f} %"
+        e2 = "-" if r.get("departure_rel_error") is None else f"{100 * r['departure_rel_error']:+.0f} %"
+        moves = set((r["candidates"].get(r["twin"]) or {}).get("moves") or [])
+        fl = f"{len(r['where'])}" + (f" ({sum(w in moves for w in r['where'])} moved by it)" if moves else "")
+        L.append(f"| {r['twin']} | {r['magnitude']} | {fv} | {e1} | {e2} | {sh} | {fl} | "
+                 f"{r['runs']['total']} ({r['runs']['fresh']}) | {r['runs']['engine_cpu_s_fresh']:.0f} | "
+                 f"{r['wall_s']:.0f} |")
+    return "\n".join(L)
+
+
 if __name__ == "__main__":
-    main_()
+    if len(sys.argv) == 3 and sys.argv[1] == "--summary":
+        print(summary(json.loads(Path(sys.argv[2]).read_text())))
+    else:
+        main_()
