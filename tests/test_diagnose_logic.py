@@ -152,3 +152,21 @@ def test_two_calibration_conditions_leave_one_held_out(sc, tmp_path):
     held = [o for o in g["observables"] if not o["calibration"]]
     assert held and all(o["condition"] == {"span_mm": 34.0} for o in held)
     assert g["cause"] == "initial_bow" and g["baseline"]["n_cal"] == 10
+
+
+def test_gap_json_has_the_issue_keys_and_a_report(sc, tmp_path):
+    from barleydem import gap_report
+
+    g = diagnose(sc, tmp_path, {"initial_bow_mm": -2.5})
+    path = gap_report.write_gap(g, tmp_path / "out")
+    d = json.loads(path.read_text())
+    for k in ("test", "observables", "where", "candidates", "cause", "fitted_value", "shrinkage", "runs", "wall_s"):
+        assert k in d, k
+    for k in ("name", "condition", "physical_mean", "sim_mean", "z", "implausibility", "flagged"):
+        assert k in d["observables"][0], k
+    for k in ("effect", "identifiable", "score", "delta_bic", "fitted_value", "gap_before", "gap_after", "shrinkage"):
+        assert k in d["candidates"][0], k
+    rep = gap_report.write_report(d, tmp_path / "out")
+    text = rep.read_text()
+    assert "cause: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
+    assert (tmp_path / "out" / "report" / "candidates.png").is_file()
