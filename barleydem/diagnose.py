@@ -212,16 +212,23 @@ class Diagnosis:
         return sc
 
     # ------------------------------------------------------------------ runs
-    def evaluate(self, points: Sequence[tuple], label: str) -> list[np.ndarray]:
+    def evaluate(self, points: Sequence[tuple], label: str, allow_fail: bool = False) -> list[np.ndarray]:
         """Real runs at ``(u, cond, effect, m, purpose)``; every row's transformed value per point.
 
-        Returns one vector over all rows per point (nan for rows of other conditions).
+        Returns one vector over all rows per point (nan for rows of other conditions).  With
+        ``allow_fail`` a failed run (e.g. spheres through a tool at loads the parameters
+        imply) gives nan on its condition's rows and is listed in ``self.failures``.
         """
         items = [(self.scenario_at(u, c, e, m), purpose) for (u, c, e, m, purpose) in points]
-        results = self.pool.run(items, label)
+        results = self.pool.run(items, label, allow_fail=allow_fail)
         out = []
-        for (u, c, e, m, _), res in zip(points, results):
+        for (u, c, e, m, purpose), res in zip(points, results):
             v = np.full(len(self.rows), np.nan)
+            if "failed" in res:
+                self.failures.append({"purpose": purpose, "condition": self.conds[c], "effect": e.name if e else None,
+                                      "m": m, "error": res["failed"]})
+                out.append(v)
+                continue
             for i, r in enumerate(self.rows):
                 if r.cond == c:
                     val = res["observables"][r.name]
@@ -229,7 +236,7 @@ class Diagnosis:
             out.append(v)
             self._raw.append({"u": list(map(float, u)), "cond": c, "effect": e.name if e else None, "m": m,
                               "run_id": res["run_id"], "observables": res["observables"]})
-        self._last_dirs = [res["run_dir"] for res in results]
+        self._last_dirs = [res.get("run_dir") for res in results]
         return out
 
     def _combine(self, vecs: Sequence[np.ndarray]) -> np.ndarray:
@@ -299,7 +306,8 @@ class Diagnosis:
                         m_start=m)
         m = f.m if effect is not None else None
         others = [c for c in range(len(self.conds)) if c not in self.cal]
-        vals = self.evaluate([(f.u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}")
+        vals = self.evaluate([(f.u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}",
+                             allow_fail=True)
         dirs.update({c: d for c, d in zip(others, self._last_dirs if others else [])})
         f_all = self._combine(vals)
         f_all[ci] = real
@@ -339,6 +347,7 @@ class Diagnosis:
     def run(self) -> dict[str, Any]:
         t0 = time.monotonic()
         self._raw: list[dict] = []
+        self.failures: list[dict] = []
         self.y = np.array([r.y for r in self.rows])
         self.var_obs = np.array([r.var_obs for r in self.rows])
         self.s_obs = np.sqrt(self.var_obs)
@@ -406,15 +415,21 @@ class Diagnosis:
         if len(hi):
             # one sigma for before and after (the baseline's), so the two gaps compare like with like
             za = gap.standardised(self.y, res["f"], sig0)
-            gb, ga = gap.gap(z0[hi]), gap.gap(za[hi])
+            # rows where either model's run failed are left out of both gaps (like with like)
+            both = hi[np.isfinite(z0[hi]) & np.isfinite(za[hi])]
+            gb, ga = gap.gap(z0[both]), gap.gap(za[both])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
-                        "rms_z_before": gap.rms(z0[hi]), "rms_z_after": gap.rms(za[hi]),
+                        "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
+                        "held_out_rows_compared": int(len(both)),
                         "shrinkage_interval": self._interval(sur, base, res, e, sig0)})
         return out
 
     def _interval(self, sur, base, res, e, sig0):
         """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs."""
         ci, hi = self.cal_idx, self.held_idx
+        hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
+        if not len(hi):
+            return None
         m = res["m"] if res["m"] is not None else 1.0
         sb_cal, sa_cal = base["sur_cal"], res["sur_cal"]
         cal = gap.Surrogate(sb_cal.y0, sb_cal.u0, sb_cal.J, {e.name: self._effect_through(sb_cal, sa_cal, e, m)})
@@ -449,7 +464,9 @@ class Diagnosis:
                         "calibration": bool(r.cond in self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
                         "n": r.n, "sim_mean": sim_nat, "sim_sd": 0.0, "z": float(z0[i]),
                         "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items()},
-                        "implausibility": float(imp[i]), "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF)})
+                        "implausibility": float(imp[i]),
+                        "model_failed": not bool(np.isfinite(base["f"][i])),
+                        "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF or not np.isfinite(base["f"][i]))})
         where = [o["label"] for o in obs if o["flagged"]]
         segs = sorted({o["segment"] for o in obs if o["flagged"]})
         notes = list(self.notes)
@@ -460,6 +477,10 @@ class Diagnosis:
                 notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "
                              f"{o.n} physical replicates; the model has no specimen-to-specimen variation")
                 break
+        for fl in self.failures:
+            notes.append(f"a {fl['purpose']} run at {_cond_label(fl['condition'])} failed, so its observables there "
+                         f"have no model value (a model that cannot run the test at these parameters): "
+                         f"{fl['error'][-160:]}")
         if not len(self.held_idx):
             notes.append("no held-out condition: every observation is at the calibration condition, so the "
                          "shrinkage of the gap cannot be measured")
@@ -491,6 +512,7 @@ class Diagnosis:
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
                            "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
                            "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL},
+            "failed_runs": self.failures,
             "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
         }
 

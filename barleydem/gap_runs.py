@@ -125,8 +125,13 @@ class RunPool:
         return {"observables": obs, "run_id": res["run_id"], "run_dir": res["run_dir"],
                 "engine_cpu_s": res.get("engine_cpu_s"), "cached": bool(res.get("cached"))}
 
-    def run(self, items: Sequence[tuple[Any, str]], label: str = "runs") -> list[dict[str, Any]]:
-        """Run every ``(scenario, purpose)``; results in order.  Raises RunFailed after all finished."""
+    def run(self, items: Sequence[tuple[Any, str]], label: str = "runs", allow_fail: bool = False
+            ) -> list[dict[str, Any]]:
+        """Run every ``(scenario, purpose)``; results in order.
+
+        A failed run raises RunFailed after all finished, or with ``allow_fail`` comes back as
+        ``{"failed": message}`` in its place.
+        """
         out: list[Any] = [None] * len(items)
         errors: list[str] = []
         done = 0
@@ -139,10 +144,11 @@ class RunPool:
                     out[i] = fut.result()
                 except RunFailed as exc:
                     errors.append(str(exc))
+                    out[i] = {"failed": str(exc)}
                 done += 1
                 if self.progress is not None:
                     self.progress(label, done, len(items))
         log.info("%s: %d runs in %.1f s", label, len(items), time.monotonic() - t0)
-        if errors:
+        if errors and not allow_fail:
             raise RunFailed(f"{len(errors)} run(s) failed: " + " | ".join(errors[:3]))
         return out

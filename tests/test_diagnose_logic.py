@@ -170,3 +170,26 @@ def test_gap_json_has_the_issue_keys_and_a_report(sc, tmp_path):
     text = rep.read_text()
     assert "cause: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
     assert (tmp_path / "out" / "report" / "candidates.png").is_file()
+
+
+class FailingPool(FakePool):
+    """Hollow-stem runs whose peak would exceed 7.5 N fail, as the real hollow lattice's spheres tunnel
+    through a tool at such loads (the solid section spreads the contact and does not)."""
+
+    def _one(self, sc, purpose):
+        from barleydem.gap_runs import RunFailed
+
+        out = super()._one(sc, purpose)
+        if sc.params.section == "hollow" and out["observables"]["peak_load_N"] > 7.5:
+            raise RunFailed(f"{out['run_dir']}: ResultError: spheres passed through a tool")
+        return out
+
+
+def test_a_failed_held_out_run_is_data_not_a_crash(sc, tmp_path):
+    # the solid twin's loads are ~1.7x: the baseline recalibrated to them fails at the short span
+    data = read_physical(twin_csv(tmp_path / "twin.csv", sc, {"section": "solid"}))
+    g = Diagnosis(sc, data, FailingPool(tmp_path / "store", jobs=2), n_boot=20).run()
+    failed = [o for o in g["observables"] if o["model_failed"]]
+    assert failed and all(o["condition"] == {"span_mm": 22.0} and o["flagged"] for o in failed)
+    assert g["failed_runs"] and any("failed" in n for n in g["notes"])
+    assert g["cause"] is None  # solid_core is absorbed (not identifiable) in this stand-in
