@@ -174,7 +174,7 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
             L.append(f"- {c['effect']}: {c['note']}")
         if c.get("moves"):
             ch = c.get("change_at_probe", {})
-            L.append(f"- {c['effect']} at {c['probe']:g} moves (>1 sigma): "
+            L.append(f"- {c['effect']} at {c['probe']:g} moves (>1 sigma; change in %, the drop fraction absolute): "
                      + ", ".join(f"{m} ({ch[m]:+.1f})" if m in ch else m for m in c["moves"]))
     L += ["", "## Curves before and after", ""]
     L.append("![curves](report/curves.png)" if curves else "(no model curves found in the run store)")
