@@ -101,8 +101,8 @@ def _fig_curves(rec, path: Path) -> bool:
     for ci, cond in enumerate(conds):
         ax = axes[0][ci]
         for model, style, name in ((rec["baseline"], "-", "baseline"), (after, "--", after and after["effect"])):
-            if not model or str(ci) not in model.get("run_dirs", {}):
-                continue
+            if not model or not model.get("run_dirs", {}).get(str(ci)):
+                continue  # no run there, or it failed
             f = Path(model["run_dirs"][str(ci)]) / "load_curve.csv"
             if f.is_file():
                 cv = pd.read_csv(f)

@@ -193,3 +193,7 @@ def test_a_failed_held_out_run_is_data_not_a_crash(sc, tmp_path):
     assert failed and all(o["condition"] == {"span_mm": 22.0} and o["flagged"] for o in failed)
     assert g["failed_runs"] and any("failed" in n for n in g["notes"])
     assert g["cause"] is None  # solid_core is absorbed (not identifiable) in this stand-in
+    from barleydem import gap_report
+
+    # the report draws the curves it has (a failed run has no folder); it failed on None before the fix
+    assert gap_report.write_report(gap_report._clean(g), tmp_path / "out").is_file()
