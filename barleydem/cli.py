@@ -30,3 +30,7 @@ from .cli_report import report_cmd  # noqa: E402
 main.add_command(report_cmd)
 from .cli_params import params_cmd  # noqa: E402
 main.add_command(params_cmd)
+from .cli_diagnose import diagnose_cmd  # noqa: E402
+main.add_command(diagnose_cmd)
+from .cli_synth import synth_cmd  # noqa: E402
+main.add_command(synth_cmd)
