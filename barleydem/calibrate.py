@@ -46,6 +46,9 @@ from .decide import (Reach, ScreenDecision, box_reach, detectable_effect, lack_o
 from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
+from .determinism import Determinism
+from .refine import refine
+from .scenario import calibration_dict
 
 log = logging.getLogger(__name__)
 
@@ -131,6 +134,7 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
         raise ValueError(f"{sc.source}: the scenario has no [factors.*]")
     t_start = time.monotonic()
     record = _new_record(camp, contacts)
+    det = Determinism(sc.calibration.deterministic)
 
     def note(m: str) -> None:
         record.messages.append(m)
@@ -139,10 +143,11 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
             notify(m)
 
     try:
-        sig, fit = _screening(camp, record, note)
+        sig, fit = _screening(camp, record, note, det)
         path_nat, path_resp = _path(camp, record, sig, fit, note)
-        sol = _surfaces(camp, record, sig, path_nat, path_resp, note)
-        _verify(camp, record, sig, sol, note)
+        sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
+        _verify(camp, record, sig, sol, note, det)
+        record.refinement = _refine(camp, record, sig, det, note)   # issue 12: refinement hook
         record.status, record.message = "calibrated", _calibrated_message(record, sc.target.value)
     except _Stop as stop:
         record.status, record.message = stop.status, stop.message
@@ -150,8 +155,17 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     except ValueError as exc:  # a fit that the remaining runs cannot support (e.g. after drops)
         log.exception("analysis failed")
         record.status, record.message = "analysis_failed", f"the analysis failed: {exc}"
+    record.determinism = det.to_dict()
     record.totals = _totals(camp, t_start)
     return record
+
+
+def _refine(camp: Campaign, record: CalibrationRecord, sig, det: Determinism, note):
+    """Refine the chosen point on the last reduced surface when its verification missed (:mod:`barleydem.refine`)."""
+    s = record.surfaces[-1]
+    return refine(camp, det, s.box, _fixed_values(camp.sc, sig), lambda history: s.reduced.predict,
+                  record.verification["chosen"].stats, s.box.to_coded([record.choice.chosen[f] for f in s.box.names]),
+                  note)
 
 
 def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
@@ -162,18 +176,21 @@ def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
         target={"response": tgt.response, "value": tgt.value, "cv_percent": tgt.cv_percent,
                 "values": list(tgt.values), "band": [lo, hi], "band_from": how},
         factors={f.id: {"param": f.param, "low": f.low, "high": f.high, "label": f.label} for f in sc.factors},
-        settings=dataclasses.asdict(sc.calibration),
+        settings=calibration_dict(sc.calibration),
         failure_policy={"policy": camp.policy, "max_retries": camp.max_retries},
         contacts=contacts or None)
 
 
 def _calibrated_message(record: CalibrationRecord, target: float) -> str:
     v = record.verification["chosen"].stats
-    return (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
-            f"(predicted {record.choice.predicted['chosen']:.4g}); verification mean "
-            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from "
-            f"{target:g}, {'within' if v['within_scatter'] else 'outside'} the "
-            f"physical scatter)")
+    msg = (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
+           f"(predicted {record.choice.predicted['chosen']:.4g}); verification mean "
+           f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from "
+           f"{target:g}, {'within' if v['within_scatter'] else 'outside'} the "
+           f"physical scatter)")
+    from .report_refine import refinement_message
+
+    return msg + refinement_message(record.refinement)
 
 
 def _totals(camp: Campaign, t_start: float) -> Totals:
@@ -190,12 +207,13 @@ def _totals(camp: Campaign, t_start: float) -> Totals:
 
 
 # ------------------------------------------------------------------ screening
-def _screening(camp: Campaign, record: CalibrationRecord, note):
+def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism):
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     box = sc.box
     fids = list(box.names)
     D = design.plackett_burman(len(fids), cal.pb_runs)
     stage = camp.run_stage("pb", [box.point(row) for row in D], D, fids, box.low, box.high)
+    det.observe(stage)
     z, y = stage.long()
     fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
     d = screen(fit, fids, cal.alpha)
@@ -310,7 +328,7 @@ def _walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direc
 
 
 # ------------------------------------------------------------------ response surfaces
-def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_resp, note):
+def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_resp, note, det: Determinism):
     """Box-Behnken (or its stand-in) around the best path point; move the box until the target is reachable."""
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
@@ -321,7 +339,7 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
         dec = [cal.round_decimals[i] for i, f in enumerate(sc.factors) if f.id in sig]
     for move in range(MAX_BOX_MOVES + 1):
         box = _clip_box(sc, box, note)
-        s = _surface_stage(camp, record, box, note, pbox if move == 0 else None)
+        s = _surface_stage(camp, record, box, note, pbox if move == 0 else None, det)
         sol = optimize.solve_target(s.reduced.predict, tgt.value, box=box, decimals=dec,
                                     sig_figs=None if dec else 2, seed=0)
         s.solved(sol)
@@ -339,15 +357,18 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None) -> SurfaceStage:
+def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None,
+                   det: Determinism | None = None) -> SurfaceStage:
     """Run one second-order design on ``box``, fit the full and the reduced model, record them.
 
     ``from_path`` is the :class:`barleydem.design.PathBox` the first box came from.
     """
     cal, tgt = camp.sc.calibration, camp.sc.target
     fixed = _fixed_values(camp.sc, list(box.names))
-    D, dname = rsm_design(box.k, cal.bbd_centers)
+    det = det or Determinism(cal.deterministic)
+    D, dname = rsm_design(box.k, det.replicates(cal.bbd_centers, "box centre points"))
     stage = camp.run_stage("bbd", [{**fixed, **box.point(row)} for row in D], D, box.names, box.low, box.high)
+    det.observe(stage)
     z, y = stage.long()
     full = surface.fit_coded(z, y, box.names, model="quadratic", response=tgt.response, box=box)
     red = surface.reduce_model(full, alpha=cal.alpha)
@@ -383,7 +404,7 @@ def _clip_box(sc, box: Box, note) -> Box:
 
 
 # ------------------------------------------------------------------ verification
-def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note) -> None:
+def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Determinism) -> None:
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     fixed = _fixed_values(sc, sig)
     points = {"chosen": {f: float(v) for f, v in zip(sig, sol.point_natural)},
@@ -403,7 +424,9 @@ def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note) -> None:
         sol.message, params["chosen"], params["rounded"])
     record.verification = {}
     for key, vals in points.items():
-        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=cal.verify_runs)
+        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None,
+                               replicates=det.replicates(cal.verify_runs, f"verification ({key})"))
+        det.observe(stage)
         v = Verification(stage.name, stage.n_runs, verification_stats([r.response for r in stage.ok()], tgt))
         record.verification[key] = v
         note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "

@@ -23,8 +23,8 @@ import pandas as pd
 from . import surface
 from .box import Box
 
-__all__ = ["Screening", "PathPoint", "SteepestPath", "SurfaceStage", "Choice", "Verification", "Totals",
-           "CalibrationRecord", "RecordError", "load_record", "num"]
+__all__ = ["Screening", "PathPoint", "SteepestPath", "SurfaceStage", "Choice", "Verification", "RefineStep",
+           "Refinement", "Totals", "CalibrationRecord", "RecordError", "load_record", "num"]
 
 
 class RecordError(ValueError):
@@ -224,6 +224,61 @@ class Verification:
 
 
 @dataclass
+class RefineStep:
+    """One refinement: the corrected point and its new verification (:mod:`barleydem.refine`)."""
+
+    step: int
+    stage: str
+    point: dict[str, float]
+    predicted: float                                  # corrected surface's prediction at the point
+    slope: float                                      # measured / predicted change (secant; 1 = offset only)
+    stats: dict[str, Any]                             # verification_stats of the new runs
+    met: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
+        return {"step": self.step, "stage": self.stage, "point": dict(self.point), "predicted": num(self.predicted),
+                "slope": num(self.slope), "verification": self.stats, "met": self.met}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "RefineStep":
+        """Read back the JSON form."""
+        return cls(d["step"], d["stage"], dict(d["point"]), _nan(d["predicted"]), _nan(d["slope"]),
+                   dict(d["verification"]), bool(d["met"]))
+
+
+@dataclass
+class Refinement:
+    """Refinement after a verification that missed the target by more than the tolerance."""
+
+    of: str                                           # the verification refined ("chosen")
+    tolerance: float                                  # allowed |mean - target|, response units
+    tolerance_from: str
+    max_steps: int
+    initial: dict[str, Any]                           # point and miss of the first verification
+    steps: list[RefineStep] = field(default_factory=list)
+    status: str = "running"                           # met | not_met | disabled
+    params: dict[str, Any] | None = None              # full parameter set of the final point
+
+    @property
+    def final(self) -> RefineStep | None:
+        """The last refinement step (None when none ran)."""
+        return self.steps[-1] if self.steps else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as in ``calibration.json``)."""
+        return _optional({"of": self.of, "tolerance": num(self.tolerance), "tolerance_from": self.tolerance_from,
+                          "max_steps": self.max_steps, "initial": self.initial,
+                          "steps": [s.to_dict() for s in self.steps], "status": self.status}, params=self.params)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Refinement":
+        """Read back the JSON form."""
+        return cls(d["of"], _nan(d["tolerance"]), d["tolerance_from"], d["max_steps"], d["initial"],
+                   [RefineStep.from_dict(s) for s in d["steps"]], d["status"], d.get("params"))
+
+
+@dataclass
 class Totals:
     """Run counts, failures and times of the campaign."""
 
@@ -271,6 +326,9 @@ class CalibrationRecord:
     choice: Choice | None = None
     verification: dict[str, Verification] | None = None
     totals: Totals | None = None
+    refinement: Refinement | None = None
+    determinism: dict[str, Any] | None = None
+    adaptive: Any = None                              # barleydem.adaptive_record.AdaptiveStage
 
     @property
     def run_counts(self) -> dict[str, int]:
@@ -307,6 +365,12 @@ class CalibrationRecord:
             d.update(self.choice.to_dict())
         if self.verification is not None:
             d["verification"] = {k: v.to_dict() for k, v in self.verification.items()}
+        if self.adaptive is not None:
+            d.update(self.adaptive.to_dict())
+        if self.refinement is not None:
+            d["refinement"] = self.refinement.to_dict()
+        if self.determinism:
+            d["determinism"] = self.determinism
         if self.totals is not None:
             d.update(self.totals.to_dict())
         return d
@@ -371,12 +435,19 @@ def load_record(root: Path | str) -> CalibrationRecord:
         record.path = SteepestPath.from_dict(stages["path"])
     if "bbd" in stages:
         record.surfaces = [_surface_from_dict(root, record, e, alpha) for e in stages["bbd"]]
-    if "chosen" in d:
+    if "chosen" in d and d.get("method") != "adaptive":
         record.choice = Choice.from_dict(d)
     if "verification" in d:
         record.verification = {k: Verification.from_dict(v) for k, v in d["verification"].items()}
     if "run_counts" in d:
         record.totals = Totals.from_dict(d)
+    if "refinement" in d:
+        record.refinement = Refinement.from_dict(d["refinement"])
+    record.determinism = d.get("determinism")
+    if d.get("method") == "adaptive":
+        from .adaptive_record import AdaptiveStage
+
+        record.adaptive = AdaptiveStage.from_dict(d)
     return record
 
 
@@ -405,7 +476,7 @@ def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
         stages["path"]["coef_coded"], stages["path"]["fixed"] = o(stages["path"]["coef_coded"]), o(stages["path"]["fixed"])
     for e in stages.get("bbd", []):
         e["box"] = o(e["box"])
-    if "solution_set" in d:
+    if "range" in d.get("solution_set", {}):
         d["solution_set"]["range"] = o(d["solution_set"]["range"])
     if d.get("contacts"):
         from .virtual import get_test

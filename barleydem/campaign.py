@@ -42,6 +42,7 @@ from . import runner
 from .engines import EngineError, EngineNotFound
 from .records import RunRecord, StageResult
 from .runspec import RunSpec
+from .scenario import calibration_dict
 from .scenario_toml import frozen_text
 from .templates import TemplateError
 from .virtual import get_test
@@ -92,7 +93,7 @@ def scenario_dict(sc) -> dict[str, Any]:
         "params": {k: plain(v) for k, v in dataclasses.asdict(sc.params).items()},
         "factors": [dataclasses.asdict(f) for f in sc.factors],
         "target": None if sc.target is None else {k: plain(v) for k, v in dataclasses.asdict(sc.target).items()},
-        "calibration": {k: plain(v) for k, v in dataclasses.asdict(sc.calibration).items()},
+        "calibration": {k: plain(v) for k, v in calibration_dict(sc.calibration).items()},
     }
 
 

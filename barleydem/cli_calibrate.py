@@ -65,7 +65,9 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
     if cal.get("status") != "calibrated":
         raise click.UsageError(f"--contacts {campaign_dir}: the rigid calibration ended with status "
                                f"{cal.get('status')!r}, not 'calibrated': {cal.get('message', '')}")
-    params = cal.get("params_rounded") or cal.get("params_chosen") or {}
+    refined = cal.get("refinement", {})
+    params = ((refined.get("params") if refined.get("status") == "met" else None)
+              or cal.get("params_rounded") or cal.get("params_chosen") or {})
     names = {f.name for f in dataclasses.fields(bend_params_cls)}
     usable = [p for p in CONTACT_PARAMS if p in names and p in params]
     missing = [p for p in CONTACT_PARAMS if p not in names]
@@ -77,6 +79,23 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
             "which": "rounded" if cal.get("params_rounded") else "chosen",
             "no_counterpart_in_bend": missing}
     return overrides, info
+
+
+def _with_method(sc, method, factor_ids, choose_factors):
+    """The scenario with ``--method`` / ``--factors`` set in its calibration (so they are part of its hash)."""
+    cal = sc.calibration
+    if method is not None:
+        cal = dataclasses.replace(cal, method=method)
+    if factor_ids is not None:
+        if cal.method != "adaptive":
+            raise click.UsageError("--factors is for --method adaptive (the study's screening picks its factors)")
+        cal = dataclasses.replace(cal, adaptive_factors=factor_ids)
+    sc = dataclasses.replace(sc, calibration=cal)
+    try:
+        choose_factors(sc, None)
+    except ValueError as exc:
+        raise click.UsageError(f"--factors / calibration.adaptive_factors: {exc}") from None
+    return sc
 
 
 @click.command("calibrate")
@@ -96,7 +115,13 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
               help="Failed runs: retry with a new seed, drop from the analysis, or abort.")
 @click.option("--max-retries", type=click.IntRange(0, 20), default=2, show_default=True,
               help="New seeds tried per failed replicate under --on-failure retry.")
-def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries):
+@click.option("--method", type=click.Choice(["study", "adaptive"]), default=None,
+              help="study: the published sequence (PB, path, BBD, verify); adaptive: a space-filling start and "
+                   "a Gaussian-process surrogate, then verify (default: the scenario's calibration.method, study).")
+@click.option("--factors", "factor_ids", metavar="IDS",
+              help="adaptive only: comma-separated factor ids to vary (default: every factor, or the screening's "
+                   "with calibration.adaptive_screen = true).")
+def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
@@ -108,6 +133,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     barleydem calibrate rigid --scenario paper-rigid-300    # the paper scenario (days on 2 cores)
     """
     from . import report
+    from .adaptive import choose_factors, run_adaptive
     from .calibrate import run_calibration
 
     test, default = TESTS[mode]
@@ -120,6 +146,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
                                f"`calibrate {mode}` needs test {test!r}")
     if sc.target is None or not sc.factors:
         raise click.UsageError(f"{sc.source}: a calibration needs [target] and [factors.*]")
+    sc = _with_method(sc, method, factor_ids, choose_factors)
     contacts = None
     if contacts_dir is not None:
         if mode != "flexible":
@@ -136,13 +163,15 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
             raise click.UsageError(str(exc)) from None
         for p in contacts["no_counterpart_in_bend"]:
             click.echo(f"note: the bend test has no parameter {p}; the rigid value is not carried over", err=True)
-    root = campaign_dir or Path("campaigns") / sc.name
+    adaptive = sc.calibration.method == "adaptive"
+    root = campaign_dir or Path("campaigns") / (f"{sc.name}-adaptive" if adaptive else sc.name)
     jobs = jobs or os.cpu_count() or 1
-    click.echo(f"barleydem: calibrate {mode} with scenario {sc.name} in {root} ({jobs} jobs, "
-               f"on failure: {policy})", err=True)
+    click.echo(f"barleydem: calibrate {mode} ({sc.calibration.method}) with scenario {sc.name} in {root} "
+               f"({jobs} jobs, on failure: {policy})", err=True)
     try:
         camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=StageProgress())
-        record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+        run = run_adaptive if adaptive else run_calibration
+        record = run(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
     except EngineNotFound as exc:

@@ -176,6 +176,9 @@ def write_report(record, root: Path | str) -> Path:
     lines = _head(record) + _runs(record)
     for section in (_screening, _path, _surfaces, _chosen, _verification):
         lines += section(record, figs)
+    from .report_refine import sections  # issue 12: adaptive stage, refinement, determinism (none: no lines)
+
+    lines += sections(record, figs)
     out = root / "report.md"
     out.write_text("\n".join(lines) + "\n")
     return out

@@ -81,6 +81,38 @@ class Calibration:
     alpha: float = spec(0.001, 0.5, default=0.05, doc="significance level")
     verify_runs: int = spec(1, 200, default=5, doc="verification runs at the chosen and the rounded point")
     round_decimals: tuple[int, ...] = spec(0, 12, default=(), doc="decimals per factor for the rounded point")
+    # Keys added with refinement and the adaptive method (issue 12).  A campaign's hash and record
+    # leave them out while they are at their default (NEW_KEYS), so folders started before they
+    # existed still resume, and records of campaigns that do not use them stay as they were.
+    method: str = spec(default="study", choices=("study", "adaptive"),
+                       doc="calibration method: the study's sequence, or the adaptive Gaussian-process one")
+    tolerance_percent: float = spec(0.0, 50.0, default=1.0,
+                                    doc="verification miss (percent of the target) that triggers refinement; "
+                                        "a noisy response also allows its mean's t standard errors")
+    refine_max: int = spec(0, 10, default=2, doc="refinement steps (new point, new verification) at most; 0 = none")
+    deterministic: str = spec(default="auto", choices=("auto", "yes", "no"),
+                              doc="the response has no seeded randomness (yes: one run where seeds would repeat "
+                                  "it; auto: decided by the first repeats)")
+    adaptive_factors: str = spec(default="", doc="adaptive: comma-separated factor ids (empty: every factor, "
+                                                 "or the screening's significant ones with adaptive_screen)")
+    adaptive_screen: bool = spec(default=False, doc="adaptive: run the study's Plackett-Burman screening first")
+    adaptive_start: int = spec(0, 64, default=0, doc="adaptive: space-filling start points (0: factors + 1)")
+    adaptive_max_runs: int = spec(2, 200, default=11,
+                                  doc="adaptive: surrogate-stage design points at most (start included)")
+    adaptive_p_stop: float = spec(0.5, 0.999, default=0.9,
+                                  doc="adaptive: stop when the surrogate is this sure of a point inside the band")
+    start_seed: int = spec(0, 2**31 - 1, default=0, doc="adaptive: seed of the start design")
+
+
+#: calibration keys left out of hashes and records while at their default (see Calibration)
+NEW_KEYS = ("method", "tolerance_percent", "refine_max", "deterministic", "adaptive_factors", "adaptive_screen",
+            "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed")
+
+
+def calibration_dict(cal: Calibration) -> dict[str, Any]:
+    """The calibration settings as a dict, without the :data:`NEW_KEYS` that are at their default."""
+    defaults = {f.name: f.default for f in fields(Calibration)}
+    return {k: v for k, v in dataclasses.asdict(cal).items() if k not in NEW_KEYS or v != defaults[k]}
 
 
 @dataclass(frozen=True)
