@@ -243,17 +243,15 @@ def _fit(camp, box: Box, fixed, det: Determinism) -> gp.Surrogate:
 
 def _check_reachable(camp, box: Box, fixed, det, ast: AdaptiveStage) -> None:
     """Stop when the surrogate says the box cannot reach the target (no corner offered)."""
-    from . import optimize
-
     tgt = camp.sc.target
     sur = _fit(camp, box, fixed, det)
     ast.noise = {"deterministic": det.deterministic, "noise_sd": math.sqrt(sur.noise_var),
                  "from": "none: deterministic response" if det.deterministic else "pooled replicate scatter"}
-    sol = optimize.solve_target(sur.mean, tgt.value, box=box, n_starts=8, n_samples=40, seed=0)
-    if not sol.reachable:
+    best, _, (lo, hi) = gp.iso_points(sur, tgt.value, polish=0)
+    if best is None:
         raise _Stop("outside_box", f"the surrogate cannot reach the target over the box: its mean spans "
-                                   f"{sol.box_min:.4g} .. {sol.box_max:.4g} and the target {tgt.value:g} lies "
-                                   f"{'above' if sol.status == 'above_box' else 'below'}; no corner of the box is "
+                                   f"{lo:.4g} .. {hi:.4g} and the target {tgt.value:g} lies "
+                                   f"{'above' if tgt.value > hi else 'below'}; no corner of the box is "
                                    f"offered as an answer (widen the factor ranges)")
 
 

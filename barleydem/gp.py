@@ -26,7 +26,7 @@ from scipy.stats import qmc
 log = logging.getLogger(__name__)
 
 __all__ = ["Surrogate", "fit_surrogate", "band_probability", "NextPoint", "next_point", "solution_set",
-           "start_design", "pooled_variance"]
+           "start_design", "pooled_variance", "iso_points"]
 
 #: numerical jitter of a deterministic response (relative to the standardised variance 1)
 JITTER = 1e-8
@@ -149,19 +149,63 @@ class NextPoint:
     rule: str
 
 
+def iso_points(sur: Surrogate, target: float, seed: int = 0, n: int = 1024, polish: int = 4):
+    """Points where the posterior mean meets ``target``, and the one nearest the box centre.
+
+    Sobol points of the box on the other side of the target from the centre are joined to the
+    centre and the crossing found on each segment (Brent); the ``polish`` crossings nearest
+    the centre start an SLSQP search for the iso-surface point nearest the centre.  Cheaper
+    than :func:`barleydem.optimize.solve_target` (no multi-start box extremes), which the
+    surrogate loop would call at every step.
+
+    Returns
+    -------
+    best : ndarray or None
+        The iso-surface point nearest the centre (None when no Sobol point lies across the
+        target from the centre, i.e. the mean does not reach it over the box).
+    sample : ndarray, shape (m, k)
+        The crossings found.
+    span : (float, float)
+        Least and greatest mean over the Sobol points and the centre.
+    """
+    from scipy import optimize as sopt
+
+    k = sur.k
+    pts = 2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed)).random(n) - 1.0
+    mu = sur.predict(pts)
+    c = sur.mean(np.zeros(k))
+    span = (float(min(mu.min(), c)), float(max(mu.max(), c)))
+    if c == target:
+        return np.zeros(k), np.zeros((1, k)), span
+    across = pts[np.sign(mu - target) != np.sign(c - target)]
+    sample = []
+    for q in across[:200]:
+        g = lambda t: sur.mean(t * q) - target  # noqa: E731
+        sample.append(sopt.brentq(g, 0.0, 1.0, xtol=1e-10) * q)
+    if not sample:
+        return None, np.empty((0, k)), span
+    sample = np.array(sample)
+    order = np.argsort(np.linalg.norm(sample, axis=1))
+    best = sample[order[0]]
+    cons = {"type": "eq", "fun": lambda z: sur.mean(z) - target}
+    for z0 in sample[order[:polish]]:
+        r = sopt.minimize(lambda z: float(z @ z), z0, method="SLSQP", bounds=[(-1.0, 1.0)] * k,
+                          constraints=[cons], options={"ftol": 1e-12, "maxiter": 200})
+        z = np.clip(r.x, -1.0, 1.0)
+        if abs(sur.mean(z) - target) <= 1e-6 * max(1.0, abs(target)) and z @ z < best @ best:
+            best = z
+    return best, sample, span
+
+
 def _candidates(sur: Surrogate, target: float, n: int, seed: int) -> tuple[np.ndarray, np.ndarray | None]:
     """Sobol points of the box plus points of the posterior mean's iso-surface; and the
     iso-surface point nearest the centre (None when the mean does not reach the target)."""
-    from . import optimize
-
     k = sur.k
-    sob = 2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed)).random(n) - 1.0
-    pts = [np.zeros((1, k)), sob]
-    sol = optimize.solve_target(sur.mean, target, k=k, n_starts=4, n_samples=40, seed=seed)
-    best = None
-    if sol.reachable:
-        best = np.asarray(sol.point_coded, float)
-        pts += [best[None, :], sol.sample_coded, np.outer(np.linspace(0.0, 1.0, 11), best)]
+    sob = 2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed + 1)).random(n) - 1.0
+    best, sample, _ = iso_points(sur, target, seed)
+    pts = [np.zeros((1, k)), sob, sample]
+    if best is not None:
+        pts += [best[None, :], np.outer(np.linspace(0.0, 1.0, 11), best)]
     return np.vstack(pts), best
 
 
@@ -204,14 +248,9 @@ def solution_set(sur: Surrogate, target: float, tol: float, box, n: int = 4096, 
     (natural units; ``points`` are up to ``keep`` members, nearest the centre first), plus
     ``n`` (members found of the candidates tried).
     """
-    from . import optimize
-
     k = sur.k
-    cand = [2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed)).random(n) - 1.0]
-    sol = optimize.solve_target(sur.mean, target, k=k, n_starts=6, n_samples=300, seed=seed)
-    if sol.reachable:
-        cand.append(sol.sample_coded)
-    cand = np.vstack(cand)
+    _, sample, _ = iso_points(sur, target, seed + 2, polish=0)
+    cand = np.vstack([2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed)).random(n) - 1.0, sample])
     mu, sd = sur.predict(cand, return_std=True)
     p = band_probability(mu, sd, target, tol)
     member = cand[p >= p_min]

@@ -129,6 +129,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--cli", default=None, help="command that runs barleydem (default: this Python)")
     ap.add_argument("--extra", default="", help="more calibrate options, e.g. '--factors x7,x9'")
+    ap.add_argument("--only", type=int, default=None,
+                    help="run only this repeat (repeats side by side as separate processes; a last run "
+                         "without --only reads them all back and prints the table)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -140,6 +143,8 @@ def main(argv=None) -> int:
         if n < args.repeats:
             log.info("study: deterministic scenario, so one campaign (its repeats would be the same runs)")
         for i in range(n):
+            if args.only is not None and i != args.only:
+                continue
             f = variant(args.scenario, args.out, method, i)
             extra = shlex.split(args.extra) if method == "adaptive" else []
             rows.append(run_one(cli, args.mode, f, args.out / f"{method}-{i}", method, args.jobs, extra))
