@@ -17,7 +17,9 @@ Sequence:
    point is, among candidates likely to land inside the target band (probability under the
    posterior, :func:`barleydem.gp.next_point`), the one nearest the box centre.  It stops when the
    surrogate is ``adaptive_p_stop`` sure of such a point (the target set is tight there), or
-   after ``adaptive_max_runs`` design points.
+   after ``adaptive_max_runs`` design points.  A deterministic response's run is the model's
+   value itself, so there it stops when a run lands in the band (that point is the answer;
+   nearest the centre when several did) and the surrogate's certainty only chooses the runs.
 4. **Verification** at that point (``verify_runs`` seeds; one for a deterministic response), and
    **refinement** (:mod:`barleydem.refine`) with the surrogate refitted on every run so far.
 5. **Solution set** from the final posterior (:func:`barleydem.gp.solution_set`).
@@ -51,6 +53,8 @@ __all__ = ["run_adaptive", "choose_factors", "ROUND_CODED"]
 
 #: decimals of the coded points run (a float's last bits must not change a run id on resume)
 ROUND_CODED = 4
+#: a deterministic response's next run stays this far (coded) from every point run (same value)
+MIN_DISTANCE = 0.01
 _KINDS = ("start", "surrogate", "verify_chosen", "refine")
 
 
@@ -201,9 +205,19 @@ def _surrogate_loop(camp, det: Determinism, box: Box, fixed, n0: int, ast: Adapt
     allowed = max(0, cal.adaptive_max_runs - n0)
     for step in range(1, allowed + 2):
         sur = _fit(camp, box, fixed, det)
-        nxt = gp.next_point(sur, tgt.value, tol, cal.adaptive_p_stop, seed=cal.start_seed + step)
-        if nxt.p_in >= cal.adaptive_p_stop or step > allowed:
-            ast.stop = {"reason": "sure" if nxt.p_in >= cal.adaptive_p_stop else "budget", "p_in": nxt.p_in,
+        landed = _landed(sur, tgt.value, tol) if det.deterministic else None
+        if landed is not None:
+            ast.stop = {"reason": "run_in_band", "p_in": landed.p_in, "after_steps": step - 1}
+            note(f"surrogate: a run landed in the band {tgt.value:g} +- {tol:.3g} ({landed.mean:.4g}); the response "
+                 f"is deterministic, so that point is the answer (after {step - 1} steps)")
+            return landed
+        nxt = gp.next_point(sur, tgt.value, tol, cal.adaptive_p_stop, seed=cal.start_seed + step,
+                            min_distance=MIN_DISTANCE if det.deterministic else 0.0)
+        # a deterministic response's run gives the model's value exactly: run the point rather than trust
+        # the surrogate's certainty (it stops when a run lands in the band)
+        sure = nxt.p_in >= cal.adaptive_p_stop and not det.deterministic
+        if sure or step > allowed:
+            ast.stop = {"reason": "sure" if sure else "budget", "p_in": nxt.p_in,
                         "after_steps": step - 1}
             note(f"surrogate: {'sure of' if ast.stop['reason'] == 'sure' else 'run budget spent; best guess'} "
                  f"a point in the band {tgt.value:g} +- {tol:.3g} (P = {nxt.p_in:.3f}) after {step - 1} steps")
@@ -218,6 +232,20 @@ def _surrogate_loop(camp, det: Determinism, box: Box, fixed, n0: int, ast: Adapt
              f"{nxt.mean:.4g} +- {nxt.sd:.2g}, P(in band) {nxt.p_in:.2f}): got "
              + ("nothing (every run failed)" if n == 0 else f"{m:.4g}"))
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _landed(sur: gp.Surrogate, target: float, tol: float) -> gp.NextPoint | None:
+    """The run point nearest the centre whose value lies in the band (a deterministic response's run is
+    the model's value there, so no surrogate can be surer); None when no run landed in the band.
+
+    The band is shrunk by a tenth so that a run on its edge is not taken for one inside.
+    """
+    inside = np.flatnonzero(np.abs(sur.y - target) <= 0.9 * tol)
+    if not inside.size:
+        return None
+    i = inside[np.argmin(np.linalg.norm(sur.z[inside], axis=1))]
+    return gp.NextPoint(sur.z[i].copy(), 1.0, float(sur.y[i]), 0.0, len(sur.y),
+                        "a run in the band, nearest the centre (deterministic response)")
 
 
 def _observations(camp, box: Box, det: Determinism):
@@ -245,8 +273,10 @@ def _check_reachable(camp, box: Box, fixed, det, ast: AdaptiveStage) -> None:
     """Stop when the surrogate says the box cannot reach the target (no corner offered)."""
     tgt = camp.sc.target
     sur = _fit(camp, box, fixed, det)
-    ast.noise = {"deterministic": det.deterministic, "noise_sd": math.sqrt(sur.noise_var),
-                 "from": "none: deterministic response" if det.deterministic else "pooled replicate scatter"}
+    ast.noise = {"deterministic": det.deterministic,
+                 "noise_sd": sur.roughness_sd if det.deterministic else math.sqrt(sur.noise_var),
+                 "from": ("no seed noise (deterministic); roughness between parameter sets fitted as a white-noise "
+                          "kernel term" if det.deterministic else "pooled replicate scatter")}
     best, _, (lo, hi) = gp.iso_points(sur, tgt.value, polish=0)
     if best is None:
         raise _Stop("outside_box", f"the surrogate cannot reach the target over the box: its mean spans "

@@ -2,12 +2,17 @@
 about a target: the probability of landing inside the target band, the next point to run and the
 solution set.
 
-The surrogate is fitted to per-point means in coded units.  The observation noise is not
-learnt from the means: for a noisy response it is the replicate scatter (pooled within-point
-variance ``s^2``), entered as a white-noise term ``s^2 / n_i`` per point (scikit-learn's
-``alpha``); for a deterministic response there is no noise term (only a numerical jitter), so
-the surrogate interpolates the runs.  The kernel is a constant times an anisotropic Matern 5/2
-(one length scale per factor, so a factor with no effect gets a long one).
+The surrogate is fitted to per-point means in coded units.  For a noisy response the
+observation noise is not learnt from the means: it is the replicate scatter (pooled
+within-point variance ``s^2``), entered as a white-noise term ``s^2 / n_i`` per point
+(scikit-learn's ``alpha``).  A deterministic response has no seed noise, but it need not be
+smooth: the bend stem's peak load moves by a few percent between parameter sets 0.04 coded
+units apart, against the trend (docs/measurements.md), because which bond breaks first
+changes.  So its surrogate gets a white-noise kernel term whose level is fitted by maximum
+likelihood (a "nugget", bounded from 1e-6 to 0.5 of the standardised variance): a smooth
+response fits it to ~0 and is interpolated, a rough one gets a smooth trend and an honest
+predictive sd.  The kernel is a constant times an anisotropic Matern 5/2 (one length scale per
+factor, so a factor with no effect gets a long one).
 
 Everything here is pure (no runs, no files): :mod:`barleydem.adaptive` drives the campaign.
 """
@@ -93,6 +98,13 @@ class Surrogate:
         """The fitted kernel (for the record)."""
         return str(self.model.kernel_)
 
+    @property
+    def roughness_sd(self) -> float:
+        """The fitted white-noise sd (response units) of a deterministic response; 0 without that term."""
+        k = self.model.kernel_
+        level = getattr(getattr(k, "k2", None), "noise_level", None)
+        return 0.0 if level is None else float(np.sqrt(level)) * self.y_sd
+
 
 def fit_surrogate(z: np.ndarray, y: np.ndarray, n: np.ndarray | None = None, noise_var: float = 0.0,
                   seed: int = 0) -> Surrogate:
@@ -106,13 +118,14 @@ def fit_surrogate(z: np.ndarray, y: np.ndarray, n: np.ndarray | None = None, noi
     n : ndarray, optional
         Runs averaged per point (default 1).
     noise_var : float
-        Per-run variance from the replicate scatter; 0 for a deterministic response.
+        Per-run variance from the replicate scatter; 0 for a deterministic response (its
+        roughness is then fitted as a white-noise kernel term).
     seed : int
         Seed of the hyper-parameter optimiser's restarts.
     """
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
-    from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
     z = np.asarray(z, float)
     y = np.asarray(y, float)
@@ -123,6 +136,8 @@ def fit_surrogate(z: np.ndarray, y: np.ndarray, n: np.ndarray | None = None, noi
     ys = (y - y_mean) / y_sd
     alpha = (noise_var / n) / y_sd ** 2 if noise_var > 0 else np.full(len(y), JITTER)
     kernel = ConstantKernel(1.0, (1e-2, 1e2)) * Matern(np.ones(k), (5e-2, 2e1), nu=2.5)
+    if noise_var <= 0:
+        kernel = kernel + WhiteKernel(1e-3, (1e-6, 0.5))
     gp = GaussianProcessRegressor(kernel, alpha=np.maximum(alpha, JITTER), normalize_y=False,
                                   n_restarts_optimizer=4, random_state=seed)
     with warnings.catch_warnings():
@@ -210,7 +225,7 @@ def _candidates(sur: Surrogate, target: float, n: int, seed: int) -> tuple[np.nd
 
 
 def next_point(sur: Surrogate, target: float, tol: float, p_stop: float, seed: int = 0,
-               n_candidates: int = 1024) -> NextPoint:
+               n_candidates: int = 1024, min_distance: float = 0.0) -> NextPoint:
     """The next point: where the posterior mean meets the target nearest the box centre, when it is likely.
 
     The study's rule picks the point of the target's iso-surface nearest the centre; here
@@ -219,8 +234,15 @@ def next_point(sur: Surrogate, target: float, tol: float, p_stop: float, seed: i
     verifies it), and the next run while its probability is at least half the best of the
     candidates (a secant-like step).  Otherwise (the surrogate knows little there) the run
     goes to the candidate nearest the centre among those within half the best probability.
+    ``min_distance`` (coded) keeps the next run away from the points already run: a
+    deterministic response's run there would repeat a value already known.
     """
     cand, best = _candidates(sur, target, n_candidates, seed)
+    if min_distance > 0:
+        far = np.min(np.linalg.norm(cand[:, None, :] - sur.z[None, :, :], axis=2), axis=1) >= min_distance
+        cand = cand[far] if far.any() else cand
+        if best is not None and np.min(np.linalg.norm(sur.z - best, axis=1)) < min_distance:
+            best = None
     mu, sd = sur.predict(cand, return_std=True)
     p = band_probability(mu, sd, target, tol)
     if best is not None:
