@@ -169,7 +169,8 @@ def _adaptive(camp: Campaign, record: CalibrationRecord, det: Determinism, fids:
     record.refinement = refine(camp, det, box, fixed, surface_for, v.stats, z, note)
     final = _fit(camp, box, fixed, det)
     ast.kernel = final.kernel_text()
-    ast.solution_set = gp.solution_set(final, tgt.value, tol, box, seed=cal.start_seed)
+    noise = final.roughness_sd if det.deterministic else math.sqrt(final.noise_var)
+    ast.solution_set = gp.solution_set(final, tgt.value, tol, box, noise_sd=noise, seed=cal.start_seed)
     record.status, record.message = "calibrated", _message(record, tgt.value)
 
 

@@ -260,27 +260,32 @@ def next_point(sur: Surrogate, target: float, tol: float, p_stop: float, seed: i
                      "nearest the centre with P(in band) >= half the best")
 
 
-def solution_set(sur: Surrogate, target: float, tol: float, box, n: int = 4096, seed: int = 0,
-                 keep: int = 50, p_min: float = 0.5) -> dict[str, Any]:
-    """The parameter sets consistent with the target within noise, from the posterior.
+def solution_set(sur: Surrogate, target: float, tol: float, box, noise_sd: float = 0.0, n: int = 4096,
+                 seed: int = 0, keep: int = 50, z_crit: float = 1.96) -> dict[str, Any]:
+    """The parameter sets consistent with the target within noise, by the posterior mean.
 
-    A point belongs when the posterior probability that its response lies within
-    ``target +- tol`` is at least ``p_min``.  Returns the JSON form shared with the study's
-    inverse-prediction region: ``{"factors": {f: [lo, hi]}, "points": [...], "rule": str}``
-    (natural units; ``points`` are up to ``keep`` members, nearest the centre first), plus
-    ``n`` (members found of the candidates tried).
+    A point belongs when ``|mean(x) - target| <= tol + z_crit * noise_sd``: the surrogate
+    predicts the target there within the tolerance and the noise of one run (``noise_sd``:
+    the seed scatter, or a deterministic response's roughness between parameter sets).  The
+    posterior's own uncertainty is left out on purpose: with ten runs in five dimensions it
+    cannot exclude most of the box, which says how little the runs tell, not where the target
+    is met.  Returns the JSON form shared with the study's inverse-prediction region:
+    ``{"factors": {f: [lo, hi]}, "points": [...], "rule": str}`` (natural units; ``points``
+    are up to ``keep`` members, nearest the centre first), plus ``n`` (members found of the
+    candidates tried).
     """
     k = sur.k
     _, sample, _ = iso_points(sur, target, seed + 2, polish=0)
     cand = np.vstack([2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed)).random(n) - 1.0, sample])
-    mu, sd = sur.predict(cand, return_std=True)
-    p = band_probability(mu, sd, target, tol)
-    member = cand[p >= p_min]
+    mu = sur.predict(cand)
+    band = tol + z_crit * noise_sd
+    member = cand[np.abs(mu - target) <= band]
     member = member[np.argsort(np.linalg.norm(member, axis=1))]
     nat = box.to_natural(member) if len(member) else np.empty((0, k))
     ranges = {f: ([float(nat[:, i].min()), float(nat[:, i].max())] if len(nat) else [math.nan, math.nan])
               for i, f in enumerate(box.names)}
     return {"factors": ranges, "points": [{f: float(v) for f, v in zip(box.names, row)} for row in nat[:keep]],
-            "rule": (f"Gaussian-process posterior: P({target:g} - {tol:.3g} <= response <= {target:g} + {tol:.3g})"
-                     f" >= {p_min:g}; {len(member)} of {len(cand)} box points (Sobol and iso-surface samples)"),
+            "rule": (f"Gaussian-process posterior mean within {tol:.3g} + {z_crit:g} x {noise_sd:.3g} (tolerance + "
+                     f"noise of one run) of {target:g}; {len(member)} of {len(cand)} box points (Sobol and "
+                     f"iso-surface samples)"),
             "n": int(len(member))}

@@ -40,6 +40,8 @@ __all__ = ["TRUST_RADIUS", "SLOPE_RANGE", "tolerance", "secant_step", "refine"]
 
 TRUST_RADIUS = 0.5
 SLOPE_RANGE = (0.2, 5.0)
+#: decimals of the coded points run (as the adaptive method's)
+ROUND_CODED = 4
 
 
 def tolerance(target: float, stats: dict, tol_percent: float) -> tuple[float, str]:
@@ -129,6 +131,7 @@ def refine(camp, det, box: Box, fixed: dict[str, float], surface_for: Callable[[
     best = (abs(miss), None)
     for step in range(1, cal.refine_max + 1):
         z, pred, slope = secant_step(surface_for(history), box, history, tgt.value)
+        z = np.round(z, ROUND_CODED)          # a float's last bits must not change the run id on resume
         values = box.point(z)
         stage = camp.run_stage("refine", [{**fixed, **values}], None,
                                replicates=det.replicates(cal.verify_runs, f"refinement {step}"))
