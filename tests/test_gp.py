@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,7 +99,7 @@ def test_new_calibration_keys_at_their_default_keep_the_campaign_hash(tmp_path):
     from barleydem import scenario
     from barleydem.campaign import scenario_hash
 
-    src = (__import__("pathlib").Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml").read_text()
+    src = (Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml").read_text()
     plain = tmp_path / "a.toml"
     plain.write_text(src)
     explicit = tmp_path / "b.toml"
@@ -108,7 +109,9 @@ def test_new_calibration_keys_at_their_default_keep_the_campaign_hash(tmp_path):
     import fake_engine
     fake_engine.install()
     a, b, c = (scenario.load(str(p)) for p in (plain, explicit, other))
-    assert scenario_hash(a) == scenario_hash(b) == "51182539faa496c4"   # the golden fake-plane campaign's
+    import json
+    golden = Path(__file__).parent / "golden" / "campaigns" / "fake-plane" / "calibration.json"
+    assert scenario_hash(a) == scenario_hash(b) == json.loads(golden.read_text())["scenario"]["hash"]
     assert scenario_hash(c) != scenario_hash(a)
     assert "method" not in scenario.calibration_dict(a.calibration)
     assert scenario.calibration_dict(c.calibration)["method"] == "adaptive"
