@@ -8,6 +8,10 @@ Usage: ``python fake_dem.py INPUT LOG``.  INPUT holds ``key = value`` lines (wri
 written to ``fake_result.txt``.  A run fails (``ERROR:`` line, exit 1) when the seeded
 uniform draw is below ``fail_rate``.  Each invocation appends its run folder name to the
 file named by ``$FAKE_DEM_COUNTER`` (the tests count engine invocations with it).
+Faults without a parameter (so run ids stay those of the golden campaigns):
+``$FAKE_DEM_BROKEN`` set makes every run fail at once (a broken installation);
+``$FAKE_DEM_NONFINITE=RATE`` writes ``inf`` or ``nan`` as the response when a third seeded
+draw is below RATE (the first two draws, and so every other result, are unchanged).
 Standard library only, so a run costs one Python start-up.
 """
 import os
@@ -26,6 +30,10 @@ counter = os.environ.get("FAKE_DEM_COUNTER")
 if counter:
     with open(counter, "a") as fh:
         fh.write(os.path.basename(os.getcwd()) + "\n")
+if os.environ.get("FAKE_DEM_BROKEN"):
+    with open(logname, "w") as log:
+        log.write("ERROR: fake engine broken ($FAKE_DEM_BROKEN)\n")
+    sys.exit(1)
 if p.get("sleep_s", 0) > 0:
     time.sleep(p["sleep_s"])
 rng = random.Random(int(p["seed"]))
@@ -39,6 +47,8 @@ with open(logname, "w") as log:
     a, b, c, d = p["a"], p["b"], p["c"], p["d"]
     y = (p["c0"] + p["ca"] * a + p["cb"] * b + p["cc"] * c + p["cd"] * d + p["caa"] * a * a
          + p["cab"] * a * b + noise)
+    if rng.random() < float(os.environ.get("FAKE_DEM_NONFINITE", "0")):
+        y = float("inf") if rng.random() < 0.5 else float("nan")
     with open("fake_result.txt", "w") as out:
         out.write(f"{y!r}\n")
     log.write(f"y = {y!r}\n")
