@@ -163,7 +163,7 @@ def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
                 "values": list(tgt.values), "band": [lo, hi], "band_from": how},
         factors={f.id: {"param": f.param, "low": f.low, "high": f.high, "label": f.label} for f in sc.factors},
         settings=dataclasses.asdict(sc.calibration),
-        failure_policy={"policy": camp.policy, "max_retries": camp.max_retries},
+        failure_policy=camp.failure_policy(),
         contacts=contacts or None)
 
 

@@ -7,59 +7,75 @@ Layout::
       scenario.json        the effective scenario (after --contacts) and its hash
       designs/NN_stage.csv one row per run (design point x seed replicate) with its run id
       runs/<test>-<id>/    run folders written by :func:`barleydem.runner.execute`
-      results.csv          one row per finished run, all stages
+      results.csv          one row per replicate with a result, all stages (a stage's rows
+                           replaced whole when it is written again; header even when empty)
+      policy.json          the failure policies this folder was run with, when they changed
+      .lock                the process working here (pid, host); a dead one's is taken over
       calibration.json     written by :mod:`barleydem.calibrate`
       report.md, report/   written by :mod:`barleydem.report`
 
 Resume: seeds are derived from (stage, point, replicate, attempt) and run ids are
 content hashes, so rerunning the same command meets the same run folders; a finished
 run (``result.json``) is returned from disk, a failed one (``FAILED.json``) counts as
-failed again without rerunning (a crash is data), except when the engine was not found.
+failed again without rerunning (a crash is data), except when the engine was not found,
+a worker was lost, or the run timed out under a shorter ``machine.timeout_s`` than now
+(then the same seed runs again).  A run whose target response is not finite is a failed
+run (``FAILED.json`` kind ``nonfinite_response``).
+
+Where the runs go: :mod:`barleydem.executors` (a local pool, or a Dask cluster); the
+campaign collects the outcomes the same way from either.
 
 Failures: a failed run never stops its batch.  When the batch is done the policy
 decides: ``retry`` runs the replicate again with a new seed (up to ``max_retries``
 times), ``drop`` leaves it out of the analysis, ``abort`` raises
-:class:`CampaignAborted` naming the failed runs.
+:class:`CampaignAborted` naming the failed runs.  A stage in which every run failed
+raises :class:`StageFailed` whatever the policy (nothing is left to analyse).
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
 import json
 import logging
 import math
+import queue
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+import weakref
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
-from . import engines
 from . import runner
-from .engines import EngineError, EngineNotFound
+from .campaign_files import demote_nonfinite, record_policy, design_frame, merge_results, read_results, write_csv_atomic, write_text_atomic
+from .engines import EngineNotFound
+from .executors import LocalExecutor, attempt
+from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
+from .locks import CampaignLock, LockHeld
 from .records import RunRecord, StageResult
 from .runspec import RunSpec
 from .scenario_toml import frozen_text
-from .templates import TemplateError
 from .virtual import get_test
-from .virtual.base import ResultError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["POLICIES", "CampaignError", "CampaignAborted", "RunRecord", "StageResult", "Campaign",
+__all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "StageFailed", "RunRecord", "StageResult", "Campaign",
            "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
 
 POLICIES = ("retry", "drop", "abort")
 #: FAILED.json kinds that are not a property of the run and are tried again on resume
-RERUN_KINDS = frozenset({"engine_not_found"})
-_RUN_ERRORS = (EngineError, ResultError, TemplateError, OSError, ValueError)
+RERUN_KINDS = frozenset({"engine_not_found", "worker_lost"})
 
 
 class CampaignError(RuntimeError):
     """The campaign folder cannot be used (e.g. it holds another scenario)."""
+
+
+class CampaignLocked(CampaignError):
+    """Another live process works in the campaign folder."""
 
 
 class CampaignAborted(RuntimeError):
@@ -75,54 +91,8 @@ class CampaignAborted(RuntimeError):
         self.failures = list(failures)
 
 
-# ------------------------------------------------------------------ scenario identity
-def scenario_dict(sc) -> dict[str, Any]:
-    """The parts of a scenario that determine the campaign's runs and decisions.
-
-    The machine section (time limit, executable) and the file name are left out: they
-    do not change a result (the engine version is part of every run id anyway).
-    """
-    def plain(v):
-        if isinstance(v, tuple):
-            return [plain(x) for x in v]
-        return v
-
-    return {
-        "name": sc.name, "test": sc.test,
-        "params": {k: plain(v) for k, v in dataclasses.asdict(sc.params).items()},
-        "factors": [dataclasses.asdict(f) for f in sc.factors],
-        "target": None if sc.target is None else {k: plain(v) for k, v in dataclasses.asdict(sc.target).items()},
-        "calibration": {k: plain(v) for k, v in dataclasses.asdict(sc.calibration).items()},
-    }
-
-
-def scenario_hash(sc) -> str:
-    """SHA-256 (16 hex digits) of the canonical JSON of :func:`scenario_dict`."""
-    text = json.dumps(scenario_dict(sc), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def derive_seed(stage: str, point: int, replicate: int, attempt: int = 0) -> int:
-    """Deterministic engine seed of one replicate run, in ``[1, 2**31 - 2]``.
-
-    Parameters
-    ----------
-    stage : str
-        Stage name (e.g. ``"01_pb"``); different stages never share seeds.
-    point, replicate, attempt : int
-        0-based design point, seed replicate and retry attempt.
-    """
-    h = hashlib.sha256(f"barleydem:{stage}:{point}:{replicate}:{attempt}".encode()).digest()
-    return 1 + int.from_bytes(h[:8], "big") % (2**31 - 2)
-
-
-def param_limits(sc, name: str) -> tuple[float, float]:
-    """Allowed range ``(lo, hi)`` of parameter ``name`` (field metadata; +-inf when open)."""
-    for f in dataclasses.fields(type(sc.params)):
-        if f.name == name:
-            lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-            return (-math.inf if lo is None else float(lo), math.inf if hi is None else float(hi))
-    raise KeyError(name)
+class StageFailed(CampaignAborted):
+    """Every run of a stage failed: there is nothing to analyse, whatever the policy."""
 
 
 ProgressFn = Callable[[str, int, int, float | None, Mapping[str, int]], None]
@@ -140,7 +110,7 @@ class Campaign:
         The effective scenario.  A folder started with another scenario (different
         :func:`scenario_hash`) is refused with :class:`CampaignError`.
     jobs : int
-        Engine runs side by side (threads; each engine run is a subprocess).
+        Engine runs side by side with the default local executor.
     policy : {"retry", "drop", "abort"}
         What to do with failed runs once their batch is done.
     max_retries : int
@@ -151,15 +121,25 @@ class Campaign:
         estimates the remaining time from the rate).
     execute : callable, optional
         Replacement for :func:`barleydem.runner.execute` (tests).
+    executor : LocalExecutor or DaskExecutor, optional
+        Where the runs go (default: ``LocalExecutor(jobs)``); see :mod:`barleydem.executors`.
+
+    Raises
+    ------
+    CampaignError
+        Another scenario's folder, an unreadable ``scenario.json``, a folder that cannot
+        be written, or a folder in use by another live process (:class:`CampaignLocked`).
     """
 
     def __init__(self, root: Path | str, scenario, jobs: int = 1, policy: str = "retry", max_retries: int = 2,
-                 progress: ProgressFn | None = None, execute: Callable | None = None) -> None:
+                 progress: ProgressFn | None = None, execute: Callable | None = None,
+                 executor=None) -> None:
         if policy not in POLICIES:
             raise ValueError(f"unknown failure policy {policy!r}; use one of {', '.join(POLICIES)}")
         self.root = Path(root)
         self.sc = scenario
-        self.jobs = max(1, int(jobs))
+        self.executor = executor or LocalExecutor(jobs)
+        self.jobs = self.executor.jobs
         self.policy = policy
         self.max_retries = max(0, int(max_retries))
         self.progress = progress
@@ -171,35 +151,74 @@ class Campaign:
         self._engine_version: str | None = None
         self._lock = threading.Lock()
         self.stages: list[StageResult] = []
+        self.policy_history: list[dict[str, Any]] = []
+        self._disk_lock = CampaignLock(self.root / ".lock")
         self._freeze()
 
     # -------------------------------------------------------------- set-up
     def _freeze(self) -> None:
-        self.root.mkdir(parents=True, exist_ok=True)
-        self.runs_dir.mkdir(exist_ok=True)
-        self.designs_dir.mkdir(exist_ok=True)
         sj = self.root / "scenario.json"
-        if sj.is_file():
-            old = json.loads(sj.read_text())
-            if old.get("hash") != self.hash:
-                raise CampaignError(
-                    f"{self.root} holds a campaign of another scenario ({old.get('name')!r}, hash "
-                    f"{old.get('hash')}); this scenario {self.sc.name!r} has hash {self.hash}. "
-                    f"Use another --campaign folder (finished runs are never overwritten).")
-            log.info("resuming campaign %s (scenario %s, hash %s)", self.root, self.sc.name, self.hash)
-            return
-        runner.write_json_atomic(sj, {"name": self.sc.name, "hash": self.hash, "source": self.sc.source,
-                                      "scenario": scenario_dict(self.sc)})
-        text = frozen_text(self.sc)  # a file with a base is frozen fully resolved
+        old = None
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            if sj.is_file():
+                old = _read_json(sj, "scenario.json")
+        except OSError as exc:
+            raise CampaignError(f"{self.root}: cannot use this folder as a campaign: {exc.strerror or exc}") from None
+        if old is not None and old.get("hash") != self.hash:
+            raise CampaignError(
+                f"{self.root} holds a campaign of another scenario ({old.get('name')!r}, hash "
+                f"{old.get('hash')}); this scenario {self.sc.name!r} has hash {self.hash}. "
+                f"Use another --campaign folder (finished runs are never overwritten).")
+        try:
+            self._disk_lock.acquire()
+        except LockHeld as exc:
+            raise CampaignLocked(str(exc)) from None
+        self._finalizer = weakref.finalize(self, self._disk_lock.release)
+        try:
+            self._write_identity(sj, old)
+            self.policy_history = record_policy(self.root, self.policy, self.max_retries)
+        except OSError as exc:
+            self.close()
+            raise CampaignError(f"{self.root}: cannot write the campaign files: {exc.strerror or exc}") from None
+
+    def _write_identity(self, sj: Path, old: dict | None) -> None:
+        """scenario.json and scenario.toml (either recreated if missing; both made before writing)."""
         header = (f"# frozen copy of {self.sc.source}\n# campaign scenario hash {self.hash}\n"
                   f"# scenario.json holds the effective scenario (after any --contacts overrides)\n")
-        (self.root / "scenario.toml").write_text(header + text)
+        toml_text = header + frozen_text(self.sc)  # a file with a base is frozen fully resolved
+        ident = {"name": self.sc.name, "hash": self.hash, "source": self.sc.source,
+                 "scenario": scenario_dict(self.sc)}
+        self.runs_dir.mkdir(exist_ok=True)
+        self.designs_dir.mkdir(exist_ok=True)
+        if old is None:
+            runner.write_json_atomic(sj, ident)
+        else:
+            log.info("resuming campaign %s (scenario %s, hash %s)", self.root, self.sc.name, self.hash)
+        if not (self.root / "scenario.toml").is_file():
+            write_text_atomic(toml_text, self.root / "scenario.toml")
+
+    def failure_policy(self) -> dict[str, Any]:
+        """The policy for the record: policy, max_retries, and the history when it changed."""
+        out: dict[str, Any] = {"policy": self.policy, "max_retries": self.max_retries}
+        if len(self.policy_history) > 1:
+            out["history"] = self.policy_history
+        return out
+
+    def close(self) -> None:
+        """Release the campaign folder (also done when the object is collected or at exit)."""
+        self._disk_lock.release()
+
+    def __enter__(self) -> "Campaign":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def engine_version(self) -> str:
-        """The engine's version string (part of every run id); raises EngineNotFound."""
+        """The engine's version string where the runs run (part of every run id); raises EngineNotFound."""
         if self._engine_version is None:
-            eng = engines.get_engine(self.test.engine, self.sc.machine.executable)
-            self._engine_version = eng.version()
+            self._engine_version = self.executor.engine_version(self.test.engine, self.sc.machine.executable)
         return self._engine_version
 
     def scenario_at(self, values: Mapping[str, float]):
@@ -207,30 +226,37 @@ class Campaign:
         return self.sc.with_params(dict(values), source="campaign")
 
     # -------------------------------------------------------------- one run
-    def _run_one(self, run: RunRecord) -> tuple[RunRecord, dict | None, dict | None]:
+    def _cached_failure(self, rdir: Path) -> dict | None:
+        """The FAILED.json of a run folder when it stands (is not to be run again)."""
+        failed = rdir / "FAILED.json"
+        if not failed.is_file() or (rdir / "result.json").is_file():
+            return None
+        try:
+            info = json.loads(failed.read_text())
+            if not isinstance(info, dict):
+                raise ValueError("not an object")
+        except (OSError, ValueError):
+            log.warning("%s is unreadable; the run is run again", failed)
+            return None
+        kind = info.get("kind")
+        if kind in RERUN_KINDS:
+            return None
+        if kind == "timeout" and float(info.get("timeout_s") or 0) < self.sc.machine.timeout_s:
+            log.info("%s timed out after %s s; machine.timeout_s is now %g s: run again with the same seed",
+                     rdir.name, info.get("timeout_s"), self.sc.machine.timeout_s)
+            return None
+        info["cached"] = True
+        return info
+
+    def _submit(self, run: RunRecord):
+        """Start one attempt of ``run``; None when its failure is on disk already."""
         sc = self.scenario_at(run.values)
         run_spec = RunSpec.create(self.test, sc.params, run.seed, self.engine_version())
         run.run_id = run_spec.run_id
-        rdir = runner.run_folder(self.runs_dir, run_spec)
-        failed = rdir / "FAILED.json"
-        if failed.is_file() and not (rdir / "result.json").is_file():
-            try:
-                info = json.loads(failed.read_text())
-            except (OSError, ValueError):
-                info = {"kind": "unreadable", "message": "FAILED.json unreadable"}
-            if info.get("kind") not in RERUN_KINDS:
-                info["cached"] = True
-                return run, None, info
-        try:
-            res = self._execute(sc, run.seed, self.runs_dir)
-        except EngineNotFound:
-            raise
-        except _RUN_ERRORS as exc:
-            info = exc.to_dict() if isinstance(exc, EngineError) else {
-                "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc)}
-            info["cached"] = False
-            return run, None, info
-        return run, res, None
+        info = self._cached_failure(runner.run_folder(self.runs_dir, run_spec))
+        if info is not None:
+            return None, info
+        return self.executor.submit(attempt, self._execute, sc, run.seed, str(self.runs_dir.resolve())), None
 
     # -------------------------------------------------------------- a stage
     def run_stage(self, kind: str, points: Sequence[Mapping[str, float]], coded: np.ndarray | None = None,
@@ -256,6 +282,8 @@ class Campaign:
 
         Raises
         ------
+        StageFailed
+            Every run of the stage failed (whatever the policy: nothing to analyse).
         CampaignAborted
             Policy ``abort`` and at least one run failed (after the whole batch ran).
         EngineNotFound
@@ -263,7 +291,7 @@ class Campaign:
         """
         name = f"{len(self.stages) + 1:02d}_{kind}"
         reps = self.sc.calibration.replicates if replicates is None else int(replicates)
-        self.engine_version()  # fail early, before any thread starts
+        self.engine_version()  # fail early, before any run starts
         k = len(factors)
         stage = StageResult(name, [], np.zeros((0, k)), list(factors), np.asarray(low, float),
                             np.asarray(high, float), replicates=reps)
@@ -285,7 +313,7 @@ class Campaign:
 
         Raises
         ------
-        CampaignAborted, EngineNotFound
+        StageFailed, CampaignAborted, EngineNotFound
             As :meth:`run_stage`.
         """
         k = len(stage.factors)
@@ -308,56 +336,103 @@ class Campaign:
             stage.wall_s += time.monotonic() - t0
             self._write_design(stage)
             self._write_results(stage)
+        self._raise_failures(stage, new)
+        log.info("stage %s: %s", stage.name, stage.summary())
+        return new
+
+    def _raise_failures(self, stage: StageResult, new: Sequence[RunRecord]) -> None:
+        if new and not stage.ok():
+            kinds = collections.Counter(r.error_kind for r in new)
+            first = next(r for r in new if r.status != "ok")
+            raise StageFailed(
+                f"every run of stage {stage.name} failed ({len(new)} replicate(s); "
+                + ", ".join(f"{k} {n}" for k, n in kinds.most_common())
+                + f"); e.g. point {first.point} seed {first.seed}: {first.error_kind}: {first.error[:300]} "
+                f"(see {self.runs_dir / f'{self.test.name}-{first.run_id}' / 'FAILED.json'}). Nothing is left "
+                f"to analyse: fix the cause and rerun (finished runs are kept; under --on-failure retry the "
+                f"failed replicates get new seeds)", [r for r in new if r.status != "ok"])
         failed = [r for r in new if r.status == "failed"]
         if failed:
             raise CampaignAborted(
                 f"stage {stage.name}: {len(failed)} run(s) failed and the failure policy is 'abort': "
                 + "; ".join(f"point {r.point} seed {r.seed} ({r.run_id}): {r.error_kind}: {r.error[:200]}"
                             for r in failed[:5]), failed)
-        log.info("stage %s: %s", stage.name, stage.summary())
-        return new
 
     def _run_batch(self, stage: StageResult, records: Sequence[RunRecord], label: str) -> None:
-        total = len(records)
-        done = 0
+        total, done = len(records), 0
         counts = {"cached": 0, "failed": 0, "retried": 0}
-        pending = list(records)
-        with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="barleydem-run") as pool:
-            futs = {pool.submit(self._run_one, run) for run in pending}
-            try:
-                while futs:
-                    finished, futs = wait(futs, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        run, res, info = fut.result()
-                        if res is not None:
-                            self._accept(run, res)
-                            if run.status == "dropped":
-                                stage.n_dropped += 1
-                            if run.cached:
-                                stage.n_cached += 1
-                                counts["cached"] += 1
-                            else:
-                                stage.n_engine_runs += 1
-                            done += 1
-                        else:
-                            if not info.get("cached"):
-                                stage.n_engine_runs += 1
-                            stage.n_failed += 1
-                            counts["failed"] += 1
-                            retry = self._on_failure(run, info)
-                            if retry:
-                                counts["retried"] += 1
-                                futs.add(pool.submit(self._run_one, run))
-                            else:
-                                if run.status == "dropped":
-                                    stage.n_dropped += 1
-                                done += 1
-                        if self.progress is not None:
-                            self.progress(label, done, total, None, dict(counts))
-            except BaseException:
-                for f in futs:
-                    f.cancel()
+        outcomes: queue.Queue = queue.Queue()
+        running = []
+
+        def start(run: RunRecord) -> None:
+            fut, info = self._submit(run)
+            if fut is None:
+                outcomes.put((run, None, info))
+                return
+            running.append(fut)
+            fut.add_done_callback(lambda f, run=run: outcomes.put((run, f, None)))
+
+        self.executor.open()
+        try:
+            for run in records:
+                start(run)
+            pending = total
+            while pending:
+                run, fut, info = outcomes.get()
+                pending -= 1
+                res, info = self._outcome(fut, info)
+                if res is not None:
+                    counts["cached"] += self._take_result(stage, run, res)
+                else:
+                    counts["failed"] += 1
+                    if not info.get("cached"):
+                        stage.n_engine_runs += 1
+                    stage.n_failed += 1
+                    if self._on_failure(run, info):
+                        counts["retried"] += 1
+                        pending += 1
+                        start(run)
+                        continue
+                    if run.status == "dropped":
+                        stage.n_dropped += 1
+                done += 1
+                if self.progress is not None:
+                    self.progress(label, done, total, None, dict(counts))
+        except BaseException:
+            for f in running:
+                f.cancel()
+            raise
+        finally:
+            self.executor.close()
+
+    def _outcome(self, fut, info: dict | None) -> tuple[dict | None, dict | None]:
+        """(result, failure) of a finished attempt; raises what is not a run's failure."""
+        if fut is None:
+            return None, info
+        try:
+            res, info = fut.result()
+        except Exception as exc:
+            if not self.executor.lost(exc):
                 raise
+            return None, {"kind": "worker_lost", "message": f"{type(exc).__name__}: {exc}", "cached": False}
+        if res is not None:
+            bad = demote_nonfinite(res, self.sc.target.response if self.sc.target else None)
+            if bad is not None:
+                return None, bad
+        if info is not None:
+            if info.get("kind") == "engine_not_found":
+                raise EngineNotFound(info.get("message", "engine not found"))
+            info["cached"] = False
+        return res, info
+
+    def _take_result(self, stage: StageResult, run: RunRecord, res: Mapping[str, Any]) -> int:
+        """Accept a run's result into ``stage``; 1 when it came from disk."""
+        self._accept(run, res)
+        if run.cached:
+            stage.n_cached += 1
+            return 1
+        stage.n_engine_runs += 1
+        return 0
 
     def _accept(self, run: RunRecord, res: Mapping[str, Any]) -> None:
         resp = self.sc.target.response if self.sc.target else None
@@ -373,11 +448,6 @@ class Campaign:
             run.response = float(val)
         except (TypeError, ValueError):
             run.response = math.nan
-        if not math.isfinite(run.response):
-            # a run without a usable response is a failed run for the analysis
-            run.status = "dropped" if self.policy != "abort" else "failed"
-            run.error_kind, run.error = "no_response", f"response {resp!r} is {val!r}"
-            log.warning("run %s (seed %d) has no finite %s; %s", run.run_id, run.seed, resp, run.status)
 
     def _on_failure(self, run: RunRecord, info: Mapping[str, Any]) -> bool:
         """Apply the policy to a failed attempt; True when a new seed is to be tried."""
@@ -387,7 +457,11 @@ class Campaign:
         log.warning("run %s (stage %s point %d replicate %d seed %d) failed: %s: %s",
                     run.run_id, run.stage, run.point, run.replicate, run.seed, kind, msg[:200])
         run.error_kind, run.error = kind, msg
-        if self.policy == "retry" and run.attempt < self.max_retries:
+        if kind == "worker_lost":       # not the run's fault: the same seed again, unless aborting
+            if self.policy != "abort" and sum(a["kind"] == "worker_lost" for a in run.failed_attempts) <= 3:
+                run.failed_attempts.pop()
+                return True
+        elif self.policy == "retry" and run.attempt < self.max_retries:
             run.attempt += 1
             run.seed = derive_seed(run.stage, run.point, run.replicate, run.attempt)
             return True
@@ -395,44 +469,20 @@ class Campaign:
         return False
 
     # -------------------------------------------------------------- files
-    def _design_frame(self, stage: StageResult) -> pd.DataFrame:
-        resp = self.sc.target.response if self.sc.target else "response"
-        rows = []
-        for run in stage.records:
-            row = {"stage": stage.name, "point": run.point, "replicate": run.replicate,
-                   "attempt": run.attempt, "seed": run.seed, "run_id": run.run_id, "status": run.status}
-            for j, fid in enumerate(stage.factors):
-                row[f"{fid}_coded"] = float(stage.coded[run.point, j])
-            for fid, v in run.values.items():
-                row[fid] = v
-            row[resp] = run.response
-            row["failed_attempts"] = len(run.failed_attempts)
-            rows.append(row)
-        return pd.DataFrame(rows)
+    def _responses(self) -> list[str]:
+        resp = self.sc.target.response if self.sc.target else None
+        return list(dict.fromkeys([*([resp] if resp else []), *self.test.RESPONSES]))
 
     def _write_design(self, stage: StageResult) -> None:
-        _write_csv_atomic(self._design_frame(stage), self.designs_dir / f"{stage.name}.csv")
+        resp = self.sc.target.response if self.sc.target else "response"
+        write_csv_atomic(design_frame(stage, resp), self.designs_dir / f"{stage.name}.csv")
 
     def _write_results(self, stage: StageResult) -> None:
-        """Upsert the stage's finished runs into results.csv (keyed by run id)."""
+        """Replace the stage's rows of results.csv by its replicates with a result."""
         path = self.root / "results.csv"
         with self._lock:
-            old = pd.read_csv(path) if path.is_file() and path.stat().st_size else pd.DataFrame()
-            rows = []
-            for run in stage.ok():
-                row = {"stage": stage.name, "point": run.point, "replicate": run.replicate,
-                       "attempt": run.attempt, "seed": run.seed, "run_id": run.run_id}
-                row.update({fid: v for fid, v in run.values.items()})
-                row.update({k: v for k, v in run.responses.items()
-                            if k not in row and k not in ("cached", "seed", "run_id")})
-                rows.append(row)
-            new = pd.DataFrame(rows)
-            if not old.empty and not new.empty:
-                old = old[~old["run_id"].astype(str).isin(set(new["run_id"].astype(str)))]
-            df = pd.concat([old, new], ignore_index=True) if not old.empty else new
-            if not df.empty:
-                df = df.sort_values(["stage", "point", "replicate"], kind="stable")
-            _write_csv_atomic(df, path)
+            df = merge_results(read_results(path), stage, [f.id for f in self.sc.factors], self._responses())
+            write_csv_atomic(df, path)
 
     def failures(self) -> list[dict[str, Any]]:
         """Every failed attempt of every stage run so far (JSON-ready)."""
@@ -445,7 +495,13 @@ class Campaign:
         return out
 
 
-def _write_csv_atomic(df: pd.DataFrame, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    df.to_csv(tmp, index=False, float_format="%.10g")
-    tmp.replace(path)
+def _read_json(path: Path, what: str) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise CampaignError(f"{path}: the campaign's {what} is unreadable ({exc}); it is not a file barleydem "
+                            f"wrote, or it was damaged: restore it, or move it away to start this folder "
+                            f"afresh (finished runs in runs/ are kept and reused)") from None
+    if not isinstance(data, dict):
+        raise CampaignError(f"{path}: the campaign's {what} is not a JSON object; restore it or move it away")
+    return data

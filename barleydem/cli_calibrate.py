@@ -2,9 +2,10 @@
 
 Exit status: 0 calibrated; 3 stopped without a parameter set (no significant effect,
 target outside what the box / path can reach; the reason is printed and written to
-``calibration.json``); 1 runs failed under ``--on-failure abort`` or the engine is
-missing; 2 usage errors (bad scenario, wrong test, campaign folder of another
-scenario, unusable ``--contacts``).
+``calibration.json``); 1 runs failed under ``--on-failure abort``, every run of a stage
+failed, the engine is missing or the Dask scheduler cannot be reached; 2 usage errors
+(bad scenario, wrong test, campaign folder of another scenario or in use by another
+process, a folder that cannot be written, unusable ``--contacts``).
 """
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ from pathlib import Path
 
 import click
 
-from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
+from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
 from .engines import EngineNotFound
+from .executors import EXECUTORS, ExecutorError, make_executor
 from .progress import StageProgress
 from .scenario import ScenarioError, load
 from .virtual import get_test
@@ -59,13 +61,20 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
     if not path.is_file():
         raise click.UsageError(f"--contacts {campaign_dir}: no calibration.json there (run `barleydem calibrate "
                                f"rigid --campaign {campaign_dir}` first)")
-    cal = json.loads(path.read_text())
+    try:
+        cal = json.loads(path.read_text())
+        if not isinstance(cal, dict) or not isinstance(cal.get("scenario", {}), dict):
+            raise ValueError("not a calibration record (a JSON object with a scenario)")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise click.UsageError(f"--contacts {campaign_dir}: {path} is unreadable: {exc}") from None
     if cal.get("scenario", {}).get("test") != "repose":
         raise click.UsageError(f"--contacts {campaign_dir}: not a rigid (repose) calibration")
     if cal.get("status") != "calibrated":
         raise click.UsageError(f"--contacts {campaign_dir}: the rigid calibration ended with status "
                                f"{cal.get('status')!r}, not 'calibrated': {cal.get('message', '')}")
     params = cal.get("params_rounded") or cal.get("params_chosen") or {}
+    if not isinstance(params, dict):
+        raise click.UsageError(f"--contacts {campaign_dir}: {path} has no parameter table (params_rounded)")
     names = {f.name for f in dataclasses.fields(bend_params_cls)}
     usable = [p for p in CONTACT_PARAMS if p in names and p in params]
     missing = [p for p in CONTACT_PARAMS if p not in names]
@@ -96,7 +105,13 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
               help="Failed runs: retry with a new seed, drop from the analysis, or abort.")
 @click.option("--max-retries", type=click.IntRange(0, 20), default=2, show_default=True,
               help="New seeds tried per failed replicate under --on-failure retry.")
-def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries):
+@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
+              help="Where the runs go: local threads, or a Dask cluster (default: the scenario's "
+                   "[machine] executor, else local). See docs/cluster.md for SLURM / PBS.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Dask scheduler address tcp://HOST:PORT or scheduler file (default: [machine] scheduler).")
+def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, executor,
+                  scheduler):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
@@ -137,23 +152,27 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
         for p in contacts["no_counterpart_in_bend"]:
             click.echo(f"note: the bend test has no parameter {p}; the rigid value is not carried over", err=True)
     root = campaign_dir or Path("campaigns") / sc.name
-    jobs = jobs or os.cpu_count() or 1
-    click.echo(f"barleydem: calibrate {mode} with scenario {sc.name} in {root} ({jobs} jobs, "
+    ex = _executor(sc, executor, scheduler, jobs or os.cpu_count() or 1)
+    click.echo(f"barleydem: calibrate {mode} with scenario {sc.name} in {root} ({ex.describe()}, "
                f"on failure: {policy})", err=True)
     try:
-        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=StageProgress())
-        record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+        with Campaign(root, sc, policy=policy, max_retries=max_retries, progress=StageProgress(),
+                      executor=ex) as camp:
+            record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+            record.write(root / "calibration.json")
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
-    except EngineNotFound as exc:
+    except (EngineNotFound, ExecutorError) as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
     except CampaignAborted as exc:
         click.echo(f"error: {exc}", err=True)
-        click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
-                   err=True)
+        if not isinstance(exc, StageFailed):
+            click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
+                       err=True)
         sys.exit(1)
-    record.write(root / "calibration.json")
+    finally:
+        getattr(ex, "shutdown", lambda: None)()
     rpath = report.write_report(record, root)
     click.echo(record.message)
     rc = record.run_counts
@@ -161,3 +180,21 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
                f"wall time {record.totals.wall_s:.1f} s; report {rpath}", err=True)
     if record.status != "calibrated":
         sys.exit(EXIT_STOPPED)
+
+
+def _executor(sc, kind: str | None, scheduler: str | None, jobs: int):
+    """The executor from the options, else from the scenario's [machine] section.
+
+    ``--scheduler`` alone means ``--executor dask``.
+    """
+    if kind == "local" and scheduler:
+        raise click.UsageError("--scheduler is for --executor dask")
+    kind = kind or ("dask" if scheduler else sc.machine.executor)
+    scheduler = scheduler or sc.machine.scheduler
+    if kind == "dask" and not scheduler:
+        raise click.UsageError(f"--executor dask needs --scheduler ADDRESS (or [machine] scheduler in {sc.source})")
+    try:
+        return make_executor(kind, jobs=jobs, scheduler=scheduler or "")
+    except ExecutorError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)

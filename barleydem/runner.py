@@ -3,23 +3,47 @@
 A run folder holds ``spec.json`` (checked against the folder's id when reopened), the
 rendered inputs, the engine's log and outputs, and exactly one of ``result.json``
 (written atomically: the run is done) or ``FAILED.json`` (the error, kind and log tail).
+A run folder is locked (``flock``) while its run is checked, run and recorded, so two
+executors handed the same run run it once.  An unreadable ``result.json`` (or
+``spec.json``) is moved aside and the run is run again with the same seed.
 """
 from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable
 
+from .dumps import DumpError
 from .engines import EngineError, get_engine
+from .locks import run_lock
 from .runspec import RunSpec
 from .virtual import get_test
 from .virtual.base import ResultError
 
 log = logging.getLogger(__name__)
+
+
+class BadOutput(ResultError):
+    """Reading a run's outputs failed on their content (an inf or NaN where a number belongs...)."""
+
+    kind = "bad_output"
+
+
+class BadDump(ResultError):
+    """A dump the test reads is missing, empty or truncated."""
+
+    kind = "bad_dump"
+
+
+class NonFiniteResponse(ResultError):
+    """The scenario's target response of a run is NaN or infinite."""
+
+    kind = "nonfinite_response"
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -56,10 +80,52 @@ def load_result(run_dir: Path, run_spec: RunSpec) -> dict | None:
     res = run_dir / "result.json"
     if not res.is_file():
         return None
-    stored = json.loads((run_dir / "spec.json").read_text())
+    try:
+        stored = json.loads((run_dir / "spec.json").read_text())
+        done = json.loads(res.read_text())
+        if not isinstance(done, dict):
+            raise ValueError("result.json is not a JSON object")
+    except (OSError, ValueError) as exc:   # damaged (disk full, copied half): run it again
+        aside = res.with_name(f"result.json.unreadable-{int(time.time())}")
+        log.warning("%s: unreadable result (%s); moved to %s, the run is run again", run_dir, exc, aside.name)
+        res.replace(aside)
+        return None
     if stored != json.loads(run_spec.canonical()):
         raise ResultError(f"{run_dir}: spec.json does not match this run's spec (folder reused?)")
-    return json.loads(res.read_text())
+    return done
+
+
+def read_outputs(test, run_dir: Path, params, seed: int) -> dict[str, Any]:
+    """``test.read``, with any error of the outputs' content as a :class:`ResultError`.
+
+    Raises
+    ------
+    ResultError
+        Its own kind, :class:`BadDump` (a dump missing or truncated) or :class:`BadOutput`
+        (an arithmetic or value error while reducing, e.g. an inf coordinate).
+    """
+    try:
+        return test.read(run_dir, params, seed)
+    except ResultError:
+        raise
+    except DumpError as exc:
+        raise BadDump(str(exc)) from exc
+    except (ArithmeticError, ValueError, KeyError, IndexError) as exc:
+        raise BadOutput(f"{run_dir}: reading the {test.name} outputs failed: {type(exc).__name__}: {exc}") from exc
+
+
+def check_response(scenario, responses: dict[str, Any], run_dir: Path) -> None:
+    """Raise :class:`NonFiniteResponse` when the scenario's target response is not a finite number."""
+    if scenario.target is None:
+        return
+    name = scenario.target.response
+    val = responses.get(name)
+    try:
+        ok = math.isfinite(float(val))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise NonFiniteResponse(f"{run_dir}: response {name!r} is {val!r}, not a finite number")
 
 
 def execute(scenario, seed: int, root: Path, force: bool = False,
@@ -81,12 +147,17 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
     engine = get_engine(test.engine, scenario.machine.executable)
     run_spec = RunSpec.create(test, scenario.params, seed, engine.version())
     run_dir = run_folder(root, run_spec)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with run_lock(run_dir):
+        return _execute_locked(scenario, seed, test, engine, run_spec, run_dir, force, progress)
+
+
+def _execute_locked(scenario, seed, test, engine, run_spec, run_dir, force, progress) -> dict[str, Any]:
     if not force:
         done = load_result(run_dir, run_spec)
         if done is not None:
             done["cached"] = True
             return done
-    run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "FAILED.json").unlink(missing_ok=True)
     (run_dir / "result.json").unlink(missing_ok=True)
     write_json_atomic(run_dir / "spec.json", json.loads(run_spec.canonical()))
@@ -94,11 +165,13 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
     try:
         input_name = test.write_inputs(scenario.params, seed, run_dir)
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
-        responses = test.read(run_dir, scenario.params, seed)
+        responses = read_outputs(test, run_dir, scenario.params, seed)
+        check_response(scenario, responses, run_dir)
     except (EngineError, ResultError, OSError, ValueError) as exc:
         failure = exc.to_dict() if isinstance(exc, EngineError) else {
             "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}
-        failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0})
+        failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0,
+                        "timeout_s": scenario.machine.timeout_s})
         write_json_atomic(run_dir / "FAILED.json", failure)
         raise
     result = dict(responses)

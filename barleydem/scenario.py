@@ -24,7 +24,10 @@ Every error names the file, the key and the allowed range or choices
 from __future__ import annotations
 
 import dataclasses
+import keyword
+import re
 import tomllib
+import typing
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
@@ -89,6 +92,15 @@ class Machine:
 
     timeout_s: float = spec(1.0, 7 * 86400.0, default=7200.0, unit="s", doc="wall-time limit of one engine run")
     executable: str = spec(default="", doc="engine executable (empty: found on PATH)")
+    executor: str = spec(default="local", choices=("local", "dask"),
+                         doc="where the runs go: local threads, or a Dask cluster (see docs/cluster.md)")
+    scheduler: str = spec(default="", doc="Dask scheduler address tcp://HOST:PORT or scheduler file *.json")
+
+    def check(self, source: str, section: str) -> None:
+        """The scheduler is one address or file name (no spaces, no control characters)."""
+        if self.scheduler and not _SCHEDULER.fullmatch(self.scheduler):
+            raise ScenarioError(source, f"{section}.scheduler", f"expected an address such as tcp://HOST:8786 "
+                                                               f"or a scheduler file path, got {self.scheduler!r}")
 
 
 @dataclass(frozen=True)
@@ -138,6 +150,13 @@ class Scenario:
 
 
 _SECTIONS = ("scenario", "params", "factors", "target", "calibration", "machine")
+#: a scenario name is a campaign folder name (campaigns/<name>) and part of file names
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+_SCHEDULER = re.compile(r"[A-Za-z0-9._:/@\[\]~+-]{1,500}")
+#: column names of the campaign's tables and fit terms that a factor id would shadow
+RESERVED_IDS = frozenset({"stage", "point", "replicate", "attempt", "seed", "run_id", "status", "failed_attempts",
+                          "response", "cached", "run_dir", "test", "scenario", "wall_s", "engine_cpu_s", "engine",
+                          "engine_version", "Intercept"})
 _HEAD_KEYS = ("base", "description", "name", "test")
 
 
@@ -160,7 +179,12 @@ def _known_names() -> str:
 
 def _read(path: Path) -> dict[str, Any]:
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(str(path), "file", f"not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                                               f"save the scenario as UTF-8") from None
+    except OSError as exc:
+        raise ScenarioError(str(path), "file", f"cannot read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(str(path), "syntax", str(exc)) from None
 
@@ -311,8 +335,10 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
             raise ScenarioError(source, "scenario.base", "a base is merged by scenario.load(); "
                                                          "from_dict() takes an already resolved table")
     name = head.get("name")
-    if not isinstance(name, str) or not name:
-        raise ScenarioError(source, "scenario.name", "expected a non-empty string")
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ScenarioError(source, "scenario.name", f"expected a plain folder name (letters, digits, '.', '_', "
+                                                     f"'-', starting with a letter or digit, at most 100 "
+                                                     f"characters; it names campaigns/<name>), got {name!r}")
     test_name = head.get("test")
     try:
         test = get_test(test_name)
@@ -325,29 +351,7 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
     params = build(test.Params, data.get("params", {}), source, "params")
     param_names = {f.name for f in fields(test.Params)}
 
-    factors = []
-    ftable = data.get("factors", {})
-    if not isinstance(ftable, Mapping):
-        raise ScenarioError(source, "factors", "expected tables [factors.ID]")
-    for fid, t in ftable.items():
-        key = f"factors.{fid}"
-        if not isinstance(t, Mapping):
-            raise ScenarioError(source, key, "expected a table with param, low, high")
-        for k in t:
-            if k not in ("param", "low", "high", "label"):
-                raise ScenarioError(source, f"{key}.{k}", "unknown key; allowed keys are: high, label, low, param")
-        pname = t.get("param")
-        if pname not in param_names:
-            raise ScenarioError(source, f"{key}.param", f"{pname!r} is not a parameter of the {test_name} test; "
-                                f"allowed: {', '.join(sorted(param_names))}")
-        low = check_value(test.Params, pname, t.get("low"), source, f"{key}.low")
-        high = check_value(test.Params, pname, t.get("high"), source, f"{key}.high")
-        if not isinstance(low, float) or not high > low:
-            raise ScenarioError(source, key, f"need numeric low < high, got low={low!r} high={high!r}")
-        label = t.get("label", "")
-        if not isinstance(label, str):
-            raise ScenarioError(source, f"{key}.label", "expected a string")
-        factors.append(Factor(fid, pname, low, high, label))
+    factors = _factors(data.get("factors", {}), test, source)
 
     target = None
     if "target" in data:
@@ -364,6 +368,59 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
     return Scenario(name, test_name, description, source, params, tuple(factors), target, calibration, machine)
 
 
+def _factors(ftable: Any, test, source: str) -> list[Factor]:
+    """The ``[factors.ID]`` tables: real-valued parameters, one factor each, ids that shadow nothing."""
+    if not isinstance(ftable, Mapping):
+        raise ScenarioError(source, "factors", "expected tables [factors.ID]")
+    kinds = typing.get_type_hints(test.Params)
+    param_names = set(kinds)
+    by_param: dict[str, str] = {}
+    factors = []
+    for fid, t in ftable.items():
+        key = f"factors.{fid}"
+        _check_factor_id(fid, pname=t.get("param") if isinstance(t, Mapping) else None, test=test,
+                         param_names=param_names, source=source)
+        if not isinstance(t, Mapping):
+            raise ScenarioError(source, key, "expected a table with param, low, high")
+        for k in t:
+            if k not in ("param", "low", "high", "label"):
+                raise ScenarioError(source, f"{key}.{k}", "unknown key; allowed keys are: high, label, low, param")
+        pname = t.get("param")
+        if not isinstance(pname, str) or pname not in param_names:
+            raise ScenarioError(source, f"{key}.param", f"{pname!r} is not a parameter of the {test.name} test; "
+                                f"allowed: {', '.join(sorted(param_names))}")
+        if kinds[pname] is not float:
+            what = getattr(kinds[pname], "__name__", str(kinds[pname]))
+            raise ScenarioError(source, f"{key}.param", f"{pname!r} is a {what} parameter; factors must be "
+                                                        f"real-valued (float) parameters")
+        if pname in by_param:
+            raise ScenarioError(source, f"{key}.param", f"{pname!r} is already varied by factor {by_param[pname]}; "
+                                                        f"one factor per parameter")
+        by_param[pname] = fid
+        low = check_value(test.Params, pname, t.get("low"), source, f"{key}.low")
+        high = check_value(test.Params, pname, t.get("high"), source, f"{key}.high")
+        if not high > low:
+            raise ScenarioError(source, key, f"need numeric low < high, got low={low!r} high={high!r}")
+        label = t.get("label", "")
+        if not isinstance(label, str):
+            raise ScenarioError(source, f"{key}.label", "expected a string")
+        factors.append(Factor(fid, pname, low, high, label))
+    return factors
+
+
+def _check_factor_id(fid: str, pname: Any, test, param_names: set[str], source: str) -> None:
+    key = f"factors.{fid}"
+    if not (fid.isascii() and fid.isidentifier()) or keyword.iskeyword(fid):
+        raise ScenarioError(source, key, f"a factor id must be an ASCII identifier (letters, digits and _, not "
+                                         f"starting with a digit, not a Python keyword), got {fid!r}")
+    if fid in RESERVED_IDS or fid in test.RESPONSES or fid.endswith("_coded"):
+        raise ScenarioError(source, key, f"{fid!r} is reserved (a column of the campaign's tables, a response of "
+                                         f"the {test.name} test, or a *_coded column); choose another id")
+    if fid in param_names and fid != pname:
+        raise ScenarioError(source, key, f"{fid!r} is the name of another parameter of the {test.name} test; "
+                                         f"a factor id may only equal its own parameter's name")
+
+
 def parse_overrides(items: tuple[str, ...]) -> dict[str, Any]:
     """``NAME=VALUE`` strings (CLI ``--set``) -> dict; VALUE is read as a TOML value."""
     out: dict[str, Any] = {}
@@ -372,6 +429,8 @@ def parse_overrides(items: tuple[str, ...]) -> dict[str, Any]:
             raise ScenarioError("--set", item, "expected NAME=VALUE")
         name, raw = item.split("=", 1)
         name = name.strip()
+        if name in out:
+            raise ScenarioError("--set", name, f"given twice ({name}={out[name]!r} and {item!r}); give each once")
         try:
             value = tomllib.loads(f"v = {raw.strip()}")["v"]
         except tomllib.TOMLDecodeError:

@@ -26,7 +26,10 @@ def test_rewritten_scenarios_resolve_exactly_as_before(path):
     old = GOLDEN[path]
     assert scenario_dict(sc) == old["scenario"]
     assert scenario_hash(sc) == old["hash"]  # so run ids and campaign folders do not change
-    assert dataclasses.asdict(sc.machine) == old["machine"] and sc.description == old["description"]
+    machine = dataclasses.asdict(sc.machine)
+    # executor / scheduler came later (issue 13); the golden predates them and they keep their defaults
+    assert {k: machine.pop(k) for k in ("executor", "scheduler")} == {"executor": "local", "scheduler": ""}
+    assert machine == old["machine"] and sc.description == old["description"]
 
 
 def test_the_repose_and_bend_scenarios_share_via_base():
@@ -49,8 +52,8 @@ def test_child_states_only_what_differs(tmp_path):
     base = tmp_path / "base.toml"
     base.write_text(TINY.read_text())
     f = _child(tmp_path, "child", "[params]\nn_stems = 15\nstem_lengths_mm = [20.0, 30.0, 40.0]\n"
-                                  "[factors.x2]\nhigh = 0.8\n[factors.x9]\nparam = \"friction_sw\"\n"
-                                  "low = 0.3\nhigh = 0.6\n[calibration]\nreplicates = 3\n", base="base.toml")
+                                  "[factors.x2]\nhigh = 0.8\n[factors.x9]\nparam = \"poisson_stem\"\n"
+                                  "low = 0.3\nhigh = 0.4\n[calibration]\nreplicates = 3\n", base="base.toml")
     sc, b = scenario.load(str(f)), scenario.load(str(base))
     assert sc.name == "child" and sc.test == "repose" and sc.description == b.description
     assert sc.source == str(f) and sc.bases == (str(base),)
