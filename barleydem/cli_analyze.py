@@ -5,6 +5,7 @@ The output is the fit's own presentation: :meth:`barleydem.surface.SurfaceFit.to
 """
 from __future__ import annotations
 
+import csv
 import json
 import logging
 import math
@@ -96,11 +97,14 @@ def load_table(path: str, response: str, factors: str | None,
     p = Path(path)
     if not p.is_file():
         raise AnalyzeError(f"{src}: no such file")
+    _check_header(p, src)
     try:
         raw = pd.read_csv(p)
     except Exception as exc:  # pandas raises several types
         raise AnalyzeError(f"{src}: cannot read as CSV ({exc})") from None
     raw.columns = [str(c).strip() for c in raw.columns]
+    if raw.empty:
+        raise AnalyzeError(f"{src}: no data rows (only a header: {', '.join(raw.columns)})")
     if response not in raw.columns:
         raise AnalyzeError(f"{src}: response column {response!r} not found; columns are "
                            f"{', '.join(raw.columns)}")
@@ -119,8 +123,11 @@ def load_table(path: str, response: str, factors: str | None,
         for c in raw.columns:
             if c == response or c.lower() in BOOKKEEPING:
                 continue
-            if pd.to_numeric(raw[c], errors="coerce").notna().all():
+            numeric = pd.to_numeric(raw[c], errors="coerce").notna()
+            if numeric.all():
                 names.append(c)
+            elif numeric.any():  # a number column with a bad cell: say so rather than drop the factor
+                _numeric(raw, c, src)
             else:
                 log.info("%s: column %r is not numeric; not used as a factor", src, c)
         if not names:
@@ -131,11 +138,34 @@ def load_table(path: str, response: str, factors: str | None,
         raise AnalyzeError(f"{src}: --levels names column(s) {', '.join(map(repr, unknown))} "
                            f"that are not factors ({', '.join(names)})")
     data = pd.DataFrame({c: _numeric(raw, c, src) for c in [*names, response]})
+    if data[response].min() == data[response].max():
+        raise AnalyzeError(f"{src}: response {response!r} does not vary (every row is "
+                           f"{data[response].iloc[0]:g}); there is nothing to fit")
     for c in names:
         if c not in lev and data[c].min() == data[c].max():
             raise AnalyzeError(f"{src}: factor column {c!r} does not vary; drop it or give "
                                f"--levels {c}=LOW:HIGH")
     return data, names, lev
+
+
+def _check_header(p: Path, src: str) -> None:
+    """Refuse a header naming a column twice (pandas would rename the second)."""
+    try:
+        with open(p, newline="", encoding="utf-8") as fh:
+            header = next(csv.reader(fh), [])
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise AnalyzeError(f"{src}: cannot read as CSV ({exc})") from None
+    seen: set[str] = set()
+    for name in (h.strip() for h in header):
+        if name in seen:
+            raise AnalyzeError(f"{src}: column {name!r} appears twice in the header; give every column its own name")
+        seen.add(name)
+
+
+def _alpha(ctx, param, value: float) -> float:
+    if not (math.isfinite(value) and 0.0 < value < 1.0):
+        raise click.BadParameter(f"expected a significance level in (0, 1), got {value!r}", ctx, param)
+    return value
 
 
 def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
@@ -163,8 +193,8 @@ def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
                    "(default: each column's min and max).")
 @click.option("--reduced", is_flag=True,
               help="Report the hierarchical reduced model (non-significant terms dropped, refitted).")
-@click.option("--alpha", type=float, default=0.05, show_default=True,
-              help="Significance level for --reduced.")
+@click.option("--alpha", type=float, default=0.05, show_default=True, callback=_alpha,
+              help="Significance level for --reduced, in (0, 1).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def analyze(file: str, response: str, factors: str | None, model: str, levels: str | None,
             reduced: bool, alpha: float, as_json: bool) -> None:

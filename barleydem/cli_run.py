@@ -54,6 +54,9 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
     except (ResultError, TemplateError) as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
+    except OSError as exc:   # --out not a folder, disk full
+        click.echo(f"error: {out}: {exc.strerror or exc}", err=True)
+        sys.exit(1)
     finally:
         if status is not None:
             status.close()

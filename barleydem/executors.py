@@ -27,6 +27,8 @@ log = logging.getLogger(__name__)
 __all__ = ["EXECUTORS", "ExecutorError", "attempt", "LocalExecutor", "DaskExecutor", "make_executor"]
 
 EXECUTORS = ("local", "dask")
+#: how long a new Dask client waits for its scheduler
+CONNECT_TIMEOUT_S = 20.0
 #: errors of one run: recorded in its FAILED.json, handled by the failure policy
 RUN_ERRORS = (EngineError, ResultError, TemplateError, OSError, ValueError, ArithmeticError)
 
@@ -111,19 +113,20 @@ class DaskExecutor:
         (``*.json``, as written by ``dask scheduler --scheduler-file``).
     client : distributed.Client, optional
         An existing client (tests, notebooks) instead of ``scheduler``.
-    timeout_s : float
-        How long to wait for the scheduler.
+    timeout_s : float, optional
+        How long to wait for the scheduler (default :data:`CONNECT_TIMEOUT_S`).
     """
 
     name = "dask"
 
-    def __init__(self, scheduler: str = "", client=None, timeout_s: float = 20.0) -> None:
+    def __init__(self, scheduler: str = "", client=None, timeout_s: float | None = None) -> None:
         try:
             import distributed
         except ImportError as exc:  # pragma: no cover - a dependency of barleydem
             raise ExecutorError("the dask executor needs dask.distributed: pip install 'dask[distributed]'") from exc
         self._distributed = distributed
         self._own = client is None
+        timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
         if client is None:
             if not scheduler:
                 raise ExecutorError("the dask executor needs a scheduler: --scheduler ADDRESS "

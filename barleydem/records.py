@@ -79,8 +79,12 @@ class StageResult:
 
     @property
     def n_runs(self) -> int:
-        """Runs of the stage incl. failed attempts (cached or not)."""
-        return sum(1 + len(r.failed_attempts) for r in self.records)
+        """Runs of the stage: every failed attempt plus the one with the result (cached or not).
+
+        A dropped or failed replicate's last attempt is among its failed attempts, so it is
+        counted once.
+        """
+        return sum(len(r.failed_attempts) + (r.status == "ok") for r in self.records)
 
     def ok(self) -> list[RunRecord]:
         """Records with a result."""

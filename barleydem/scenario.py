@@ -138,8 +138,12 @@ class Scenario:
         by_factor = {f.id: f.param for f in self.factors}
         table = dataclasses.asdict(self.params)
         known = {f.name: f for f in fields(type(self.params))}
+        set_by: dict[str, str] = {}
         for key, value in overrides.items():
             name = by_factor.get(key, key)
+            if name in set_by:
+                raise ScenarioError(source, key, f"sets {name}, which {set_by[name]} sets too; give it once")
+            set_by[name] = key
             if name not in known:
                 allowed = ", ".join(sorted(known) + sorted(by_factor))
                 raise ScenarioError(source, key, f"unknown parameter; allowed names are: {allowed}")
@@ -390,8 +394,8 @@ def _factors(ftable: Any, test, source: str) -> list[Factor]:
             raise ScenarioError(source, f"{key}.param", f"{pname!r} is not a parameter of the {test.name} test; "
                                 f"allowed: {', '.join(sorted(param_names))}")
         if kinds[pname] is not float:
-            what = getattr(kinds[pname], "__name__", str(kinds[pname]))
-            raise ScenarioError(source, f"{key}.param", f"{pname!r} is a {what} parameter; factors must be "
+            what = {int: "an integer", bool: "a true/false", str: "a text"}.get(kinds[pname], "a list")
+            raise ScenarioError(source, f"{key}.param", f"{pname!r} is {what} parameter; factors must be "
                                                         f"real-valued (float) parameters")
         if pname in by_param:
             raise ScenarioError(source, f"{key}.param", f"{pname!r} is already varied by factor {by_param[pname]}; "

@@ -65,3 +65,28 @@ def assert_engine_dies_with_killed_parent(engine: str, run_dir: Path) -> None:
     for p in left:
         os.kill(p, signal.SIGKILL)
     assert not left, f"{engine} survived its killed parent"
+
+
+@pytest.fixture(scope="session")
+def dask_cluster():
+    """A Dask LocalCluster on loopback for the session: 2 single-thread workers in this process.
+
+    Workers in this process (``processes=False``) see the fake test and engine registered here;
+    the tcp protocol lets a campaign in a subprocess connect as a client.  Yields the client.
+    """
+    distributed = pytest.importorskip("distributed")  # a dependency: CI installs it
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://",
+                                       host="127.0.0.1", dashboard_address=None)
+    client = distributed.Client(cluster)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(params=["local", "dask"])
+def executor(request):
+    """None (the campaign's own local pool) or a DaskExecutor on the session's LocalCluster."""
+    if request.param == "local":
+        return None
+    from barleydem.executors import DaskExecutor
+    return DaskExecutor(client=request.getfixturevalue("dask_cluster"))

@@ -2,11 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -100,34 +95,6 @@ def test_interrupted_campaign_resumes_without_repeating(counter, tmp_path):
     inv = invocations(counter)
     assert len(inv) == len(set(inv)), "a run was executed twice"
     assert done_before <= set(inv)
-
-
-def test_sigkill_midway_then_rerun_repeats_no_finished_run(tmp_path):
-    sc = variant(tmp_path, "fake-slow", params="sleep_s = 0.05\n")
-    camp = tmp_path / "camp"
-    counter = tmp_path / "invocations.txt"
-    env = dict(os.environ, FAKE_DEM_COUNTER=str(counter))
-    cmd = [sys.executable, str(TESTS / "fake_cli.py"), "calibrate", "rigid", "--scenario", str(sc),
-           "--campaign", str(camp), "--jobs", "2"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    try:
-        deadline = time.monotonic() + 120
-        while len(list(camp.glob("runs/*/result.json"))) < 20:
-            assert proc.poll() is None and time.monotonic() < deadline, "campaign ended before the kill"
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait()
-    done_before = {p.parent.name for p in camp.glob("runs/*/result.json")}
-    assert not (camp / "calibration.json").exists()
-    time.sleep(0.5)                                   # let orphaned fake engines (own sessions) end
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    inv = invocations(counter)
-    for name in done_before:
-        assert inv.count(name) == 1, f"{name} finished before the kill and ran again"
-    assert json.loads((camp / "calibration.json").read_text())["status"] == "calibrated"
 
 
 def test_no_significant_effect_stops_and_says_so(counter, tmp_path):

@@ -64,12 +64,12 @@ def test_design_csv_and_results_csv(counter, tmp_path):
     assert frozen["hash"] == scenario_hash(sc) and (tmp_path / "c" / "scenario.toml").is_file()
 
 
-def test_rerun_repeats_nothing(counter, tmp_path):
+def test_rerun_repeats_nothing(counter, tmp_path, executor):
     sc = scenario.load(str(FAKE))
     D, pts, fids, lo, hi = pb_points(sc)
-    Campaign(tmp_path / "c", sc, jobs=2).run_stage("pb", pts, D, fids, lo, hi)
+    Campaign(tmp_path / "c", sc, jobs=2, executor=executor).run_stage("pb", pts, D, fids, lo, hi)
     n = len(invocations(counter))
-    st = Campaign(tmp_path / "c", sc, jobs=2).run_stage("pb", pts, D, fids, lo, hi)
+    st = Campaign(tmp_path / "c", sc, jobs=2, executor=executor).run_stage("pb", pts, D, fids, lo, hi)
     assert len(invocations(counter)) == n
     assert st.n_cached == n and st.n_engine_runs == 0
 
@@ -81,10 +81,11 @@ def test_other_scenario_in_the_same_folder_is_refused(counter, tmp_path):
         Campaign(tmp_path / "c", sc.with_params({"noise_sd": 0.5}))
 
 
-def test_failed_runs_leave_failed_json_and_retry_with_new_seed(counter, tmp_path):
+def test_failed_runs_leave_failed_json_and_retry_with_new_seed(counter, tmp_path, executor):
     sc = fake_scenario(tmp_path, fail_rate=0.3)
     D, pts, fids, lo, hi = pb_points(sc)
-    st = Campaign(tmp_path / "c", sc, jobs=2, policy="retry", max_retries=5).run_stage("pb", pts, D, fids, lo, hi)
+    st = Campaign(tmp_path / "c", sc, jobs=2, policy="retry", max_retries=5, executor=executor).run_stage(
+        "pb", pts, D, fids, lo, hi)
     failed = sorted((tmp_path / "c" / "runs").glob("*/FAILED.json"))
     assert failed, "fail_rate 0.3 should make some runs fail"
     rec = json.loads(failed[0].read_text())
@@ -101,10 +102,10 @@ def test_failed_runs_leave_failed_json_and_retry_with_new_seed(counter, tmp_path
     assert len(invocations(counter)) == n and st2.n_failed == st.n_failed
 
 
-def test_drop_policy(counter, tmp_path):
+def test_drop_policy(counter, tmp_path, executor):
     sc = fake_scenario(tmp_path, fail_rate=0.3)
     D, pts, fids, lo, hi = pb_points(sc)
-    st = Campaign(tmp_path / "c", sc, jobs=2, policy="drop").run_stage("pb", pts, D, fids, lo, hi)
+    st = Campaign(tmp_path / "c", sc, jobs=2, policy="drop", executor=executor).run_stage("pb", pts, D, fids, lo, hi)
     dropped = [r for r in st.records if r.status == "dropped"]
     assert dropped and st.n_dropped == len(dropped) == st.n_failed
     df = pd.read_csv(tmp_path / "c" / "designs" / "01_pb.csv")
@@ -112,10 +113,10 @@ def test_drop_policy(counter, tmp_path):
     assert len(pd.read_csv(tmp_path / "c" / "results.csv")) == len(st.records) - len(dropped)
 
 
-def test_abort_policy_finishes_the_batch_then_raises(counter, tmp_path):
+def test_abort_policy_finishes_the_batch_then_raises(counter, tmp_path, executor):
     sc = fake_scenario(tmp_path, fail_rate=0.3)
     D, pts, fids, lo, hi = pb_points(sc)
-    camp = Campaign(tmp_path / "c", sc, jobs=2, policy="abort")
+    camp = Campaign(tmp_path / "c", sc, jobs=2, policy="abort", executor=executor)
     with pytest.raises(CampaignAborted, match="failure policy is 'abort'") as exc:
         camp.run_stage("pb", pts, D, fids, lo, hi)
     st = camp.stages[0]

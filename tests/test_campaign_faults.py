@@ -39,18 +39,20 @@ def pb(sc):
 # ------------------------------------------------------------------ defect 1
 def test_all_failed_first_batch_does_not_brick_the_campaign(counter, tmp_path, monkeypatch):
     camp = tmp_path / "c"
+    far = goldens.fake_variant(tmp_path, "fake-far", target=500.0)    # stops after screening: 24 runs
     monkeypatch.setenv("FAKE_DEM_BROKEN", "1")
-    r = calibrate("--scenario", FAKE, "--campaign", camp, "--jobs", 2, "--on-failure", "abort")
+    r = calibrate("--scenario", far, "--campaign", camp, "--jobs", 2, "--on-failure", "abort")
     assert r.exit_code == 1, r.output
     assert "Traceback" not in r.output and "every run of stage 01_pb failed" in r.output
     header = (camp / "results.csv").read_text().splitlines()[0]
     assert header.startswith("stage,point,replicate,attempt,seed,run_id")
     # the cause is fixed: the same folder calibrates (failed runs are retried with new seeds)
     monkeypatch.delenv("FAKE_DEM_BROKEN")
-    r = calibrate("--scenario", FAKE, "--campaign", camp, "--jobs", 2, "--on-failure", "retry")
-    assert r.exit_code == 0, r.output
+    r = calibrate("--scenario", far, "--campaign", camp, "--jobs", 2, "--on-failure", "retry")
+    assert r.exit_code == 3 and "Traceback" not in r.output, r.output
     cal = json.loads((camp / "calibration.json").read_text())
-    assert cal["status"] == "calibrated" and cal["failures"]["count"] == 24
+    assert cal["status"] == "outside_box" and cal["failures"]["count"] == 24   # analysed, not analysis_failed
+    assert len(pd.read_csv(camp / "results.csv")) == 24
 
 
 def test_a_stage_where_every_run_failed_is_a_clear_message(counter, tmp_path, monkeypatch):
@@ -185,3 +187,79 @@ def test_abort_on_a_nonfinite_response_names_an_existing_failed_json(counter, tm
     for r in exc.value.failures:
         assert (tmp_path / "c" / "runs" / f"fake-{r.run_id}" / "FAILED.json").is_file()
         assert r.error_kind == "nonfinite_response"
+
+
+# ------------------------------------------------------------------ defect 7
+def test_a_timed_out_run_is_rerun_with_the_same_seed_when_the_time_limit_is_raised(counter, tmp_path):
+    slow = FAKE.read_text().replace("[params]\n", "[params]\nsleep_s = 1.6\n")
+    f = tmp_path / "slow.toml"
+    f.write_text(slow.replace("timeout_s = 60", "timeout_s = 1"))
+    sc = scenario.load(str(f))
+    pts = [{fid.id: fid.natural(0.0) for fid in sc.factors}] * 2
+    with pytest.raises(CampaignAborted, match="every run of stage 01_path failed.*timeout"):  # StageFailed
+        Campaign(tmp_path / "c", sc, jobs=2, policy="drop").run_stage("path", pts, None, [], [], [], replicates=1)
+    info = json.loads(next((tmp_path / "c" / "runs").glob("*/FAILED.json")).read_text())
+    assert info["kind"] == "timeout" and info["timeout_s"] == 1.0
+    f.write_text(slow.replace("timeout_s = 60", "timeout_s = 30"))     # the machine section is not in the hash
+    st = Campaign(tmp_path / "c", scenario.load(str(f)), jobs=2, policy="drop").run_stage(
+        "path", pts, None, [], [], [], replicates=1)
+    assert [r.status for r in st.records] == ["ok", "ok"]
+    assert all(r.attempt == 0 and not r.failed_attempts for r in st.records)   # the same seeds, not new ones
+    assert not list((tmp_path / "c" / "runs").glob("*/FAILED.json"))
+
+
+def test_a_corrupt_result_json_is_rerun_with_its_seed(counter, tmp_path):
+    sc = scenario.load(str(FAKE))
+    st = Campaign(tmp_path / "c", sc, jobs=2).run_stage(*pb(sc))
+    victim = st.records[5]
+    (tmp_path / "c" / "runs" / f"fake-{victim.run_id}" / "result.json").write_text('{"y": 1')
+    n = len(invocations(counter))
+    st2 = Campaign(tmp_path / "c", sc, jobs=2).run_stage(*pb(sc))
+    again = st2.records[5]
+    assert again.status == "ok" and again.attempt == 0 and again.seed == victim.seed and not again.failed_attempts
+    assert again.response == victim.response and len(invocations(counter)) == n + 1
+    assert not list((tmp_path / "c" / "runs").glob("*/FAILED.json"))
+
+
+# ------------------------------------------------------------------ defect 8
+def test_results_csv_has_one_row_per_replicate_after_a_policy_switch_and_counts_runs_once(counter, tmp_path):
+    sc = goldens.fake_variant(tmp_path, "fake-faulty", params="fail_rate = 0.15\n")
+    camp = tmp_path / "c"
+    r = calibrate("--scenario", sc, "--campaign", camp, "--jobs", 2, "--on-failure", "drop")
+    assert r.exit_code in (0, 3), r.output
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert cal["failures"]["dropped"] > 0
+    assert cal["runs_total"] == len(invocations(counter))          # a dropped run is one engine run
+    header = (camp / "results.csv").read_text().splitlines()[0]
+    r = calibrate("--scenario", sc, "--campaign", camp, "--jobs", 2, "--on-failure", "retry", "--max-retries", 6)
+    assert r.exit_code == 0, r.output
+    res = pd.read_csv(camp / "results.csv", dtype={"run_id": str})
+    assert not res.duplicated(["stage", "point", "replicate"]).any()
+    ok = pd.concat([pd.read_csv(p, dtype={"run_id": str}) for p in sorted((camp / "designs").glob("*.csv"))])
+    ok = ok[ok["status"] == "ok"]
+    assert sorted(res["run_id"]) == sorted(ok["run_id"])
+    assert (camp / "results.csv").read_text().splitlines()[0] == header    # same columns, same order
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert [h["policy"] for h in cal["failure_policy"]["history"]] == ["drop", "retry"]
+    assert cal["failures"]["dropped"] == 0
+
+
+# ------------------------------------------------------------------ defect 11
+def test_a_factor_on_an_integer_parameter_says_factors_are_real_valued(tmp_path):
+    from barleydem.virtual.repose import ReposeParams  # noqa: F401 - n_stems is an int parameter
+    tiny = TESTS / "data" / "scenarios" / "tiny-rigid.toml"
+    f = tmp_path / "int.toml"
+    f.write_text(tiny.read_text().replace("[target]", '[factors.n]\nparam = "n_stems"\nlow = 10\nhigh = 20\n\n[target]'))
+    with pytest.raises(ScenarioError, match=r"factors\.n\.param: 'n_stems' is an integer parameter; factors must be "
+                                            r"real-valued"):
+        scenario.load(str(f))
+
+
+def test_a_missing_scenario_toml_is_recreated(counter, tmp_path):
+    sc = scenario.load(str(FAKE))
+    Campaign(tmp_path / "c", sc)
+    text = (tmp_path / "c" / "scenario.toml").read_text()
+    (tmp_path / "c" / "scenario.toml").unlink()
+    Campaign(tmp_path / "c", sc)           # the same process may reopen its folder
+    assert (tmp_path / "c" / "scenario.toml").read_text() == text
+    assert not list((tmp_path / "c").glob(".*.tmp"))
