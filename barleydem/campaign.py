@@ -34,8 +34,6 @@ raises :class:`StageFailed` whatever the policy (nothing is left to analyse).
 from __future__ import annotations
 
 import collections
-import dataclasses
-import hashlib
 import json
 import logging
 import math
@@ -47,10 +45,10 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 
 from . import runner
-from .campaign_files import demote_nonfinite, record_policy, design_frame, merge_results, read_results, write_csv_atomic, write_text_atomic
+from .campaign_files import (demote_nonfinite, design_frame, merge_results, read_results, record_policy,
+                             write_csv_atomic, write_text_atomic)
 from .engines import EngineNotFound
 from .executors import LocalExecutor, attempt
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
@@ -62,8 +60,8 @@ from .virtual import get_test
 
 log = logging.getLogger(__name__)
 
-__all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "StageFailed", "RunRecord", "StageResult", "Campaign",
-           "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
+__all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "StageFailed", "RunRecord",
+           "StageResult", "Campaign", "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
 
 POLICIES = ("retry", "drop", "abort")
 #: FAILED.json kinds that are not a property of the run and are tried again on resume

@@ -344,6 +344,9 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
                                                      f"'-', starting with a letter or digit, at most 100 "
                                                      f"characters; it names campaigns/<name>), got {name!r}")
     test_name = head.get("test")
+    if not isinstance(test_name, str):
+        raise ScenarioError(source, "scenario.test", f"expected the name of a virtual test (a string), "
+                                                     f"got {test_name!r}")
     try:
         test = get_test(test_name)
     except KeyError as exc:
@@ -353,7 +356,6 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
         raise ScenarioError(source, "scenario.description", "expected a string")
 
     params = build(test.Params, data.get("params", {}), source, "params")
-    param_names = {f.name for f in fields(test.Params)}
 
     factors = _factors(data.get("factors", {}), test, source)
 

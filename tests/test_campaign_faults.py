@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -246,10 +245,10 @@ def test_results_csv_has_one_row_per_replicate_after_a_policy_switch_and_counts_
 
 # ------------------------------------------------------------------ defect 11
 def test_a_factor_on_an_integer_parameter_says_factors_are_real_valued(tmp_path):
-    from barleydem.virtual.repose import ReposeParams  # noqa: F401 - n_stems is an int parameter
     tiny = TESTS / "data" / "scenarios" / "tiny-rigid.toml"
     f = tmp_path / "int.toml"
-    f.write_text(tiny.read_text().replace("[target]", '[factors.n]\nparam = "n_stems"\nlow = 10\nhigh = 20\n\n[target]'))
+    factor = '[factors.n]\nparam = "n_stems"\nlow = 10\nhigh = 20\n\n'
+    f.write_text(tiny.read_text().replace("[target]", factor + "[target]"))
     with pytest.raises(ScenarioError, match=r"factors\.n\.param: 'n_stems' is an integer parameter; factors must be "
                                             r"real-valued"):
         scenario.load(str(f))

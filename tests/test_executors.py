@@ -5,7 +5,6 @@ the kill -9 test runs the campaign in a subprocess that connects to it as a clie
 """
 from __future__ import annotations
 
-import io
 import json
 import os
 import signal
