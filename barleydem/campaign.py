@@ -47,8 +47,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from . import runner
-from .campaign_files import (demote_nonfinite, design_frame, merge_results, read_results, record_policy,
-                             write_csv_atomic, write_text_atomic)
+from .campaign_files import (demote_nonfinite, design_frame, merge_results, read_json_object, read_results,
+                             record_policy, write_csv_atomic, write_text_atomic)
 from .engines import EngineNotFound
 from .executors import LocalExecutor, attempt
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
@@ -66,6 +66,8 @@ __all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "St
 POLICIES = ("retry", "drop", "abort")
 #: FAILED.json kinds that are not a property of the run and are tried again on resume
 RERUN_KINDS = frozenset({"engine_not_found", "worker_lost"})
+#: times a run is resubmitted after its worker was lost before that counts as a failed attempt
+MAX_LOST = 3
 
 
 class CampaignError(RuntimeError):
@@ -160,7 +162,9 @@ class Campaign:
         try:
             self.root.mkdir(parents=True, exist_ok=True)
             if sj.is_file():
-                old = _read_json(sj, "scenario.json")
+                old = read_json_object(sj, "scenario.json")
+        except ValueError as exc:
+            raise CampaignError(str(exc)) from None
         except OSError as exc:
             raise CampaignError(f"{self.root}: cannot use this folder as a campaign: {exc.strerror or exc}") from None
         if old is not None and old.get("hash") != self.hash:
@@ -381,6 +385,13 @@ class Campaign:
                 res, info = self._outcome(fut, info)
                 if res is not None:
                     counts["cached"] += self._take_result(stage, run, res)
+                elif info.get("kind") == "worker_lost" and run.lost < MAX_LOST:
+                    # not the run's fault: the same seed again, whatever the policy
+                    run.lost += 1
+                    log.warning("run %s: its worker was lost (%s); submitted again", run.run_id, info.get("message"))
+                    pending += 1
+                    start(run)
+                    continue
                 else:
                     counts["failed"] += 1
                     if not info.get("cached"):
@@ -455,11 +466,7 @@ class Campaign:
         log.warning("run %s (stage %s point %d replicate %d seed %d) failed: %s: %s",
                     run.run_id, run.stage, run.point, run.replicate, run.seed, kind, msg[:200])
         run.error_kind, run.error = kind, msg
-        if kind == "worker_lost":       # not the run's fault: the same seed again, unless aborting
-            if self.policy != "abort" and sum(a["kind"] == "worker_lost" for a in run.failed_attempts) <= 3:
-                run.failed_attempts.pop()
-                return True
-        elif self.policy == "retry" and run.attempt < self.max_retries:
+        if self.policy == "retry" and run.attempt < self.max_retries:
             run.attempt += 1
             run.seed = derive_seed(run.stage, run.point, run.replicate, run.attempt)
             return True
@@ -492,14 +499,3 @@ class Campaign:
                                 "outcome": run.status})
         return out
 
-
-def _read_json(path: Path, what: str) -> dict:
-    try:
-        data = json.loads(path.read_text())
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise CampaignError(f"{path}: the campaign's {what} is unreadable ({exc}); it is not a file barleydem "
-                            f"wrote, or it was damaged: restore it, or move it away to start this folder "
-                            f"afresh (finished runs in runs/ are kept and reused)") from None
-    if not isinstance(data, dict):
-        raise CampaignError(f"{path}: the campaign's {what} is not a JSON object; restore it or move it away")
-    return data

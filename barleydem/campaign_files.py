@@ -24,7 +24,8 @@ from .records import StageResult
 log = logging.getLogger(__name__)
 
 __all__ = ["RESULT_KEYS", "RUN_FACTS", "design_frame", "results_rows", "read_results", "merge_results",
-           "write_csv_atomic", "write_text_atomic", "write_json_atomic", "record_policy", "demote_nonfinite"]
+           "write_csv_atomic", "write_text_atomic", "write_json_atomic", "record_policy", "demote_nonfinite",
+           "read_json_object"]
 
 #: the first columns of results.csv and of every design CSV
 RESULT_KEYS = ("stage", "point", "replicate", "attempt", "seed", "run_id")
@@ -166,3 +167,16 @@ def demote_nonfinite(res: Mapping[str, Any], response: str | None) -> dict[str, 
         (rdir / "result.json").replace(rdir / "result.nonfinite.json")
         write_json_atomic(info, rdir / "FAILED.json")
     return {**info, "cached": bool(res.get("cached"))}
+
+
+def read_json_object(path: Path, what: str) -> dict:
+    """A campaign JSON file that must hold an object; ValueError naming it and what to do otherwise."""
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(f"{path}: the campaign's {what} is unreadable ({exc}); it is not a file barleydem "
+                            f"wrote, or it was damaged: restore it, or move it away to start this folder "
+                            f"afresh (finished runs in runs/ are kept and reused)") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: the campaign's {what} is not a JSON object; restore it or move it away")
+    return data

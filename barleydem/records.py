@@ -32,6 +32,7 @@ class RunRecord:
     wall_s: float = 0.0
     engine_cpu_s: float = 0.0
     failed_attempts: list[dict[str, Any]] = field(default_factory=list)
+    lost: int = 0                       # resubmissions after a lost worker (not attempts: same seed)
 
 
 @dataclass

@@ -155,3 +155,32 @@ def test_kill_9_midway_loses_nothing_repeats_nothing_and_gives_the_same_tables(c
     assert len(cal[0]["run_counts"]) >= 3, "the kill should fall inside a multi-stage campaign"
     assert cal[0]["chosen"] == cal[1]["chosen"] and cal[0]["status"] == cal[1]["status"]
     assert cal[0]["runs_total"] == cal[1]["runs_total"] == len(set(inv))
+
+
+def test_a_lost_worker_reruns_the_run_with_its_seed(counter, tmp_path):
+    """An executor whose first task dies with its worker: the run goes again, same seed, no failure recorded."""
+    import concurrent.futures
+
+    from barleydem.executors import LocalExecutor
+
+    class LosesOne(LocalExecutor):
+        n = 0
+
+        def submit(self, fn, *args):
+            self.n += 1
+            if self.n == 1:
+                fut = concurrent.futures.Future()
+                fut.set_exception(ConnectionResetError("worker gone"))
+                return fut
+            return super().submit(fn, *args)
+
+        def lost(self, exc):
+            return isinstance(exc, ConnectionResetError)
+
+    sc = scenario.load(str(FAKE))
+    f = sc.factors
+    pts = [{x.id: x.natural(0.0) for x in f}]
+    st = Campaign(tmp_path / "c", sc, policy="abort", executor=LosesOne(2)).run_stage("path", pts)
+    assert [r.status for r in st.records] == ["ok", "ok"]
+    assert all(r.attempt == 0 and not r.failed_attempts for r in st.records)
+    assert len(invocations(counter)) == 2 and not list((tmp_path / "c" / "runs").glob("*/FAILED.json"))
