@@ -2,9 +2,10 @@
 
 Exit status: 0 calibrated; 3 stopped without a parameter set (no significant effect,
 target outside what the box / path can reach; the reason is printed and written to
-``calibration.json``); 1 runs failed under ``--on-failure abort`` or the engine is
-missing; 2 usage errors (bad scenario, wrong test, campaign folder of another
-scenario, unusable ``--contacts``).
+``calibration.json``); 1 runs failed under ``--on-failure abort``, every run of a stage
+failed, the engine is missing or the Dask scheduler cannot be reached; 2 usage errors
+(bad scenario, wrong test, campaign folder of another scenario or in use by another
+process, a folder that cannot be written, unusable ``--contacts``).
 """
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ from pathlib import Path
 
 import click
 
-from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
+from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
 from .engines import EngineNotFound
+from .executors import EXECUTORS, ExecutorError, make_executor
 from .progress import StageProgress
 from .scenario import ScenarioError, load
 from .virtual import get_test
@@ -59,15 +61,22 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
     if not path.is_file():
         raise click.UsageError(f"--contacts {campaign_dir}: no calibration.json there (run `barleydem calibrate "
                                f"rigid --campaign {campaign_dir}` first)")
-    cal = json.loads(path.read_text())
+    try:
+        cal = json.loads(path.read_text())
+        if not isinstance(cal, dict) or not isinstance(cal.get("scenario", {}), dict):
+            raise ValueError("not a calibration record (a JSON object with a scenario)")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise click.UsageError(f"--contacts {campaign_dir}: {path} is unreadable: {exc}") from None
     if cal.get("scenario", {}).get("test") != "repose":
         raise click.UsageError(f"--contacts {campaign_dir}: not a rigid (repose) calibration")
     if cal.get("status") != "calibrated":
         raise click.UsageError(f"--contacts {campaign_dir}: the rigid calibration ended with status "
                                f"{cal.get('status')!r}, not 'calibrated': {cal.get('message', '')}")
-    refined = cal.get("refinement", {})
+    refined = cal.get("refinement") if isinstance(cal.get("refinement"), dict) else {}
     params = ((refined.get("params") if refined.get("status") == "met" else None)
               or cal.get("params_rounded") or cal.get("params_chosen") or {})
+    if not isinstance(params, dict):
+        raise click.UsageError(f"--contacts {campaign_dir}: {path} has no parameter table (params_rounded)")
     names = {f.name for f in dataclasses.fields(bend_params_cls)}
     usable = [p for p in CONTACT_PARAMS if p in names and p in params]
     missing = [p for p in CONTACT_PARAMS if p not in names]
@@ -121,7 +130,13 @@ def _with_method(sc, method, factor_ids, choose_factors):
 @click.option("--factors", "factor_ids", metavar="IDS",
               help="adaptive only: comma-separated factor ids to vary (default: every factor, or the screening's "
                    "with calibration.adaptive_screen = true).")
-def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids):
+@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
+              help="Where the runs go: local threads, or a Dask cluster (default: the scenario's "
+                   "[machine] executor, else local). See docs/cluster.md for SLURM / PBS.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Dask scheduler address tcp://HOST:PORT or scheduler file (default: [machine] scheduler).")
+def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids,
+                  executor, scheduler):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
@@ -165,24 +180,28 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
             click.echo(f"note: the bend test has no parameter {p}; the rigid value is not carried over", err=True)
     adaptive = sc.calibration.method == "adaptive"
     root = campaign_dir or Path("campaigns") / (f"{sc.name}-adaptive" if adaptive else sc.name)
-    jobs = jobs or os.cpu_count() or 1
+    ex = _executor(sc, executor, scheduler, jobs or os.cpu_count() or 1)
     click.echo(f"barleydem: calibrate {mode} ({sc.calibration.method}) with scenario {sc.name} in {root} "
-               f"({jobs} jobs, on failure: {policy})", err=True)
+               f"({ex.describe()}, on failure: {policy})", err=True)
     try:
-        camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=StageProgress())
-        run = run_adaptive if adaptive else run_calibration
-        record = run(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+        with Campaign(root, sc, policy=policy, max_retries=max_retries, progress=StageProgress(),
+                      executor=ex) as camp:
+            run = run_adaptive if adaptive else run_calibration
+            record = run(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+            record.write(root / "calibration.json")
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
-    except EngineNotFound as exc:
+    except (EngineNotFound, ExecutorError) as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
     except CampaignAborted as exc:
         click.echo(f"error: {exc}", err=True)
-        click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
-                   err=True)
+        if not isinstance(exc, StageFailed):
+            click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
+                       err=True)
         sys.exit(1)
-    record.write(root / "calibration.json")
+    finally:
+        getattr(ex, "shutdown", lambda: None)()
     rpath = report.write_report(record, root)
     click.echo(record.message)
     rc = record.run_counts
@@ -190,3 +209,21 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
                f"wall time {record.totals.wall_s:.1f} s; report {rpath}", err=True)
     if record.status != "calibrated":
         sys.exit(EXIT_STOPPED)
+
+
+def _executor(sc, kind: str | None, scheduler: str | None, jobs: int):
+    """The executor from the options, else from the scenario's [machine] section.
+
+    ``--scheduler`` alone means ``--executor dask``.
+    """
+    if kind == "local" and scheduler:
+        raise click.UsageError("--scheduler is for --executor dask")
+    kind = kind or ("dask" if scheduler else sc.machine.executor)
+    scheduler = scheduler or sc.machine.scheduler
+    if kind == "dask" and not scheduler:
+        raise click.UsageError(f"--executor dask needs --scheduler ADDRESS (or [machine] scheduler in {sc.source})")
+    try:
+        return make_executor(kind, jobs=jobs, scheduler=scheduler or "")
+    except ExecutorError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)

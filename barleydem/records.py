@@ -32,6 +32,7 @@ class RunRecord:
     wall_s: float = 0.0
     engine_cpu_s: float = 0.0
     failed_attempts: list[dict[str, Any]] = field(default_factory=list)
+    lost: int = 0                       # resubmissions after a lost worker (not attempts: same seed)
 
 
 @dataclass
@@ -79,8 +80,12 @@ class StageResult:
 
     @property
     def n_runs(self) -> int:
-        """Runs of the stage incl. failed attempts (cached or not)."""
-        return sum(1 + len(r.failed_attempts) for r in self.records)
+        """Runs of the stage: every failed attempt plus the one with the result (cached or not).
+
+        A dropped or failed replicate's last attempt is among its failed attempts, so it is
+        counted once.
+        """
+        return sum(len(r.failed_attempts) + (r.status == "ok") for r in self.records)
 
     def ok(self) -> list[RunRecord]:
         """Records with a result."""
