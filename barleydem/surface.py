@@ -9,16 +9,25 @@ fitted with :class:`statsmodels.api.OLS`.
 ANOVA conventions (those Design-Expert reports for these designs):
 
 * each term's sum of squares is adjusted for all other terms (Type III,
-  "partial" SS), computed as the increase of the residual SS when that term
-  alone is dropped from the model; for orthogonal designs (two-level
-  factorials, Plackett-Burman) it equals the sequential SS;
+  "partial" SS: statsmodels' ``anova_lm(typ=3)``); for orthogonal designs
+  (two-level factorials, Plackett-Burman) it equals the sequential SS;
 * ``model`` is the regression SS (corrected total minus residual), with
   ``df = number of terms``; ``F = MS / MS_residual``;
 * ``pure_error`` comes from replicated design points (rows with identical
   factor settings): the SS of the responses about their point means; lack of
-  fit is ``residual - pure_error``, tested against pure error (not tested, F and p
-  NaN, when the replicates are identical, as in a deterministic model);
+  fit is ``residual - pure_error``, tested against pure error (the model against
+  the cell-means model);
 * ``total`` is the corrected total SS with ``n - 1`` df.
+
+Every number of the table, R2, PRESS and the hat values come from statsmodels
+(:func:`barleydem.inference.anova_statsmodels`).
+
+Deterministic responses
+    When every replicated point's rows are identical (a model without seeded
+    randomness), the copies are one observation each: the fit uses the distinct
+    points (:func:`barleydem.inference.collapse_replicates`) and
+    ``SurfaceFit.untestable`` says which tests cannot be made (pure error, lack of
+    fit) and why.
 
 Seed replicates
     A simulated response that scatters from seed to seed enters as several
@@ -43,9 +52,10 @@ from typing import Mapping, Sequence
 import numpy as np
 import pandas as pd
 import statsmodels.api as sm
-from scipy import stats
 
 from .box import Box
+from .inference.anova import anova_statsmodels
+from .inference.assumptions import collapse_replicates
 from .replicates import replicates_to_long, seed_scatter  # noqa: F401 - re-exported
 from .terms import is_parent, model_terms, natural_coefficients, term_matrix
 
@@ -63,9 +73,6 @@ __all__ = [
     "replicates_to_long",
     "seed_scatter",
 ]
-
-_ROUND = 8  # decimals of coded settings used to detect replicated points
-
 
 # ------------------------------------------------------------------ result
 @dataclass(frozen=True, eq=False)
@@ -106,6 +113,14 @@ class SurfaceFit:
         True for a model produced by :func:`reduce_model`.
     dropped : tuple of str
         Terms removed by the reduction, in removal order.
+    untestable : dict
+        Test name -> why this fit cannot make it (``pure_error``, ``lack_of_fit``: no
+        replicates, or identical replicates of a deterministic response, whose copies are
+        fitted once each; see :func:`barleydem.inference.collapse_replicates`).
+    replication : str
+        How the rows replicate the design points, in words.
+    deterministic : bool
+        The replicates were identical (and were collapsed to one row per point).
     """
 
     response: str
@@ -131,6 +146,9 @@ class SurfaceFit:
     coef_natural: dict = field(default_factory=dict)
     reduced: bool = False
     dropped: tuple[str, ...] = ()
+    untestable: dict = field(default_factory=dict)
+    replication: str = ""
+    deterministic: bool = False
 
     @property
     def n(self) -> int:
@@ -161,8 +179,9 @@ class SurfaceFit:
         -------
         dict
             Keys ``response n model anova fit [effects] coefficients`` (plus
-            ``reduced`` and ``dropped`` for a reduced model).  Non-finite numbers
-            become None.
+            ``reduced``, ``dropped`` and ``post_selection`` for a reduced model, and
+            ``untestable`` - test -> why - when a test cannot be made).  Non-finite
+            numbers become None.
         """
         anova = {}
         for row in self.anova.index:
@@ -183,6 +202,10 @@ class SurfaceFit:
         if self.reduced:
             out["reduced"] = True
             out["dropped"] = list(self.dropped)
+            # its p-values are after selection: a description, not tests (Berk et al. 2013)
+            out["post_selection"] = True
+        if self.untestable:
+            out["untestable"] = dict(self.untestable)
         return out
 
     def table(self) -> str:
@@ -199,7 +222,11 @@ class SurfaceFit:
         if math.isfinite(self.pure_error_sd):
             lines.append(f"pure-error (replicate) sd = {self.pure_error_sd:.4g}")
         if self.dropped:
-            lines.append(f"dropped (refitted): {', '.join(self.dropped)}")
+            lines.append(f"dropped (refitted): {', '.join(self.dropped)}; the kept terms' p-values are after "
+                         f"selection (smaller than their nominal level)")
+        if self.replication:
+            lines.append(f"replication: {self.replication}")
+        lines.extend(f"not testable - {k.replace('_', ' ')}: {v}" for k, v in self.untestable.items())
         if self.effects is not None:
             lines += ["", "Two-level effects (mean at +1 - mean at -1):"]
             lines.extend(f"  {k:<{w}}{v:14.6g}" for k, v in self.effects.items())
@@ -234,9 +261,32 @@ def _check_rank(X: np.ndarray, terms: Sequence[str]) -> None:
             f"estimated): {', '.join(aliased)}")
 
 
-def _replicate_groups(coded: np.ndarray) -> np.ndarray:
-    _, inv = np.unique(np.round(coded, _ROUND) + 0.0, axis=0, return_inverse=True)
-    return np.asarray(inv).ravel()
+def _perfect_fit(anova: pd.DataFrame) -> pd.DataFrame:
+    """F = inf and p = 0 for a term with SS > 0 when the residual is exactly 0.
+
+    statsmodels divides 0 by 0 there (NaN); an exact fit with a non-zero term is the limit
+    F -> inf, which is what this ANOVA has always reported.
+    """
+    a = anova.copy()
+    a["df"] = a["df"].astype(int)
+    res = a.loc["residual"]
+    if res["df"] > 0 and res["ss"] <= 0.0:
+        rows = [r for r in a.index if r not in ("residual", "lack_of_fit", "pure_error", "total")]
+        for r in rows:
+            if a.loc[r, "df"] > 0:
+                a.loc[r, "f"], a.loc[r, "p"] = (math.inf, 0.0) if a.loc[r, "ss"] > 0 else (math.nan, math.nan)
+    return a
+
+
+def _untestable(structure, n: int, p: int) -> dict:
+    """Which tests a fit cannot make, and why (shown by ``barleydem analyze``)."""
+    out = dict(structure.untestable)
+    if n - p <= 0:  # pragma: no cover - fit_coded refuses n <= p
+        out["residual"] = "the model is saturated: as many coefficients as observations"
+    if structure.deterministic:
+        out["residual_is_scatter"] = ("the residual sd is model misfit at distinct points, not seed scatter "
+                                      "(the response has no seeded randomness)")
+    return out
 
 
 def two_level_effects(coded: np.ndarray, y: np.ndarray, factors: Sequence[str]) -> dict | None:
@@ -273,16 +323,6 @@ def two_level_effects(coded: np.ndarray, y: np.ndarray, factors: Sequence[str]) 
 
 
 # ------------------------------------------------------------------ fitting
-def _anova_row(ss, df, ms_res, df_res):
-    ms = ss / df if df > 0 else math.nan
-    if df > 0 and df_res > 0:
-        f = ms / ms_res if ms_res > 0 else math.inf
-        p = float(stats.f.sf(f, df, df_res)) if np.isfinite(f) else 0.0
-    else:
-        f = p = math.nan
-    return {"ss": ss, "df": df, "ms": ms, "f": f, "p": p}
-
-
 def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
               terms: Sequence[str] | None = None, low=None, high=None,
               response: str = "y", box: Box | None = None) -> SurfaceFit:
@@ -321,6 +361,9 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
     """
     factors = tuple(factors)
     z, yv = _checked(coded, y, factors)
+    # identical replicates (a deterministic response) are copies, not observations: fit the
+    # distinct points so that the residual df count observations (issue 9, defect 1)
+    z, yv, structure = collapse_replicates(z, yv)
     terms = tuple(model_terms(factors, model) if terms is None else terms)
     if box is not None:
         low, high = box.low, box.high
@@ -329,33 +372,25 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
     n, p = yv.size, len(terms) + 1
     if n <= p:
         raise ValueError(f"the {model} model has {p} coefficients and needs at least "
-                         f"{p + 1} runs, got {n}")
+                         f"{p + 1} {'distinct points' if structure.deterministic else 'runs'}, got {n}")
     X = term_matrix(z, factors, terms)
     _check_rank(X, terms)
+    st = anova_statsmodels(z, yv, factors, terms)
+    # the same least-squares fit on the plain design matrix: predictions at new points
+    # (inference.response_interval, the bootstrap) need array exog, not a formula
     res = sm.OLS(yv, X).fit()
-    ss_res, df_res = float(res.ssr), n - p
-    ms_res = ss_res / df_res
-    mean = float(yv.mean())
-    ss_tot = float(np.sum((yv - mean) ** 2))
-    rows = _type3_rows(X, yv, terms, ss_tot, ss_res, df_res)
-    pe_sd = _pure_error_rows(rows, z, yv, ss_tot, ss_res, df_res)
-    rows["total"] = {"ss": ss_tot, "df": n - 1, "ms": math.nan, "f": math.nan, "p": math.nan}
-    anova = pd.DataFrame.from_dict(rows, orient="index")[["ss", "df", "ms", "f", "p"]]
-    anova["df"] = anova["df"].astype(int)
-    press, pred_r2 = _press(X, res.resid, ss_tot)
-    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else math.nan
-    adj = 1.0 - ms_res / (ss_tot / (n - 1)) if ss_tot > 0 else math.nan
-    sd = math.sqrt(ms_res)
     coef = {"Intercept": float(res.params[0])}
     coef.update({t: float(b) for t, b in zip(terms, res.params[1:])})
-    log.debug("fitted %s model with %d terms on %d runs: R2=%.4f", model, len(terms), n, r2)
+    log.debug("fitted %s model with %d terms on %d rows: R2=%.4f", model, len(terms), n, st.r2)
     return SurfaceFit(
         response=response, factors=factors, terms=terms, model=model, low=low, high=high,
-        coded=z, y=yv, result=res, anova=anova, r2=r2, adj_r2=adj, pred_r2=pred_r2,
-        cv_percent=100.0 * sd / mean if mean != 0 else math.nan, press=press,
-        std_dev=sd, mean=mean, pure_error_sd=pe_sd,
+        coded=z, y=yv, result=res, anova=_perfect_fit(st.anova), r2=st.r2, adj_r2=st.adj_r2,
+        pred_r2=st.pred_r2, cv_percent=st.cv_percent, press=st.press,
+        std_dev=st.std_dev, mean=st.mean, pure_error_sd=st.pure_error_sd,
         effects=two_level_effects(z, yv, factors), coef_coded=coef,
-        coef_natural=natural_coefficients(coef, factors, low, high))
+        coef_natural=natural_coefficients(coef, factors, low, high),
+        untestable=_untestable(structure, n, p), replication=structure.statement,
+        deterministic=structure.deterministic)
 
 
 def _checked(coded, y, factors) -> tuple[np.ndarray, np.ndarray]:
@@ -367,44 +402,6 @@ def _checked(coded, y, factors) -> tuple[np.ndarray, np.ndarray]:
     if not (np.all(np.isfinite(z)) and np.all(np.isfinite(yv))):
         raise ValueError("factor settings and responses must be finite numbers")
     return z, yv
-
-
-def _type3_rows(X, yv, terms, ss_tot, ss_res, df_res) -> dict:
-    """ANOVA rows ``model``, each term (Type III: drop the term, refit) and ``residual``."""
-    ms_res = ss_res / df_res
-    rows = {"model": _anova_row(ss_tot - ss_res, X.shape[1] - 1, ms_res, df_res)}
-    for j, t in enumerate(terms, start=1):
-        ssr_d = float(sm.OLS(yv, np.delete(X, j, axis=1)).fit().ssr)
-        rows[t] = _anova_row(max(ssr_d - ss_res, 0.0), 1, ms_res, df_res)
-    rows["residual"] = {"ss": ss_res, "df": df_res, "ms": ms_res, "f": math.nan, "p": math.nan}
-    return rows
-
-
-def _pure_error_rows(rows, z, yv, ss_tot, ss_res, df_res) -> float:
-    """Add ``lack_of_fit`` and ``pure_error`` rows when points are replicated; the pure-error sd."""
-    groups = _replicate_groups(z)
-    df_pe = yv.size - (int(groups.max()) + 1)
-    if df_pe <= 0:
-        return math.nan
-    gmean = np.bincount(groups, weights=yv) / np.bincount(groups)
-    ss_pe = float(np.sum((yv - gmean[groups]) ** 2))
-    ms_pe = ss_pe / df_pe
-    rows["lack_of_fit"] = _anova_row(max(ss_res - ss_pe, 0.0), df_res - df_pe, ms_pe, df_pe)
-    if ss_pe <= 1e-12 * max(ss_tot, np.finfo(float).tiny):
-        # replicates gave identical responses (a deterministic model): F would be infinite
-        # and p = 0 whatever the misfit, so lack of fit cannot be tested
-        rows["lack_of_fit"]["f"] = rows["lack_of_fit"]["p"] = math.nan
-    rows["pure_error"] = {"ss": ss_pe, "df": df_pe, "ms": ms_pe, "f": math.nan, "p": math.nan}
-    return math.sqrt(ms_pe)
-
-
-def _press(X, resid, ss_tot) -> tuple[float, float]:
-    """PRESS and predicted R2 (NaN when a run has leverage 1)."""
-    hat = np.einsum("ij,ji->i", X, np.linalg.pinv(X.T @ X) @ X.T)
-    if np.any(hat > 1.0 - 1e-10):
-        return math.nan, math.nan
-    press = float(np.sum((resid / (1.0 - hat)) ** 2))
-    return press, (1.0 - press / ss_tot if ss_tot > 0 else math.nan)
 
 
 def fit_surface(data: pd.DataFrame, response: str, factors: Sequence[str],
@@ -488,4 +485,6 @@ def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
         log.info("reduced model: dropped %s (p = %.4g)", worst, pvals[worst])
         cur = fit_coded(fit.coded, fit.y, fit.factors, model=fit.model, terms=terms,
                         low=fit.low, high=fit.high, response=fit.response)
-    return dataclasses.replace(cur, reduced=True, dropped=tuple(dropped))
+    keep = {"untestable": fit.untestable, "replication": fit.replication, "deterministic": True} \
+        if fit.deterministic else {}
+    return dataclasses.replace(cur, reduced=True, dropped=tuple(dropped), **keep)

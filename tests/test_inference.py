@@ -47,11 +47,13 @@ def test_detectable_effect_at_50_percent_is_about_the_old_threshold_and_80_needs
     D = design.plackett_burman(6, 12)
     z = np.repeat(D, 2, axis=0)
     fit = surface.fit_coded(z, rng.normal(20, 1.0, 24), list("abcdef"), model="linear")
-    old = detectable_effect(fit, 0.05)
+    res = fit.anova.loc["residual"]                 # the old rule, 2 t sqrt(MS / n)
+    old = 2.0 * stats.t.ppf(0.975, res["df"]) * math.sqrt(res["ms"] / fit.n)
     half = inf.detectable_effect_from_fit(fit, 0.05, power=0.5)
     eighty = inf.detectable_effect_from_fit(fit, 0.05, power=0.8)
     assert half == pytest.approx(old, rel=0.03)
     assert 1.3 < eighty / old < 1.6                 # the issue: quick-rigid 1.68 -> 2.40 (x 1.43)
+    assert detectable_effect(fit, 0.05) == pytest.approx(eighty, rel=1e-12)   # what the campaign uses
 
 
 def test_replicates_for_power_is_the_smallest_count_and_matches_simulation():
@@ -170,8 +172,10 @@ def test_identical_replicates_are_detected_and_collapsed():
     assert set(s.untestable) == {"pure_error", "lack_of_fit"} and "by construction" in s.untestable["pure_error"]
     z, yc, _ = inf.collapse_replicates(D, y)
     assert z.shape == (13, 3) and len(np.unique(z, axis=0)) == 13
-    # pseudo-replication inflates the residual df: 17 rows give 7, 13 distinct points 3
-    assert surface.fit_coded(D, y, list("abc")).anova.loc["residual", "df"] == 7
+    # pseudo-replication inflates the residual df: 17 rows would give 7, the 13 distinct points 3;
+    # surface.fit_coded collapses the copies itself (phase 2)
+    assert inf.anova_statsmodels(D, y, list("abc"), surface.model_terms(list("abc"))).anova.loc["residual", "df"] == 7
+    assert surface.fit_coded(D, y, list("abc")).anova.loc["residual", "df"] == 3
     assert surface.fit_coded(z, yc, list("abc")).anova.loc["residual", "df"] == 3
     seeded = y + np.random.default_rng(0).normal(0, 0.1, y.size)
     s2 = inf.replicate_structure(D, seeded)
@@ -240,10 +244,12 @@ def test_statsmodels_anova_equals_fit_coded(table, resp, factors, model):
 
 def test_statsmodels_anova_marks_lack_of_fit_untestable_for_identical_replicates():
     D, y = _deterministic_bbd()
-    fit = surface.fit_coded(D, y, list("abc"))
-    a = inf.anova_statsmodels(D, y, fit.factors, fit.terms)
-    assert math.isnan(a.anova.loc["lack_of_fit", "f"]) and math.isnan(fit.anova.loc["lack_of_fit", "f"])
-    np.testing.assert_allclose(a.anova["ss"].to_numpy(float), fit.anova["ss"].to_numpy(float), atol=1e-10)
+    fit = surface.fit_coded(D, y, list("abc"))                   # fits the 13 distinct points
+    a = inf.anova_statsmodels(D, y, fit.factors, fit.terms)      # on the 17 rows, copies counted
+    assert math.isnan(a.anova.loc["lack_of_fit", "f"]) and "lack_of_fit" in fit.untestable
+    assert "lack_of_fit" not in fit.anova.index
+    a13 = inf.anova_statsmodels(fit.coded, fit.y, fit.factors, fit.terms)
+    np.testing.assert_allclose(a13.anova["ss"].to_numpy(float), fit.anova["ss"].to_numpy(float), atol=1e-10)
 
 
 # ------------------------------------------------------------------ verification

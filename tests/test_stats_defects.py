@@ -58,7 +58,6 @@ def sd03_campaign(tmp_path_factory):
 
 
 # ------------------------------------------------------------------ defect 1
-@defect(1)
 def test_defect1_identical_replicates_are_not_counted_as_observations():
     """A deterministic response: 5 identical BBD centre rows are one observation, not 5."""
     D, _ = rsm_design(3, 5)
@@ -101,7 +100,6 @@ def test_defect2_issue_reproduction_sd1_path_limit(counter, tmp_path):
 
 
 # ------------------------------------------------------------------ defect 3
-@defect(3)
 def test_defect3_verification_accounts_for_sampling_error():
     """4 verification seeds at sd 1 against a +-0.4 band: a perfect answer is "outside" 42 % of the time."""
     tgt = scenario.Target(response="y", value=20.0, cv_percent=2.0, repeats=5)

@@ -5,6 +5,7 @@ equations with numpy, single-df Type III SS as ``b_j^2 / (X'X)^-1_jj`` (a
 different formula from the module's drop-one-term-and-refit), explicit loops
 for pure error, and a hand-derived textbook ANOVA.
 """
+import math
 from pathlib import Path
 
 import numpy as np
@@ -206,19 +207,24 @@ def test_seed_replicates_give_pure_error_from_the_seeds():
 
 
 def test_identical_replicates_leave_lack_of_fit_untested():
-    """A deterministic model run 5 times at the centre gives pure error 0: F would be infinite and
-    p = 0 for any misfit (the quick-flexible campaign reported "significant lack of fit, p = 0")."""
+    """A deterministic model run 5 times at the centre: the 5 identical rows are one observation.
+
+    Counting the copies gave pure error 0 (F infinite, p = 0 for any misfit: the quick-flexible
+    campaign reported "significant lack of fit, p = 0") and 4 residual df of copies (issue 9,
+    defect 1).  The fit uses the 13 distinct points and says what it cannot test."""
     D = design.box_behnken(3, centers=5)
     z = D
     y = 1.0 + z[:, 0] - 0.5 * z[:, 1] + 0.3 * z[:, 0] * z[:, 1] + 0.5 * z[:, 0] ** 2 * z[:, 1]  # cubic misfit
     fit = surface.fit_coded(z, y, ["a", "b", "c"], model="quadratic")
-    assert fit.pure_error_sd == 0.0
-    lof = fit.anova.loc["lack_of_fit"]
-    assert np.isnan(lof["f"]) and np.isnan(lof["p"]) and lof["ss"] > 0.1 and lof["df"] == 3
-    # with scatter in the centre points the test is made again
+    assert fit.n == 13 and fit.anova.loc["residual", "df"] == 3
+    assert "lack_of_fit" not in fit.anova.index and math.isnan(fit.pure_error_sd)
+    assert set(fit.untestable) >= {"pure_error", "lack_of_fit"} and "seeded randomness" in fit.untestable["pure_error"]
+    assert fit.anova.loc["residual", "ss"] > 0.1           # the misfit is all residual now
+    # with scatter in the centre points the rows are observations and the test is made again
     y2 = y.copy()
     y2[-5:] += np.array([0.01, -0.02, 0.015, 0.0, -0.005])
     fit2 = surface.fit_coded(z, y2, ["a", "b", "c"], model="quadratic")
+    assert fit2.n == 17 and not fit2.untestable
     assert np.isfinite(fit2.anova.loc["lack_of_fit", "f"]) and fit2.anova.loc["lack_of_fit", "p"] < 0.05
 
 
