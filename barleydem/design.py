@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "plackett_burman",
+    "screening_design",
     "valid_pb_sizes",
     "check_two_level_orthogonal",
     "box_behnken",
@@ -145,10 +146,44 @@ def plackett_burman(k: int, runs: int | None = None) -> np.ndarray:
         full = np.asarray(pbdesign(runs - 1), dtype=float)
         if full.shape[0] != runs:  # pragma: no cover - defensive
             raise ValueError(f"pyDOE3 returned {full.shape[0]} runs for runs={runs}")
-        design = full[:, :k]
+        design = full[:, _distinct_columns(full, k)]
     check_two_level_orthogonal(design)
     log.debug("Plackett-Burman design: %d runs x %d factors", *design.shape)
     return design
+
+
+def _distinct_columns(full: np.ndarray, k: int) -> list[int]:
+    """``k`` columns of a two-level design giving as many distinct runs as possible.
+
+    The first ``k`` columns of a Sylvester-type (2^m) Hadamard design can repeat a half
+    fraction: ``pbdesign(7)[:, :3]`` is the 4-run fraction twice, so 8 "runs" are 4 points
+    and, with a deterministic response, pure error is 0 and every factor looks significant
+    (one of them aliased with an interaction).  Columns are taken greedily, the earliest
+    column that adds the most distinct rows first; for the 12-, 20-, ... run designs (and
+    whenever the first columns already give distinct runs) this keeps the first ``k`` columns.
+    """
+    chosen: list[int] = []
+    for _ in range(k):
+        best, best_n = None, -1
+        for j in range(full.shape[1]):
+            if j in chosen:
+                continue
+            n = len(np.unique(full[:, chosen + [j]], axis=0))
+            if n > best_n:
+                best, best_n = j, n
+        chosen.append(best)
+    return sorted(chosen)
+
+
+def screening_design(k: int, runs: int | None, centres: int) -> np.ndarray:
+    """Plackett-Burman design plus ``centres`` centre runs (all factors at 0).
+
+    The centre runs (:func:`barleydem.inference.with_centre_runs`) change no main-effect
+    estimate; they give the curvature test and, replicated, pure error.
+    """
+    from .inference.screening import with_centre_runs
+
+    return with_centre_runs(plackett_burman(k, runs), centres)
 
 
 # -------------------------------------------------------------------------- BBD

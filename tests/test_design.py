@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from barleydem import design
+from barleydem import design, surface
 
 
 @pytest.mark.parametrize("k,runs,n_expected", [(6, 12, 12), (5, 12, 12), (6, 8, 8),
@@ -148,3 +148,27 @@ def test_face_centred_is_the_3x3_factorial_in_run_order():
     assert d3.shape == (8 + 6 + 2, 3) and set(np.unique(d3)) == {-1.0, 0.0, 1.0}
     with pytest.raises(ValueError, match="at least 2 factors"):
         design.face_centred(1, 3)
+
+
+@pytest.mark.parametrize("k, runs", [(3, 8), (3, 16), (4, 16), (5, 16), (2, 4), (6, 12), (11, 12)])
+def test_plackett_burman_gives_distinct_runs(k, runs):
+    """plackett_burman(3, 8) was the 4-run half fraction twice (pyDOE3's first 3 columns of the
+    8-run Hadamard design): with a deterministic response pure error was 0 and every factor
+    "significant", one aliased with an interaction.  Now as many distinct runs as 2^k allows."""
+    D = design.plackett_burman(k, runs)
+    assert D.shape == (runs, k)
+    assert len(np.unique(D, axis=0)) == min(runs, 2 ** k)
+    design.check_two_level_orthogonal(D)
+
+
+def test_plackett_burman_8_runs_3_factors_estimates_effects_without_false_pure_error():
+    D = design.plackett_burman(3, 8)
+    y = 1.0 + 2.0 * D[:, 0] + 0.5 * D[:, 0] * D[:, 1]          # deterministic, an a*b interaction
+    fit = surface.fit_coded(D, y, ["a", "b", "c"], model="linear")
+    assert not fit.deterministic and "pure_error" in fit.untestable     # 8 distinct points, no copies
+    assert fit.anova.loc["c", "ss"] == pytest.approx(0.0, abs=1e-12)     # c is not aliased with a*b
+
+
+def test_screening_design_appends_centre_runs():
+    D = design.screening_design(4, 12, 3)
+    assert D.shape == (15, 4) and np.all(D[-3:] == 0) and np.array_equal(D[:12], design.plackett_burman(4, 12))
