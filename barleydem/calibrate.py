@@ -1,29 +1,34 @@
-"""The study's calibration sequence, automated: PB -> steepest path -> BBD -> optimise -> verify.
+"""The study's calibration sequence, automated: pilot -> PB -> steepest path -> BBD -> optimise -> verify.
 
-Every design point runs ``calibration.replicates`` seeds and every analysis uses all
-seed rows, so pure error is the seed-to-seed scatter.  No stage moves on an effect it
-cannot tell from that noise:
+Replicates come from a pilot (:mod:`barleydem.plan`): the screening design's centre runs run
+first and their seed sd plans the seeds per design point for power 0.8 at the relevant effect
+(capped by ``max_replicates``); the plan (runs, CPU-hours) is announced before the screening
+design runs, and a plan over ``machine.budget_cpu_h`` needs ``confirm`` (``--yes``).  Every
+analysis uses all seed rows, so pure error is the seed-to-seed scatter (pooled over the design
+points); a deterministic response (identical centre runs) runs each point once.  No stage moves
+on an effect it cannot tell from that noise (rules and references: ``docs/statistics.md``):
 
-* screening (Plackett-Burman, first-order model): a factor is significant when its
-  p-value is below ``alpha``; with none, the campaign stops and says so, with the seed
-  sd and the smallest detectable effect;
-* when the first-order model says the screening box cannot reach the target, it says
-  so and the steepest path goes on beyond the box; when reaching the target would take
-  more than ``path_max_steps`` steps, or leave a parameter's allowed range, it stops
-  after screening with that message (the study's bond values on this geometry peak
-  far below the 2.62 N target, and this is how that is found out);
-* the path walks (others fixed at their mid level) until the replicate mean passes
-  the target, checking each point against the parameters' allowed ranges;
+* screening (Plackett-Burman plus centre runs, first-order model): significant factors under
+  the multiplicity rule (Holm by default), the curvature test from the centre runs, the
+  effect found with power 0.8; with no significant factor, the campaign stops and says so;
+* the steepest path holds a factor that reaches its allowed bound and goes on with the
+  others (:func:`barleydem.decide.steepest_path`); it stops after screening only when the
+  first-order model needs more than ``path_max_steps`` steps, and claims the target cannot
+  be reached with allowed values only when every factor moving toward it is at its bound
+  and the measured path has not passed it;
+* the path walks (others fixed at their mid level) until the replicate mean passes the target;
 * Box-Behnken on the significant factors around the best path point (neighbours as
   -1 / +1; for 2 factors the 3x3 face-centred design, for 1 factor three levels), full
-  quadratic fit, ANOVA with lack of fit, hierarchical reduced model refitted; if the
-  reduced model has no term left, it stops; if it cannot reach the target inside the
-  box it says so and moves the box toward the nearest extreme (at most
-  :data:`MAX_BOX_MOVES` times) instead of returning a corner;
-* verification: ``verify_runs`` new seeds at the chosen and at the rounded point.
+  quadratic fit, ANOVA with lack of fit, the equal-variance check (HC3 errors when it fails),
+  hierarchical reduced model refitted (its p-values are after selection); if the reduced
+  model has no term left, it stops; if it cannot reach the target inside the box it says so
+  and moves the box toward the nearest extreme (at most :data:`MAX_BOX_MOVES` times);
+* the answer's uncertainty: response interval, inverse-prediction region, bootstrap;
+* verification: ``verify_runs`` new seeds at the chosen and at the rounded point, judged by an
+  equivalence test against the physical band (verdict and interval).
 
-The decisions are pure functions of the fits (:mod:`barleydem.decide`: ``screen``,
-``box_reach``, ``lack_of_fit``; and :func:`barleydem.optimize.solve_target`'s reachability);
+The decisions are pure functions of the fits (:mod:`barleydem.decide`, :mod:`barleydem.plan`,
+:mod:`barleydem.inference`; and :func:`barleydem.optimize.solve_target`'s reachability);
 :func:`run_calibration` is the thin driver that runs the stages and fills the typed
 :class:`barleydem.calrecord.CalibrationRecord` (its ``write`` is the one writer of
 ``calibration.json``); :mod:`barleydem.report` turns the record into ``report.md``.
@@ -39,10 +44,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import design, optimize, surface
+from . import design, inference, optimize, surface
 from .box import Box
-from .decide import (Reach, ScreenDecision, box_reach, detectable_effect, lack_of_fit,  # noqa: F401
-                     physical_band, screen, verification_stats)
+from .decide import (Reach, ScreenDecision, answer_uncertainty, box_reach, detectable_effect,  # noqa: F401
+                     lack_of_fit, physical_band, screen, steepest_path, verification_stats)
+from .plan import BudgetExceeded, CampaignPlan, plan_campaign
 from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
@@ -77,16 +83,6 @@ def rsm_design(k: int, centers: int) -> tuple[np.ndarray, str]:
     return np.vstack([[[-1.0], [1.0]], np.zeros((max(centers, 1), 1))]), "three-level (1 factor)"
 
 
-def _limits_violation(sc, values: dict[str, float]) -> list[str]:
-    bad = []
-    for fid, v in values.items():
-        f = sc.factor(fid)
-        lo, hi = param_limits(sc, f.param)
-        if not lo <= v <= hi:
-            bad.append(f"{fid} ({f.param}) = {v:.6g} is outside its allowed range [{lo:g}, {hi:g}]")
-    return bad
-
-
 def _fixed_values(sc, sig: list[str]) -> dict[str, float]:
     return {f.id: f.natural(0.0) for f in sc.factors if f.id not in sig}
 
@@ -99,7 +95,7 @@ class _Stop(Exception):
 
 # ------------------------------------------------------------------ the driver
 def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
-                    notify: Callable[[str], None] | None = None) -> CalibrationRecord:
+                    notify: Callable[[str], None] | None = None, confirm: bool = False) -> CalibrationRecord:
     """Run (or resume) the whole calibration of ``camp.sc`` in campaign ``camp``.
 
     Parameters
@@ -110,6 +106,8 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
         Where contact parameters came from (recorded in ``calibration.json``).
     notify : callable, optional
         Called with every decision as it is taken (the CLI prints them on stderr).
+    confirm : bool
+        Go on although the plan's CPU-hours exceed ``machine.budget_cpu_h`` (``--yes``).
 
     Returns
     -------
@@ -123,6 +121,8 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
         From the campaign (failure policy ``abort``; engine missing).
     ValueError
         The scenario has no target or no factors.
+    BudgetExceeded
+        The plan exceeds ``machine.budget_cpu_h`` and ``confirm`` is False (after the pilot ran).
     """
     sc = camp.sc
     if sc.target is None:
@@ -139,9 +139,10 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
             notify(m)
 
     try:
-        sig, fit = _screening(camp, record, note)
-        path_nat, path_resp = _path(camp, record, sig, fit, note)
+        sig, fit, bpath = _screening(camp, record, note, confirm)
+        path_nat, path_resp = _path(camp, record, sig, fit, bpath, note)
         sol = _surfaces(camp, record, sig, path_nat, path_resp, note)
+        _uncertainty(record, sol, sc.target, sc.calibration.alpha)
         _verify(camp, record, sig, sol, note)
         record.status, record.message = "calibrated", _calibrated_message(record, sc.target.value)
     except _Stop as stop:
@@ -169,11 +170,15 @@ def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
 
 def _calibrated_message(record: CalibrationRecord, target: float) -> str:
     v = record.verification["chosen"].stats
+    iv = v.get("interval") or [math.nan, math.nan]
+    ri = (record.uncertainty or {}).get("response_interval")
+    interval = (f", {100 * (1 - record.settings['alpha']):.0f} % interval of the response there "
+                f"{ri[0]:.4g} .. {ri[1]:.4g}" if ri else "")
     return (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
-            f"(predicted {record.choice.predicted['chosen']:.4g}); verification mean "
-            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from "
-            f"{target:g}, {'within' if v['within_scatter'] else 'outside'} the "
-            f"physical scatter)")
+            f"(predicted {record.choice.predicted['chosen']:.4g}{interval}); verification mean "
+            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from {target:g}): {v.get('verdict', 'n/a')} to the "
+            f"physical target (interval of the difference {iv[0]:+.3g} .. {iv[1]:+.3g} against the margins "
+            f"{v['band'][0] - target:+.3g} .. {v['band'][1] - target:+.3g})")
 
 
 def _totals(camp: Campaign, t_start: float) -> Totals:
@@ -190,109 +195,165 @@ def _totals(camp: Campaign, t_start: float) -> Totals:
 
 
 # ------------------------------------------------------------------ screening
-def _screening(camp: Campaign, record: CalibrationRecord, note):
+def _pilot_and_plan(camp: Campaign, record: CalibrationRecord, note, confirm: bool):
+    """Run the centre runs first (the pilot), plan the seeds per point from their sd; the stage and plan."""
+    sc, cal = camp.sc, camp.sc.calibration
+    box = sc.box
+    centre = np.zeros((1, box.k))
+    stage = camp.run_stage("pb", [box.point(centre[0])] if cal.pb_centers else [],
+                           centre if cal.pb_centers else None, list(box.names), box.low, box.high,
+                           replicates=max(cal.pb_centers, 1))
+    ok = stage.ok()
+    plan = plan_campaign(sc, [r.response for r in ok], [r.engine_cpu_s for r in ok])
+    record.plan = plan.to_dict()
+    for line in plan.lines():
+        note(line)
+    if plan.over_budget and not confirm:
+        raise BudgetExceeded(
+            f"the plan needs about {plan.cpu_h:.3g} engine CPU-hours ({plan.runs} runs at {plan.run_cost_s:.3g} "
+            f"CPU-s), more than machine.budget_cpu_h = {plan.budget_cpu_h:g} in {sc.source}. Rerun with --yes to "
+            f"go on (the pilot's runs are kept), or lower calibration.max_replicates, raise "
+            f"calibration.relevant_effect (now {plan.effect:.4g}) or machine.budget_cpu_h.")
+    if plan.deterministic:
+        note("the pilot's centre runs were identical: the response is deterministic here; repeats are not run "
+             "(one seed per point, one BBD centre, one verification run)")
+    return stage, plan
+
+
+def _screening(camp: Campaign, record: CalibrationRecord, note, confirm: bool = False):
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     box = sc.box
     fids = list(box.names)
+    stage, plan = _pilot_and_plan(camp, record, note, confirm)
+    record.replicates, record.deterministic = plan.replicates, plan.deterministic
     D = design.plackett_burman(len(fids), cal.pb_runs)
-    stage = camp.run_stage("pb", [box.point(row) for row in D], D, fids, box.low, box.high)
+    # the centre runs above are the design's centre rows (design.screening_design); the two-level
+    # rows run with the planned seeds per point
+    stage.replicates = plan.replicates
+    camp.add_points(stage, [box.point(row) for row in D], D, label=f"{stage.name} design")
     z, y = stage.long()
     fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
-    d = screen(fit, fids, cal.alpha)
+    d = screen(fit, fids, cal.alpha, cal.multiplicity)
     record.screening = Screening(
-        stage.name, f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, {stage.replicates} seeds per run",
-        {f: d.effects[f] for f in fids}, d.p, d.seed_sd,
+        stage.name, f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, {plan.replicates} seeds per run, "
+                    f"{cal.pb_centers} centre runs", {f: d.effects[f] for f in fids}, d.p, d.seed_sd,
         "pure error (seed-to-seed scatter)" if d.pure_error else
         "residual sd: no seed replicates, so this is model misfit plus any seed noise",
         d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
+    record.screening.extra = _screening_extra(fit, d, plan, z, y, cal.alpha, note)
     record.significant, record.fixed = d.significant, _fixed_values(sc, d.significant)
     noise = "seed" if d.pure_error else "residual"
     if not d.significant:
         big = max(fids, key=lambda f: abs(d.effects[f]))
         raise _Stop("no_significant_effect",
                     f"no factor has an effect that can be told from the seed-to-seed noise at alpha = "
-                    f"{cal.alpha:g}: the largest effect is {big} = {d.effects[big]:+.4g} (p = {d.p[big]:.3g}), "
-                    f"the smallest detectable effect is {d.threshold:.4g} and the {noise} sd is {d.seed_sd:.4g} "
-                    f"({len(y)} runs). No direction is taken; more seeds per point "
-                    f"(calibration.replicates) or wider factor ranges are needed.")
-    note(f"screening: significant at alpha = {cal.alpha:g}: {', '.join(d.significant)} "
-         f"({noise} sd {d.seed_sd:.4g}, smallest detectable effect {d.threshold:.4g})")
-    _check_reach(sc, record, box_reach(fit, d.significant, tgt.value, cal.path_step, box), note)
-    return d.significant, fit
-
-
-def _check_reach(sc, record: CalibrationRecord, reach: Reach, note) -> None:
-    """Stop when the first-order model says the path cannot get to the target; else say how far it goes."""
-    cal, tgt = sc.calibration, sc.target
+                    f"{cal.alpha:g} ({d.method}): the largest effect is {big} = {d.effects[big]:+.4g} "
+                    f"(p = {d.p[big]:.3g}, adjusted {d.p_adjusted.get(big, math.nan):.3g}), the effect found with "
+                    f"power 0.8 is {d.threshold:.4g} and the {noise} sd is {d.seed_sd:.4g} ({len(y)} runs). No "
+                    f"direction is taken; more seeds per point (calibration.max_replicates), a smaller "
+                    f"calibration.relevant_effect or wider factor ranges are needed.")
+    note(f"screening: significant at alpha = {cal.alpha:g} ({d.method}): {', '.join(d.significant)} "
+         f"({noise} sd {d.seed_sd:.4g}, effect found with power 0.8: {d.threshold:.4g})")
+    reach = box_reach(fit, d.significant, tgt.value, cal.path_step, box)
     record.screening.predicted_box_range = [reach.low, reach.high]
+    record.screening.steps_needed = reach.steps_needed
+    limits = [param_limits(sc, sc.factor(f).param) for f in d.significant]
+    bpath = steepest_path(fit, d.significant, tgt.value, cal.path_step, cal.path_max_steps + 1, box, limits)
+    _check_path(record, reach, bpath, cal, tgt, note)
+    return d.significant, fit, bpath
+
+
+def _screening_extra(fit, d, plan: CampaignPlan, z, y, alpha: float, note) -> dict[str, Any]:
+    """Multiplicity, power, replicate plan and curvature of the screening stage (for the record)."""
+    extra: dict[str, Any] = {"multiplicity": d.multiplicity(alpha), "replicate_plan": _replicate_plan(plan, d),
+                             "pilot": {"sd": plan.sd, "sd_from": plan.sd_from, "deterministic": plan.deterministic}}
+    if np.any(np.all(z == 0, axis=1)) and not np.all(np.all(z == 0, axis=1)):
+        c = inference.curvature_test(z, y, alpha)
+        extra["curvature"] = {"curvature": c.curvature, "f": c.f, "p": c.p, "df_pure_error": c.df_pure_error,
+                              "significant": c.significant, "statement": c.statement}
+        note(f"screening: {c.statement}" + ("; the first-order path is not trusted far beyond the box: the "
+                                             "response-surface stage decides" if c.significant else ""))
+    return extra
+
+
+def _replicate_plan(plan: CampaignPlan, d) -> dict[str, Any]:
+    """The seeds per point and the power they give at the relevant effect in this screening fit."""
+    pp = plan.power or {}
+    achieved = pp.get("power", 1.0 if plan.deterministic else math.nan)
+    return {"replicates": plan.replicates, "relevant_effect": plan.effect, "effect_from": plan.effect_from,
+            "sd": plan.sd, "sd_from": plan.sd_from, "power": achieved, "target_power": 0.8,
+            "capped": bool(pp.get("capped", False)) or not (plan.deterministic or plan.power),
+            "rule": plan.rule}
+
+
+def _check_path(record: CalibrationRecord, reach: Reach, bpath, cal, tgt, note) -> None:
+    """Stop when the first-order model needs more than path_max_steps; say how far the path goes."""
     if reach.inside:
         return
     above = tgt.value > reach.high
     extreme = reach.high if above else reach.low
     ratio = (f"; the target is {tgt.value / extreme:.3g} x the box's predicted "
              f"{'maximum' if above else 'minimum'}") if extreme > 0 and tgt.value > 0 else ""
-    msg = (f"the screening box cannot reach the target: the first-order model predicts "
-           f"{tgt.response} {reach.low:.4g} .. {reach.high:.4g} over the box and the target {tgt.value:g} "
-           f"lies {'above the maximum' if above else 'below the minimum'}{ratio}")
-    bad = _limits_violation(sc, reach.far)
-    need = reach.steps_needed
-    record.screening.steps_needed = need
-    if need > cal.path_max_steps or bad:
-        reason = (f"Reaching it along the steepest path would take about {need:.3g} steps of "
-                  f"{cal.path_step:g} coded units (path_max_steps = {cal.path_max_steps})")
-        if bad:
-            reason += "; and it would leave the allowed ranges: " + "; ".join(bad)
-        raise _Stop("outside_box", f"{msg}. {reason}. Stopping after screening: the model (or the "
-                                   f"factor ranges) cannot produce the target; no corner of the box is "
-                                   f"offered as an answer.")
-    note(f"{msg}; the steepest path is extended beyond the box (about {need:.2g} steps needed)")
+    msg = (f"the screening box cannot reach the target: the first-order model predicts {tgt.response} "
+           f"{reach.low:.4g} .. {reach.high:.4g} over the box and the target {tgt.value:g} lies "
+           f"{'above the maximum' if above else 'below the minimum'}{ratio}")
+    if bpath.status == "max_steps" or (bpath.pass_index is not None and bpath.pass_index >= cal.path_max_steps):
+        raise _Stop("outside_box", f"{msg}. Along the steepest path (factors held at their allowed bounds) the "
+                                   f"first-order prediction does not reach it within path_max_steps = "
+                                   f"{cal.path_max_steps} steps of {cal.path_step:g} coded units: {bpath.statement}. "
+                                   f"Stopping after screening; no corner of the box is offered as an answer.")
+    note(f"{msg}; the steepest path is extended beyond the box ({bpath.statement})")
 
 
 # ------------------------------------------------------------------ steepest path
-def _path(camp: Campaign, record: CalibrationRecord, sig, fit, note):
+def _path(camp: Campaign, record: CalibrationRecord, sig, fit, bpath, note):
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     box = sc.box.subset(sig)
     b0 = fit.coef_coded["Intercept"]
     coefs = [fit.coef_coded[f] for f in sig]
     direction = design.path_direction(b0, tgt.value)
-    stage = camp.run_stage("path", [], None, sig, box.low, box.high)
+    stage = camp.run_stage("path", [], None, sig, box.low, box.high, replicates=record.replicates)
     record.path = SteepestPath(stage.name, "ascent" if direction > 0 else "descent", cal.path_step,
                                dict(zip(sig, map(float, coefs))), _fixed_values(sc, sig))
-    means = _walk(camp, stage, record.path, box,
-                  design.steepest_path(coefs, cal.path_step, direction, cal.path_max_steps), direction, note)
+    record.path.bounded = {"status": bpath.status, "statement": bpath.statement, "held": bpath.held}
+    walk = bpath.points[:cal.path_max_steps]
+    means = _walk(camp, stage, record.path, box, walk, direction, bpath, note)
     passed = len(means) - 1
     note(f"path: the mean passed the target at step {passed + 1} ({means[passed]:.4g} vs {tgt.value:g})")
-    # The start (PB centre, first-order prediction) is a path point.  The next, unrun step is
-    # appended as "beyond the target" so that, when the passing point is the best, the
-    # +1 level is that next path step (the study's rule) rather than a flagged extrapolation.
-    # Likewise the step before the start, so a best start gets its -1 level from the path.
-    one = design.steepest_path(coefs, cal.path_step, direction, len(means) + 1)
-    path_nat = np.vstack([box.to_natural(-one[0])[None, :], box.centre[None, :],
+    # The start (PB centre, first-order prediction) is a path point.  The next, unrun point of the
+    # bounded path is appended as "beyond the target" so that, when the passing point is the best, the
+    # +1 level is that next path step (the study's rule); likewise the step before the start.
+    lower, upper = _coded_limits(sc, box)
+    first = walk[0]
+    after = bpath.points[len(means)] if len(bpath.points) > len(means) else np.clip(
+        2 * walk[len(means) - 1] - (walk[len(means) - 2] if len(means) > 1 else 0.0), lower, upper)
+    path_nat = np.vstack([box.to_natural(np.clip(-first, lower, upper))[None, :], box.centre[None, :],
                           np.array([[p.values[f] for f in sig] for p in record.path.points]),
-                          box.to_natural(one[-1])[None, :]])
+                          box.to_natural(after)[None, :]])
     path_resp = np.array([-direction * math.inf, b0, *means, direction * math.inf])
     return path_nat, path_resp
 
 
-def _walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direction, note) -> list[float]:
+def _coded_limits(sc, box: Box):
+    from .decide import coded_limits
+
+    return coded_limits(box, [param_limits(sc, sc.factor(f).param) for f in box.names])
+
+
+def _walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direction, bpath, note) -> list[float]:
     """Run the path step by step until the replicate mean passes the target; the means."""
-    sc, tgt = camp.sc, camp.sc.target
+    tgt = camp.sc.target
     means: list[float] = []
     left_box = False
     for j, zc in enumerate(coded_path):
         nat = box.point(zc)
-        bad = _limits_violation(sc, nat)
-        if bad:
-            path.runs = stage.n_runs
-            raise _Stop("path_limit",
-                        f"the steepest path reached the edge of the allowed parameter range at step {j + 1} "
-                        f"before {tgt.response} passed the target {tgt.value:g}: " + "; ".join(bad)
-                        + (f"; best so far {means[-1]:.4g}" if means else "")
-                        + ". The target cannot be reached with physically allowed values of these factors.")
         if not left_box and np.any(np.abs(zc) > 1.0 + 1e-9):
             left_box = True
             note(f"the path leaves the screening box at step {j + 1}: the target lies outside the screened "
                  f"ranges; the path is extended beyond the box")
+        held = bpath.held[j] if j < len(bpath.held) else []
+        if held and (j == 0 or held != bpath.held[j - 1]):
+            note(f"path step {j + 1}: {', '.join(held)} at the allowed bound, held there; the others go on")
         camp.add_points(stage, [{**path.fixed, **nat}], np.array([zc]), label=f"{stage.name} step {j + 1}")
         m, sd, n = stage.point_means()[j]
         if n == 0:
@@ -303,10 +364,17 @@ def _walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direc
             path.runs = stage.n_runs
             return means
     path.runs = stage.n_runs
+    best = f"; best so far {max(means) if direction > 0 else min(means):.4g}" if means else ""
+    if bpath.status == "unreachable" and len(bpath.points) <= len(coded_path):
+        raise _Stop("path_limit",
+                    f"the steepest path walked to the allowed bounds ({bpath.statement}) and the measured "
+                    f"{tgt.response} did not pass the target {tgt.value:g}{best}. The target cannot be reached "
+                    f"with physically allowed values of these factors along the path.")
     raise _Stop("path_not_reached",
                 f"after {len(means)} steps (path_max_steps) the path's {tgt.response} "
-                f"{means[-1]:.4g} has not passed the target {tgt.value:g}; the box cannot reach it within "
-                f"the allowed steps. Raise calibration.path_max_steps or path_step (a new campaign).")
+                f"{means[-1] if means else math.nan:.4g} has not passed the target {tgt.value:g}{best}; the box "
+                f"cannot reach it within the allowed steps. Raise calibration.path_max_steps or path_step "
+                f"(a new campaign).")
 
 
 # ------------------------------------------------------------------ response surfaces
@@ -314,7 +382,7 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
     """Box-Behnken (or its stand-in) around the best path point; move the box until the target is reachable."""
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
-    box = Box(tuple(sig), pbox.low, pbox.high)
+    box = Box(tuple(sig), *_widened(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
     record.surfaces = []
     dec = None
     if cal.round_decimals:
@@ -339,20 +407,40 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def _widened(low, high, width):
+    """A factor held at its bound has the same value at both path neighbours: give it one step of width."""
+    low, high = np.array(low, float), np.array(high, float)
+    flat = high - low <= 1e-12 * np.maximum(1.0, np.abs(high))
+    mid = (low + high) / 2.0
+    low[flat], high[flat] = mid[flat] - np.asarray(width)[flat] / 2.0, mid[flat] + np.asarray(width)[flat] / 2.0
+    return low, high
+
+
 def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None) -> SurfaceStage:
     """Run one second-order design on ``box``, fit the full and the reduced model, record them.
 
-    ``from_path`` is the :class:`barleydem.design.PathBox` the first box came from.
+    ``from_path`` is the :class:`barleydem.design.PathBox` the first box came from.  The tests use
+    the pooled seed sd over all design points (OLS on every replicate row); when Levene's test
+    rejects equal variance, the reduction uses HC3 errors (:func:`barleydem.inference.variance_check`).
     """
     cal, tgt = camp.sc.calibration, camp.sc.target
     fixed = _fixed_values(camp.sc, list(box.names))
-    D, dname = rsm_design(box.k, cal.bbd_centers)
-    stage = camp.run_stage("bbd", [{**fixed, **box.point(row)} for row in D], D, box.names, box.low, box.high)
+    D, dname = rsm_design(box.k, 1 if record.deterministic else cal.bbd_centers)
+    stage = camp.run_stage("bbd", [{**fixed, **box.point(row)} for row in D], D, box.names, box.low, box.high,
+                           replicates=record.replicates)
     z, y = stage.long()
     full = surface.fit_coded(z, y, box.names, model="quadratic", response=tgt.response, box=box)
-    red = surface.reduce_model(full, alpha=cal.alpha)
+    vc = inference.variance_check(surface.term_matrix(z, box.names, full.terms), y, z,
+                                  ["Intercept", *full.terms], cal.alpha)
+    robust = "hc3" if vc.equal_variance is False else None
+    red = surface.reduce_model(full, alpha=cal.alpha, robust=robust)
     s = SurfaceStage(stage.name, f"{dname}, {D.shape[0]} points x {stage.replicates} seeds", box, full, red,
                      stage.n_runs)
+    s.extra = {"variance_check": {"statistic": vc.statistic, "p": vc.p, "equal_variance": vc.equal_variance,
+                                  "errors": vc.errors, "statement": vc.statement},
+               "selection": inference.selection_statement(red)["statement"]}
+    if robust:
+        note(f"{stage.name}: {vc.statement}; the reduced model's tests use them")
     if from_path is not None:  # 0 = the path's start
         s.centre_from_path_step, s.extrapolated_neighbour = int(from_path.best_index) - 1, bool(from_path.extrapolated)
     record.surfaces.append(s)
@@ -403,11 +491,20 @@ def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note) -> None:
         sol.message, params["chosen"], params["rounded"])
     record.verification = {}
     for key, vals in points.items():
-        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=cal.verify_runs)
-        v = Verification(stage.name, stage.n_runs, verification_stats([r.response for r in stage.ok()], tgt))
+        n = 1 if record.deterministic else cal.verify_runs  # a deterministic model's repeats are copies
+        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=n)
+        v = Verification(stage.name, stage.n_runs,
+                         verification_stats([r.response for r in stage.ok()], tgt, cal.alpha))
         record.verification[key] = v
         note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "
-             f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g})")
+             f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); {v.stats.get('statement', '')}")
+
+
+def _uncertainty(record: CalibrationRecord, sol, target, alpha: float) -> None:
+    """The answer's interval, inverse-prediction region and bootstrap (record.uncertainty)."""
+    s = record.surfaces[-1]
+    chosen = {f: float(v) for f, v in zip(s.box.names, sol.point_natural)}
+    record.uncertainty = answer_uncertainty(s.reduced, np.asarray(sol.point_coded, float), chosen, target, alpha)
 
 
 def write_json(path: Path, record: CalibrationRecord) -> None:

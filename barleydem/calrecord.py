@@ -51,6 +51,10 @@ def _optional(d: dict[str, Any], **items: Any) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ stages
+#: what issue 9 added to the screening stage's JSON
+SCREENING_EXTRA = ("multiplicity", "replicate_plan", "pilot", "curvature")
+
+
 @dataclass
 class Screening:
     """The Plackett-Burman stage: effects, p-values, noise and what the box can reach."""
@@ -68,10 +72,12 @@ class Screening:
     fit: Any = None                                   # SurfaceFit (not in the JSON)
     predicted_box_range: list[float] | None = None
     steps_needed: float | None = None
+    #: multiplicity, replicate_plan, pilot, curvature (JSON-ready dicts; ``barleydem.calibrate``)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (as in ``calibration.json``)."""
-        d = {"stage": self.stage, "design": self.design, "effects": {f: num(v) for f, v in self.effects.items()},
+        d = {**self.extra, "stage": self.stage, "design": self.design, "effects": {f: num(v) for f, v in self.effects.items()},
              "p": {f: num(v) for f, v in self.p.items()}, "seed_sd": num(self.seed_sd),
              "seed_sd_from": self.seed_sd_from, "smallest_detectable_effect": num(self.threshold),
              "alpha": self.alpha, "significant": list(self.significant), "runs": self.runs}
@@ -85,7 +91,8 @@ class Screening:
         return cls(d["stage"], d["design"], {k: _nan(v) for k, v in d["effects"].items()},
                    {k: _nan(v) for k, v in d["p"].items()}, _nan(d["seed_sd"]), d["seed_sd_from"],
                    _nan(d["smallest_detectable_effect"]), d["alpha"], list(d["significant"]), d["runs"], fit,
-                   d.get("predicted_box_range"), d.get("steps_needed"))
+                   d.get("predicted_box_range"), d.get("steps_needed"),
+                   {k: d[k] for k in SCREENING_EXTRA if k in d})
 
 
 @dataclass
@@ -121,20 +128,21 @@ class SteepestPath:
     fixed: dict[str, float]
     points: list[PathPoint] = field(default_factory=list)
     runs: int | None = None
+    bounded: dict[str, Any] | None = None             # the bounded path's status, statement, held factors
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (as in ``calibration.json``)."""
         d = {"stage": self.stage, "direction": self.direction, "step_coded": self.step_coded,
              "coef_coded": dict(self.coef_coded), "fixed": dict(self.fixed),
              "points": [p.to_dict() for p in self.points]}
-        return _optional(d, runs=self.runs)
+        return _optional(d, runs=self.runs, bounded=self.bounded)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "SteepestPath":
         """Read back the JSON form."""
         sig = list(d["coef_coded"])
         return cls(d["stage"], d["direction"], d["step_coded"], dict(d["coef_coded"]), dict(d["fixed"]),
-                   [PathPoint.from_dict(p, sig) for p in d["points"]], d.get("runs"))
+                   [PathPoint.from_dict(p, sig) for p in d["points"]], d.get("runs"), d.get("bounded"))
 
 
 @dataclass
@@ -153,6 +161,7 @@ class SurfaceStage:
     solution: Any = None                               # TargetSolution, once solved (not in the JSON)
     optimisation: dict[str, Any] | None = None         # its JSON summary
     point: np.ndarray | None = None                    # the chosen point, coded (when reachable)
+    extra: dict[str, Any] = field(default_factory=dict)  # variance_check, selection (JSON-ready)
 
     def solved(self, sol) -> None:
         """Attach the target solution of the reduced model."""
@@ -167,7 +176,8 @@ class SurfaceStage:
              "centre_from_path_step": self.centre_from_path_step,
              "extrapolated_neighbour": self.extrapolated_neighbour,
              "seed_sd": num(self.full.pure_error_sd), "r2": num(self.full.r2),
-             "reduced_terms": list(self.reduced.terms), "dropped": list(self.reduced.dropped), "runs": self.runs}
+             "reduced_terms": list(self.reduced.terms), "dropped": list(self.reduced.dropped), "runs": self.runs,
+             **self.extra}
         return _optional(d, lack_of_fit_note=self.lack_of_fit_note, optimisation=self.optimisation)
 
 
@@ -271,6 +281,10 @@ class CalibrationRecord:
     choice: Choice | None = None
     verification: dict[str, Verification] | None = None
     totals: Totals | None = None
+    plan: dict[str, Any] | None = None                # barleydem.plan.CampaignPlan.to_dict
+    uncertainty: dict[str, Any] | None = None         # barleydem.decide.answer_uncertainty
+    replicates: int = 1                                # planned seeds per design point
+    deterministic: bool = False                        # the pilot's centre runs were identical
 
     @property
     def run_counts(self) -> dict[str, int]:
@@ -303,8 +317,12 @@ class CalibrationRecord:
              "anova": self.anova()}
         if self.contacts:
             d["contacts"] = self.contacts
+        if self.plan is not None:
+            d["plan"] = self.plan
         if self.choice is not None:
             d.update(self.choice.to_dict())
+        if self.uncertainty is not None:
+            d["uncertainty"] = self.uncertainty
         if self.verification is not None:
             d["verification"] = {k: v.to_dict() for k, v in self.verification.items()}
         if self.totals is not None:
@@ -375,6 +393,9 @@ def load_record(root: Path | str) -> CalibrationRecord:
         record.choice = Choice.from_dict(d)
     if "verification" in d:
         record.verification = {k: Verification.from_dict(v) for k, v in d["verification"].items()}
+    record.plan, record.uncertainty = d.get("plan"), d.get("uncertainty")
+    if record.plan:
+        record.replicates, record.deterministic = record.plan["replicates"], record.plan["deterministic"]
     if "run_counts" in d:
         record.totals = Totals.from_dict(d)
     return record
@@ -418,9 +439,12 @@ def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
 def _surface_from_dict(root: Path, record: CalibrationRecord, e: dict[str, Any], alpha: float) -> SurfaceStage:
     box = Box(tuple(e["box"]), [v[0] for v in e["box"].values()], [v[1] for v in e["box"].values()])
     full = _refit(root, record, e["stage"], box, "quadratic")
-    s = SurfaceStage(e["stage"], e["design"], box, full, surface.reduce_model(full, alpha=alpha), e["runs"],
-                     e["centre_from_path_step"], e["extrapolated_neighbour"], e.get("lack_of_fit_note"),
-                     optimisation=e.get("optimisation"))
+    vc = e.get("variance_check") or {}
+    robust = "hc3" if vc.get("equal_variance") is False else None   # as the campaign reduced it
+    s = SurfaceStage(e["stage"], e["design"], box, full, surface.reduce_model(full, alpha=alpha, robust=robust),
+                     e["runs"], e["centre_from_path_step"], e["extrapolated_neighbour"], e.get("lack_of_fit_note"),
+                     optimisation=e.get("optimisation"),
+                     extra={k: e[k] for k in ("variance_check", "selection") if k in e})
     if s.optimisation and s.optimisation["status"] == "ok" and record.choice is not None:
         s.point = box.to_coded([record.choice.chosen[f] for f in box.names])
     return s

@@ -2,7 +2,8 @@
 
 Exit status: 0 calibrated; 3 stopped without a parameter set (no significant effect,
 target outside what the box / path can reach; the reason is printed and written to
-``calibration.json``); 1 runs failed under ``--on-failure abort`` or the engine is
+``calibration.json``) or refused to start the screening design because the plan's CPU-hours
+exceed ``machine.budget_cpu_h`` (rerun with ``--yes``); 1 runs failed under ``--on-failure abort`` or the engine is
 missing; 2 usage errors (bad scenario, wrong test, campaign folder of another
 scenario, unusable ``--contacts``).
 """
@@ -19,6 +20,7 @@ import click
 
 from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError
 from .engines import EngineNotFound
+from .plan import BudgetExceeded
 from .progress import StageProgress
 from .scenario import ScenarioError, load
 from .virtual import get_test
@@ -96,12 +98,17 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
               help="Failed runs: retry with a new seed, drop from the analysis, or abort.")
 @click.option("--max-retries", type=click.IntRange(0, 20), default=2, show_default=True,
               help="New seeds tried per failed replicate under --on-failure retry.")
-def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries):
+@click.option("--yes", "confirm", is_flag=True,
+              help="Go on when the plan's engine CPU-hours exceed the scenario's machine.budget_cpu_h.")
+def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, confirm):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
-    command resumes: finished runs are read from disk, never repeated.  Exit status: 0
-    calibrated, 3 stopped with a reason, 1 runs failed or engine missing, 2 bad usage.
+    command resumes: finished runs are read from disk, never repeated.  The plan (seeds per
+    point from the pilot's centre runs, runs and CPU-hours per stage) is printed before the
+    screening design runs; over machine.budget_cpu_h it stops (exit 3) unless --yes.  Exit
+    status: 0 calibrated, 3 stopped with a reason (or over budget), 1 runs failed or engine
+    missing, 2 bad usage.
 
     \b
     barleydem calibrate flexible                            # quick-flexible, ~50 runs of ~1 CPU-min
@@ -142,9 +149,13 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
                f"on failure: {policy})", err=True)
     try:
         camp = Campaign(root, sc, jobs=jobs, policy=policy, max_retries=max_retries, progress=StageProgress())
-        record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+        record = run_calibration(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True),
+                                 confirm=confirm)
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
+    except BudgetExceeded as exc:
+        click.echo(f"stopped before the screening design: {exc}", err=True)
+        sys.exit(EXIT_STOPPED)
     except EngineNotFound as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)

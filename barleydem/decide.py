@@ -1,9 +1,12 @@
 """The calibration's decisions as pure functions of fits and targets (no runs, no files).
 
 Which factors act (:func:`screen`), whether the screening box can reach the target and
-how far the path must go (:func:`box_reach`), whether lack of fit is significant or
-cannot be tested (:func:`lack_of_fit`), the noise threshold (:func:`detectable_effect`)
-and the verification statistics against the physical scatter.  Whether a response
+how far the path must go (:func:`box_reach`), the steepest path that holds a factor at its
+allowed bound (:func:`steepest_path`), whether lack of fit is significant or cannot be
+tested (:func:`lack_of_fit`), the noise threshold (:func:`detectable_effect`), the
+verification's equivalence verdict (:func:`verification_stats`) and the answer's
+uncertainty (:func:`answer_uncertainty`).  The statistics are :mod:`barleydem.inference`'s
+(rules and references in ``docs/statistics.md``).  Whether a response
 surface reaches the target is :func:`barleydem.optimize.solve_target`'s ``reachable``.
 :mod:`barleydem.calibrate` drives the campaign and acts on these answers.
 """
@@ -19,7 +22,7 @@ from . import design, inference
 from .box import Box
 
 __all__ = ["detectable_effect", "physical_band", "verification_stats", "ScreenDecision", "screen", "Reach",
-           "box_reach", "lack_of_fit"]
+           "box_reach", "lack_of_fit", "coded_limits", "steepest_path", "target_sd", "answer_uncertainty"]
 
 
 def detectable_effect(fit, alpha: float, power: float = 0.8) -> float:
@@ -159,3 +162,69 @@ def lack_of_fit(full, alpha: float) -> tuple[str, float]:
     if not math.isfinite(p) and full.anova.loc["lack_of_fit", "df"] > 0:
         return "untestable", p
     return "", p
+
+
+def coded_limits(box: Box, limits: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """The allowed (physical) range of every factor of ``box`` in its coded units (+-inf when open)."""
+    lo = np.array([a for a, _ in limits], float)
+    hi = np.array([b for _, b in limits], float)
+    with np.errstate(invalid="ignore"):
+        return box.to_coded(lo), box.to_coded(hi)
+
+
+def steepest_path(fit, sig: list[str], target: float, step: float, max_steps: int, box: Box,
+                  limits: list[tuple[float, float]]) -> inference.BoundedPath:
+    """The steepest path of the screening fit that holds a factor at its allowed bound.
+
+    :func:`barleydem.inference.bounded_steepest_path` over the allowed ranges of the
+    significant factors (``limits``, natural units) mapped to the screening box's coded units:
+    a factor reaching its bound is held there and the others go on.  ``status`` is
+    ``unreachable`` only when every factor moving toward the target is at its bound and the
+    first-order prediction still misses the target.
+    """
+    sub = box.subset(sig)
+    lower, upper = coded_limits(sub, limits)
+    return inference.bounded_steepest_path([fit.coef_coded[f] for f in sig], fit.coef_coded["Intercept"],
+                                           target, lower, upper, step=step, max_steps=max_steps, factors=sig)
+
+
+def target_sd(target) -> tuple[float, int]:
+    """The physical target's sd and repeat count: the physical values' sd, else ``T * cv / 100``."""
+    if len(target.values) > 1:
+        return float(np.std(target.values, ddof=1)), len(target.values)
+    return abs(target.value) * target.cv_percent / 100.0, int(target.repeats)
+
+
+def answer_uncertainty(fit, point_coded, chosen: dict[str, float], target, alpha: float,
+                       n_boot: int = 150, seed: int = 0) -> dict[str, Any]:
+    """The record's ``uncertainty`` entry for the chosen point of a (reduced) fit.
+
+    * ``response_interval``: the ``1 - alpha`` confidence interval of the mean response at the
+      point (:func:`barleydem.inference.response_interval`);
+    * ``inverse_region``: the share of the box whose prediction is consistent with the target,
+      per-factor ranges in natural units and the statement
+      (:func:`barleydem.inference.inverse_prediction_region`, with the target's own sd on its
+      repeats); the ranges include the chosen point (its prediction is the target, so it is in
+      the region even when no Sobol point of a thin region falls next to it);
+    * ``bootstrap``: sd of the chosen point per factor and of the response there
+      (:func:`barleydem.inference.bootstrap_answer`).
+    """
+    lo, hi, pred, se = inference.response_interval(fit, point_coded, alpha)
+    s_t, n_t = target_sd(target)
+    region = inference.inverse_prediction_region(fit, target.value, s_t, n_t, alpha=alpha, seed=seed)
+    rng = {}
+    for i, f in enumerate(fit.factors):
+        a, b = region.range_natural[i]
+        v = chosen[f]
+        rng[f] = [float(np.nanmin([a, v])), float(np.nanmax([b, v]))]
+    boot = inference.bootstrap_answer(fit, target.value, n_boot=n_boot, seed=seed)
+    return {"alpha": alpha,
+            "response_interval": [lo, hi], "predicted": pred, "se_fit": se,
+            "statement": (f"{100 * (1 - alpha):.0f} % confidence interval of the mean {fit.response} at the "
+                          f"chosen point: {lo:.4g} .. {hi:.4g} (predicted {pred:.4g}, se {se:.3g}; "
+                          f"statsmodels get_prediction on the reduced model)"),
+            "inverse_region": {"fraction": region.fraction, "range": rng, "s_target": s_t, "n_target": n_t,
+                               "n_sampled": region.n_sampled, "statement": region.statement},
+            "bootstrap": {"sd": {f: float(v) for f, v in zip(fit.factors, boot.sd_natural)},
+                          "response_sd": boot.response_sd, "response_rms_error": boot.response_rms_error,
+                          "n_draws": boot.n_draws, "n_reached": boot.n_reached, "statement": boot.statement}}

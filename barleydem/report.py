@@ -2,8 +2,11 @@
 
 Figures (``report/``): the Plackett-Burman Pareto chart of effects with the noise
 threshold, the steepest path, contour plots of every significant pair from the
-(last) Box-Behnken reduced model, and the verification runs against the physical
-scatter.  Everything is read from the typed record
+(last) Box-Behnken reduced model, the inverse-prediction region of the target
+(``inverse_region.png``) and the verification runs against the physical scatter.
+The text states the plan (seeds per point and why), the multiplicity rule and power
+of the screening, the curvature and equal-variance checks, which p-values are after
+selection, the answer's interval, region and bootstrap, and the verification verdict.  Everything is read from the typed record
 (:class:`barleydem.calrecord.CalibrationRecord`): the one a calibration returns, or the
 one :func:`barleydem.calrecord.load_record` reads back from a finished campaign folder
 (``barleydem report CAMPAIGN``).
@@ -24,7 +27,7 @@ import numpy as np  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-__all__ = ["write_report", "pareto_chart", "contour_plots", "verification_plot", "path_plot"]
+__all__ = ["write_report", "pareto_chart", "contour_plots", "verification_plot", "path_plot", "region_plot"]
 
 
 def _g(v, fmt=".4g") -> str:
@@ -173,8 +176,8 @@ def write_report(record, root: Path | str) -> Path:
     root = Path(root)
     figs = root / "report"
     figs.mkdir(exist_ok=True)
-    lines = _head(record) + _runs(record)
-    for section in (_screening, _path, _surfaces, _chosen, _verification):
+    lines = _head(record) + _runs(record) + _plan(record)
+    for section in (_screening, _path, _surfaces, _chosen, _uncertainty, _verification):
         lines += section(record, figs)
     out = root / "report.md"
     out.write_text("\n".join(lines) + "\n")
@@ -216,11 +219,24 @@ def _screening(r, figs: Path) -> list[str]:
     pb = r.screening
     if pb is None:
         return []
+    x = pb.extra
+    mult = x.get("multiplicity", {})
     L = ["## Screening (Plackett-Burman)", "", pb.design + ".", "",
-         f"Error sd **{_g(pb.seed_sd)}** ({pb.seed_sd_from}); smallest effect distinguishable "
-         f"from noise at alpha = {pb.alpha:g}: **{_g(pb.threshold)}**.", ""]
-    L += _table(["factor", "parameter", "effect", "p", "significant"],
-                [(f, r.factors[f]["param"], _g(pb.effects[f]), _g(pb.p[f], ".3g"),
+         f"Error sd **{_g(pb.seed_sd)}** ({pb.seed_sd_from}); the effect found with power 0.8 at the "
+         f"per-test level {_g(mult.get('alpha_per_test', pb.alpha), '.3g')}: **{_g(pb.threshold)}**.", ""]
+    if mult:
+        L += [f"Multiplicity: {mult['method']} over {len(pb.effects)} factors, so the screening controls the "
+              f"{mult['controlled']}. The p-values below are of the full first-order model (before any "
+              f"selection); 'adjusted' is after the {mult['method']} correction.", ""]
+    rp = x.get("replicate_plan")
+    if rp:
+        L += [f"Replicates: {rp['rule']}." + (f" **The cap bound: power reached {_g(rp['power'], '.2f')} at the "
+                                              f"relevant effect {_g(rp['relevant_effect'])}.**" if rp["capped"] else ""), ""]
+    if "curvature" in x:
+        L += [f"Curvature (centre runs): {x['curvature']['statement']}.", ""]
+    adj = mult.get("p_adjusted", {})
+    L += _table(["factor", "parameter", "effect", "p", "p adjusted", "significant"],
+                [(f, r.factors[f]["param"], _g(pb.effects[f]), _g(pb.p[f], ".3g"), _g(adj.get(f), ".3g"),
                   "yes" if f in pb.significant else "no") for f in pb.effects])
     p = pareto_chart(r, figs / "pareto.png")
     if p:
@@ -252,8 +268,15 @@ def _surfaces(r, figs: Path) -> list[str]:
               + ", ".join(f"{f} {a:.4g} .. {c:.4g}" for f, (a, c) in s.box.bounds().items()) + ".", "",
               "Full quadratic model:", "", "```", s.full.table(), "```", "",
               "Reduced hierarchical model (non-significant terms dropped and the model **refitted**; the "
-              "study's printed equations delete terms without refitting, which changes predictions):", "",
+              "study's printed equations delete terms without refitting, which changes predictions). "
+              "**Its p-values are after selection** (" + s.extra.get("selection", "terms were dropped for "
+                                                                      "large p-values") + "):", "",
               "```", s.reduced.table(), "```", ""]
+        if "variance_check" in s.extra:
+            L += [f"Equal variance: {s.extra['variance_check']['statement']}. The tests use the pooled seed sd "
+                  f"over all design points (OLS on every replicate row)"
+                  + (", with HC3 errors for the reduction." if s.extra["variance_check"]["errors"] != "ols" else "."),
+                  ""]
         if s.optimisation is not None:
             L += [f"Optimisation: {s.optimisation['message']}", ""]
     if r.surfaces:
@@ -277,14 +300,69 @@ def _chosen(r, figs: Path) -> list[str]:
     return L
 
 
+def _interval(iv) -> str:
+    return "n/a" if not iv else f"{_g(iv[0], '+.3g')} .. {_g(iv[1], '+.3g')}"
+
+
+def _plan(r) -> list[str]:
+    p = r.plan
+    if not p:
+        return []
+    L = ["## Plan", "", f"{p['replicates']} seed(s) per design point: {p['rule']}.", ""]
+    L += _table(["stage", "runs planned", "what"],
+                [(s["stage"], f"up to {s['at_most']}" if "at_most" in s else s["runs"], s["what"]) for s in p["stages"]])
+    cost = (f"{_g(p['cpu_h'], '.3g')} engine CPU-hours at {_g(p['run_cost_s'], '.3g')} CPU-s per run ({p['cost_from']})"
+            if p.get("cpu_h") is not None and math.isfinite(float(p["cpu_h"] if p["cpu_h"] is not None else math.nan))
+            else "engine CPU-hours unknown (no run cost)")
+    return L + ["", f"In all up to {p['runs']} runs, {cost}.", ""]
+
+
+def region_plot(record, path: Path) -> Path | None:
+    """The inverse-prediction region of the target over the last box (pairwise projections)."""
+    from . import inference
+    from .decide import target_sd
+
+    s = record.surfaces[-1] if record.surfaces else None
+    if s is None or record.uncertainty is None or record.choice is None:
+        return None
+    t = record.target
+    tgt = type("T", (), {"value": t["value"], "cv_percent": t["cv_percent"], "values": tuple(t["values"]),
+                         "repeats": record.uncertainty["inverse_region"]["n_target"]})
+    s_t, n_t = target_sd(tgt)
+    region = inference.inverse_prediction_region(s.reduced, t["value"], s_t, n_t, alpha=record.uncertainty["alpha"])
+    chosen = [record.choice.chosen[f] for f in s.box.names]
+    return inference.plot_region(region, path, chosen_natural=chosen, box_natural=(s.box.low, s.box.high))
+
+
+def _uncertainty(r, figs: Path) -> list[str]:
+    u = r.uncertainty
+    if not u:
+        return []
+    reg, boot = u["inverse_region"], u["bootstrap"]
+    L = ["## Uncertainty of the answer", "", f"Response interval: {u['statement']}.", "",
+         "Inverse-prediction region: every point of the last box whose prediction is consistent with the target, "
+         "|y_hat(x) - T| <= t sqrt(se_fit(x)^2 + s_T^2 / n_T): " + reg["statement"] + ".", ""]
+    L += _table(["factor", "region range", "bootstrap sd of the chosen point"],
+                [(f, f"{_g(a)} .. {_g(b)}", _g(boot["sd"].get(f), ".3g")) for f, (a, b) in reg["range"].items()])
+    L += ["", f"Bootstrap: {boot['statement']}.", ""]
+    p = region_plot(r, figs / "inverse_region.png")
+    if p:
+        L += [f"![inverse-prediction region](report/{p.name})", ""]
+    return L
+
+
 def _verification(r, figs: Path) -> list[str]:
     if not r.verification:
         return []
-    L = ["## Verification", ""]
-    L += _table(["point", "n", "mean", "sd", "relative error %", "within physical scatter"],
+    L = ["## Verification", "", "Each point is judged by an equivalence test (TOST) of the verification mean "
+         "against the physical target, with the target's own error: `equivalent` when the interval of the "
+         "difference lies inside the margins of the physical band, `not equivalent` when it lies outside, "
+         "`inconclusive` when it overlaps a margin (more verification seeds or physical repeats are needed).", ""]
+    L += _table(["point", "n", "mean", "sd", "relative error %", "difference interval", "verdict"],
                 [(k, v.stats["n"], _g(v.stats["mean"]), _g(v.stats["sd"], ".3g"),
-                  _g(v.stats["rel_error_percent"], "+.2f"), "yes" if v.stats["within_scatter"] else "no")
-                 for k, v in r.verification.items()])
+                  _g(v.stats["rel_error_percent"], "+.2f"), _interval(v.stats.get("interval")),
+                  v.stats.get("verdict", "n/a")) for k, v in r.verification.items()])
+    L += [f"\n{k}: {v.stats['statement']}." for k, v in r.verification.items() if v.stats.get("statement")]
     L += [f"\n{k}: {v.stats['note']}." for k, v in r.verification.items() if v.stats.get("note")]
     p = verification_plot(r, figs / "verification.png")
     if p:

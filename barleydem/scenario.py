@@ -81,6 +81,15 @@ class Calibration:
     alpha: float = spec(0.001, 0.5, default=0.05, doc="significance level")
     verify_runs: int = spec(1, 200, default=5, doc="verification runs at the chosen and the rounded point")
     round_decimals: tuple[int, ...] = spec(0, 12, default=(), doc="decimals per factor for the rounded point")
+    multiplicity: str = spec(default="holm", choices=("holm", "fdr_bh", "none"),
+                             doc="screening error rate: holm (family-wise), fdr_bh (false discovery) or none")
+    pb_centers: int = spec(0, 50, default=4, doc="seeds at the screening box centre, run first (the pilot)")
+    relevant_effect: float = spec(0.0, None, default=0.0,
+                                  doc="whole-range effect that must be found with 80 % power, response units "
+                                      "(0: 10 % of |target value|)")
+    max_replicates: int = spec(0, 200, default=0, doc="cap of the planned seeds per point (0: replicates)")
+    seed_sd: float = spec(0.0, None, default=0.0,
+                          doc="prior seed sd for planning before any run (0: plan from the pilot)")
 
 
 @dataclass(frozen=True)
@@ -89,6 +98,10 @@ class Machine:
 
     timeout_s: float = spec(1.0, 7 * 86400.0, default=7200.0, unit="s", doc="wall-time limit of one engine run")
     executable: str = spec(default="", doc="engine executable (empty: found on PATH)")
+    run_cost_s: float = spec(0.0, None, default=0.0, unit="s",
+                             doc="engine CPU seconds of one run, for the plan (0: measured by the pilot)")
+    budget_cpu_h: float = spec(0.0, None, default=0.0, unit="h",
+                               doc="planned engine CPU-hours above which calibrate asks for --yes (0: no limit)")
 
 
 @dataclass(frozen=True)

@@ -444,7 +444,13 @@ def fit_surface(data: pd.DataFrame, response: str, factors: Sequence[str],
                      model=model, terms=terms, response=response, box=box)
 
 
-def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
+def _robust_p(fit: SurfaceFit, robust: str) -> pd.Series:
+    """Term p-values with heteroscedasticity-consistent errors (statsmodels ``cov_type``, t tests)."""
+    res = sm.OLS(fit.y, term_matrix(fit.coded, fit.factors, fit.terms)).fit(cov_type=robust.upper(), use_t=True)
+    return pd.Series(np.asarray(res.pvalues)[1:], index=list(fit.terms))
+
+
+def reduce_model(fit: SurfaceFit, alpha: float = 0.05, robust: str | None = None) -> SurfaceFit:
     """Hierarchical backward elimination of non-significant terms, refitted.
 
     At each step the term with the largest p-value above ``alpha`` that is
@@ -463,6 +469,9 @@ def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
         Starting (usually full) model.
     alpha : float
         Significance level.
+    robust : {None, "hc3"}
+        Decide on p-values with HC3 errors (when the seed sd differs between points,
+        :func:`barleydem.inference.variance_check`) instead of the ANOVA's.
 
     Returns
     -------
@@ -474,7 +483,7 @@ def reduce_model(fit: SurfaceFit, alpha: float = 0.05) -> SurfaceFit:
     dropped: list[str] = []
     cur = fit
     while True:
-        pvals = cur.anova["p"]
+        pvals = _robust_p(cur, robust) if robust else cur.anova["p"]
         cand = [t for t in terms
                 if pvals[t] > alpha and not any(is_parent(t, o, fit.factors) for o in terms)]
         if not cand:

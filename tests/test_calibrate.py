@@ -57,13 +57,15 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     # ANOVA of every stage, run counts per stage
     assert "pb" in cal["anova"] and any(k.endswith("_reduced") for k in cal["anova"])
     assert set(cal["run_counts"]) == {"01_pb", "02_path", "03_bbd", "04_verify_chosen", "05_verify_rounded"}
-    assert cal["run_counts"]["01_pb"] == 24 and cal["run_counts"]["03_bbd"] == 15 * 2
+    assert cal["run_counts"]["01_pb"] == 4 + 12 * 2 and cal["run_counts"]["03_bbd"] == 15 * 2   # pilot + PB
+    assert cal["plan"]["replicates"] == 2 and cal["plan"]["sd_from"].startswith("the pilot")
     assert len(invocations(counter)) == cal["runs_total"]
     # the report and its figures
     md = (camp / "report.md").read_text()
     assert "Error sd" in md and "pure error (seed-to-seed scatter)" in md and "pareto.png" in md and "contour_a_b.png" in md
+    assert "## Plan" in md and "inverse-prediction region" in md and "after selection" in md and "verdict" in md
     for fig in ("pareto.png", "path.png", "contour_a_b.png", "contour_a_c.png", "contour_b_c.png",
-                "verification.png"):
+                "verification.png", "inverse_region.png"):
         assert (camp / "report" / fig).stat().st_size > 1000
     # results.csv: one row per finished run, all stages
     res = pd.read_csv(camp / "results.csv")
@@ -87,7 +89,7 @@ def test_interrupted_campaign_resumes_without_repeating(counter, tmp_path):
 
     def flaky_execute(*a, **k):
         calls["n"] += 1
-        if calls["n"] > 40:          # inside the steepest path (PB has 24 runs)
+        if calls["n"] > 34:          # inside the steepest path (PB has 4 centre + 24 runs)
             raise Interrupt("simulated interruption")
         return runner.execute(*a, **k)
 
@@ -137,7 +139,7 @@ def test_no_significant_effect_stops_and_says_so(counter, tmp_path):
     assert r.exit_code == 3, r.output
     cal = json.loads((camp / "calibration.json").read_text())
     assert cal["status"] == "no_significant_effect" and cal["significant"] == []
-    assert "seed sd" in cal["message"] and "smallest detectable effect" in cal["message"]
+    assert "seed sd" in cal["message"] and "effect found with power 0.8" in cal["message"]
     assert "No direction is taken" in cal["message"]
     assert list(cal["run_counts"]) == ["01_pb"]
     assert "chosen" not in cal
@@ -260,6 +262,36 @@ def test_contacts_reach_the_bend_campaign(monkeypatch, tmp_path):
     assert (frozen["restitution_sw"], frozen["friction_sw"]) == (0.3, 0.5)
 
 
+def test_deterministic_pilot_runs_each_point_once(counter, tmp_path):
+    """noise_sd = 0: the pilot's centre runs are identical, so the campaign plans one seed per point,
+    one BBD centre and one verification run (repeats would be copies), and says so."""
+    sc = variant(tmp_path, "fake-exact", params="noise_sd = 0.0\n")
+    camp = tmp_path / "camp"
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert cal["plan"]["deterministic"] and cal["plan"]["replicates"] == 1
+    assert cal["run_counts"]["01_pb"] == 4 + 12
+    assert cal["run_counts"]["03_bbd"] == 13 and cal["run_counts"]["04_verify_chosen"] == 1
+    assert "deterministic" in r.output
+    assert "untestable" in cal["anova"]["03_bbd_full"] or "lack_of_fit" not in cal["anova"]["03_bbd_full"]["anova"]
+
+
+def test_plan_over_budget_needs_yes(counter, tmp_path):
+    sc = variant(tmp_path, "fake-budget", params="")
+    text = sc.read_text().replace("[machine]\n", "[machine]\nrun_cost_s = 60.0\nbudget_cpu_h = 0.5\n")
+    sc.write_text(text)
+    camp = tmp_path / "camp"
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
+    assert r.exit_code == 3, r.output
+    assert "budget_cpu_h = 0.5" in r.output and "--yes" in r.output and "plan:" in r.output
+    assert not (camp / "calibration.json").exists()
+    assert len(invocations(counter)) == 4                      # only the pilot ran
+    r2 = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2", "--yes"])
+    assert r2.exit_code == 0, r2.output
+    assert json.loads((camp / "calibration.json").read_text())["plan"]["cpu_h"] > 0.5
+
+
 def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
     from barleydem.calibrate import verification_stats
 
@@ -268,6 +300,8 @@ def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
     same = verification_stats([2.5, 2.5, 2.5], tgt)
     assert same["sd"] == 0.0 and "by construction" in same["note"]
     assert same["band"] == [2.41, 2.81] and same["within_scatter"]
+    assert same["verdict"] == "equivalent" and "no sampling error" in same["statement"]
     varied = verification_stats([2.5, 2.6, 2.4], tgt)
+    assert varied["verdict"] in ("equivalent", "inconclusive", "not equivalent") and len(varied["interval"]) == 2
     assert "note" not in varied and varied["sd"] == pytest.approx(0.1)
     assert varied["rel_error_percent"] == pytest.approx(100 * (2.5 - 2.62) / 2.62)

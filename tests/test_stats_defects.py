@@ -1,9 +1,8 @@
-"""Issue 9's defects 1-6, reproduced on the current decision code (strict xfail until phase 2).
+"""Issue 9's defects 1-6, reproduced on the decision code (they failed before phase 2).
 
-Each test runs the code path that takes the decision today (``barleydem.surface`` /
-``barleydem.calibrate`` functions, or a fake-engine campaign) and asserts what it must do once
-phase 2 wires :mod:`barleydem.inference` in.  ``strict=True`` makes an unexpected pass an
-error, so the day a defect is fixed its marker has to come off.
+Each test runs the code path that takes the decision (``barleydem.surface`` /
+``barleydem.calibrate`` functions, or a fake-engine campaign) and asserts what it must do now
+that phase 2 wired :mod:`barleydem.inference` in.  They were strict xfails until then.
 """
 from __future__ import annotations
 
@@ -24,13 +23,6 @@ from barleydem.campaign import Campaign
 from barleydem.cli import main
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
-PENDING = "issue 9 defect {}; fixed when phase 2 wires barleydem.inference in"
-
-
-def defect(n):
-    return pytest.mark.xfail(strict=True, reason=PENDING.format(n))
-
-
 def fake_variant(tmp_path, name, params: dict, c_box=None) -> Path:
     """fake-plane with some [params] replaced and, optionally, factor c's box moved."""
     text = FAKE.read_text().replace('name = "fake-plane"', f'name = "{name}"')
@@ -78,7 +70,6 @@ def test_defect1_identical_replicates_are_not_counted_as_observations():
 
 
 # ------------------------------------------------------------------ defect 2
-@defect(2)
 def test_defect2_a_factor_at_its_bound_does_not_make_the_target_unreachable(counter, tmp_path):
     """c's box [0.01, 0.21] puts its allowed bound 0 two path steps away; holding c at 0 and going
     on with a and b reaches 20 (the true surface reaches 28 with b alone), yet today the campaign
@@ -90,7 +81,6 @@ def test_defect2_a_factor_at_its_bound_does_not_make_the_target_unreachable(coun
         assert all(0.0 <= pt[f] <= 2.0 for f in out["significant"])
 
 
-@defect(2)
 def test_defect2_issue_reproduction_sd1_path_limit(counter, tmp_path):
     """The issue's case: fake-plane at noise sd 1.0 (noise set 1): the path stops at step 6 when the
     weak factor c would go below 0 and claims the target cannot be reached with allowed values."""
@@ -115,7 +105,6 @@ def test_defect3_verification_accounts_for_sampling_error():
 
 
 # ------------------------------------------------------------------ defect 4
-@defect(4)
 def test_defect4_the_answer_comes_with_its_uncertainty(sd03_campaign):
     camp, rec = sd03_campaign
     assert rec["status"] == "calibrated"
@@ -134,7 +123,6 @@ def test_defect4_the_answer_comes_with_its_uncertainty(sd03_campaign):
 
 
 # ------------------------------------------------------------------ defect 5
-@defect(5)
 def test_defect5_power_and_multiplicity_are_planned_and_stated(sd03_campaign):
     camp, rec = sd03_campaign
     pb = rec["stages"]["pb"]
@@ -156,7 +144,6 @@ def test_defect5_power_and_multiplicity_are_planned_and_stated(sd03_campaign):
 
 
 # ------------------------------------------------------------------ defect 6
-@defect(6)
 def test_defect6_curvature_and_equal_variance_are_checked(sd03_campaign):
     camp, rec = sd03_campaign
     pb = pd.read_csv(camp / "designs" / "01_pb.csv")
@@ -164,7 +151,8 @@ def test_defect6_curvature_and_equal_variance_are_checked(sd03_campaign):
     zc = pb[[f"{f}_coded" for f in rec["factors"]]].to_numpy(float)
     assert np.all(zc == 0, axis=1).sum() >= 2                     # centre runs in the screening design
     curv = inference.curvature_test(zc, pb["y"].to_numpy(float))
-    assert rec["stages"]["pb"]["curvature"]["p"] == pytest.approx(curv.p, rel=1e-9)
+    # the design CSV keeps 10 significant digits of y (campaign._write_csv_atomic): p agrees to ~1e-8
+    assert rec["stages"]["pb"]["curvature"]["p"] == pytest.approx(curv.p, rel=1e-6)
     bbd = pd.read_csv(camp / "designs" / "03_bbd.csv")
     bbd = bbd[bbd["status"] == "ok"]
     sig = rec["significant"]
@@ -173,4 +161,4 @@ def test_defect6_curvature_and_equal_variance_are_checked(sd03_campaign):
     X = surface.term_matrix(z, sig, surface.model_terms(sig))
     chk = inference.variance_check(X, y, z, ["Intercept", *surface.model_terms(sig)])
     vc = rec["stages"]["bbd"][0]["variance_check"]
-    assert vc["p"] == pytest.approx(chk.p, rel=1e-9) and vc["errors"] == chk.errors
+    assert vc["p"] == pytest.approx(chk.p, rel=1e-6) and vc["errors"] == chk.errors

@@ -1,0 +1,212 @@
+"""The campaign's plan: seeds per point from a pilot and a power rule, runs and CPU-hours per stage.
+
+Replicates come from a pilot, not a guess.  The screening design's centre runs
+(``calibration.pb_centers`` seeds at the box centre) run first; their sd (or the scenario's
+``seed_sd`` prior, when planning before any run) plans the seeds per design point so that a
+main effect of ``relevant_effect`` (default 10 % of ``|target value|``: an effect smaller than a
+tenth of the target over a factor's whole range is not worth steering with) is found with power
+0.8 at the multiplicity rule's planning level (:func:`barleydem.inference.replicates_for_power`).
+The count is capped by ``max_replicates`` (default the scenario's ``replicates``, which is also
+the fallback without any sd); when the cap binds the plan states the power reached.
+
+A deterministic pilot (all centre runs identical) plans 1 seed and marks the campaign
+deterministic: identical repeats are then not run (one BBD centre, one verification run).
+
+Later stages use the same seeds per point; their tests use the pooled sd over all design
+points (what OLS on all replicate rows does).
+
+:func:`plan_campaign` is pure; :func:`barleydem.calibrate.run_calibration` prints the plan and
+refuses to go on (:class:`BudgetExceeded`, exit 3 from the CLI) when the planned CPU-hours exceed
+``machine.budget_cpu_h`` without ``--yes``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import inference
+
+__all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of"]
+
+POWER = 0.8
+
+
+class BudgetExceeded(RuntimeError):
+    """The planned engine CPU-hours exceed ``budget_cpu_h`` and the user did not confirm."""
+
+
+@dataclass
+class CampaignPlan:
+    """What the campaign will run (see the module docstring for the rules).
+
+    Attributes
+    ----------
+    replicates : int
+        Seeds per design point of the screening, path and response-surface stages.
+    deterministic : bool
+        The pilot's centre runs were identical.
+    sd, sd_from : float, str
+        The seed sd the plan used and where it came from.
+    effect, effect_from : float, str
+        The relevant effect and where it came from.
+    power : dict or None
+        :class:`barleydem.inference.ReplicatePlan` as a dict (None without an sd).
+    stages : list of dict
+        ``stage``, ``runs`` (expected; ``at_most`` for stages whose length is not known yet).
+    run_cost_s, cost_from : float, str
+        Engine CPU seconds per run (NaN when unknown).
+    budget_cpu_h : float
+        0: no limit.
+    rule : str
+    """
+
+    replicates: int
+    deterministic: bool
+    sd: float
+    sd_from: str
+    effect: float
+    effect_from: str
+    power: dict[str, Any] | None
+    stages: list[dict[str, Any]] = field(default_factory=list)
+    run_cost_s: float = math.nan
+    cost_from: str = "unknown"
+    budget_cpu_h: float = 0.0
+    rule: str = ""
+
+    @property
+    def runs(self) -> int:
+        """Planned runs in all (stages of unknown length at their maximum)."""
+        return int(sum(s.get("at_most", s["runs"]) for s in self.stages))
+
+    @property
+    def cpu_h(self) -> float:
+        """Planned engine CPU-hours (NaN when the cost of a run is unknown)."""
+        return self.runs * self.run_cost_s / 3600.0
+
+    @property
+    def over_budget(self) -> bool:
+        """The planned CPU-hours exceed a set budget."""
+        return self.budget_cpu_h > 0 and math.isfinite(self.cpu_h) and self.cpu_h > self.budget_cpu_h
+
+    def lines(self) -> list[str]:
+        """The plan in words, one line per stage (printed before the screening stage runs)."""
+        cost = (f"{self.run_cost_s:.3g} CPU-s per run ({self.cost_from})" if math.isfinite(self.run_cost_s)
+                else "CPU cost per run unknown (give machine.run_cost_s)")
+        out = [f"plan: {self.replicates} seed(s) per design point; {self.rule}", f"plan: {cost}"]
+        for s in self.stages:
+            n = s.get("at_most", s["runs"])
+            h = f", {n * self.run_cost_s / 3600.0:.3g} CPU-h" if math.isfinite(self.run_cost_s) else ""
+            out.append(f"plan:   {s['stage']}: {'up to ' if 'at_most' in s else ''}{n} runs{h} ({s['what']})")
+        total = f"{self.cpu_h:.3g} CPU-h" if math.isfinite(self.cpu_h) else "CPU-hours unknown"
+        budget = f" (budget {self.budget_cpu_h:g} CPU-h)" if self.budget_cpu_h > 0 else ""
+        out.append(f"plan: in all up to {self.runs} runs, {total}{budget}")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record's ``plan`` entry."""
+        return {"replicates": self.replicates, "deterministic": self.deterministic, "sd": self.sd,
+                "sd_from": self.sd_from, "relevant_effect": self.effect, "effect_from": self.effect_from,
+                "power_plan": self.power, "stages": list(self.stages), "runs": self.runs,
+                "run_cost_s": self.run_cost_s, "cost_from": self.cost_from, "cpu_h": self.cpu_h,
+                "budget_cpu_h": self.budget_cpu_h, "rule": self.rule}
+
+
+def relevant_effect_of(cal, target) -> tuple[float, str]:
+    """The effect that matters: ``calibration.relevant_effect``, else 10 % of ``|target value|``."""
+    if cal.relevant_effect > 0:
+        return float(cal.relevant_effect), "calibration.relevant_effect"
+    if target.value != 0:
+        return 0.1 * abs(float(target.value)), "10 % of |target value| (default)"
+    s = abs(target.value) * target.cv_percent / 100.0
+    if s > 0:
+        return s, "the target's sd (target value 0)"
+    raise ValueError("the target value is 0 and has no cv: set calibration.relevant_effect")
+
+
+def _pilot_sd(values: Sequence[float]) -> tuple[float | None, bool]:
+    y = np.asarray(values, float)
+    if y.size < 2:
+        return None, False
+    if np.ptp(y) == 0.0:
+        return 0.0, True
+    return float(y.std(ddof=1)), False
+
+
+def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[float] = (),
+                  bbd_points: int | None = None) -> CampaignPlan:
+    """Seeds per point and runs per stage for scenario ``sc``.
+
+    Parameters
+    ----------
+    sc : barleydem.scenario.Scenario
+    pilot_values : sequence of float
+        Responses of the pilot's centre runs (empty before they ran).
+    pilot_cpu_s : sequence of float
+        Their engine CPU seconds (the cost of a run when ``machine.run_cost_s`` is 0).
+    bbd_points : int, optional
+        Points of one response-surface design (default: the design for all factors).
+
+    Returns
+    -------
+    CampaignPlan
+    """
+    cal, tgt = sc.calibration, sc.target
+    k = len(sc.factors)
+    cap = cal.max_replicates or cal.replicates
+    effect, effect_from = relevant_effect_of(cal, tgt)
+    sd, det = _pilot_sd(pilot_values)
+    sd_from = f"the pilot: {len(pilot_values)} centre runs"
+    if sd is None and cal.seed_sd > 0:
+        sd, sd_from = float(cal.seed_sd), "calibration.seed_sd (a prior; no pilot yet)"
+    power = None
+    if det:
+        r, rule = 1, ("the pilot's centre runs were identical: the response is deterministic here, so one run "
+                      "per point (repeats would be copies)")
+    elif sd is None:
+        r, rule, sd_from = cap, (f"no seed sd known (no pilot runs and no seed_sd): calibration.replicates "
+                                 f"= {cap} seeds per point, power not planned"), "none"
+        sd = math.nan
+    else:
+        rp = inference.replicates_for_power(effect, sd, cal.pb_runs, k, cal.alpha, POWER, cal.multiplicity,
+                                            max_replicates=max(cap, 2))
+        r, power = rp.replicates, _plan_dict(rp)
+        rule = rp.rule + (f" (capped by max_replicates = {cap}: the power reached is {rp.power:.2f})"
+                          if rp.capped else "")
+    stages = _stages(sc, r, det, bbd_points)
+    cost, cost_from = math.nan, "unknown"
+    if sc.machine.run_cost_s > 0:
+        cost, cost_from = float(sc.machine.run_cost_s), "machine.run_cost_s"
+    elif len(pilot_cpu_s) and np.all(np.isfinite(pilot_cpu_s)):
+        cost, cost_from = float(np.mean(pilot_cpu_s)), f"the pilot's mean engine CPU over {len(pilot_cpu_s)} runs"
+    return CampaignPlan(int(r), bool(det), float(sd), sd_from, float(effect), effect_from, power, stages,
+                        cost, cost_from, float(sc.machine.budget_cpu_h), rule)
+
+
+def _plan_dict(rp) -> dict[str, Any]:
+    return {"replicates": rp.replicates, "power": rp.power, "effect": rp.effect, "sd": rp.sd,
+            "alpha_per_test": rp.alpha_per_test, "target_power": rp.target_power, "n_runs": rp.n_runs,
+            "df_resid": rp.df_resid, "capped": bool(rp.capped), "rule": rp.rule}
+
+
+def _stages(sc, r: int, det: bool, bbd_points: int | None) -> list[dict[str, Any]]:
+    from .calibrate import MAX_BOX_MOVES, rsm_design
+
+    cal = sc.calibration
+    k = len(sc.factors)
+    centres = 1 if det else cal.bbd_centers
+    if bbd_points is None:
+        D, _ = rsm_design(k, centres)
+        bbd_points = D.shape[0]
+    verify = 1 if det else cal.verify_runs
+    return [
+        {"stage": "pilot", "runs": cal.pb_centers, "what": f"{cal.pb_centers} seeds at the screening box centre"},
+        {"stage": "pb", "runs": cal.pb_runs * r, "what": f"{cal.pb_runs} Plackett-Burman points x {r}"},
+        {"stage": "path", "runs": r, "at_most": cal.path_max_steps * r,
+         "what": f"1 .. {cal.path_max_steps} steps x {r}"},
+        {"stage": "bbd", "runs": bbd_points * r, "at_most": (MAX_BOX_MOVES + 1) * bbd_points * r,
+         "what": f"{bbd_points} points x {r} per box (all factors significant), up to {MAX_BOX_MOVES + 1} boxes"},
+        {"stage": "verify", "runs": 2 * verify, "what": f"{verify} at the chosen and at the rounded point"},
+    ]
