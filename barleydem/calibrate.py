@@ -47,8 +47,9 @@ import numpy as np
 from . import design, inference, optimize, surface
 from .box import Box
 from .decide import (Reach, ScreenDecision, answer_uncertainty, box_reach, detectable_effect,  # noqa: F401
-                     lack_of_fit, physical_band, screen, steepest_path, verification_stats)
-from .plan import BudgetExceeded, CampaignPlan, plan_campaign
+                     lack_of_fit, physical_band, screen, steepest_path, verification_stats,
+                     widen_flat)
+from .plan import BudgetExceeded, plan_campaign, screening_extra
 from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
@@ -240,7 +241,7 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, confirm: bool = 
         "pure error (seed-to-seed scatter)" if d.pure_error else
         "residual sd: no seed replicates, so this is model misfit plus any seed noise",
         d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
-    record.screening.extra = _screening_extra(fit, d, plan, z, y, cal.alpha, note)
+    record.screening.extra = screening_extra(d, plan, z, y, cal.alpha, note)
     record.significant, record.fixed = d.significant, _fixed_values(sc, d.significant)
     noise = "seed" if d.pure_error else "residual"
     if not d.significant:
@@ -261,29 +262,6 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, confirm: bool = 
     bpath = steepest_path(fit, d.significant, tgt.value, cal.path_step, cal.path_max_steps + 1, box, limits)
     _check_path(record, reach, bpath, cal, tgt, note)
     return d.significant, fit, bpath
-
-
-def _screening_extra(fit, d, plan: CampaignPlan, z, y, alpha: float, note) -> dict[str, Any]:
-    """Multiplicity, power, replicate plan and curvature of the screening stage (for the record)."""
-    extra: dict[str, Any] = {"multiplicity": d.multiplicity(alpha), "replicate_plan": _replicate_plan(plan, d),
-                             "pilot": {"sd": plan.sd, "sd_from": plan.sd_from, "deterministic": plan.deterministic}}
-    if np.any(np.all(z == 0, axis=1)) and not np.all(np.all(z == 0, axis=1)):
-        c = inference.curvature_test(z, y, alpha)
-        extra["curvature"] = {"curvature": c.curvature, "f": c.f, "p": c.p, "df_pure_error": c.df_pure_error,
-                              "significant": c.significant, "statement": c.statement}
-        note(f"screening: {c.statement}" + ("; the first-order path is not trusted far beyond the box: the "
-                                             "response-surface stage decides" if c.significant else ""))
-    return extra
-
-
-def _replicate_plan(plan: CampaignPlan, d) -> dict[str, Any]:
-    """The seeds per point and the power they give at the relevant effect in this screening fit."""
-    pp = plan.power or {}
-    achieved = pp.get("power", 1.0 if plan.deterministic else math.nan)
-    return {"replicates": plan.replicates, "relevant_effect": plan.effect, "effect_from": plan.effect_from,
-            "sd": plan.sd, "sd_from": plan.sd_from, "power": achieved, "target_power": 0.8,
-            "capped": bool(pp.get("capped", False)) or not (plan.deterministic or plan.power),
-            "rule": plan.rule}
 
 
 def _check_path(record: CalibrationRecord, reach: Reach, bpath, cal, tgt, note) -> None:
@@ -382,7 +360,7 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
     """Box-Behnken (or its stand-in) around the best path point; move the box until the target is reachable."""
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
     pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
-    box = Box(tuple(sig), *_widened(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
+    box = Box(tuple(sig), *widen_flat(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
     record.surfaces = []
     dec = None
     if cal.round_decimals:
@@ -405,15 +383,6 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
              f"{', '.join(f'{f} = {c:.4g}' for f, c in zip(sig, centre))}")
         box = box.moved(centre - box.half, centre + box.half)
     raise AssertionError("unreachable")  # pragma: no cover
-
-
-def _widened(low, high, width):
-    """A factor held at its bound has the same value at both path neighbours: give it one step of width."""
-    low, high = np.array(low, float), np.array(high, float)
-    flat = high - low <= 1e-12 * np.maximum(1.0, np.abs(high))
-    mid = (low + high) / 2.0
-    low[flat], high[flat] = mid[flat] - np.asarray(width)[flat] / 2.0, mid[flat] + np.asarray(width)[flat] / 2.0
-    return low, high
 
 
 def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None) -> SurfaceStage:

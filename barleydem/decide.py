@@ -22,7 +22,7 @@ from . import design, inference
 from .box import Box
 
 __all__ = ["detectable_effect", "physical_band", "verification_stats", "ScreenDecision", "screen", "Reach",
-           "box_reach", "lack_of_fit", "coded_limits", "steepest_path", "target_sd", "answer_uncertainty"]
+           "box_reach", "lack_of_fit", "coded_limits", "steepest_path", "target_sd", "answer_uncertainty", "widen_flat"]
 
 
 def detectable_effect(fit, alpha: float, power: float = 0.8) -> float:
@@ -228,3 +228,12 @@ def answer_uncertainty(fit, point_coded, chosen: dict[str, float], target, alpha
             "bootstrap": {"sd": {f: float(v) for f, v in zip(fit.factors, boot.sd_natural)},
                           "response_sd": boot.response_sd, "response_rms_error": boot.response_rms_error,
                           "n_draws": boot.n_draws, "n_reached": boot.n_reached, "statement": boot.statement}}
+
+
+def widen_flat(low, high, width):
+    """A factor held at its bound has the same value at both path neighbours: give it one step of width."""
+    low, high = np.array(low, float), np.array(high, float)
+    flat = high - low <= 1e-12 * np.maximum(1.0, np.abs(high))
+    mid = (low + high) / 2.0
+    low[flat], high[flat] = mid[flat] - np.asarray(width)[flat] / 2.0, mid[flat] + np.asarray(width)[flat] / 2.0
+    return low, high

@@ -29,7 +29,8 @@ import numpy as np
 
 from . import inference
 
-__all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of"]
+__all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of", "screening_extra",
+           "replicate_plan_entry"]
 
 POWER = 0.8
 
@@ -210,3 +211,38 @@ def _stages(sc, r: int, det: bool, bbd_points: int | None) -> list[dict[str, Any
          "what": f"{bbd_points} points x {r} per box (all factors significant), up to {MAX_BOX_MOVES + 1} boxes"},
         {"stage": "verify", "runs": 2 * verify, "what": f"{verify} at the chosen and at the rounded point"},
     ]
+
+
+def screening_extra(d, plan: CampaignPlan, z, y, alpha: float, note=None) -> dict[str, Any]:
+    """Multiplicity, replicate plan, pilot and curvature of the screening stage (the record's entries).
+
+    Parameters
+    ----------
+    d : barleydem.decide.ScreenDecision
+    plan : CampaignPlan
+    z, y : ndarray
+        The screening rows (coded; centre rows all 0) and responses.
+    alpha : float
+    note : callable, optional
+        Told the curvature statement.
+    """
+    extra: dict[str, Any] = {"multiplicity": d.multiplicity(alpha), "replicate_plan": replicate_plan_entry(plan),
+                             "pilot": {"sd": plan.sd, "sd_from": plan.sd_from, "deterministic": plan.deterministic}}
+    if np.any(np.all(z == 0, axis=1)) and not np.all(np.all(z == 0, axis=1)):
+        c = inference.curvature_test(z, y, alpha)
+        extra["curvature"] = {"curvature": c.curvature, "f": c.f, "p": c.p, "df_pure_error": c.df_pure_error,
+                              "significant": c.significant, "statement": c.statement}
+        if note is not None:
+            note(f"screening: {c.statement}" + ("; the first-order path is not trusted far beyond the box: the "
+                                                 "response-surface stage decides" if c.significant else ""))
+    return extra
+
+
+def replicate_plan_entry(plan: CampaignPlan) -> dict[str, Any]:
+    """The seeds per point and the power they give at the relevant effect in this screening fit."""
+    pp = plan.power or {}
+    achieved = pp.get("power", 1.0 if plan.deterministic else math.nan)
+    return {"replicates": plan.replicates, "relevant_effect": plan.effect, "effect_from": plan.effect_from,
+            "sd": plan.sd, "sd_from": plan.sd_from, "power": achieved, "target_power": 0.8,
+            "capped": bool(pp.get("capped", False)) or not (plan.deterministic or plan.power),
+            "rule": plan.rule}

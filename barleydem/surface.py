@@ -278,11 +278,9 @@ def _perfect_fit(anova: pd.DataFrame) -> pd.DataFrame:
     return a
 
 
-def _untestable(structure, n: int, p: int) -> dict:
+def _untestable(structure) -> dict:
     """Which tests a fit cannot make, and why (shown by ``barleydem analyze``)."""
     out = dict(structure.untestable)
-    if n - p <= 0:  # pragma: no cover - fit_coded refuses n <= p
-        out["residual"] = "the model is saturated: as many coefficients as observations"
     if structure.deterministic:
         out["residual_is_scatter"] = ("the residual sd is model misfit at distinct points, not seed scatter "
                                       "(the response has no seeded randomness)")
@@ -371,8 +369,9 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
     high = np.ones(len(factors)) if high is None else np.asarray(high, float)
     n, p = yv.size, len(terms) + 1
     if n <= p:
-        raise ValueError(f"the {model} model has {p} coefficients and needs at least "
-                         f"{p + 1} {'distinct points' if structure.deterministic else 'runs'}, got {n}")
+        what = "distinct points" if structure.deterministic else "runs"
+        raise ValueError(f"the {model} model has {p} coefficients and needs at least {p + 1} {what}, got {n}"
+                         + (": it would be saturated (no residual df), so no term could be tested" if n == p else ""))
     X = term_matrix(z, factors, terms)
     _check_rank(X, terms)
     st = anova_statsmodels(z, yv, factors, terms)
@@ -389,7 +388,7 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
         std_dev=st.std_dev, mean=st.mean, pure_error_sd=st.pure_error_sd,
         effects=two_level_effects(z, yv, factors), coef_coded=coef,
         coef_natural=natural_coefficients(coef, factors, low, high),
-        untestable=_untestable(structure, n, p), replication=structure.statement,
+        untestable=_untestable(structure), replication=structure.statement,
         deterministic=structure.deterministic)
 
 

@@ -17,12 +17,13 @@ prints per level:
 * ``median |err|``: median |true response at the chosen point - target| over calibrated ones;
 * ``runs``: median and maximum engine runs per campaign; ``cpu_s``: engine CPU seconds.
 
-Replicates are whatever the campaign's own rule gives (the scenario's ``calibration.replicates``
-until the power rule is wired in).  Campaign folders live under ``--out`` (one per level and
+Replicates are whatever the campaign's own rule gives: the pilot's centre runs plan the seeds per
+point for power 0.8 at the relevant effect (``barleydem.plan``), capped by ``--max-replicates``
+(which sets ``calibration.max_replicates``; the scenario's own cap is its ``replicates`` = 2).  Campaign folders live under ``--out`` (one per level and
 set), so an interrupted study resumes without rerunning a finished run; ``--jobs`` campaigns
 run side by side (each one engine run at a time).
 
-    python benchmarks/calibration_coverage.py --out runs/coverage --sets 20 --jobs 1
+    python benchmarks/calibration_coverage.py --out runs/coverage --sets 20 --jobs 1 --max-replicates 10
 """
 from __future__ import annotations
 
@@ -47,10 +48,15 @@ for p in (str(ROOT), str(TESTS)):
 CLAIMS_UNREACHABLE = ("outside_box", "path_limit")
 
 
-def _scenario(path: str, sd: float, noise_set: int, overrides: dict):
+def _scenario(path: str, sd: float, noise_set: int, overrides: dict, max_replicates: int = 0):
+    import dataclasses
+
     from barleydem import scenario
 
-    return scenario.load(path).with_params({**overrides, "noise_sd": sd, "noise_set": float(noise_set)})
+    sc = scenario.load(path).with_params({**overrides, "noise_sd": sd, "noise_set": float(noise_set)})
+    if max_replicates:
+        sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, max_replicates=max_replicates))
+    return sc
 
 
 def reachable_in_limits(sc) -> bool:
@@ -120,7 +126,7 @@ def classify(sc, rec: dict) -> str:
 
 def one_campaign(args: tuple) -> dict:
     """Run (or resume) one campaign; returns the summary row (also cached as summary.json)."""
-    path, sd, noise_set, out, overrides = args
+    path, sd, noise_set, out, overrides, max_reps = args
     import fake_engine
 
     fake_engine.install()
@@ -131,10 +137,12 @@ def one_campaign(args: tuple) -> dict:
     summ = folder / "summary.json"
     if summ.is_file():
         return json.loads(summ.read_text())
-    sc = _scenario(path, sd, noise_set, overrides)
+    sc = _scenario(path, sd, noise_set, overrides, max_reps)
     run_calibration(Campaign(folder, sc, jobs=1)).write(folder / "calibration.json")
     rec = json.loads((folder / "calibration.json").read_text())
     row = {"sd": sd, "set": noise_set, "status": rec["status"], "kind": classify(sc, rec),
+           "replicates": (rec.get("plan") or {}).get("replicates"),
+           "verdict": (rec.get("verification") or {}).get("chosen", {}).get("verdict"),
            "runs": rec["runs_total"], "cpu_s": rec.get("engine_cpu_s_total", math.nan),
            "true_at_answer": None, "covered": None, "message": rec["message"][:300]}
     if rec["status"] == "calibrated":
@@ -174,6 +182,8 @@ def main() -> int:
     ap.add_argument("--first-set", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1, help="campaigns side by side")
     ap.add_argument("--out", type=Path, default=Path("runs/coverage"))
+    ap.add_argument("--max-replicates", type=int, default=10,
+                    help="calibration.max_replicates of every campaign (the power rule's cap; 0: the scenario's)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="further parameter overrides (as barleydem --set)")
     ap.add_argument("--verbose", action="store_true", help="one line per campaign")
@@ -182,7 +192,7 @@ def main() -> int:
 
     overrides = scenario.parse_overrides(tuple(a.set))
     sds = [float(s) for s in a.sd.split(",")]
-    tasks = [(a.scenario, sd, k, str(a.out), overrides) for sd in sds
+    tasks = [(a.scenario, sd, k, str(a.out), overrides, a.max_replicates) for sd in sds
              for k in range(a.first_set, a.first_set + a.sets)]
     t0 = time.monotonic()
     if a.jobs > 1:
@@ -193,6 +203,7 @@ def main() -> int:
     if a.verbose:
         for r in rows:
             print(f"sd {r['sd']:g} set {r['set']:3d}: {r['kind']:10s} {r['status']:22s} runs {r['runs']:4d} "
+                  f"r {r.get('replicates')} {r.get('verdict')} "
                   f"true {r['true_at_answer'] if r['true_at_answer'] is None else round(r['true_at_answer'], 3)}"
                   f" | {r['message'][:150]}")
     target = scenario.load(a.scenario).target.value
