@@ -10,12 +10,14 @@ carries no behaviour):
 ``calibration.json``
     dropped: ``wall_s``, ``engine_wall_s_total``, ``engine_cpu_s_total`` and each
     ``stage_summaries.*.wall_s`` (timings); ``scenario.source`` is replaced by the
-    scenario file's name (the file lives in a temporary folder).
+    scenario file's name (the file lives in a temporary folder); the plan's cost of a run
+    measured by the pilot (``plan.run_cost_s``, ``plan.cpu_h``) and every "N CPU-s" /
+    "N CPU-h" in the messages become ``<cpu>`` (timings).
 ``results.csv``
     dropped columns ``wall_s`` and ``engine_cpu_s`` (timings).
 ``report.md``
     the source path, the per-stage wall-time column and the timing numbers of the
-    totals line are replaced by ``<source>`` / ``<s>``.
+    totals line are replaced by ``<source>`` / ``<s>``; CPU costs as in ``calibration.json``.
 ``analyze`` output
     the absolute path of the table is replaced by ``tests/data/doe/NAME``.
 
@@ -106,7 +108,16 @@ def normalise_calibration(text: str) -> str:
     for summary in cal.get("stage_summaries", {}).values():
         summary.pop("wall_s", None)
     cal["scenario"]["source"] = Path(cal["scenario"]["source"]).name
+    plan = cal.get("plan") or {}
+    if str(plan.get("cost_from", "")).startswith("the pilot"):
+        plan["run_cost_s"] = plan["cpu_h"] = "<cpu>"
+    cal["messages"] = [_cpu(m) for m in cal.get("messages", [])]
     return json.dumps(cal, indent=2, sort_keys=True) + "\n"
+
+
+def _cpu(text: str) -> str:
+    """Measured CPU costs replaced by ``<cpu>``."""
+    return re.sub(r"[-+0-9.e]+ (CPU-s|CPU-h|engine CPU-hours)", r"<cpu> \1", text)
 
 
 def normalise_results(text: str) -> str:
@@ -121,7 +132,7 @@ def normalise_report(text: str, source: str) -> str:
     text = re.sub(r"(?m)^(\| \d\d_\w+ \| .* \| )[0-9.]+ \|$", r"\1<s> |", text)
     text = re.sub(r"engine wall time over all runs \S+ s, engine CPU \S+ s; this invocation \S+ s",
                   "engine wall time over all runs <s> s, engine CPU <s> s; this invocation <s> s", text)
-    return text
+    return _cpu(text)
 
 
 def run_analyze(name: str, as_json: bool) -> str:
