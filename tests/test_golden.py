@@ -48,7 +48,7 @@ def test_report_command_rewrites_the_same_report(name, counter, tmp_path):
     assert (camp / "report.md").read_text() == written
     if name == "fake-plane-2f":
         assert {p.name for p in (camp / "report").glob("*.png")} == {
-            "pareto.png", "path.png", "contour_a_b.png", "verification.png"}
+            "pareto.png", "path.png", "contour_a_b.png", "verification.png", "inverse_region.png"}
 
 
 def test_report_command_refuses_what_is_not_a_finished_campaign(counter, tmp_path):

@@ -1,0 +1,70 @@
+"""The campaign plan (barleydem.plan): seeds per point from the pilot, runs and CPU-hours per stage."""
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from barleydem import inference, scenario
+from barleydem.plan import plan_campaign, relevant_effect_of
+
+FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
+
+
+@pytest.fixture(autouse=True)
+def _fake(counter):
+    """fake-plane's test is the fake one (registered by the counter fixture); nothing runs here."""
+
+
+def _sc(**cal):
+    sc = scenario.load(str(FAKE))
+    machine = {k: cal.pop(k) for k in ("run_cost_s", "budget_cpu_h") if k in cal}
+    return dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, **cal),
+                               machine=dataclasses.replace(sc.machine, **machine))
+
+
+def test_relevant_effect_defaults_to_a_tenth_of_the_target():
+    sc = _sc()
+    assert relevant_effect_of(sc.calibration, sc.target) == (pytest.approx(2.0), "10 % of |target value| (default)")
+    sc = _sc(relevant_effect=0.7)
+    assert relevant_effect_of(sc.calibration, sc.target)[0] == 0.7
+
+
+def test_pilot_sd_plans_the_power_rule_and_the_cap_says_so():
+    pilot = [20.0, 21.0, 19.0, 20.5]
+    sd = float(np.std(pilot, ddof=1))
+    p = plan_campaign(_sc(max_replicates=50), pilot)
+    ref = inference.replicates_for_power(2.0, sd, 12, 4, 0.05, 0.8, "holm", max_replicates=50)
+    assert p.replicates == ref.replicates and p.power["power"] == pytest.approx(ref.power) and not p.power["capped"]
+    assert p.sd == pytest.approx(sd) and p.sd_from.startswith("the pilot")
+    capped = plan_campaign(_sc(), [20.0, 24.0, 16.0, 21.0])          # sd 3.3: needs > 2 seeds, cap 2
+    assert capped.replicates == 2 and capped.power["capped"] and "capped by max_replicates = 2" in capped.rule
+    assert capped.power["power"] < 0.8
+
+
+def test_deterministic_pilot_plans_one_run_per_point():
+    p = plan_campaign(_sc(), [13.5, 13.5, 13.5, 13.5])
+    assert p.deterministic and p.replicates == 1 and "deterministic" in p.rule
+    st = {s["stage"]: s for s in p.stages}
+    assert st["pb"]["runs"] == 12 and st["verify"]["runs"] == 2
+    assert st["bbd"]["runs"] == 25                                   # 4-factor Box-Behnken, 1 centre
+
+
+def test_without_pilot_or_prior_the_scenario_replicates_are_used_and_said():
+    p = plan_campaign(_sc())
+    assert p.replicates == 2 and p.power is None and "power not planned" in p.rule
+    prior = plan_campaign(_sc(seed_sd=0.3, max_replicates=9))
+    assert prior.sd_from.startswith("calibration.seed_sd") and prior.replicates == 2
+
+
+def test_cpu_hours_and_budget():
+    p = plan_campaign(_sc(run_cost_s=36.0, budget_cpu_h=1.0), [20.0, 20.3, 19.8, 20.1])
+    runs = 4 + 12 * 2 + 10 * 2 + 3 * 27 * 2 + 2 * 4
+    assert p.runs == runs and p.cpu_h == pytest.approx(runs * 36.0 / 3600) and p.over_budget
+    assert any("CPU-h" in line for line in p.lines())
+    measured = plan_campaign(_sc(), [20.0, 20.3], [2.0, 4.0])
+    assert measured.run_cost_s == 3.0 and "pilot" in measured.cost_from and not measured.over_budget
+    assert math.isnan(plan_campaign(_sc()).cpu_h)
