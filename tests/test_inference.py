@@ -425,3 +425,25 @@ def test_bounded_path_never_leaves_the_allowed_range(coefs, bound, target):
         sign = 1.0 if target >= 0 else -1.0
         assert np.all(np.abs(bp.points[-1]) == pytest.approx(bound))
         assert sign * (np.dot(coefs, bp.points[-1]) - target) < 0
+
+
+def test_levene_is_not_fooled_by_pairs_of_seeds():
+    """With 2 seeds per point both median-centred deviations of a point are equal, so Levene's test
+    rejected equal variance in about 70 % of equal-variance Box-Behnken designs at 2 seeds (every
+    fake-plane campaign's BBD then used HC3); pairs are left out of the test."""
+    D, _ = rsm_design(3, 3)
+    z = np.repeat(D, 2, axis=0)                    # 12 edge points x 2 seeds, the centre 3 x 2 = 6 rows
+    X = surface.term_matrix(z, list("abc"), surface.model_terms(list("abc")))
+    names = ["Intercept", *surface.model_terms(list("abc"))]
+    rng = np.random.default_rng(21)
+    rejected = 0
+    for _ in range(100):
+        chk = inf.variance_check(X, 5 + z[:, 0] + rng.normal(0, 1, len(z)), z, names)
+        rejected += chk.equal_variance is False
+    assert rejected == 0                           # one group of 6: untestable, ordinary errors
+    assert chk.errors == "ols" and "3 or more seeds" in chk.statement
+    z3 = np.repeat(D, 3, axis=0)
+    X3 = surface.term_matrix(z3, list("abc"), surface.model_terms(list("abc")))
+    rej3 = sum(inf.variance_check(X3, 5 + rng.normal(0, 1, len(z3)), z3, names).equal_variance is False
+               for _ in range(100))
+    assert rej3 <= 10

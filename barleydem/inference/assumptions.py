@@ -153,7 +153,7 @@ class VarianceCheck:
     result : statsmodels results
         The fit behind ``table``.
     group_sd : ndarray
-        Seed sd per replicated point.
+        Seed sd per point with 3 or more rows (the groups Levene's test uses).
     statement : str
     """
 
@@ -201,12 +201,18 @@ def variance_check(X, y, coded, names: Sequence[str], alpha: float = 0.05,
     X = np.asarray(X, float)
     g = _groups(coded)
     groups = [yv[g == i] for i in range(int(g.max()) + 1)]
-    reps = [v for v in groups if v.size > 1]
+    # Levene's test on a group of 2: both median-centred deviations are |y1 - y2| / 2, so the group
+    # has no within-group spread and W grows without bound (2-seed points made it reject equal
+    # variance in about 70 % of equal-variance designs); only groups of 3 or more rows enter
+    reps = [v for v in groups if v.size > 2]
     sds = np.array([v.std(ddof=1) for v in reps])
     ols = sm.OLS(yv, X).fit()
-    if len(reps) < 2 or not np.any(sds > 0):
-        why = ("fewer than two replicated points" if len(reps) < 2
-               else "no replicate group has any spread (deterministic response)")
+    replicated = [v for v in groups if v.size > 1]
+    spread = any(np.ptp(v) > 0 for v in replicated)
+    if len(reps) < 2 or not spread:
+        why = ("no replicate group has any spread (deterministic response)" if replicated and not spread
+               else "fewer than two points with 3 or more seeds (a pair of seeds gives Levene's test no "
+                    "within-point spread)")
         return VarianceCheck(math.nan, math.nan, None, "ols", coefficient_table(ols, names, alpha), ols, sds,
                              f"equal variance cannot be tested: {why}; ordinary errors are used")
     w, p = stats.levene(*reps, center="median")
@@ -216,7 +222,7 @@ def variance_check(X, y, coded, names: Sequence[str], alpha: float = 0.05,
                              f"Levene (median) W = {w:.3g}, p = {p:.3g}: no evidence of unequal seed sd "
                              f"over {len(reps)} points (sd {sds.min():.3g} .. {sds.max():.3g}); ordinary errors")
     errors, res = "hc3", None
-    if robust == "wls" and all(v.size > 1 for v in groups) and np.all(sds > 0):
+    if robust == "wls" and all(v.size > 1 for v in groups) and all(v.std() > 0 for v in groups):
         var = np.array([v.var(ddof=1) for v in groups])[g]
         res, errors = sm.WLS(yv, X, weights=1.0 / var).fit(), "wls"
     if res is None:
