@@ -231,7 +231,7 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, confirm: bool = 
     # the centre runs above are the design's centre rows (design.screening_design); the two-level
     # rows run with the planned seeds per point
     stage.replicates = plan.replicates
-    camp.add_points(stage, [box.point(row) for row in D], D, label=f"{stage.name} design")
+    camp.add_points(stage, [box.point(row) for row in D], D)
     z, y = stage.long()
     fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
     d = screen(fit, fids, cal.alpha, cal.multiplicity)

@@ -161,4 +161,8 @@ def test_defect6_curvature_and_equal_variance_are_checked(sd03_campaign):
     X = surface.term_matrix(z, sig, surface.model_terms(sig))
     chk = inference.variance_check(X, y, z, ["Intercept", *surface.model_terms(sig)])
     vc = rec["stages"]["bbd"][0]["variance_check"]
-    assert vc["p"] == pytest.approx(chk.p, rel=1e-6) and vc["errors"] == chk.errors
+    assert vc["errors"] == chk.errors and vc["equal_variance"] == chk.equal_variance
+    if math.isnan(chk.p):   # 2 seeds per point: Levene is untestable (pairs have no spread), said so
+        assert vc["p"] is None and "3 or more seeds" in vc["statement"]
+    else:
+        assert vc["p"] == pytest.approx(chk.p, rel=1e-6)
