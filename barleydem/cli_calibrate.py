@@ -2,10 +2,11 @@
 
 Exit status: 0 calibrated; 3 stopped without a parameter set (no significant effect,
 target outside what the box / path can reach; the reason is printed and written to
-``calibration.json``); 1 runs failed under ``--on-failure abort``, every run of a stage
-failed, the engine is missing or the Dask scheduler cannot be reached; 2 usage errors
-(bad scenario, wrong test, campaign folder of another scenario or in use by another
-process, a folder that cannot be written, unusable ``--contacts``).
+``calibration.json``) or refused to start the screening design because the plan's CPU-hours
+exceed ``machine.budget_cpu_h`` (rerun with ``--yes``); 1 runs failed under ``--on-failure abort``,
+every run of a stage failed, the engine is missing or the Dask scheduler cannot be reached; 2 usage
+errors (bad scenario, wrong test, campaign folder of another scenario or in use by another process,
+a folder that cannot be written, unusable ``--contacts``).
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import click
 from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
 from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
+from .plan import BudgetExceeded
 from .progress import StageProgress
 from .scenario import ScenarioError, load
 from .virtual import get_test
@@ -135,13 +137,18 @@ def _with_method(sc, method, factor_ids, choose_factors):
                    "[machine] executor, else local). See docs/cluster.md for SLURM / PBS.")
 @click.option("--scheduler", metavar="ADDRESS",
               help="Dask scheduler address tcp://HOST:PORT or scheduler file (default: [machine] scheduler).")
+@click.option("--yes", "confirm", is_flag=True,
+              help="Go on when the plan's engine CPU-hours exceed the scenario's machine.budget_cpu_h.")
 def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids,
-                  executor, scheduler):
+                  executor, scheduler, confirm):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
-    command resumes: finished runs are read from disk, never repeated.  Exit status: 0
-    calibrated, 3 stopped with a reason, 1 runs failed or engine missing, 2 bad usage.
+    command resumes: finished runs are read from disk, never repeated.  The plan (seeds per
+    point from the pilot's centre runs, runs and CPU-hours per stage) is printed before the
+    screening design runs; over machine.budget_cpu_h it stops (exit 3) unless --yes.  Exit
+    status: 0 calibrated, 3 stopped with a reason (or over budget), 1 runs failed or engine
+    missing, 2 bad usage.
 
     \b
     barleydem calibrate flexible                            # quick-flexible, ~50 runs of ~1 CPU-min
@@ -186,11 +193,17 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     try:
         with Campaign(root, sc, policy=policy, max_retries=max_retries, progress=StageProgress(),
                       executor=ex) as camp:
-            run = run_adaptive if adaptive else run_calibration
-            record = run(camp, contacts=contacts, notify=lambda m: click.echo(f"note: {m}", err=True))
+            notify = lambda m: click.echo(f"note: {m}", err=True)  # noqa: E731
+            if adaptive:
+                record = run_adaptive(camp, contacts=contacts, notify=notify)
+            else:
+                record = run_calibration(camp, contacts=contacts, notify=notify, confirm=confirm)
             record.write(root / "calibration.json")
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
+    except BudgetExceeded as exc:
+        click.echo(f"stopped before the screening design: {exc}", err=True)
+        sys.exit(EXIT_STOPPED)
     except (EngineNotFound, ExecutorError) as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)

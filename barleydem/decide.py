@@ -1,35 +1,40 @@
 """The calibration's decisions as pure functions of fits and targets (no runs, no files).
 
 Which factors act (:func:`screen`), whether the screening box can reach the target and
-how far the path must go (:func:`box_reach`), whether lack of fit is significant or
-cannot be tested (:func:`lack_of_fit`), the noise threshold (:func:`detectable_effect`)
-and the verification statistics against the physical scatter.  Whether a response
+how far the path must go (:func:`box_reach`), the steepest path that holds a factor at its
+allowed bound (:func:`steepest_path`), whether lack of fit is significant or cannot be
+tested (:func:`lack_of_fit`), the noise threshold (:func:`detectable_effect`), the
+verification's equivalence verdict (:func:`verification_stats`) and the answer's
+uncertainty (:func:`answer_uncertainty`).  The statistics are :mod:`barleydem.inference`'s
+(rules and references in ``docs/statistics.md``).  Whether a response
 surface reaches the target is :func:`barleydem.optimize.solve_target`'s ``reachable``.
 :mod:`barleydem.calibrate` drives the campaign and acts on these answers.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
-from . import design
+from . import design, inference
 from .box import Box
 
 __all__ = ["detectable_effect", "physical_band", "verification_stats", "ScreenDecision", "screen", "Reach",
-           "box_reach", "lack_of_fit"]
+           "box_reach", "lack_of_fit", "coded_limits", "steepest_path", "target_sd", "answer_uncertainty", "widen_flat"]
 
 
-def detectable_effect(fit, alpha: float) -> float:
-    """Smallest two-level effect significant at ``alpha``: ``2 t sqrt(MS_res / n)``."""
-    a = fit.anova
-    df = int(a.loc["residual", "df"])
-    if df <= 0:
+def detectable_effect(fit, alpha: float, power: float = 0.8) -> float:
+    """Smallest two-level effect found with probability ``power`` by a test at level ``alpha``.
+
+    :func:`barleydem.inference.detectable_effect_from_fit` (statsmodels' t-test power): the
+    residual sd and df of the fit, its two-level rows.  The older ``2 t sqrt(MS_res / n)`` is
+    the effect found only half the time (power 0.5).
+    """
+    if int(fit.anova.loc["residual", "df"]) <= 0:
         return math.nan
-    return 2.0 * float(stats.t.ppf(1.0 - alpha / 2.0, df)) * math.sqrt(float(a.loc["residual", "ms"]) / fit.n)
+    return inference.detectable_effect_from_fit(fit, alpha, power)
 
 
 def physical_band(target) -> tuple[float, float, str]:
@@ -40,8 +45,15 @@ def physical_band(target) -> tuple[float, float, str]:
     return target.value - s, target.value + s, f"physical mean +- cv ({target.cv_percent:g} %)"
 
 
-def verification_stats(values, target) -> dict[str, Any]:
-    """Mean, sd, relative error and whether the mean lies within the physical scatter."""
+def verification_stats(values, target, alpha: float = 0.05) -> dict[str, Any]:
+    """Mean, sd, relative error and the equivalence verdict against the physical target.
+
+    ``verdict`` (``equivalent`` / ``not equivalent`` / ``inconclusive``), ``interval`` (the
+    ``1 - 2 alpha`` interval of verification mean minus target, with the target's own error),
+    ``margins`` and ``statement`` come from :func:`barleydem.inference.verify_against_target`
+    (TOST against the physical band).  ``within_scatter`` (the mean inside the band, without
+    sampling error) is kept as a description; decisions use the verdict.
+    """
     y = np.asarray(values, dtype=float)
     lo, hi, how = physical_band(target)
     mean = float(y.mean()) if y.size else math.nan
@@ -50,6 +62,15 @@ def verification_stats(values, target) -> dict[str, Any]:
     out = {"n": int(y.size), "mean": mean, "sd": sd, "rel_error": rel, "rel_error_percent": 100.0 * rel,
            "within_scatter": bool(lo <= mean <= hi) if y.size else False, "band": [lo, hi], "band_from": how,
            "values": [float(v) for v in y]}
+    if y.size and lo < target.value < hi:
+        v = inference.verify_against_target(y, target.value, (lo, hi), target.cv_percent, target.repeats,
+                                            target.values, alpha)
+        out.update(verdict=v.verdict, interval=[float(v.interval[0]), float(v.interval[1])],
+                   margins=[float(v.margins[0]), float(v.margins[1])], p_tost=v.p_tost, method=v.method,
+                   statement=v.statement)
+    elif y.size:
+        out.update(verdict="equivalent" if out["within_scatter"] else "not equivalent", interval=[mean - target.value, mean - target.value],
+                   statement="the target has no physical band (cv 0, no repeats): only the mean is compared")
     if y.size > 1 and np.ptp(y) == 0.0:
         out["note"] = (f"all {y.size} seeds gave the same value: the model has no seeded randomness at these "
                        f"parameters (e.g. the bend stem with jitter_mm = 0), so sd = 0 is by construction "
@@ -59,7 +80,12 @@ def verification_stats(values, target) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class ScreenDecision:
-    """What the screening fit says: which factors act, and how much noise there is."""
+    """What the screening fit says: which factors act, and how much noise there is.
+
+    ``p`` are the raw p-values of the full first-order model; ``p_adjusted`` and
+    ``significant`` follow the multiplicity rule ``method``; ``threshold`` is the effect found
+    with power 0.8 at ``alpha_per_test`` (the level Holm / BH compare the smallest p with).
+    """
 
     significant: list[str]
     p: dict[str, float]
@@ -67,15 +93,33 @@ class ScreenDecision:
     threshold: float
     seed_sd: float
     pure_error: bool
+    method: str = "none"
+    p_adjusted: dict[str, float] = field(default_factory=dict)
+    alpha_per_test: float = math.nan
+    controlled: str = ""
+
+    def multiplicity(self, alpha: float) -> dict[str, Any]:
+        """The record's ``multiplicity`` entry."""
+        return {"method": self.method, "alpha": alpha, "alpha_per_test": self.alpha_per_test,
+                "p_adjusted": dict(self.p_adjusted), "controlled": self.controlled}
 
 
-def screen(fit, factors: list[str], alpha: float) -> ScreenDecision:
-    """Significant factors of a first-order fit (p < alpha), their effects and the noise level."""
+def screen(fit, factors: list[str], alpha: float, method: str = "holm", power: float = 0.8) -> ScreenDecision:
+    """Significant factors of a first-order fit, with the error rate over the factors controlled.
+
+    :func:`barleydem.inference.screening_decisions` (Holm by default, ``fdr_bh`` or ``none``)
+    on the main effects' p-values; the noise threshold is the effect found with ``power``.
+    """
     p = {f: float(fit.anova.loc[f, "p"]) for f in factors}
     effects = fit.effects or {f: 2.0 * fit.coef_coded[f] for f in factors}
     has_pe = math.isfinite(fit.pure_error_sd)
-    return ScreenDecision([f for f in factors if p[f] < alpha], p, effects, detectable_effect(fit, alpha),
-                          fit.pure_error_sd if has_pe else fit.std_dev, has_pe)
+    finite = {f: v for f, v in p.items() if math.isfinite(v)}
+    dec = inference.screening_decisions(finite, alpha, method) if finite else None
+    a_test = inference.planning_alpha(alpha, len(factors), method)
+    return ScreenDecision([f for f in factors if dec is not None and f in dec.significant], p, effects,
+                          detectable_effect(fit, a_test, power), fit.pure_error_sd if has_pe else fit.std_dev,
+                          has_pe, method, dict(dec.p_adjusted) if dec else {}, a_test,
+                          dec.controlled if dec else "no p-values: the screening fit has no residual")
 
 
 @dataclass(frozen=True)
@@ -103,13 +147,93 @@ def box_reach(fit, sig: list[str], target: float, step: float, box: Box) -> Reac
 
 
 def lack_of_fit(full, alpha: float) -> tuple[str, float]:
-    """``("significant", p)``, ``("untestable", nan)`` (identical replicates) or ``("", p)``."""
+    """``("significant", p)``, ``("untestable", nan)`` (no pure error) or ``("", p)``.
+
+    Untestable when the fit's replicates were identical copies of a deterministic response
+    (``SurfaceFit.deterministic``; ``untestable`` says why) or its lack-of-fit row has df but no p.
+    """
+    if getattr(full, "deterministic", False):
+        return "untestable", math.nan
     if "lack_of_fit" not in full.anova.index:
         return "", math.nan
     p = full.anova["p"].get("lack_of_fit", math.nan)
     if math.isfinite(p) and p < alpha:
         return "significant", p
     if not math.isfinite(p) and full.anova.loc["lack_of_fit", "df"] > 0:
-        # a lack-of-fit row with df but no p: surface.fit_coded found the replicates identical
         return "untestable", p
     return "", p
+
+
+def coded_limits(box: Box, limits: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """The allowed (physical) range of every factor of ``box`` in its coded units (+-inf when open)."""
+    lo = np.array([a for a, _ in limits], float)
+    hi = np.array([b for _, b in limits], float)
+    with np.errstate(invalid="ignore"):
+        return box.to_coded(lo), box.to_coded(hi)
+
+
+def steepest_path(fit, sig: list[str], target: float, step: float, max_steps: int, box: Box,
+                  limits: list[tuple[float, float]]) -> inference.BoundedPath:
+    """The steepest path of the screening fit that holds a factor at its allowed bound.
+
+    :func:`barleydem.inference.bounded_steepest_path` over the allowed ranges of the
+    significant factors (``limits``, natural units) mapped to the screening box's coded units:
+    a factor reaching its bound is held there and the others go on.  ``status`` is
+    ``unreachable`` only when every factor moving toward the target is at its bound and the
+    first-order prediction still misses the target.
+    """
+    sub = box.subset(sig)
+    lower, upper = coded_limits(sub, limits)
+    return inference.bounded_steepest_path([fit.coef_coded[f] for f in sig], fit.coef_coded["Intercept"],
+                                           target, lower, upper, step=step, max_steps=max_steps, factors=sig)
+
+
+def target_sd(target) -> tuple[float, int]:
+    """The physical target's sd and repeat count: the physical values' sd, else ``T * cv / 100``."""
+    if len(target.values) > 1:
+        return float(np.std(target.values, ddof=1)), len(target.values)
+    return abs(target.value) * target.cv_percent / 100.0, int(target.repeats)
+
+
+def answer_uncertainty(fit, point_coded, chosen: dict[str, float], target, alpha: float,
+                       n_boot: int = 150, seed: int = 0) -> dict[str, Any]:
+    """The record's ``uncertainty`` entry for the chosen point of a (reduced) fit.
+
+    * ``response_interval``: the ``1 - alpha`` confidence interval of the mean response at the
+      point (:func:`barleydem.inference.response_interval`);
+    * ``inverse_region``: the share of the box whose prediction is consistent with the target,
+      per-factor ranges in natural units and the statement
+      (:func:`barleydem.inference.inverse_prediction_region`, with the target's own sd on its
+      repeats); the ranges include the chosen point (its prediction is the target, so it is in
+      the region even when no Sobol point of a thin region falls next to it);
+    * ``bootstrap``: sd of the chosen point per factor and of the response there
+      (:func:`barleydem.inference.bootstrap_answer`).
+    """
+    lo, hi, pred, se = inference.response_interval(fit, point_coded, alpha)
+    s_t, n_t = target_sd(target)
+    region = inference.inverse_prediction_region(fit, target.value, s_t, n_t, alpha=alpha, seed=seed)
+    rng = {}
+    for i, f in enumerate(fit.factors):
+        a, b = region.range_natural[i]
+        v = chosen[f]
+        rng[f] = [float(np.nanmin([a, v])), float(np.nanmax([b, v]))]
+    boot = inference.bootstrap_answer(fit, target.value, n_boot=n_boot, seed=seed)
+    return {"alpha": alpha,
+            "response_interval": [lo, hi], "predicted": pred, "se_fit": se,
+            "statement": (f"{100 * (1 - alpha):.0f} % confidence interval of the mean {fit.response} at the "
+                          f"chosen point: {lo:.4g} .. {hi:.4g} (predicted {pred:.4g}, se {se:.3g}; "
+                          f"statsmodels get_prediction on the reduced model)"),
+            "inverse_region": {"fraction": region.fraction, "range": rng, "s_target": s_t, "n_target": n_t,
+                               "n_sampled": region.n_sampled, "statement": region.statement},
+            "bootstrap": {"sd": {f: float(v) for f, v in zip(fit.factors, boot.sd_natural)},
+                          "response_sd": boot.response_sd, "response_rms_error": boot.response_rms_error,
+                          "n_draws": boot.n_draws, "n_reached": boot.n_reached, "statement": boot.statement}}
+
+
+def widen_flat(low, high, width):
+    """A factor held at its bound has the same value at both path neighbours: give it one step of width."""
+    low, high = np.array(low, float), np.array(high, float)
+    flat = high - low <= 1e-12 * np.maximum(1.0, np.abs(high))
+    mid = (low + high) / 2.0
+    low[flat], high[flat] = mid[flat] - np.asarray(width)[flat] / 2.0, mid[flat] + np.asarray(width)[flat] / 2.0
+    return low, high
