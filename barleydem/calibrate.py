@@ -415,7 +415,7 @@ def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, fr
     cal, tgt = camp.sc.calibration, camp.sc.target
     fixed = _fixed_values(camp.sc, list(box.names))
     det = det or Determinism(cal.deterministic)
-    D, dname = rsm_design(box.k, 1 if record.deterministic else det.replicates(cal.bbd_centers, "box centre points"))
+    D, dname = rsm_design(box.k, det.replicates(cal.bbd_centers, "box centre points"))
     stage = camp.run_stage("bbd", [{**fixed, **box.point(row)} for row in D], D, box.names, box.low, box.high,
                            replicates=record.replicates)
     det.observe(stage)
@@ -482,7 +482,7 @@ def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Dete
         sol.message, params["chosen"], params["rounded"])
     record.verification = {}
     for key, vals in points.items():
-        n = 1 if record.deterministic else det.replicates(cal.verify_runs, f"verification ({key})")
+        n = det.replicates(cal.verify_runs, f"verification ({key})")  # a deterministic model's repeats are copies
         stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=n)
         det.observe(stage)
         v = Verification(stage.name, stage.n_runs,

@@ -115,11 +115,17 @@ def read_outputs(test, run_dir: Path, params, seed: int) -> dict[str, Any]:
         raise BadOutput(f"{run_dir}: reading the {test.name} outputs failed: {type(exc).__name__}: {exc}") from exc
 
 
-def check_response(scenario, responses: dict[str, Any], run_dir: Path) -> None:
-    """Raise :class:`NonFiniteResponse` when the scenario's target response is not a finite number."""
+def check_response(scenario, responses: dict[str, Any], run_dir: Path, test=None) -> None:
+    """Raise :class:`NonFiniteResponse` when the scenario's target response is not a finite number.
+
+    A run of a test that does not produce the target response (a prerequisite such as the
+    repose packing, run with its parent's scenario) is not checked.
+    """
     if scenario.target is None:
         return
     name = scenario.target.response
+    if test is not None and name not in getattr(test, "RESPONSES", (name,)):
+        return
     val = responses.get(name)
     try:
         ok = math.isfinite(float(val))
@@ -190,7 +196,7 @@ def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force
         input_name = test.write_inputs(scenario.params, seed, run_dir)
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
         responses = read_outputs(test, run_dir, scenario.params, seed)
-        check_response(scenario, responses, run_dir)
+        check_response(scenario, responses, run_dir, test)
     except (EngineError, ResultError, OSError, ValueError) as exc:
         failure = exc.to_dict() if isinstance(exc, EngineError) else {
             "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}

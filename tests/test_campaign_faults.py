@@ -38,7 +38,7 @@ def pb(sc):
 # ------------------------------------------------------------------ defect 1
 def test_all_failed_first_batch_does_not_brick_the_campaign(counter, tmp_path, monkeypatch):
     camp = tmp_path / "c"
-    far = goldens.fake_variant(tmp_path, "fake-far", target=500.0)    # stops after screening: 24 runs
+    far = goldens.fake_variant(tmp_path, "fake-far", target=500.0)    # stops after screening: 4 pilot + 24 runs
     monkeypatch.setenv("FAKE_DEM_BROKEN", "1")
     r = calibrate("--scenario", far, "--campaign", camp, "--jobs", 2, "--on-failure", "abort")
     assert r.exit_code == 1, r.output
@@ -50,8 +50,9 @@ def test_all_failed_first_batch_does_not_brick_the_campaign(counter, tmp_path, m
     r = calibrate("--scenario", far, "--campaign", camp, "--jobs", 2, "--on-failure", "retry")
     assert r.exit_code == 3 and "Traceback" not in r.output, r.output
     cal = json.loads((camp / "calibration.json").read_text())
-    assert cal["status"] == "outside_box" and cal["failures"]["count"] == 24   # analysed, not analysis_failed
-    assert len(pd.read_csv(camp / "results.csv")) == 24
+    # the first batch is the pilot's 4 centre runs (issue 9): those failed; analysed, not analysis_failed
+    assert cal["status"] == "outside_box" and cal["failures"]["count"] == 4
+    assert len(pd.read_csv(camp / "results.csv")) == 4 + 24
 
 
 def test_a_stage_where_every_run_failed_is_a_clear_message(counter, tmp_path, monkeypatch):

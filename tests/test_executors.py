@@ -63,7 +63,7 @@ def test_real_bend_stage_through_dask_matches_the_local_pool(dask_cluster, tmp_p
 
 def test_fake_campaign_through_dask_named_in_the_machine_section_gives_the_local_tables(counter, dask_cluster,
                                                                                         tmp_path):
-    # the flat fake stops after screening (exit 3): 24 runs are enough to compare the tables
+    # the flat fake stops after screening (exit 3): 4 pilot + 24 runs are enough to compare the tables
     local = goldens.fake_variant(tmp_path, "fake-flat", params="ca = 0.0\ncb = 0.0\ncc = 0.0\ncaa = 0.0\n")
     dask = tmp_path / "fake-flat-dask.toml"
     dask.write_text(local.read_text().replace("[machine]\n", f'[machine]\nexecutor = "dask"\n'
@@ -73,7 +73,7 @@ def test_fake_campaign_through_dask_named_in_the_machine_section_gives_the_local
                                       "--jobs", "2"], catch_exceptions=False)
         assert r.exit_code == 3 and "no factor has an effect" in r.output, r.output
         assert ("Dask scheduler tcp://127.0.0.1:" in r.output) == (camp == "dask")
-    assert len(invocations(counter)) == 2 * 24
+    assert len(invocations(counter)) == 2 * (4 + 24)
     for name in ("results.csv", "designs/01_pb.csv"):
         pd.testing.assert_frame_equal(table(tmp_path / "dask" / name), table(tmp_path / "local" / name))
     cal = [json.loads((tmp_path / c / "calibration.json").read_text()) for c in ("local", "dask")]

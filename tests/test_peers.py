@@ -30,7 +30,7 @@ from peers_harness import (METHODS, Evaluation, Method, Outcome, Settings, disti
 
 SCENARIO = TESTS / "data" / "scenarios" / "fake-peers.toml"
 BUDGET, TOL, TARGET = 8, 0.01, 13.0
-STUDY_BUDGET = 24                     # the study's sequence needs 20 runs on fake-peers
+STUDY_BUDGET = 28                     # the study's sequence needs 24 runs on fake-peers (4 of them the pilot)
 
 
 def require(module: str, extra: str) -> None:
@@ -163,7 +163,7 @@ def test_budget_and_stopping_rules(run):
             assert len(o.runs()) == (min(BUDGET, math.ceil(hit / batch) * batch) if hit else BUDGET)
     study = by(run["outcomes"], "study")[0]
     cal = json.loads((run["out"] / "campaigns" / "study-r1" / "calibration.json").read_text())
-    assert cal["status"] == "calibrated" and len(study.runs()) == cal["runs_total"] == 20
+    assert cal["status"] == "calibrated" and len(study.runs()) == cal["runs_total"] == 24
 
 
 def test_study_budget_cap_returns_no_answer(run):

@@ -27,10 +27,7 @@ def test_rewritten_scenarios_resolve_exactly_as_before(path):
     old = GOLDEN[path]
     assert scenario_dict(sc) == old["scenario"]
     assert scenario_hash(sc) == old["hash"]  # so run ids and campaign folders do not change
-    machine = dataclasses.asdict(sc.machine)
-    # executor / scheduler came later (issue 13); the golden predates them and they keep their defaults
-    assert {k: machine.pop(k) for k in ("executor", "scheduler")} == {"executor": "local", "scheduler": ""}
-    assert machine == old["machine"] and sc.description == old["description"]
+    assert dataclasses.asdict(sc.machine) == old["machine"] and sc.description == old["description"]
 
 
 def test_the_repose_and_bend_scenarios_share_via_base():
