@@ -17,8 +17,12 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    of sd :data:`PRIOR_SD` in log units toward the scenario's values, which decides only what
    the data leave undetermined); a real run at the fitted point checks it, and while the
    surrogate misses a calibration observable by more than :data:`MISS_TOL` sigma the
-   surrogate is re-anchored at the real run (same slopes) and refitted (at most
-   :data:`MAX_CORRECTIONS` times).  Then real runs at the fitted point at every other
+   surrogate's slopes (parameters and the effect's magnitude) get Broyden's secant update
+   from the previous real run, the surrogate is re-anchored at the real run and refitted (at
+   most :data:`MAX_CORRECTIONS` times; re-anchoring alone, with the probes' slopes, stalls
+   where the fingerprint at the fitted point differs from that at the anchor).  A failed
+   verification run is data: the step is halved toward the last point that ran.  Then real
+   runs at the fitted point at every other
    condition.  Every final number (z, chi2, BIC, gap, shrinkage) is from real runs.
 4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
    physical variance of the mean + simulation variance (0: deterministic model) +
@@ -64,7 +68,12 @@ log = logging.getLogger(__name__)
 STEP = math.log(1.25)
 PRIOR_SD = 1.0
 MISS_TOL = 0.5
-MAX_CORRECTIONS = 2
+MAX_CORRECTIONS = 3
+#: halvings of a step toward the last point that ran when a verification run fails
+MAX_BACKTRACKS = 2
+#: Broyden's secant update of the slopes in the corrections (False: the old re-anchoring with the
+#: probes' slopes, a chord method; kept switchable for the comparison in the tests)
+SECANT = True
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -282,31 +291,65 @@ class Diagnosis:
 
     # ------------------------------------------------------------------ one model
     def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str) -> dict[str, Any]:
-        """Fit on the calibration rows, verify with real runs (corrections), run the held-out conditions."""
+        """Fit on the calibration rows, verify with real runs (secant corrections), run the held-out conditions.
+
+        Every verification run that the surrogate missed by more than :data:`MISS_TOL` sigma
+        updates the surrogate's parameter and magnitude slopes by Broyden's secant update from
+        the previous real run (the first time: the nearest surrogate run, where the surrogate is
+        exact), re-anchors it at the run and refits.  A verification run that fails (e.g. spheres
+        through a tool) is data: the step is halved toward the last point that ran (at most
+        :data:`MAX_BACKTRACKS` times), and if none runs, the last point that ran is the result;
+        ``history`` records each attempt.
+        """
         ci = self.cal_idx
         y, s = self.y[ci], self.s_obs[ci]
         name = effect.name if effect else None
         m_bounds = self._m_bounds(effect) if effect else None
-        sc = sur.rows(ci)
-        history = []
+        sc0 = sur.rows(ci)
+        sc = sc0
+        history: list[dict[str, Any]] = []
         f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds)
+        u, m = f.u, (f.m if effect is not None else None)
+        prev = self._nearest_build_point(sc0, effect, u, m)
+        good = prev
+        corrections = backtracks = 0
         miss = np.zeros(len(ci))
-        for step in range(MAX_CORRECTIONS + 1):
-            m = f.m if effect is not None else None
-            pred = sc.predict(f.u, name, m) if effect else sc.predict(f.u)
-            real = self._combine(self.evaluate([(f.u, c, effect, m, f"verify {label}") for c in self.cal],
-                                               f"verify {label}"))[ci]
+        dirs: dict[int, Any] = {}
+        real = prev[2]
+        while True:
+            pred = sc.predict(u, name, m) if effect else sc.predict(u)
+            got = self._combine(self.evaluate([(u, c, effect, m, f"verify {label}") for c in self.cal],
+                                              f"verify {label}", allow_fail=True))[ci]
+            if not np.all(np.isfinite(got)):
+                history.append({"u": u.tolist(), "m": m, "failed": True})
+                if backtracks < MAX_BACKTRACKS:
+                    backtracks += 1
+                    u = 0.5 * (u + good[0])
+                    m = None if m is None else (m if effect.kind == "binary" else 0.5 * (m + good[1]))
+                    continue
+                u, m, real = good
+                history.append({"u": u.tolist(), "m": m, "fallback": "the last point that ran"})
+                miss = (real - (sc.predict(u, name, m) if effect else sc.predict(u)))
+                break
+            real = got
             dirs = dict(zip(self.cal, self._last_dirs))
             miss = real - pred
-            history.append({"u": f.u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
-            if np.all(np.abs(miss) <= MISS_TOL * s) or step == MAX_CORRECTIONS:
+            good = (u, m, real)
+            history.append({"u": u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
+            if np.all(np.abs(miss) <= MISS_TOL * s) or corrections == MAX_CORRECTIONS:
                 break
-            sc = sc.reanchored(f.u, real, name, m)
+            corrections += 1
+            if SECANT:
+                sc = sc.secant_updated(prev[0], prev[2], u, real, name, prev[1], m, u_scale=STEP,
+                                       m_scale=self._m_scale(effect))
+            sc = sc.reanchored(u, real, name, m)
+            prev = (u, m, real)
             f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds,
                         m_start=m)
-        m = f.m if effect is not None else None
+            u, m = f.u, (f.m if effect is not None else None)
+        f = dataclasses.replace(f, u=np.asarray(u), m=m)
         others = [c for c in range(len(self.conds)) if c not in self.cal]
-        vals = self.evaluate([(f.u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}",
+        vals = self.evaluate([(u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}",
                              allow_fail=True)
         dirs.update({c: d for c, d in zip(others, self._last_dirs if others else [])})
         f_all = self._combine(vals)
@@ -314,6 +357,39 @@ class Diagnosis:
         cov = self._param_cov(sur, ci, s, effect, m)
         return {"fit": f, "f": f_all, "miss": miss, "history": history, "cov": cov, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
+
+    def _m_scale(self, e: fx.Effect | None) -> float:
+        """Typical magnitude step of an effect (its widest probe), the metric of the secant update."""
+        if e is None or e.kind == "binary":
+            return 1.0
+        m0 = e.baseline(self.sc)
+        return max(abs(p - m0) for p in e.probe) or 1.0
+
+    def _nearest_build_point(self, sc0: gap.Surrogate, e: fx.Effect | None, u, m):
+        """The surrogate run nearest ``(u, m)`` (anchor, Jacobian or fingerprint probe) and its real values.
+
+        The surrogate passes exactly through each of these runs, so its values there are the
+        runs' own; a binary effect's only such run is its probe (switched on at the anchor).
+        """
+        name = e.name if e else None
+        if e is not None and e.kind == "binary":
+            return (self.u0.copy(), 1.0, sc0.predict(self.u0, name, 1.0))
+        m0 = e.baseline(self.sc) if e is not None else None
+        pts = [(self.u0.copy(), m0)]
+        for j in range(len(self.params)):
+            uj = self.u0.copy()
+            uj[j] += STEP
+            pts.append((uj, m0))
+        if e is not None:
+            pts += [(self.u0.copy(), float(p)) for p in e.probe]
+        ms = self._m_scale(e)
+
+        def dist(pt):
+            d = float(np.sum(((pt[0] - u) / STEP) ** 2))
+            return d + (((pt[1] - m) / ms) ** 2 if e is not None else 0.0)
+
+        ub, mb = min(pts, key=dist)
+        return (ub, mb, sc0.predict(ub, name, mb) if e is not None else sc0.predict(ub))
 
     def _chi2(self, f) -> float:
         """Chi-square of real-run values ``f`` at the calibration rows with the physical noise."""
@@ -431,15 +507,15 @@ class Diagnosis:
         if not len(hi):
             return None
         m = res["m"] if res["m"] is not None else 1.0
-        sb_cal, sa_cal = base["sur_cal"], res["sur_cal"]
-        cal = gap.Surrogate(sb_cal.y0, sb_cal.u0, sb_cal.J, {e.name: self._effect_through(sb_cal, sa_cal, e, m)})
+        # each model's own calibration surrogate: re-anchored at its last real run, with its secant-updated slopes
+        cal, cal_e = base["sur_cal"], res["sur_cal"]
         sb = sur.rows(hi).reanchored(base["fit"].u, base["f"][hi])
         sa = sur.rows(hi).reanchored(res["fit"].u, res["f"][hi], e.name, m)
         held = gap.Surrogate(sb.y0, sb.u0, sb.J, {e.name: self._effect_through(sb, sa, e, m)})
         lo, up = gap.bootstrap_shrinkage(cal, held, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
                                          self._m_bounds(e), n_boot=self.n_boot, prior_sd=PRIOR_SD,
                                          u_bounds=self.bounds, rng=np.random.default_rng(20261215),
-                                         scale_held=sig0[hi])
+                                         scale_held=sig0[hi], sur_cal_effect=cal_e)
         return [lo, up]
 
     @staticmethod
@@ -478,6 +554,11 @@ class Diagnosis:
                              f"{o.n} physical replicates; the model has no specimen-to-specimen variation")
                 break
         for fl in self.failures:
+            if fl["purpose"].startswith("verify"):
+                notes.append(f"a {fl['purpose']} run at {_cond_label(fl['condition'])} failed (the model cannot run the "
+                             f"test at those parameters); the step was halved toward the last point that ran "
+                             f"(see the verification history): {fl['error'][-160:]}")
+                continue
             notes.append(f"a {fl['purpose']} run at {_cond_label(fl['condition'])} failed, so its observables there "
                          f"have no model value (a model that cannot run the test at these parameters): "
                          f"{fl['error'][-160:]}")

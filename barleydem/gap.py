@@ -194,6 +194,58 @@ class Surrogate:
             y0 = y0 - self.effects[effect].delta(m)
         return Surrogate(y0, self.u0.copy(), self.J, self.effects)
 
+    def secant_updated(self, u_prev, f_prev, u_new, f_new, effect: str | None = None, m_prev: float | None = None,
+                       m_new: float | None = None, u_scale: float = 1.0, m_scale: float = 1.0) -> "Surrogate":
+        """Broyden's rank-one update of the slopes from two real runs (Broyden 1965, "good" update).
+
+        The slopes ``B = [J, d delta/dm]`` change by ``r (D dx)^T / (dx^T D dx)`` with
+        ``dx = x_new - x_prev`` (``x = (u, m)``; ``m`` only for a continuous ``effect``),
+        ``D = diag(1/u_scale^2, 1/m_scale^2)`` and ``r`` the part of the real change
+        ``f_new - f_prev`` the surrogate did not predict.  Afterwards the surrogate's change
+        between the two points equals the real one (the secant condition), and the slopes are
+        unchanged in every direction D-orthogonal to ``dx``.  The magnitude's slope changes
+        through the effect's linear coefficient ``a`` (its curvature ``b`` is kept), so the
+        update is exact for the quadratic fingerprint too.  ``y0`` is kept: re-anchor at the
+        new run afterwards (:meth:`reanchored`).
+
+        Parameters
+        ----------
+        u_prev, u_new : arrays
+            Calibrated parameters (log space) of the two runs.
+        f_prev, f_new : arrays
+            Their real values on this surrogate's rows.
+        effect : str, optional
+            The effect switched on in both runs.
+        m_prev, m_new : float, optional
+            Its magnitudes (ignored for a binary effect, fixed at 1).
+        u_scale, m_scale : float
+            Typical step of a parameter (log units) and of the magnitude: the metric of the update.
+
+        Returns
+        -------
+        Surrogate
+            Updated copy (this one unchanged when the two points coincide).
+        """
+        u_prev, u_new = np.asarray(u_prev, float), np.asarray(u_new, float)
+        eff = self.effects.get(effect) if effect else None
+        free_m = eff is not None and not eff.binary
+        du = u_new - u_prev
+        dm = float(m_new) - float(m_prev) if free_m else 0.0
+        denom = float(du @ du) / u_scale ** 2 + dm * dm / m_scale ** 2
+        if denom <= 0.0:
+            return self
+        if eff is not None:
+            pred = self.predict(u_new, effect, m_new if free_m else 1.0) - self.predict(u_prev, effect,
+                                                                                   m_prev if free_m else 1.0)
+        else:
+            pred = self.predict(u_new) - self.predict(u_prev)
+        r = (np.asarray(f_new, float) - np.asarray(f_prev, float)) - pred
+        J = self.J + np.outer(r, du / u_scale ** 2) / denom
+        effects = dict(self.effects)
+        if free_m and dm != 0.0:
+            effects[effect] = EffectModel(eff.a + r * (dm / m_scale ** 2) / denom, eff.b, eff.m0, eff.binary)
+        return Surrogate(self.y0.copy(), self.u0.copy(), J, effects)
+
     def rows(self, idx) -> "Surrogate":
         """The surrogate restricted to rows ``idx``."""
         idx = np.asarray(idx)
@@ -314,7 +366,7 @@ def beats_baseline(cmp: dict[str, float]) -> bool:
 def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y_held, s_held,
                         effect: str, m_bounds, n_boot: int = 400, prior_sd: float = 1.0,
                         u_bounds=None, rng: np.random.Generator | None = None, level: float = 0.9,
-                        scale_held=None) -> tuple[float, float]:
+                        scale_held=None, sur_cal_effect: Surrogate | None = None) -> tuple[float, float]:
     """Interval of the held-out shrinkage by a parametric bootstrap of the physical means.
 
     Every draw replaces the physical means by ``y + sigma * N(0, 1)`` (calibration and
@@ -322,7 +374,8 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
     the held-out rows with the surrogates (re-anchored at the real runs by the caller), and
     computes the shrinkage.  ``s_cal``, ``s_held`` are the noise of the physical means;
     ``scale_held`` (default ``s_held``) the sigma of the held-out gap.  Returns the central
-    ``level`` interval.
+    ``level`` interval.  ``sur_cal_effect`` (default ``sur_cal``) is the candidate's own
+    calibration surrogate when its slopes differ from the baseline's (secant-updated).
     """
     rng = rng or np.random.default_rng(0)
     sh = s_held if scale_held is None else np.asarray(scale_held, float)
@@ -331,7 +384,7 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
         yc = y_cal + s_cal * rng.standard_normal(len(y_cal))
         yh = y_held + s_held * rng.standard_normal(len(y_held))
         f0 = fit(sur_cal, yc, s_cal, prior_sd=prior_sd, u_bounds=u_bounds)
-        f1 = fit(sur_cal, yc, s_cal, effect=effect, m_bounds=m_bounds, prior_sd=prior_sd, u_bounds=u_bounds)
+        f1 = fit(sur_cal_effect or sur_cal, yc, s_cal, effect=effect, m_bounds=m_bounds, prior_sd=prior_sd, u_bounds=u_bounds)
         g0 = gap(standardised(yh, sur_held.predict(f0.u), sh))
         g1 = gap(standardised(yh, sur_held.predict(f1.u, effect, f1.m if f1.m is not None else 1.0), sh))
         vals.append(shrinkage(g0, g1))
