@@ -143,7 +143,7 @@ class EffectModel:
     binary: bool = False
 
     @classmethod
-    def from_probes(cls, m0: float, mags, dys, binary: bool = False) -> "EffectModel":
+    def from_probes(cls, m0: float, mags, dys, binary: bool = False) -> EffectModel:
         """Fit through the baseline and one (linear) or two (quadratic) probe runs.
 
         ``dys[i]`` is the observables' change at magnitude ``mags[i]``.
@@ -187,7 +187,7 @@ class Surrogate:
             f = f + self.effects[effect].delta(m)
         return f
 
-    def reanchored(self, u_new, y_new, effect: str | None = None, m: float | None = None) -> "Surrogate":
+    def reanchored(self, u_new, y_new, effect: str | None = None, m: float | None = None) -> Surrogate:
         """The same slopes through a real run ``y_new`` at ``(u_new, m)`` (a simplified-Newton step)."""
         y0 = np.asarray(y_new, float) - self.J @ (np.asarray(u_new, float) - self.u0)
         if effect is not None:
@@ -195,7 +195,7 @@ class Surrogate:
         return Surrogate(y0, self.u0.copy(), self.J, self.effects)
 
     def secant_updated(self, u_prev, f_prev, u_new, f_new, effect: str | None = None, m_prev: float | None = None,
-                       m_new: float | None = None, u_scale: float = 1.0, m_scale: float = 1.0) -> "Surrogate":
+                       m_new: float | None = None, u_scale: float = 1.0, m_scale: float = 1.0) -> Surrogate:
         """Broyden's rank-one update of the slopes from two real runs (Broyden 1965, "good" update).
 
         The slopes ``B = [J, d delta/dm]`` change by ``r (D dx)^T / (dx^T D dx)`` with
@@ -246,7 +246,7 @@ class Surrogate:
             effects[effect] = EffectModel(eff.a + r * (dm / m_scale ** 2) / denom, eff.b, eff.m0, eff.binary)
         return Surrogate(self.y0.copy(), self.u0.copy(), J, effects)
 
-    def rows(self, idx) -> "Surrogate":
+    def rows(self, idx) -> Surrogate:
         """The surrogate restricted to rows ``idx``."""
         idx = np.asarray(idx)
         eff = {k: EffectModel(e.a[idx], e.b[idx], e.m0, e.binary) for k, e in self.effects.items()}

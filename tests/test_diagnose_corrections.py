@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import test_diagnose_logic as base
 
 from barleydem import diagnose, gap, scenario
 from barleydem.diagnose import Diagnosis
 from barleydem.physical import read as read_physical
-
-import test_diagnose_logic as base
 
 
 def stiff_bow_model(p) -> dict[str, float]:

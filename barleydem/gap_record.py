@@ -1,0 +1,133 @@
+"""The ``gap.json`` record of a flexible gap diagnosis, its notes and verdict (a mixin of
+:class:`barleydem.diagnose.Diagnosis`, split off to keep that module to the computation)."""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from . import gap
+
+
+def cond_label(c: Mapping[str, float]) -> str:
+    """``key=value,...`` of a condition (``scenario`` for the scenario's own)."""
+    return ",".join(f"{k}={v:g}" for k, v in sorted(c.items())) or "scenario"
+
+
+class RecordMixin:
+    """Builds the record from a finished diagnosis (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
+
+    def record(self, sur, base, sig, comp, z0, chi2_0, ranked, winner, wall) -> dict[str, Any]:
+        """The ``gap.json`` record (see :mod:`barleydem.diagnose`)."""
+        from .diagnose import (  # (imports this module)
+            MAX_CORRECTIONS,
+            MISS_TOL,
+            PRIOR_SD,
+            SECANT,
+            STEP,
+        )
+
+        imp = gap.implausibility(z0)
+        obs = []
+        for i, r in enumerate(self.rows):
+            sim_nat = math.exp(base["f"][i]) if r.log else base["f"][i]
+            obs.append({"name": r.name, "condition": self.conds[r.cond] or {"scenario": True},
+                        "label": r.label, "segment": r.segment,
+                        "calibration": bool(r.cond in self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
+                        "n": r.n, "sim_mean": sim_nat, "sim_sd": 0.0, "z": float(z0[i]),
+                        "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items()},
+                        "implausibility": float(imp[i]),
+                        "model_failed": not bool(np.isfinite(base["f"][i])),
+                        "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF or not np.isfinite(base["f"][i]))})
+        where = [o["label"] for o in obs if o["flagged"]]
+        segs = sorted({o["segment"] for o in obs if o["flagged"]})
+        notes = list(self.notes)
+        notes.append("simulation variance is 0: the bend model is deterministic (no jitter; the seed changes "
+                     "nothing), so every scatter is the physical replicates'")
+        for o in self.data.for_test(self.test):
+            if o.n > 1 and o.sd is not None and o.mean:
+                notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "
+                             f"{o.n} physical replicates; the model has no specimen-to-specimen variation")
+                break
+        for fl in self.failures:
+            if fl["purpose"].startswith("verify"):
+                notes.append(f"a {fl['purpose']} run at {cond_label(fl['condition'])} failed (the model cannot run the "
+                             f"test at those parameters); the step was halved toward the last point that ran "
+                             f"(see the verification history): {fl['error'][-160:]}")
+                continue
+            notes.append(f"a {fl['purpose']} run at {cond_label(fl['condition'])} failed, so its observables there "
+                         f"have no model value (a model that cannot run the test at these parameters): "
+                         f"{fl['error'][-160:]}")
+        if not len(self.held_idx):
+            notes.append("no held-out condition: every observation is at the calibration condition, so the "
+                         "shrinkage of the gap cannot be measured")
+        if len(self.cal_idx) <= len(self.params):
+            notes.append(f"{len(self.cal_idx)} calibration observation(s) for {len(self.params)} calibrated "
+                         f"parameters: the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect "
+                         f"that moves only these observables is absorbed (not identifiable)")
+        notes += self.scope_notes(ranked, z0)
+        cause = winner["effect"] if winner else None
+        undetermined = [c["effect"] for c in ranked if not c["identifiable"]]
+        base_params = self._natural(base["fit"].u)
+        log_runs = self.pool.log.as_dict()
+        return {
+            "test": self.test, "scenario": self.sc.name, "physical": str(self.data.path),
+            "calibrated_params": self.params, "calibration_condition": self.conds[self.cal[0]] or {"scenario": True},
+            "calibration_conditions": [self.conds[c] or {"scenario": True} for c in self.cal],
+            "conditions": [c or {"scenario": True} for c in self.conds],
+            "baseline": {"params": base_params, "chi2": chi2_0, "n_cal": len(self.cal_idx),
+                         "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),
+                         "verification": base["history"], "run_dirs": base["run_dirs"]},
+            "observables": obs, "where": where, "where_segments": segs,
+            "candidates": ranked, "cause": cause,
+            "not_identifiable": undetermined,
+            "ambiguous_with": winner["ambiguous_with"] if winner else [],
+            "fitted_value": winner["fitted_value"] if winner else None,
+            "shrinkage": winner["shrinkage"] if winner else None,
+            "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
+            "verdict": self.verdict(cause, ranked, where),
+            "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
+                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
+                           "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL,
+                           "max_corrections": MAX_CORRECTIONS, "secant_update": SECANT},
+            "failed_runs": self.failures,
+            "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
+        }
+
+    def scope_notes(self, ranked, z0) -> list[str]:
+        """What these data can and cannot tell, in words (for data with few observables or conditions)."""
+        names = sorted({r.name for r in self.rows})
+        out = []
+        if len(names) == 1 and len(self.conds) == 1:
+            r = self.rows[0]
+            out.append(f"these data can tell whether the calibrated model matches the mean {r.name} at "
+                       f"{cond_label(self.conds[0])} (z = {z0[0]:.2f}) and how far the physical replicates scatter; "
+                       f"they cannot tell where else the model is wrong (no other observable, no other condition) "
+                       f"nor which effect is missing: recalibrating {', '.join(self.params)} matches any change of "
+                       f"one number, so every candidate is absorbed")
+            for c in ranked:
+                ch = c.get("change_at_probe", {}).get(r.label)
+                if ch is not None:
+                    out.append(f"{c['effect']} at {c['probe']:g}{' ' + c['unit'] if c['unit'] else ''} would move {r.name} by {ch:+.1f}"
+                               f"{' %' if r.log else ''} at the scenario's parameters; recalibration absorbs it")
+        return out
+
+    def verdict(self, cause, ranked, where) -> str:
+        if cause:
+            c = next(c for c in ranked if c["effect"] == cause)
+            s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
+            amb = ""
+            if c.get("ambiguous_with"):
+                amb = (f"; the calibration data barely tell it from {', '.join(c['ambiguous_with'])} "
+                       f"(delta BIC within {gap.DELTA_BIC_MIN:g})")
+            return (f"cause: {cause} (fitted {c['fitted_value']:g} {c['unit']}, delta BIC {c['delta_bic']:.1f}"
+                    f"{s}{amb})")
+        parts = ["cause: none beats the baseline by more than noise"]
+        ni = [c["effect"] for c in ranked if not c["identifiable"]]
+        if ni:
+            parts.append(f"not identifiable from these data: {', '.join(ni)}")
+        if where:
+            parts.append(f"unexplained gap at {', '.join(where)}")
+        return "; ".join(parts)
