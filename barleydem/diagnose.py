@@ -289,13 +289,18 @@ class Diagnosis(RecordMixin):
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
 
     # ------------------------------------------------------------------ one model
-    def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str) -> dict[str, Any]:
+    def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str,
+                  start: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Fit on the calibration rows, verify with real runs (secant corrections), run the held-out conditions.
 
         Every verification run that the surrogate missed by more than :data:`MISS_TOL` sigma
         updates the surrogate's parameter and magnitude slopes by Broyden's secant update from
         the previous real run (the first time: the nearest surrogate run, where the surrogate is
-        exact), re-anchors it at the run and refits.  A verification run that fails (e.g. spheres
+        exact), re-anchors it at the run and refits.  A candidate (``start``: the baseline's
+        result) starts from the baseline's corrected surrogate, and its first secant pair is the
+        baseline's last verified run: a real run near the candidate's fit, with the effect off,
+        so the first miss goes mostly into the effect's slope, where the probes' fingerprint
+        (measured at the scenario's parameters) is least trustworthy.  A verification run that fails (e.g. spheres
         through a tool) is data: the step is halved toward the last point that ran (at most
         :data:`MAX_BACKTRACKS` times), and if none runs, the last point that ran is the result;
         ``history`` records each attempt.
@@ -305,11 +310,15 @@ class Diagnosis(RecordMixin):
         name = effect.name if effect else None
         m_bounds = self._m_bounds(effect) if effect else None
         sc0 = sur.rows(ci)
-        sc = sc0
+        sc = start["sur_cal"] if (start is not None and SECANT) else sc0
         history: list[dict[str, Any]] = []
         f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds)
         u, m = f.u, (f.m if effect is not None else None)
-        prev = self._nearest_build_point(sc0, effect, u, m)
+        if start is not None and SECANT:
+            m_off = 0.0 if effect.kind == "binary" else effect.baseline(self.sc)
+            prev = (np.asarray(start["fit"].u), m_off, np.asarray(start["cal_real"]))
+        else:
+            prev = self._nearest_build_point(sc0, effect, u, m)
         good = prev
         corrections = backtracks = 0
         miss = np.zeros(len(ci))
@@ -474,7 +483,7 @@ class Diagnosis(RecordMixin):
                            f"{100 * (1 - (r if np.isfinite(r) else 0)):.0f} % of its fingerprint at the calibration "
                            f"condition (r = {r:.3g} < {gap.R_MIN})")
             return out
-        res = self.calibrate(sur, e, e.name)
+        res = self.calibrate(sur, e, e.name, start=base)
         comp = self.sigmas(res, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)

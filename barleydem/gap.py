@@ -199,7 +199,7 @@ class Surrogate:
         """Broyden's rank-one update of the slopes from two real runs (Broyden 1965, "good" update).
 
         The slopes ``B = [J, d delta/dm]`` change by ``r (D dx)^T / (dx^T D dx)`` with
-        ``dx = x_new - x_prev`` (``x = (u, m)``; ``m`` only for a continuous ``effect``),
+        ``dx = x_new - x_prev`` (``x = (u, m)`` with an ``effect``; a binary one is 0 or 1),
         ``D = diag(1/u_scale^2, 1/m_scale^2)`` and ``r`` the part of the real change
         ``f_new - f_prev`` the surrogate did not predict.  Afterwards the surrogate's change
         between the two points equals the real one (the secant condition), and the slopes are
@@ -217,7 +217,7 @@ class Surrogate:
         effect : str, optional
             The effect switched on in both runs.
         m_prev, m_new : float, optional
-            Its magnitudes (ignored for a binary effect, fixed at 1).
+            Its magnitudes (a binary effect: 1 on, 0 off; default on).
         u_scale, m_scale : float
             Typical step of a parameter (log units) and of the magnitude: the metric of the update.
 
@@ -228,21 +228,23 @@ class Surrogate:
         """
         u_prev, u_new = np.asarray(u_prev, float), np.asarray(u_new, float)
         eff = self.effects.get(effect) if effect else None
-        free_m = eff is not None and not eff.binary
         du = u_new - u_prev
-        dm = float(m_new) - float(m_prev) if free_m else 0.0
+        if eff is not None:
+            # a binary effect is on (1) unless a magnitude says otherwise (0: a run with it off)
+            mp = (1.0 if eff.binary else eff.m0) if m_prev is None else float(m_prev)
+            mn = (1.0 if eff.binary else eff.m0) if m_new is None else float(m_new)
+            pred = self.predict(u_new, effect, mn) - self.predict(u_prev, effect, mp)
+            dm = mn - mp
+        else:
+            pred = self.predict(u_new) - self.predict(u_prev)
+            dm = 0.0
         denom = float(du @ du) / u_scale ** 2 + dm * dm / m_scale ** 2
         if denom <= 0.0:
             return self
-        if eff is not None:
-            pred = self.predict(u_new, effect, m_new if free_m else 1.0) - self.predict(u_prev, effect,
-                                                                                   m_prev if free_m else 1.0)
-        else:
-            pred = self.predict(u_new) - self.predict(u_prev)
         r = (np.asarray(f_new, float) - np.asarray(f_prev, float)) - pred
         J = self.J + np.outer(r, du / u_scale ** 2) / denom
         effects = dict(self.effects)
-        if free_m and dm != 0.0:
+        if eff is not None and dm != 0.0:
             effects[effect] = EffectModel(eff.a + r * (dm / m_scale ** 2) / denom, eff.b, eff.m0, eff.binary)
         return Surrogate(self.y0.copy(), self.u0.copy(), J, effects)
 

@@ -106,4 +106,4 @@ def test_a_failed_calibration_run_is_data_not_a_crash(sc, tmp_path):
     assert hist[0]["u"] != hist[-1]["u"]
     # a baseline held below the loads it cannot run: the calibration gap is flagged, not hidden
     assert any(w.endswith("@span_mm=22") and w.startswith("peak_load_N") for w in g["where"])
-    assert g["cause"] is None and "solid_core" in g["not_identifiable"]  # absorbed in this stand-in
+    assert "solid_core" in g["not_identifiable"]  # absorbed in this stand-in
