@@ -17,8 +17,12 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    of sd :data:`PRIOR_SD` in log units toward the scenario's values, which decides only what
    the data leave undetermined); a real run at the fitted point checks it, and while the
    surrogate misses a calibration observable by more than :data:`MISS_TOL` sigma the
-   surrogate is re-anchored at the real run (same slopes) and refitted (at most
-   :data:`MAX_CORRECTIONS` times).  Then real runs at the fitted point at every other
+   surrogate's slopes (parameters and the effect's magnitude) get Broyden's secant update
+   from the previous real run, the surrogate is re-anchored at the real run and refitted (at
+   most :data:`MAX_CORRECTIONS` times; re-anchoring alone, with the probes' slopes, stalls
+   where the fingerprint at the fitted point differs from that at the anchor).  A failed
+   verification run is data: the step is halved toward the last point that ran.  Then real
+   runs at the fitted point at every other
    condition.  Every final number (z, chi2, BIC, gap, shrinkage) is from real runs.
 4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
    physical variance of the mean + simulation variance (0: deterministic model) +
@@ -47,13 +51,16 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from . import effects as fx
 from . import gap
+from .gap_record import RecordMixin
+from .gap_record import cond_label as _cond_label
 from .gap_runs import RunPool
 from .observables import OBSERVABLES, model_conditions
 from .physical import PhysicalData
@@ -64,7 +71,12 @@ log = logging.getLogger(__name__)
 STEP = math.log(1.25)
 PRIOR_SD = 1.0
 MISS_TOL = 0.5
-MAX_CORRECTIONS = 2
+MAX_CORRECTIONS = 3
+#: halvings of a step toward the last point that ran when a verification run fails
+MAX_BACKTRACKS = 2
+#: Broyden's secant update of the slopes in the corrections (False: the old re-anchoring with the
+#: probes' slopes, a chord method; kept switchable for the comparison in the tests)
+SECANT = True
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -89,10 +101,6 @@ class Row:
     n: int
     log: bool
     segment: str
-
-
-def _cond_label(c: Mapping[str, float]) -> str:
-    return ",".join(f"{k}={v:g}" for k, v in sorted(c.items())) or "scenario"
 
 
 def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
@@ -139,7 +147,7 @@ def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
     return rows, conds
 
 
-class Diagnosis:
+class Diagnosis(RecordMixin):
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
     def __init__(self, sc, data: PhysicalData, pool: RunPool, candidates: Sequence[str] | None = None,
@@ -281,32 +289,75 @@ class Diagnosis:
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
 
     # ------------------------------------------------------------------ one model
-    def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str) -> dict[str, Any]:
-        """Fit on the calibration rows, verify with real runs (corrections), run the held-out conditions."""
+    def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str,
+                  start: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Fit on the calibration rows, verify with real runs (secant corrections), run the held-out conditions.
+
+        Every verification run that the surrogate missed by more than :data:`MISS_TOL` sigma
+        updates the surrogate's parameter and magnitude slopes by Broyden's secant update from
+        the previous real run (the first time: the nearest surrogate run, where the surrogate is
+        exact), re-anchors it at the run and refits.  A candidate (``start``: the baseline's
+        result) starts from the baseline's corrected surrogate, and its first secant pair is the
+        baseline's last verified run: a real run near the candidate's fit, with the effect off,
+        so the first miss goes mostly into the effect's slope, where the probes' fingerprint
+        (measured at the scenario's parameters) is least trustworthy.  A verification run that fails (e.g. spheres
+        through a tool) is data: the step is halved toward the last point that ran (at most
+        :data:`MAX_BACKTRACKS` times), and if none runs, the last point that ran is the result;
+        ``history`` records each attempt.
+        """
         ci = self.cal_idx
         y, s = self.y[ci], self.s_obs[ci]
         name = effect.name if effect else None
         m_bounds = self._m_bounds(effect) if effect else None
-        sc = sur.rows(ci)
-        history = []
+        sc0 = sur.rows(ci)
+        sc = start["sur_cal"] if (start is not None and SECANT) else sc0
+        history: list[dict[str, Any]] = []
         f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds)
+        u, m = f.u, (f.m if effect is not None else None)
+        if start is not None and SECANT:
+            m_off = 0.0 if effect.kind == "binary" else effect.baseline(self.sc)
+            prev = (np.asarray(start["fit"].u), m_off, np.asarray(start["cal_real"]))
+        else:
+            prev = self._nearest_build_point(sc0, effect, u, m)
+        good = prev
+        corrections = backtracks = 0
         miss = np.zeros(len(ci))
-        for step in range(MAX_CORRECTIONS + 1):
-            m = f.m if effect is not None else None
-            pred = sc.predict(f.u, name, m) if effect else sc.predict(f.u)
-            real = self._combine(self.evaluate([(f.u, c, effect, m, f"verify {label}") for c in self.cal],
-                                               f"verify {label}"))[ci]
+        dirs: dict[int, Any] = {}
+        real = prev[2]
+        while True:
+            pred = sc.predict(u, name, m) if effect else sc.predict(u)
+            got = self._combine(self.evaluate([(u, c, effect, m, f"verify {label}") for c in self.cal],
+                                              f"verify {label}", allow_fail=True))[ci]
+            if not np.all(np.isfinite(got)):
+                history.append({"u": u.tolist(), "m": m, "failed": True})
+                if backtracks < MAX_BACKTRACKS:
+                    backtracks += 1
+                    u = 0.5 * (u + good[0])
+                    m = None if m is None else (m if effect.kind == "binary" else 0.5 * (m + good[1]))
+                    continue
+                u, m, real = good
+                history.append({"u": u.tolist(), "m": m, "fallback": "the last point that ran"})
+                miss = (real - (sc.predict(u, name, m) if effect else sc.predict(u)))
+                break
+            real = got
             dirs = dict(zip(self.cal, self._last_dirs))
             miss = real - pred
-            history.append({"u": f.u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
-            if np.all(np.abs(miss) <= MISS_TOL * s) or step == MAX_CORRECTIONS:
+            good = (u, m, real)
+            history.append({"u": u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
+            if np.all(np.abs(miss) <= MISS_TOL * s) or corrections == MAX_CORRECTIONS:
                 break
-            sc = sc.reanchored(f.u, real, name, m)
+            corrections += 1
+            if SECANT:
+                sc = sc.secant_updated(prev[0], prev[2], u, real, name, prev[1], m, u_scale=STEP,
+                                       m_scale=self._m_scale(effect))
+            sc = sc.reanchored(u, real, name, m)
+            prev = (u, m, real)
             f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds,
                         m_start=m)
-        m = f.m if effect is not None else None
+            u, m = f.u, (f.m if effect is not None else None)
+        f = dataclasses.replace(f, u=np.asarray(u), m=m)
         others = [c for c in range(len(self.conds)) if c not in self.cal]
-        vals = self.evaluate([(f.u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}",
+        vals = self.evaluate([(u, c, effect, m, f"held-out {label}") for c in others], f"held-out {label}",
                              allow_fail=True)
         dirs.update({c: d for c, d in zip(others, self._last_dirs if others else [])})
         f_all = self._combine(vals)
@@ -314,6 +365,39 @@ class Diagnosis:
         cov = self._param_cov(sur, ci, s, effect, m)
         return {"fit": f, "f": f_all, "miss": miss, "history": history, "cov": cov, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
+
+    def _m_scale(self, e: fx.Effect | None) -> float:
+        """Typical magnitude step of an effect (its widest probe), the metric of the secant update."""
+        if e is None or e.kind == "binary":
+            return 1.0
+        m0 = e.baseline(self.sc)
+        return max(abs(p - m0) for p in e.probe) or 1.0
+
+    def _nearest_build_point(self, sc0: gap.Surrogate, e: fx.Effect | None, u, m):
+        """The surrogate run nearest ``(u, m)`` (anchor, Jacobian or fingerprint probe) and its real values.
+
+        The surrogate passes exactly through each of these runs, so its values there are the
+        runs' own; a binary effect's only such run is its probe (switched on at the anchor).
+        """
+        name = e.name if e else None
+        if e is not None and e.kind == "binary":
+            return (self.u0.copy(), 1.0, sc0.predict(self.u0, name, 1.0))
+        m0 = e.baseline(self.sc) if e is not None else None
+        pts = [(self.u0.copy(), m0)]
+        for j in range(len(self.params)):
+            uj = self.u0.copy()
+            uj[j] += STEP
+            pts.append((uj, m0))
+        if e is not None:
+            pts += [(self.u0.copy(), float(p)) for p in e.probe]
+        ms = self._m_scale(e)
+
+        def dist(pt):
+            d = float(np.sum(((pt[0] - u) / STEP) ** 2))
+            return d + (((pt[1] - m) / ms) ** 2 if e is not None else 0.0)
+
+        ub, mb = min(pts, key=dist)
+        return (ub, mb, sc0.predict(ub, name, mb) if e is not None else sc0.predict(ub))
 
     def _chi2(self, f) -> float:
         """Chi-square of real-run values ``f`` at the calibration rows with the physical noise."""
@@ -399,7 +483,7 @@ class Diagnosis:
                            f"{100 * (1 - (r if np.isfinite(r) else 0)):.0f} % of its fingerprint at the calibration "
                            f"condition (r = {r:.3g} < {gap.R_MIN})")
             return out
-        res = self.calibrate(sur, e, e.name)
+        res = self.calibrate(sur, e, e.name, start=base)
         comp = self.sigmas(res, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)
@@ -420,7 +504,7 @@ class Diagnosis:
             gb, ga = gap.gap(z0[both]), gap.gap(za[both])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
-                        "held_out_rows_compared": int(len(both)),
+                        "held_out_rows_compared": len(both),
                         "shrinkage_interval": self._interval(sur, base, res, e, sig0)})
         return out
 
@@ -431,15 +515,15 @@ class Diagnosis:
         if not len(hi):
             return None
         m = res["m"] if res["m"] is not None else 1.0
-        sb_cal, sa_cal = base["sur_cal"], res["sur_cal"]
-        cal = gap.Surrogate(sb_cal.y0, sb_cal.u0, sb_cal.J, {e.name: self._effect_through(sb_cal, sa_cal, e, m)})
+        # each model's own calibration surrogate: re-anchored at its last real run, with its secant-updated slopes
+        cal, cal_e = base["sur_cal"], res["sur_cal"]
         sb = sur.rows(hi).reanchored(base["fit"].u, base["f"][hi])
         sa = sur.rows(hi).reanchored(res["fit"].u, res["f"][hi], e.name, m)
         held = gap.Surrogate(sb.y0, sb.u0, sb.J, {e.name: self._effect_through(sb, sa, e, m)})
         lo, up = gap.bootstrap_shrinkage(cal, held, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
                                          self._m_bounds(e), n_boot=self.n_boot, prior_sd=PRIOR_SD,
                                          u_bounds=self.bounds, rng=np.random.default_rng(20261215),
-                                         scale_held=sig0[hi])
+                                         scale_held=sig0[hi], sur_cal_effect=cal_e)
         return [lo, up]
 
     @staticmethod
@@ -452,102 +536,3 @@ class Diagnosis:
 
     def _natural(self, u) -> dict[str, float]:
         return {p: float(math.exp(v)) for p, v in zip(self.params, u)}
-
-    # ------------------------------------------------------------------ the record
-    def record(self, sur, base, sig, comp, z0, chi2_0, ranked, winner, wall) -> dict[str, Any]:
-        imp = gap.implausibility(z0)
-        obs = []
-        for i, r in enumerate(self.rows):
-            sim_nat = math.exp(base["f"][i]) if r.log else base["f"][i]
-            obs.append({"name": r.name, "condition": self.conds[r.cond] or {"scenario": True},
-                        "label": r.label, "segment": r.segment,
-                        "calibration": bool(r.cond in self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
-                        "n": r.n, "sim_mean": sim_nat, "sim_sd": 0.0, "z": float(z0[i]),
-                        "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items()},
-                        "implausibility": float(imp[i]),
-                        "model_failed": not bool(np.isfinite(base["f"][i])),
-                        "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF or not np.isfinite(base["f"][i]))})
-        where = [o["label"] for o in obs if o["flagged"]]
-        segs = sorted({o["segment"] for o in obs if o["flagged"]})
-        notes = list(self.notes)
-        notes.append("simulation variance is 0: the bend model is deterministic (no jitter; the seed changes "
-                     "nothing), so every scatter is the physical replicates'")
-        for o in self.data.for_test(self.test):
-            if o.n > 1 and o.sd is not None and o.mean:
-                notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "
-                             f"{o.n} physical replicates; the model has no specimen-to-specimen variation")
-                break
-        for fl in self.failures:
-            notes.append(f"a {fl['purpose']} run at {_cond_label(fl['condition'])} failed, so its observables there "
-                         f"have no model value (a model that cannot run the test at these parameters): "
-                         f"{fl['error'][-160:]}")
-        if not len(self.held_idx):
-            notes.append("no held-out condition: every observation is at the calibration condition, so the "
-                         "shrinkage of the gap cannot be measured")
-        if len(self.cal_idx) <= len(self.params):
-            notes.append(f"{len(self.cal_idx)} calibration observation(s) for {len(self.params)} calibrated "
-                         f"parameters: the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect "
-                         f"that moves only these observables is absorbed (not identifiable)")
-        notes += self.scope_notes(ranked, z0)
-        cause = winner["effect"] if winner else None
-        undetermined = [c["effect"] for c in ranked if not c["identifiable"]]
-        base_params = self._natural(base["fit"].u)
-        log_runs = self.pool.log.as_dict()
-        return {
-            "test": self.test, "scenario": self.sc.name, "physical": str(self.data.path),
-            "calibrated_params": self.params, "calibration_condition": self.conds[self.cal[0]] or {"scenario": True},
-            "calibration_conditions": [self.conds[c] or {"scenario": True} for c in self.cal],
-            "conditions": [c or {"scenario": True} for c in self.conds],
-            "baseline": {"params": base_params, "chi2": chi2_0, "n_cal": int(len(self.cal_idx)),
-                         "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),
-                         "verification": base["history"], "run_dirs": base["run_dirs"]},
-            "observables": obs, "where": where, "where_segments": segs,
-            "candidates": ranked, "cause": cause,
-            "not_identifiable": undetermined,
-            "ambiguous_with": winner["ambiguous_with"] if winner else [],
-            "fitted_value": winner["fitted_value"] if winner else None,
-            "shrinkage": winner["shrinkage"] if winner else None,
-            "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
-            "verdict": self.verdict(cause, ranked, where),
-            "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
-                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
-                           "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL},
-            "failed_runs": self.failures,
-            "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
-        }
-
-    def scope_notes(self, ranked, z0) -> list[str]:
-        """What these data can and cannot tell, in words (for data with few observables or conditions)."""
-        names = sorted({r.name for r in self.rows})
-        out = []
-        if len(names) == 1 and len(self.conds) == 1:
-            r = self.rows[0]
-            out.append(f"these data can tell whether the calibrated model matches the mean {r.name} at "
-                       f"{_cond_label(self.conds[0])} (z = {z0[0]:.2f}) and how far the physical replicates scatter; "
-                       f"they cannot tell where else the model is wrong (no other observable, no other condition) "
-                       f"nor which effect is missing: recalibrating {', '.join(self.params)} matches any change of "
-                       f"one number, so every candidate is absorbed")
-            for c in ranked:
-                ch = c.get("change_at_probe", {}).get(r.label)
-                if ch is not None:
-                    out.append(f"{c['effect']} at {c['probe']:g}{' ' + c['unit'] if c['unit'] else ''} would move {r.name} by {ch:+.1f}"
-                               f"{' %' if r.log else ''} at the scenario's parameters; recalibration absorbs it")
-        return out
-
-    def verdict(self, cause, ranked, where) -> str:
-        if cause:
-            c = next(c for c in ranked if c["effect"] == cause)
-            s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
-            amb = ""
-            if c.get("ambiguous_with"):
-                amb = (f"; the calibration data barely tell it from {', '.join(c['ambiguous_with'])} "
-                       f"(delta BIC within {gap.DELTA_BIC_MIN:g})")
-            return (f"cause: {cause} (fitted {c['fitted_value']:g} {c['unit']}, delta BIC {c['delta_bic']:.1f}"
-                    f"{s}{amb})")
-        parts = ["cause: none beats the baseline by more than noise"]
-        ni = [c["effect"] for c in ranked if not c["identifiable"]]
-        if ni:
-            parts.append(f"not identifiable from these data: {', '.join(ni)}")
-        if where:
-            parts.append(f"unexplained gap at {', '.join(where)}")
-        return "; ".join(parts)
