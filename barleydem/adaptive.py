@@ -40,7 +40,7 @@ import numpy as np
 from . import gp
 from .adaptive_record import AdaptiveStage, AdaptiveStep
 from .box import Box
-from .calibrate import _fixed_values, _new_record, _screening, _Stop, _totals
+from .calibrate import _begin, _fixed_values, _screening, _Stop, _totals
 from .calrecord import CalibrationRecord, Verification
 from .campaign import Campaign
 from .decide import verification_stats
@@ -110,15 +110,7 @@ def run_adaptive(camp: Campaign, contacts: dict[str, Any] | None = None,
         raise ValueError(f"{sc.source}: a calibration needs [target] and [factors.*]")
     fids = choose_factors(sc, factors)
     t_start = time.monotonic()
-    record = _new_record(camp, contacts)
-    det = Determinism(sc.calibration.deterministic)
-
-    def note(m: str) -> None:
-        record.messages.append(m)
-        log.info(m)
-        if notify is not None:
-            notify(m)
-
+    record, det, note = _begin(camp, contacts, notify)
     try:
         how = "given (--factors or calibration.adaptive_factors)" if fids else ""
         if fids is None and sc.calibration.adaptive_screen:

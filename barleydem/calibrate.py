@@ -134,15 +134,7 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     if not sc.factors:
         raise ValueError(f"{sc.source}: the scenario has no [factors.*]")
     t_start = time.monotonic()
-    record = _new_record(camp, contacts)
-    det = Determinism(sc.calibration.deterministic)
-
-    def note(m: str) -> None:
-        record.messages.append(m)
-        log.info(m)
-        if notify is not None:
-            notify(m)
-
+    record, det, note = _begin(camp, contacts, notify)
     try:
         sig, fit, bpath = _screening(camp, record, note, det, confirm)
         path_nat, path_resp = _path(camp, record, sig, fit, bpath, note)
@@ -168,6 +160,19 @@ def _refine(camp: Campaign, record: CalibrationRecord, sig, det: Determinism, no
     return refine(camp, det, s.box, _fixed_values(camp.sc, sig), lambda history: s.reduced.predict,
                   record.verification["chosen"].stats, s.box.to_coded([record.choice.chosen[f] for f in s.box.names]),
                   note)
+
+
+def _begin(camp: Campaign, contacts, notify) -> tuple[CalibrationRecord, Determinism, Callable[[str], None]]:
+    """A new record, the scenario's determinism, and ``note(m)``: record, log and show a message."""
+    record = _new_record(camp, contacts)
+
+    def note(m: str) -> None:
+        record.messages.append(m)
+        log.info(m)
+        if notify is not None:
+            notify(m)
+
+    return record, Determinism(camp.sc.calibration.deterministic), note
 
 
 def _new_record(camp: Campaign, contacts) -> CalibrationRecord:

@@ -96,7 +96,8 @@ def merge_results(old: pd.DataFrame, stage: StageResult, factors: Sequence[str],
     return df
 
 
-def _atomic(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(fh)`` on a temporary file beside ``path``, then rename it over ``path`` (never half-written)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -112,17 +113,17 @@ def _atomic(path: Path, write) -> None:
 
 def write_csv_atomic(df: pd.DataFrame, path: Path) -> None:
     """Write a table via a unique temporary file and a rename (never half-written)."""
-    _atomic(path, lambda fh: df.to_csv(fh, index=False, float_format="%.10g"))
+    atomic_write(path, lambda fh: df.to_csv(fh, index=False, float_format="%.10g"))
 
 
 def write_text_atomic(text: str, path: Path) -> None:
     """Write text via a unique temporary file and a rename."""
-    _atomic(path, lambda fh: fh.write(text))
+    atomic_write(path, lambda fh: fh.write(text))
 
 
 def write_json_atomic(data: Any, path: Path) -> None:
     """Write JSON via a unique temporary file and a rename."""
-    _atomic(path, lambda fh: fh.write(json.dumps(data, indent=2, sort_keys=True) + "\n"))
+    atomic_write(path, lambda fh: fh.write(json.dumps(data, indent=2, sort_keys=True) + "\n"))
 
 
 def record_policy(root: Path, policy: str, max_retries: int) -> list[dict[str, Any]]:

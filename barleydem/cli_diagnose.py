@@ -6,17 +6,13 @@ scenario, bad physical data file -- named with row and column --, unknown candid
 """
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 
 import click
 
 from . import effects as fx
 from .cli_run import load_scenario
-from .cli_synth import parse_conditions
-from .engines import EngineNotFound
-from .gap_runs import RunFailed, RunPool
+from .cli_synth import make_pool, parse_conditions, run_or_exit
 from .physical import PhysicalDataError
 from .physical import read as read_physical
 from .scenario import ScenarioError
@@ -64,8 +60,7 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, calibrate
         at = parse_conditions(calibrate_at, test) if calibrate_at else None
         cal = [c.strip() for c in calibrate.split(",") if c.strip()] or None
         root = campaign_dir or Path("campaigns") / f"diagnose-{sc.name}-{physical.stem}"
-        pool = RunPool(store or Path("campaigns/store"), jobs or os.cpu_count() or 1,
-                       progress=lambda lab, d, t: click.echo(f"[{lab}] {d}/{t} runs done", err=True))
+        pool = make_pool(store or Path("campaigns/store"), jobs)
         diag = Diagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at, n_boot=n_boot)
     except (PhysicalDataError, ScenarioError, DiagnosisError) as exc:
         raise click.UsageError(str(exc)) from None
@@ -73,13 +68,7 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, calibrate
                f"{len(diag.rows)} observations at {len(diag.conds)} condition(s), candidates "
                f"{', '.join(e.name for e in diag.effects)}; output {root}", err=True)
     try:
-        rec = diag.run()
-    except EngineNotFound as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(1)
-    except RunFailed as exc:
-        click.echo(f"error: {exc}\nrerun the same command to resume (finished runs are kept)", err=True)
-        sys.exit(1)
+        rec = run_or_exit(diag.run)
     except DiagnosisError as exc:
         raise click.UsageError(str(exc)) from None
     path = gap_report.write_gap(rec, root)

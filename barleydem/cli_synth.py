@@ -34,6 +34,23 @@ from .scenario import ScenarioError, parse_overrides
 TESTS = {"flexible": "bend"}
 
 
+def make_pool(store, jobs: int | None) -> RunPool:
+    """The run store of ``synth`` and ``diagnose``, with a progress line per finished run on stderr."""
+    return RunPool(store, jobs or os.cpu_count() or 1,
+                   progress=lambda lab, d, t: click.echo(f"[{lab}] {d}/{t} runs done", err=True))
+
+
+def run_or_exit(work):
+    """``work()``; a missing engine or a failed run becomes an error line and exit status 1."""
+    try:
+        return work()
+    except EngineNotFound as exc:
+        click.echo(f"error: {exc}", err=True)
+    except RunFailed as exc:
+        click.echo(f"error: {exc}\nrerun the same command to resume (finished runs are kept)", err=True)
+    sys.exit(1)
+
+
 def parse_conditions(items, test: str) -> list[dict[str, float]]:
     """``KEY=VALUE[,KEY=VALUE]`` strings -> condition dicts (keys checked against the test's conditions)."""
     out = []
@@ -136,17 +153,9 @@ def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicat
         scs = [sc.with_params(c, source="--condition") for c in conds]
     except ScenarioError as exc:
         raise click.UsageError(str(exc)) from None
-    pool = RunPool(store, jobs or os.cpu_count() or 1,
-                   progress=lambda lab, d, t: click.echo(f"[{lab}] {d}/{t} runs done", err=True))
+    pool = make_pool(store, jobs)
     click.echo(f"barleydem: synth {mode} from {sc.name}, effect {eff or 'none'}, {len(conds)} condition(s)", err=True)
-    try:
-        results = pool.run([(s, "twin") for s in scs], "twin")
-    except EngineNotFound as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(1)
-    except RunFailed as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(1)
+    results = run_or_exit(lambda: pool.run([(s, "twin") for s in scs], "twin"))
     rows, names = twin_rows(results, conds, replicates, noise_cv, seed)
     truth = {"scenario": sc0.name, "set": parse_overrides(overrides), "effect": eff, "conditions": conds,
              "noise_cv": noise_cv, "replicates": replicates, "seed": seed,

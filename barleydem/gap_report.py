@@ -39,10 +39,23 @@ def _clean(o: Any) -> Any:
     return o
 
 
-def _fig_discrepancy(rec, path: Path) -> None:
+def _pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (imported when a figure is drawn)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_discrepancy(rec, path: Path) -> None:
+    plt = _pyplot()
 
     obs = rec["observables"]
     labels = [o["label"] for o in obs]
@@ -57,15 +70,11 @@ def _fig_discrepancy(rec, path: Path) -> None:
     ax.invert_yaxis()
     ax.set_xlabel("z = (physical - model) / sigma, calibrated baseline", fontsize=8)
     ax.set_title("where: blue calibration condition, grey held-out, red flagged (|z| > 3)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _fig_candidates(rec, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     c = rec["candidates"]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 0.5 * len(c) + 1.6))
@@ -82,16 +91,12 @@ def _fig_candidates(rec, path: Path) -> None:
     a2.invert_yaxis()
     a2.set_xlabel("identifiability ratio r")
     fig.suptitle("which: candidates ranked", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _fig_curves(rec, path: Path) -> bool:
     """Load-displacement curves before (baseline) and after (cause or best candidate), per condition."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     after = next((c for c in rec["candidates"] if c["effect"] == rec["cause"]), None) or \
         next((c for c in rec["candidates"] if c.get("run_dirs")), None)
@@ -122,9 +127,7 @@ def _fig_curves(rec, path: Path) -> bool:
         ax.set_xlabel("indenter travel (mm)")
         ax.set_ylabel("load (N)")
         ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
     return drawn
 
 

@@ -24,18 +24,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .report_refine import _g  # noqa: E402  (one number formatter for both report parts)
+
 
 log = logging.getLogger(__name__)
 
 __all__ = ["write_report", "pareto_chart", "contour_plots", "verification_plot", "path_plot", "region_plot"]
-
-
-def _g(v, fmt=".4g") -> str:
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        return "n/a"
-    return format(v, fmt) if math.isfinite(v) else "n/a"
 
 
 def pareto_chart(record, path: Path) -> Path | None:
