@@ -392,6 +392,20 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
     for move in range(MAX_BOX_MOVES + 1):
         box = _clip_box(sc, box, note)
         s = _surface_stage(camp, record, box, note, pbox if move == 0 else None, det)
+        if not s.reduced.terms:
+            empty = (f"no term of the quadratic model on the {s.stage} box is significant at alpha = "
+                     f"{cal.alpha:g} (seed sd {s.full.pure_error_sd:.4g})")
+            if move == MAX_BOX_MOVES:
+                raise _Stop("no_significant_effect",
+                            f"{empty}: the response cannot be told from noise over this box, so no optimum is "
+                            f"offered (after {move} box change(s)). More seeds per point "
+                            f"(calibration.max_replicates) or a larger path_step are needed.")
+            # over a box one path step wide the response may change less than the seeds resolve: the
+            # same centre, twice the width (the change across it doubles, the curvature's fourfold)
+            wide = box.moved(box.centre - 2 * box.half, box.centre + 2 * box.half)
+            note(f"{s.stage}: {empty}; widening the box to twice its width around the same centre")
+            box = wide
+            continue
         sol = optimize.solve_target(s.reduced.predict, tgt.value, box=box, decimals=dec,
                                     sig_figs=None if dec else 2, seed=0)
         s.solved(sol)
@@ -441,10 +455,7 @@ def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, fr
         s.centre_from_path_step, s.extrapolated_neighbour = int(from_path.best_index) - 1, bool(from_path.extrapolated)
     record.surfaces.append(s)
     if not red.terms:
-        raise _Stop("no_significant_effect",
-                    f"no term of the quadratic model on the {dname} box is significant at alpha = "
-                    f"{cal.alpha:g} (seed sd {full.pure_error_sd:.4g}): the response cannot be told from "
-                    f"noise over this box, so no optimum is offered. More seeds per point are needed.")
+        return s  # the caller widens the box or stops (_surfaces)
     state, p = lack_of_fit(full, cal.alpha)
     if state == "significant":
         note(f"{stage.name}: significant lack of fit of the quadratic model (p = {p:.3g})")

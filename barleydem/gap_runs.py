@@ -121,6 +121,9 @@ class RunPool:
                 self.log.fresh_by_purpose[purpose] = self.log.fresh_by_purpose.get(purpose, 0) + 1
                 self.log.engine_cpu_s += float(res.get("engine_cpu_s", 0.0) or 0.0)
                 self.log.engine_wall_s += float(res.get("wall_s", 0.0) or 0.0)
+        # the folder in this store, not the path the run recorded: a store written from another
+        # working directory (a relative --store) or moved since is read where it is now
+        res = {**res, "run_dir": str(rdir)}
         obs = bend_from_run(res, sc.params) if sc.test == "bend" else {}
         return {"observables": obs, "run_id": res["run_id"], "run_dir": res["run_dir"],
                 "engine_cpu_s": res.get("engine_cpu_s"), "cached": bool(res.get("cached"))}

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
+from scipy import stats
 
 from . import inference
 
@@ -33,6 +34,7 @@ __all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_o
            "replicate_plan_entry"]
 
 POWER = 0.8
+PILOT_SD_LEVEL = 0.8  # the seeds are planned for the pilot sd's 80 % upper confidence bound
 
 
 class BudgetExceeded(RuntimeError):
@@ -136,6 +138,16 @@ def _pilot_sd(values: Sequence[float]) -> tuple[float | None, bool]:
     return float(y.std(ddof=1)), False
 
 
+def sd_upper_bound(sd: float, n: int, level: float = PILOT_SD_LEVEL) -> float:
+    """One-sided ``level`` upper confidence bound of a normal sd estimated from ``n`` runs (chi-square, n-1 df).
+
+    Planning from the point estimate of a 4-run pilot under-plans about half the time (its sd is
+    uncertain by a factor of ~2 either way); the bound under-plans with probability ``1 - level``.
+    """
+    df = n - 1
+    return float(sd * math.sqrt(df / stats.chi2.ppf(1.0 - level, df)))
+
+
 def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[float] = (),
                   bbd_points: int | None = None, deterministic: bool | None = None) -> CampaignPlan:
     """Seeds per point and runs per stage for scenario ``sc``.
@@ -167,6 +179,10 @@ def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[
         if det:
             sd = 0.0
     sd_from = f"the pilot: {len(pilot_values)} centre runs"
+    if sd is not None and sd > 0 and not det:
+        sd_point, sd = sd, sd_upper_bound(sd, len(pilot_values))
+        sd_from = (f"the pilot's {100 * PILOT_SD_LEVEL:.0f} % upper confidence bound ({len(pilot_values)} centre "
+                   f"runs, sd {sd_point:.4g})")
     if sd is None and cal.seed_sd > 0:
         sd, sd_from = float(cal.seed_sd), "calibration.seed_sd (a prior; no pilot yet)"
     power = None

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from barleydem import inference, scenario
+from barleydem import plan as plan_mod
 from barleydem.plan import plan_campaign, relevant_effect_of
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
@@ -37,9 +38,11 @@ def test_pilot_sd_plans_the_power_rule_and_the_cap_says_so():
     pilot = [20.0, 21.0, 19.0, 20.5]
     sd = float(np.std(pilot, ddof=1))
     p = plan_campaign(_sc(max_replicates=50), pilot)
-    ref = inference.replicates_for_power(2.0, sd, 12, 4, 0.05, 0.8, "holm", max_replicates=50)
-    assert p.replicates == ref.replicates and p.power["power"] == pytest.approx(ref.power) and not p.power["capped"]
-    assert p.sd == pytest.approx(sd) and p.sd_from.startswith("the pilot")
+    # planned for the 80 % upper bound: sqrt(3 / chi2_0.2(3)) = sqrt(3 / 1.00517) = 1.72760 x the pilot sd
+    ucb = 1.72760 * sd
+    ref = inference.replicates_for_power(2.0, ucb, 12, 4, 0.05, 0.8, "holm", max_replicates=50)
+    assert p.replicates == ref.replicates and p.power["power"] == pytest.approx(ref.power, rel=1e-4)
+    assert not p.power["capped"] and p.sd == pytest.approx(ucb, rel=1e-5) and p.sd_from.startswith("the pilot's 80 % upper confidence bound")
     capped = plan_campaign(_sc(), [20.0, 24.0, 16.0, 21.0])          # sd 3.3: needs > 2 seeds, cap 2
     assert capped.replicates == 2 and capped.power["capped"] and "capped by max_replicates = 2" in capped.rule
     assert capped.power["power"] < 0.8
@@ -68,3 +71,13 @@ def test_cpu_hours_and_budget():
     measured = plan_campaign(_sc(), [20.0, 20.3], [2.0, 4.0])
     assert measured.run_cost_s == 3.0 and "pilot" in measured.cost_from and not measured.over_budget
     assert math.isnan(plan_campaign(_sc()).cpu_h)
+
+
+def test_the_pilot_sd_bound_covers_the_true_sd_at_its_level():
+    # 4-run pilots of unit-sd noise: the bound is at or above 1 in 80 % of them (binomial sd 0.4 %)
+    rng = np.random.default_rng(7)
+    sds = rng.standard_normal((10000, 4)).std(axis=1, ddof=1)
+    covered = np.mean([plan_mod.sd_upper_bound(s, 4) >= 1.0 for s in sds])
+    assert covered == pytest.approx(0.8, abs=0.015)
+    # the point estimate alone is below the true sd more often than not (why the plan uses the bound)
+    assert np.mean(sds < 1.0) > 0.55

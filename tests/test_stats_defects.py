@@ -166,3 +166,26 @@ def test_defect6_curvature_and_equal_variance_are_checked(sd03_campaign):
         assert vc["p"] is None and "3 or more seeds" in vc["statement"]
     else:
         assert vc["p"] == pytest.approx(chk.p, rel=1e-6)
+
+
+# ------------------------------------------------------------------ the response-surface box's power
+def test_a_box_too_narrow_for_the_noise_is_widened_not_a_stop(counter, tmp_path):
+    """fake-plane at noise sd 1.0 (noise set 2, up to 10 seeds a point): the first response-surface
+    box, one path step wide, has no significant term at its 2 seeds a point; the old sequence stopped
+    there with "no term is significant" although the true surface changes across the box (10a + 6b).
+    Twice as wide, the same seeds resolve it and the campaign calibrates."""
+    import dataclasses
+
+    sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 2.0})
+    sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, max_replicates=10))
+    out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
+    out.write(tmp_path / "calibration.json")
+    rec = json.loads((tmp_path / "calibration.json").read_text())
+    widen = [m for m in rec["messages"] if "widening the box" in m]
+    assert out.status == "calibrated" and len(widen) == 1, out.message
+    first, second = rec["stages"]["bbd"][:2]
+    assert first["reduced_terms"] == [] and second["reduced_terms"]
+    for f, (lo, hi) in first["box"].items():     # twice as wide around the same centre
+        lo2, hi2 = second["box"][f]
+        assert hi2 - lo2 == pytest.approx(2 * (hi - lo)) and lo2 + hi2 == pytest.approx(lo + hi)
+    assert abs(fake_engine.true_response(rec["params_chosen"]) - 20.0) < 0.5
