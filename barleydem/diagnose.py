@@ -83,6 +83,12 @@ SECANT = True
 DEFAULT_CALIBRATED = {"bend": ("normal_stiffness_N_m3", "normal_strength_Pa")}
 
 
+
+def best_verified(reals, y, s) -> int:
+    """Index of the real run (values on the calibration rows) with the least chi-square against ``y``, ``s``."""
+    chi2 = [float(np.sum(((np.asarray(r, float) - y) / s) ** 2)) for r in reals]
+    return int(np.argmin(chi2))
+
 class DiagnosisError(ValueError):
     """The diagnosis cannot be set up from this scenario and data (a usage error)."""
 
@@ -324,6 +330,7 @@ class Diagnosis(RecordMixin):
         miss = np.zeros(len(ci))
         dirs: dict[int, Any] = {}
         real = prev[2]
+        tried: list[tuple] = []  # every verified point: (u, m, real values, surrogate miss)
         while True:
             pred = sc.predict(u, name, m) if effect else sc.predict(u)
             got = self._combine(self.evaluate([(u, c, effect, m, f"verify {label}") for c in self.cal],
@@ -343,8 +350,18 @@ class Diagnosis(RecordMixin):
             dirs = dict(zip(self.cal, self._last_dirs))
             miss = real - pred
             good = (u, m, real)
+            tried.append((u, m, real, miss))
             history.append({"u": u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
-            if np.all(np.abs(miss) <= MISS_TOL * s) or corrections == MAX_CORRECTIONS:
+            if np.all(np.abs(miss) <= MISS_TOL * s):
+                break
+            if corrections == MAX_CORRECTIONS:
+                # the corrections ran out: the result is the verified run nearest the data (a
+                # correction step can overshoot on a rough response; every verified run is real)
+                k = best_verified([t[2] for t in tried], y, s)
+                u, m, real, miss = tried[k]
+                if k != len(tried) - 1:
+                    history.append({"u": u.tolist(), "m": m, "chosen": k,
+                                    "why": "the verified run nearest the calibration data"})
                 break
             corrections += 1
             if SECANT:

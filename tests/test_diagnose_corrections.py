@@ -107,3 +107,29 @@ def test_a_failed_calibration_run_is_data_not_a_crash(sc, tmp_path):
     # a baseline held below the loads it cannot run: the calibration gap is flagged, not hidden
     assert any(w.endswith("@span_mm=22") and w.startswith("peak_load_N") for w in g["where"])
     assert "solid_core" in g["not_identifiable"]  # absorbed in this stand-in
+
+
+def test_best_verified_is_the_least_chi_square_run():
+    y, s = np.array([1.0, 2.0]), np.array([0.1, 0.2])
+    reals = [[1.3, 2.0], [1.05, 2.1], [0.5, 4.0]]       # chi2 9, 0.5, 125
+    assert diagnose.best_verified(reals, y, s) == 1
+
+
+def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, monkeypatch):
+    # sabotaged secant update: slopes 5x too small after every correction, so the next step
+    # overshoots; the result must be the verified run nearest the data, not the last one
+    real_update = gap.Surrogate.secant_updated
+
+    def too_flat(self, *a, **k):
+        new = real_update(self, *a, **k)
+        return gap.Surrogate(new.y0, new.u0, 0.2 * new.J, new.effects)
+
+    monkeypatch.setattr(gap.Surrogate, "secant_updated", too_flat)
+    c = bow_twin(sc, tmp_path, monkeypatch)
+    hist = c["verification"]
+    verified = [h for h in hist if h.get("max_miss_sigma") is not None]
+    assert len(verified) == diagnose.MAX_CORRECTIONS + 1
+    chosen = [h for h in hist if "chosen" in h]
+    assert chosen, hist
+    k = chosen[-1]["chosen"]
+    assert k < len(verified) - 1 and chosen[-1]["u"] == verified[k]["u"]
