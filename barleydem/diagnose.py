@@ -21,7 +21,9 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    from the previous real run, the surrogate is re-anchored at the real run and refitted (at
    most :data:`MAX_CORRECTIONS` times; re-anchoring alone, with the probes' slopes, stalls
    where the fingerprint at the fitted point differs from that at the anchor).  A failed
-   verification run is data: the step is halved toward the last point that ran.  Then real
+   verification run is data: the step is halved toward the last point that ran.  When the
+   corrections run out, the result is the verified run nearest the calibration data
+   (:func:`best_verified`: a step can overshoot on a rough response).  Then real
    runs at the fitted point at every other
    condition.  Every final number (z, chi2, BIC, gap, shrinkage) is from real runs.
 4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
@@ -83,11 +85,11 @@ SECANT = True
 DEFAULT_CALIBRATED = {"bend": ("normal_stiffness_N_m3", "normal_strength_Pa")}
 
 
-
 def best_verified(reals, y, s) -> int:
     """Index of the real run (values on the calibration rows) with the least chi-square against ``y``, ``s``."""
     chi2 = [float(np.sum(((np.asarray(r, float) - y) / s) ** 2)) for r in reals]
     return int(np.argmin(chi2))
+
 
 class DiagnosisError(ValueError):
     """The diagnosis cannot be set up from this scenario and data (a usage error)."""
@@ -308,8 +310,10 @@ class Diagnosis(RecordMixin):
         so the first miss goes mostly into the effect's slope, where the probes' fingerprint
         (measured at the scenario's parameters) is least trustworthy.  A verification run that fails (e.g. spheres
         through a tool) is data: the step is halved toward the last point that ran (at most
-        :data:`MAX_BACKTRACKS` times), and if none runs, the last point that ran is the result;
-        ``history`` records each attempt.
+        :data:`MAX_BACKTRACKS` times), and if none runs, the last point that ran is the result.
+        When :data:`MAX_CORRECTIONS` is used up, the result is the verified run nearest the
+        calibration data (``history`` then ends with a ``chosen`` entry); ``history`` records
+        each attempt.
         """
         ci = self.cal_idx
         y, s = self.y[ci], self.s_obs[ci]
