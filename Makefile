@@ -55,14 +55,14 @@ TINY_FLEXIBLE = tests/data/scenarios/tiny-calibrate-flexible.toml
 
 calibrate-tiny: calibrate-tiny-rigid calibrate-tiny-flexible ## both tiny real-engine calibrations
 
-calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, ~36 short runs; stops (no significant BBD term) or calibrates
+calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, 20+ short runs (4 pilot + 16 PB); stops (no significant effect) or calibrates
 	rm -rf campaigns/tiny-calibrate-rigid
 	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
 	    --min-runs 16 --expect no_significant_effect --expect calibrated
 
-calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~22 runs of a few seconds; must calibrate
+calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~24 runs of a few seconds; must calibrate
 	rm -rf campaigns/tiny-calibrate-flexible
 	$(BARLEYDEM) calibrate flexible --scenario $(TINY_FLEXIBLE) --campaign campaigns/tiny-calibrate-flexible \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
