@@ -1,7 +1,11 @@
 """Shared fixtures: paths, and the tiny real-engine repose run reused by several tests."""
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -90,3 +94,28 @@ def executor(request):
         return None
     from barleydem.executors import DaskExecutor
     return DaskExecutor(client=request.getfixturevalue("dask_cluster"))
+
+
+def kill_midway_and_resume(cmd: list[str], env: dict, camp: Path, after_runs: int, timeout: float = 300,
+                           pause_s: float = 0.0) -> set[str]:
+    """Start the campaign command ``cmd``, kill -9 its process group once ``after_runs`` runs have
+    finished, check it left no ``calibration.json`` but its lock file, rerun it to the end.
+
+    Returns the run folders that had finished before the kill (for the 0 lost / 0 repeated checks).
+    """
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while len(list(camp.glob("runs/*/result.json"))) < after_runs:
+            assert proc.poll() is None and time.monotonic() < deadline, "campaign ended before the kill"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    done_before = {p.parent.name for p in camp.glob("runs/*/result.json")}
+    assert not (camp / "calibration.json").exists() and (camp / ".lock").is_file()
+    time.sleep(pause_s)
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return done_before

@@ -8,15 +8,13 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
+from conftest import kill_midway_and_resume
 import fake_engine
 from fake_engine import invocations
 from barleydem.cli import main
@@ -113,14 +111,20 @@ def test_adaptive_on_a_noisy_response_uses_the_replicate_scatter(counter, tmp_pa
     assert cal["adaptive"]["band_tolerance"] > 0.16
 
 
-def test_first_verification_misses_and_refinement_corrects_it(counter, tmp_path):
-    # the start design alone (no surrogate steps) leaves the first guess 1.9 % low
-    sc = inside_variant(tmp_path, "fake-refine", DETERMINISTIC[0],
-                        DETERMINISTIC[1] + "adaptive_max_runs = 5\ntolerance_percent = 0.2\n")
-    camp = tmp_path / "camp"
+def short_adaptive(tmp_path: Path, name: str, calibration: str, camp: Path) -> dict:
+    """The deterministic fake-inside calibrated adaptively with only its start design (5 runs) and
+    a 0.2 % tolerance (so the first verification misses); its ``calibration.json``."""
+    sc = inside_variant(tmp_path, name, DETERMINISTIC[0],
+                        DETERMINISTIC[1] + "adaptive_max_runs = 5\ntolerance_percent = 0.2\n" + calibration)
     r = calibrate(["--scenario", str(sc), "--campaign", str(camp), "--method", "adaptive", "--jobs", "2"])
     assert r.exit_code == 0, r.output
-    cal = json.loads((camp / "calibration.json").read_text())
+    return json.loads((camp / "calibration.json").read_text())
+
+
+def test_first_verification_misses_and_refinement_corrects_it(counter, tmp_path):
+    # the start design alone (no surrogate steps) leaves the first guess 1.9 % low
+    camp = tmp_path / "camp"
+    cal = short_adaptive(tmp_path, "fake-refine", "", camp)
     first = cal["verification"]["chosen"]
     assert abs(first["rel_error_percent"]) > 0.2                     # the first verification missed
     ref = cal["refinement"]
@@ -133,12 +137,7 @@ def test_first_verification_misses_and_refinement_corrects_it(counter, tmp_path)
 
 
 def test_refinement_off_says_so(counter, tmp_path):
-    sc = inside_variant(tmp_path, "fake-norefine", DETERMINISTIC[0],
-                        DETERMINISTIC[1] + "adaptive_max_runs = 5\ntolerance_percent = 0.2\nrefine_max = 0\n")
-    camp = tmp_path / "camp"
-    r = calibrate(["--scenario", str(sc), "--campaign", str(camp), "--method", "adaptive", "--jobs", "2"])
-    assert r.exit_code == 0, r.output
-    cal = json.loads((camp / "calibration.json").read_text())
+    cal = short_adaptive(tmp_path, "fake-norefine", "refine_max = 0\n", tmp_path / "camp")
     assert cal["refinement"]["status"] == "disabled" and cal["refinement"]["steps"] == []
     assert "refinement is off" in cal["message"]
     assert not [k for k in cal["run_counts"] if "refine" in k]
@@ -151,22 +150,8 @@ def test_adaptive_sigkill_midway_then_rerun_repeats_no_finished_run(tmp_path):
     env = dict(os.environ, FAKE_DEM_COUNTER=str(counter))
     cmd = [sys.executable, str(TESTS / "fake_cli.py"), "calibrate", "rigid", "--scenario", str(sc),
            "--campaign", str(camp), "--jobs", "2", "--method", "adaptive"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    try:
-        deadline = time.monotonic() + 180
-        # the start design is 10 runs: kill inside the surrogate stage
-        while len(list(camp.glob("runs/*/result.json"))) < 12:
-            assert proc.poll() is None and time.monotonic() < deadline, "campaign ended before the kill"
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait()
-    done_before = {p.parent.name for p in camp.glob("runs/*/result.json")}
-    assert not (camp / "calibration.json").exists()
-    time.sleep(0.5)
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400)
-    assert r.returncode == 0, r.stderr[-2000:]
+    # the start design is 10 runs: kill inside the surrogate stage
+    done_before = kill_midway_and_resume(cmd, env, camp, 12, timeout=400, pause_s=0.5)
     inv = invocations(counter)
     for name in done_before:
         assert inv.count(name) == 1, f"{name} finished before the kill and ran again"

@@ -7,16 +7,14 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from conftest import kill_midway_and_resume
 import goldens
 from fake_engine import invocations
 from barleydem import scenario
@@ -99,24 +97,6 @@ def test_executor_usage_errors(counter, tmp_path, monkeypatch):
     assert r.exit_code == 2 and "machine.scheduler" in r.output
 
 
-def _kill_midway_and_resume(tmp_path: Path, cmd: list[str], env: dict, camp: Path) -> set[str]:
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    try:
-        deadline = time.monotonic() + 180
-        while len(list(camp.glob("runs/*/result.json"))) < 16:     # inside the steepest path (PB has 12)
-            assert proc.poll() is None and time.monotonic() < deadline, "campaign ended before the kill"
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait()
-    done_before = {p.parent.name for p in camp.glob("runs/*/result.json")}
-    assert not (camp / "calibration.json").exists() and (camp / ".lock").is_file()
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return done_before
-
-
 @pytest.fixture(scope="module")
 def slow_reference(tmp_path_factory):
     """An uninterrupted local campaign of fake-quick (its own invocation log): (scenario file, folder).
@@ -142,7 +122,7 @@ def test_kill_9_midway_loses_nothing_repeats_nothing_and_gives_the_same_tables(c
            "--campaign", str(camp), "--jobs", "2"]
     if kind == "dask":
         cmd += ["--executor", "dask", "--scheduler", scheduler_address(dask_cluster)]
-    done_before = _kill_midway_and_resume(tmp_path, cmd, dict(os.environ), camp)
+    done_before = kill_midway_and_resume(cmd, dict(os.environ), camp, 16)  # inside the steepest path (PB has 12)
     inv = invocations(counter)
     assert done_before and done_before <= set(inv)
     for name in done_before:                                        # 0 lost, 0 repeated
