@@ -49,7 +49,7 @@ from .box import Box
 from .decide import (Reach, ScreenDecision, answer_uncertainty, box_reach, detectable_effect,  # noqa: F401
                      lack_of_fit, physical_band, screen, steepest_path, verification_stats,
                      widen_flat)
-from .plan import BudgetExceeded, plan_campaign, screening_extra
+from .plan import BudgetExceeded, first_batch, plan_campaign, pooled_point_sd, screening_extra, topup
 from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
@@ -250,22 +250,39 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     box = sc.box
     fids = list(box.names)
     stage, plan = _pilot_and_plan(camp, record, note, det, confirm)
-    record.replicates, record.deterministic = plan.replicates, plan.deterministic
+    record.deterministic = plan.deterministic
     D = design.plackett_burman(len(fids), cal.pb_runs)
     # the centre runs above are the design's centre rows (design.screening_design); the two-level
-    # rows run with the planned seeds per point
-    stage.replicates = plan.replicates
+    # rows run first with half the planned seeds, then with as many as their pooled sd asks for
+    n_centre = len(stage.point_means())
+    stage.replicates = first_batch(plan.replicates)
     camp.add_points(stage, [box.point(row) for row in D], D)
+    if not plan.deterministic:
+        sd_p, df = pooled_point_sd(stage.point_means())
+        r, rule = topup(sc, sd_p, df, stage.replicates)
+        note(f"screening: {stage.replicates} seeds per point first; {rule}: "
+             + (f"{r - stage.replicates} more seeds per point" if r > stage.replicates else "no more seeds")
+             + f"; later stages run {r} per point")
+        record.plan["topup"] = {"first_batch": stage.replicates, "pooled_sd": sd_p, "df": df, "replicates": r,
+                                "rule": rule}
+        first = stage.replicates
+        camp.add_replicates(stage, r, range(n_centre, n_centre + D.shape[0]))
+        stage.replicates, later = max(first, r), r
+    else:
+        later = stage.replicates
+    record.replicates = later
     z, y = stage.long()
     fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
     d = screen(fit, fids, cal.alpha, cal.multiplicity)
     record.screening = Screening(
-        stage.name, f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, {plan.replicates} seeds per run, "
+        stage.name, f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, {stage.replicates} seeds per run, "
                     f"{cal.pb_centers} centre runs", {f: d.effects[f] for f in fids}, d.p, d.seed_sd,
         "pure error (seed-to-seed scatter)" if d.pure_error else
         "residual sd: no seed replicates, so this is model misfit plus any seed noise",
         d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
     record.screening.extra = screening_extra(d, plan, z, y, cal.alpha, note)
+    if "topup" in record.plan:
+        record.screening.extra["replicate_plan"].update(replicates=stage.replicates, topup=record.plan["topup"])
     record.significant, record.fixed = d.significant, _fixed_values(sc, d.significant)
     noise = "seed" if d.pure_error else "residual"
     if not d.significant:

@@ -325,11 +325,43 @@ class Campaign:
         reps = stage.replicates
         new = [RunRecord(stage.name, first + p, r, 0, derive_seed(stage.name, first + p, r, 0), "", dict(pt))
                for p, pt in enumerate(points) for r in range(reps)]
+        return self._run_new(stage, new, label)
+
+    def add_replicates(self, stage: StageResult, upto: int, points: Sequence[int],
+                       label: str | None = None) -> list[RunRecord]:
+        """Raise the seeds of the given design points of ``stage`` to ``upto`` and run the new ones.
+
+        The new replicates get the seeds they would have had had ``upto`` been planned from the
+        start (:func:`derive_seed` of stage, point and replicate index), so a resumed campaign
+        finds them in the store.  ``stage.replicates`` becomes ``upto``.
+
+        Returns
+        -------
+        list of RunRecord
+            The added records (none when every point already has ``upto`` seeds).
+
+        Raises
+        ------
+        StageFailed, CampaignAborted, EngineNotFound
+            As :meth:`run_stage`.
+        """
+        have: dict[int, int] = {}
+        for run in stage.records:
+            have[run.point] = max(have.get(run.point, 0), run.replicate + 1)
+        new = [RunRecord(stage.name, p, r, 0, derive_seed(stage.name, p, r, 0), "",
+                         dict(next(x.values for x in stage.records if x.point == p)))
+               for p in points for r in range(have.get(p, 0), int(upto))]
+        stage.replicates = max(stage.replicates, int(upto))
+        return self._run_new(stage, new, label) if new else []
+
+    def _run_new(self, stage: StageResult, new: list[RunRecord], label: str | None) -> list[RunRecord]:
+        """Give ``new`` their run ids, add them to ``stage`` in design order, run them, write the CSVs."""
         # the design with its run ids, before anything runs (an interrupted stage is documented)
         for run in new:
             run.run_id = RunSpec.create(self.test, self.scenario_at(run.values).params, run.seed,
                                         self.engine_version()).run_id
         stage.records.extend(new)
+        stage.records.sort(key=lambda x: (x.point, x.replicate))
         self._write_design(stage)
         t0 = time.monotonic()
         try:

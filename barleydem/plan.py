@@ -12,8 +12,10 @@ the fallback without any sd); when the cap binds the plan states the power reach
 A deterministic pilot (all centre runs identical) plans 1 seed and marks the campaign
 deterministic: identical repeats are then not run (one BBD centre, one verification run).
 
-Later stages use the same seeds per point; their tests use the pooled sd over all design
-points (what OLS on all replicate rows does).
+The screening runs in two batches (:func:`first_batch`, :func:`topup`): half the planned seeds
+first, then as many as the first batch's pooled sd (with its many more degrees of freedom) asks
+for.  Later stages run that count; their tests use the pooled sd over all design points (what
+OLS on all replicate rows does).
 
 :func:`plan_campaign` is pure; :func:`barleydem.calibrate.run_calibration` prints the plan and
 refuses to go on (:class:`BudgetExceeded`, exit 3 from the CLI) when the planned CPU-hours exceed
@@ -31,7 +33,7 @@ from scipy import stats
 from . import inference
 
 __all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of", "screening_extra",
-           "replicate_plan_entry"]
+           "replicate_plan_entry", "first_batch", "topup", "pooled_point_sd", "sd_upper_bound"]
 
 POWER = 0.8
 PILOT_SD_LEVEL = 0.8  # the seeds are planned for the pilot sd's 80 % upper confidence bound
@@ -138,14 +140,68 @@ def _pilot_sd(values: Sequence[float]) -> tuple[float | None, bool]:
     return float(y.std(ddof=1)), False
 
 
-def sd_upper_bound(sd: float, n: int, level: float = PILOT_SD_LEVEL) -> float:
+def sd_upper_bound(sd: float, n: int, level: float = PILOT_SD_LEVEL, df: int | None = None) -> float:
     """One-sided ``level`` upper confidence bound of a normal sd estimated from ``n`` runs (chi-square, n-1 df).
 
     Planning from the point estimate of a 4-run pilot under-plans about half the time (its sd is
     uncertain by a factor of ~2 either way); the bound under-plans with probability ``1 - level``.
+    ``df`` overrides the degrees of freedom (a pooled sd over several points has ``sum(n_i - 1)``).
     """
-    df = n - 1
+    df = n - 1 if df is None else int(df)
     return float(sd * math.sqrt(df / stats.chi2.ppf(1.0 - level, df)))
+
+
+def first_batch(planned: int) -> int:
+    """Seeds per screening point run first: half the plan (at least 2), the rest only if asked.
+
+    The plan comes from the pilot's few centre runs, whose sd bound is wide (1.73x the estimate
+    for 4 runs); the first batch's replicates pool into an sd with many more degrees of freedom,
+    from which :func:`topup` decides how many seeds the points really need.
+    """
+    return int(planned) if planned <= 2 else max(2, math.ceil(planned / 2))
+
+
+def pooled_point_sd(point_means: Sequence[tuple[float, float, int]]) -> tuple[float, int]:
+    """(sd, df) pooled over design points from their (mean, sd, n): ``sum((n_i - 1) s_i^2) / sum(n_i - 1)``."""
+    rows = [(sd, n) for _, sd, n in point_means if n > 1 and math.isfinite(sd)]
+    df = int(sum(n - 1 for _, n in rows))
+    if df == 0:
+        return math.nan, 0
+    return float(math.sqrt(sum((n - 1) * sd * sd for sd, n in rows) / df)), df
+
+
+def topup(sc, pooled_sd: float, df: int, current: int) -> tuple[int, str]:
+    """Seeds per screening point after the first batch, from the pooled sd of its replicates.
+
+    Parameters
+    ----------
+    sc : barleydem.scenario.Scenario
+    pooled_sd : float
+        The seed sd pooled over the stage's points (pilot centre runs included).
+    df : int
+        Its degrees of freedom, ``sum(n_i - 1)``.
+    current : int
+        Seeds per point already run.
+
+    Returns
+    -------
+    (int, str)
+        The seeds per point the pooled sd asks for (at least 2, at most ``max_replicates``; the
+        screening tops its points up to it, later stages run it) and the rule in words.
+    """
+    cal, tgt = sc.calibration, sc.target
+    cap = cal.max_replicates or cal.replicates
+    if not (df >= 2 and math.isfinite(pooled_sd) and pooled_sd > 0):
+        return current, f"no pooled seed sd (df {df}): the first batch's {current} seeds per point stand"
+    effect, _ = relevant_effect_of(cal, tgt)
+    bound = sd_upper_bound(pooled_sd, 0, df=df)
+    rp = inference.replicates_for_power(effect, bound, cal.pb_runs, len(sc.factors), cal.alpha, POWER,
+                                        cal.multiplicity, max_replicates=max(cap, 2))
+    r = max(2, min(int(rp.replicates), int(cap)))
+    rule = (f"pooled seed sd {pooled_sd:.4g} ({df} df, {100 * PILOT_SD_LEVEL:.0f} % upper bound {bound:.4g}) "
+            f"asks for {rp.replicates} seeds per point for power {POWER:g} at {effect:.4g}"
+            + (f" (capped by max_replicates = {cap}: power {rp.power:.2f})" if rp.capped else ""))
+    return r, rule
 
 
 def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[float] = (),

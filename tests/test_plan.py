@@ -81,3 +81,29 @@ def test_the_pilot_sd_bound_covers_the_true_sd_at_its_level():
     assert covered == pytest.approx(0.8, abs=0.015)
     # the point estimate alone is below the true sd more often than not (why the plan uses the bound)
     assert np.mean(sds < 1.0) > 0.55
+
+
+def test_first_batch_is_half_the_plan_and_never_below_two():
+    assert [plan_mod.first_batch(r) for r in (1, 2, 3, 4, 5, 10)] == [1, 2, 2, 2, 3, 5]
+
+
+def test_pooled_point_sd_by_hand():
+    # points with (sd, n): (1, 3), (2, 2), one single run (no df), one without any result
+    sd, df = plan_mod.pooled_point_sd([(0.0, 1.0, 3), (0.0, 2.0, 2), (5.0, math.nan, 1), (math.nan, math.nan, 0)])
+    assert df == 3 and sd == pytest.approx(math.sqrt((2 * 1.0 + 1 * 4.0) / 3))
+    assert plan_mod.pooled_point_sd([(1.0, math.nan, 1)]) == (pytest.approx(math.nan, nan_ok=True), 0)
+
+
+def test_topup_plans_from_the_pooled_sd_bound_with_its_df():
+    sc = _sc(max_replicates=10, relevant_effect=2.0)
+    r, rule = plan_mod.topup(sc, 1.0, 27, 3)
+    bound = plan_mod.sd_upper_bound(1.0, 0, df=27)
+    # the bound with 27 df: sqrt(27 / chi2.ppf(0.2, 27)), by hand 1.1403
+    assert bound == pytest.approx(math.sqrt(27 / 20.703), rel=1e-3)
+    want = inference.replicates_for_power(2.0, bound, sc.calibration.pb_runs, len(sc.factors), sc.calibration.alpha,
+                                          0.8, sc.calibration.multiplicity, max_replicates=10).replicates
+    assert r == max(2, want) and "27 df" in rule
+    big, rule = plan_mod.topup(sc, 3.0, 27, 3)          # a large sd asks for more, up to the cap
+    assert big == 10 and "capped by max_replicates = 10" in rule
+    same, rule = plan_mod.topup(sc, math.nan, 0, 3)     # no df: the first batch stands
+    assert same == 3 and "no pooled seed sd" in rule

@@ -189,3 +189,27 @@ def test_a_box_too_narrow_for_the_noise_is_widened_not_a_stop(counter, tmp_path)
         lo2, hi2 = second["box"][f]
         assert hi2 - lo2 == pytest.approx(2 * (hi - lo)) and lo2 + hi2 == pytest.approx(lo + hi)
     assert abs(fake_engine.true_response(rec["params_chosen"]) - 20.0) < 0.5
+
+
+def test_screening_seeds_follow_the_pooled_sd_not_only_the_pilot(counter, tmp_path):
+    """fake-plane at noise sd 1.0, noise set 4: the 4-run pilot's 80 % bound plans 8 seeds a point.
+    The old screening ran all 8 (96 two-level runs); now half run first, their pooled sd (39 df)
+    asks for fewer, so no more run, and the later stages use what the pooled sd asks for.  A rerun
+    of the same campaign starts no engine run (the decision is reproducible)."""
+    import dataclasses
+
+    sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 4.0})
+    sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, max_replicates=10))
+    out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
+    out.write(tmp_path / "calibration.json")
+    rec = json.loads((tmp_path / "calibration.json").read_text())
+    top = rec["plan"]["topup"]
+    assert rec["plan"]["replicates"] == 8 and top["first_batch"] == 4
+    assert top["df"] == 12 * 3 + 3 and top["replicates"] < 8
+    assert rec["run_counts"]["01_pb"] == 4 + 12 * 4
+    assert rec["stages"]["pb"]["replicate_plan"]["replicates"] == 4
+    later = [s for name, s in rec["stage_summaries"].items() if "_bbd" in name]
+    assert later and all(s["replicate_runs_ok"] % top["replicates"] == 0 for s in later)
+    calls = counter.read_text().count("\n")
+    again = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
+    assert again.status == out.status and counter.read_text().count("\n") == calls
