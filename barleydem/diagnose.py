@@ -9,7 +9,8 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
 2. **Surrogate, shared.**  One anchor run per condition at the scenario's parameters, one
    run per calibrated parameter per condition (forward step :data:`STEP` in log space)
    for the Jacobian, and one run per probe magnitude of every candidate per condition for
-   its fingerprint (:class:`barleydem.gap.EffectModel`).  These depend on the scenario
+   its fingerprint (:class:`barleydem.gap.EffectModel`), and :data:`RESOLUTION_RUNS` runs per
+   condition a 2 % step from the anchor for the model's resolution.  These depend on the scenario
    and the conditions only, not on the data, so every diagnosis on the same scenario
    shares them through the run store (:mod:`barleydem.gap_runs`).
 3. **Calibration and verification.**  The baseline is fitted to the observations at the
@@ -27,7 +28,11 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    runs at the fitted point at every other
    condition.  Every final number (z, chi2, BIC, gap, shrinkage) is from real runs.
 4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
-   physical variance of the mean + simulation variance (0: deterministic model) +
+   physical variance of the mean + simulation variance (for the deterministic model its
+   resolution: :data:`RESOLUTION_RUNS` runs per condition at the anchor with the calibrated
+   parameters moved by 2 %, whose jumps beyond the Jacobian's prediction are
+   :func:`resolution_variance`; the fits and the model comparison weigh by physical noise and
+   resolution together) +
    surrogate variance (the last verification's miss at the calibration condition) +
    the calibrated parameters' uncertainty propagated to the held-out conditions
    (``J_h Cov(u) J_h^T`` with ``Cov(u)`` from the weighted least squares).
@@ -74,6 +79,12 @@ STEP = math.log(1.25)
 PRIOR_SD = 1.0
 MISS_TOL = 0.5
 MAX_CORRECTIONS = 3
+#: the deterministic model's resolution: runs per condition at the anchor, each parameter moved by
+#: +-RESOLUTION_STEP (log) in a full two-level pattern; an observable's jump beyond the Jacobian's
+#: prediction there is how far the model itself resolves it (discrete bond breaks make the peak's
+#: travel and energy jumpy at parameter changes of 2 %, while the elastic slopes follow J)
+RESOLUTION_RUNS = 4
+RESOLUTION_STEP = math.log(1.02)
 #: halvings of a step toward the last point that ran when a verification run fails
 MAX_BACKTRACKS = 2
 #: Broyden's secant update of the slopes in the corrections (False: the old re-anchoring with the
@@ -83,6 +94,22 @@ SECANT = True
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
 DEFAULT_CALIBRATED = {"bend": ("normal_stiffness_N_m3", "normal_strength_Pa")}
+
+
+def resolution_variance(residuals: Sequence[np.ndarray], n_rows: int) -> np.ndarray:
+    """Per row, the variance of the model's own jumps: ``mean(r^2) / 2`` over the resolution runs.
+
+    ``residuals`` are the resolution runs' values minus the anchor's minus the Jacobian's
+    prediction of the small step; each is the difference of two runs' jumps, hence the half.
+    Rows without a finite residual get 0.
+    """
+    if not len(residuals):
+        return np.zeros(n_rows)
+    r = np.asarray(residuals, float)
+    ok = np.isfinite(r)
+    n = ok.sum(axis=0)
+    ss = np.where(ok, r * r, 0.0).sum(axis=0)
+    return np.where(n > 0, ss / np.maximum(n, 1) / 2.0, 0.0)
 
 
 def best_verified(reals, y, s) -> int:
@@ -276,8 +303,10 @@ class Diagnosis(RecordMixin):
             for e in self.effects:
                 for m in e.probe:
                     pts.append((self.u0, c, e, m, f"fingerprint {e.name}"))
-        vals = self.evaluate(pts, "surrogate (anchor, Jacobian, fingerprints)")
-        per = 1 + p + sum(len(e.probe) for e in self.effects)
+            for d in self._resolution_steps():
+                pts.append((self.u0 + d, c, None, None, "resolution"))
+        vals = self.evaluate(pts, "surrogate (anchor, Jacobian, fingerprints, resolution)")
+        per = 1 + p + sum(len(e.probe) for e in self.effects) + RESOLUTION_RUNS
         y0 = self._combine([vals[c * per] for c in range(C)])
         J = np.zeros((len(self.rows), p))
         effects = {}
@@ -294,7 +323,15 @@ class Diagnosis(RecordMixin):
         if bad.any():
             raise DiagnosisError("the model gives no finite value for " + ", ".join(
                 self.rows[i].label for i in np.flatnonzero(bad)) + " at the scenario's parameters")
+        res = [self._combine([vals[c * per + k + q] for c in range(C)]) - y0 - J @ d
+               for q, d in enumerate(self._resolution_steps())]
+        self.var_res = resolution_variance(res, len(self.rows))
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
+
+    def _resolution_steps(self) -> list[np.ndarray]:
+        p = len(self.params)
+        return [RESOLUTION_STEP * np.array([(-1.0) ** ((q >> j) & 1) for j in range(p)])
+                for q in range(RESOLUTION_RUNS)]
 
     # ------------------------------------------------------------------ one model
     def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str,
@@ -445,7 +482,7 @@ class Diagnosis(RecordMixin):
         var_sur[ci] = res["miss"] ** 2
         var_par = np.einsum("ij,jk,ik->i", sur.J, res["cov"], sur.J)
         var_par[ci] = 0.0
-        return {"var_obs": self.var_obs, "var_sim": np.zeros(len(self.rows)), "var_surrogate": var_sur,
+        return {"var_obs": self.var_obs, "var_sim": self.var_res, "var_surrogate": var_sur,
                 "var_param": var_par}
 
     # ------------------------------------------------------------------ the whole diagnosis
@@ -459,12 +496,17 @@ class Diagnosis(RecordMixin):
         self.cal_idx = np.array([i for i, r in enumerate(self.rows) if r.cond in self.cal])
         self.held_idx = np.array([i for i, r in enumerate(self.rows) if r.cond not in self.cal], dtype=int)
         sur = self.build_surrogate()
+        # the fits, their verification and the model comparison weigh each row by the physical
+        # noise and the model's resolution together: a candidate is not judged by jumps of the model
+        # that no parameter controls
+        self.s_obs = np.sqrt(self.var_obs + self.var_res)
         base = self.calibrate(sur, None, "baseline")
         comp = self.sigmas(base, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z0 = gap.standardised(self.y, base["f"], sig)
-        # the model comparison uses the physical noise only: the real runs are the model's values, and
-        # inflating sigma by a surrogate miss would favour a candidate whose verification did not converge
+        # the model comparison uses the physical noise and the resolution only: the real runs are the
+        # model's values, and inflating sigma by a surrogate miss would favour a candidate whose
+        # verification did not converge
         chi2_0 = self._chi2(base["f"])
         k0, n_cal = len(self.params), len(self.cal_idx)
         base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)

@@ -44,8 +44,13 @@ class RecordMixin:
         where = [o["label"] for o in obs if o["flagged"]]
         segs = sorted({o["segment"] for o in obs if o["flagged"]})
         notes = list(self.notes)
-        notes.append("simulation variance is 0: the bend model is deterministic (no jitter; the seed changes "
-                     "nothing), so every scatter is the physical replicates'")
+        res = getattr(self, "var_res", None)
+        rough = ([f"{self.rows[i].label} {100 * math.sqrt(v):.1f} %" for i, v in enumerate(res) if v > 0]
+                 if res is not None else [])
+        notes.append("the bend model is deterministic (no jitter; the seed changes nothing); its simulation "
+                     "variance is its resolution, measured by runs at the anchor with every calibrated parameter "
+                     f"moved by 2 %: the jumps beyond the Jacobian's prediction (sd, log units ~ %) are "
+                     + (", ".join(rough[:6]) + (" ..." if len(rough) > 6 else "") if rough else "0 on every row"))
         for o in self.data.for_test(self.test):
             if o.n > 1 and o.sd is not None and o.mean:
                 notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "

@@ -197,3 +197,46 @@ def test_a_failed_held_out_run_is_data_not_a_crash(sc, tmp_path):
 
     # the report draws the curves it has (a failed run has no folder); it failed on None before the fix
     assert gap_report.write_report(gap_report._clean(g), tmp_path / "out").is_file()
+
+
+def test_resolution_variance_by_hand():
+    from barleydem.diagnose import resolution_variance
+
+    r = [np.array([0.02, 0.0, np.nan]), np.array([-0.04, 0.0, np.nan])]
+    v = resolution_variance(r, 3)
+    # each residual is the difference of two runs' jumps: mean(r^2) / 2
+    assert v == pytest.approx([(0.02 ** 2 + 0.04 ** 2) / 2 / 2, 0.0, 0.0])
+    assert resolution_variance([], 2).tolist() == [0.0, 0.0]
+
+
+def jumpy(p) -> dict[str, float]:
+    """The stand-in with the real stem's flaw: the travel and energy at the peak jump by up to 4 %
+    with any parameter change (which bond breaks first), while the elastic slopes stay smooth."""
+    out = model(p)
+    key = json.dumps([round(p.normal_stiffness_N_m3, -6), round(p.normal_strength_Pa, 0), p.span_mm,
+                      p.friction_sw, p.initial_bow_mm, p.section])
+    j = 0.04 * (2 * int(hashlib.sha256(key.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF - 1)
+    out["disp_at_peak_mm"] *= 1 + j
+    out["energy_to_peak_mJ"] *= 1 + j
+    return out
+
+
+class JumpyPool(FakePool):
+    def _one(self, sc, purpose):
+        res = super()._one(sc, purpose)
+        res["observables"] = jumpy(sc.params)
+        return res
+
+
+def test_a_jumpy_observable_is_weighed_by_the_models_resolution(sc, tmp_path):
+    """The resolution runs measure the jumps (travel and energy) and leave the smooth slopes at 0;
+    the jumps enter sigma as simulation variance, so the null twin of the jumpy model names no cause."""
+    data = read_physical(twin_csv(tmp_path / "twin.csv", sc, None))
+    g = Diagnosis(sc, data, JumpyPool(tmp_path / "store", jobs=2), n_boot=20).run()
+    var_sim = {o["label"]: o["sigma_components"]["var_sim"] for o in g["observables"]}
+    assert all(v < 1e-12 for k, v in var_sim.items() if k.startswith(("stiffness", "slope", "peak")))
+    jumps = [v for k, v in var_sim.items() if k.startswith(("disp_at_peak", "energy"))]
+    assert jumps and all(1e-5 < v < 0.04 ** 2 for v in jumps)
+    assert g["runs"]["by_purpose"]["resolution"] == 4 * len(CONDS)
+    assert g["cause"] is None, g["verdict"]
+    assert any("resolution" in n for n in g["notes"])
