@@ -70,6 +70,11 @@ RERUN_KINDS = frozenset({"engine_not_found", "worker_lost"})
 MAX_LOST = 3
 
 
+def _key(run: RunRecord) -> int:
+    """The point index a run's seeds derive from (see :meth:`Campaign._seed_keys`)."""
+    return run.point if run.seed_key < 0 else run.seed_key
+
+
 class CampaignError(RuntimeError):
     """The campaign folder cannot be used (e.g. it holds another scenario)."""
 
@@ -145,6 +150,8 @@ class Campaign:
         self.progress = progress
         self._execute = execute or runner.execute
         self.test = get_test(scenario.test)
+        shared = getattr(self.test, "seed_shared_across_points", None)
+        self._shared_seeds = bool(shared(scenario.params)) if shared else False
         self.hash = scenario_hash(scenario)
         self.runs_dir = self.root / "runs"
         self.designs_dir = self.root / "designs"
@@ -323,9 +330,29 @@ class Campaign:
         first = stage.coded.shape[0]
         stage.coded = np.vstack([stage.coded, coded])
         reps = stage.replicates
-        new = [RunRecord(stage.name, first + p, r, 0, derive_seed(stage.name, first + p, r, 0), "", dict(pt))
+        keys = self._seed_keys(stage, first, points)
+        new = [RunRecord(stage.name, first + p, r, 0, derive_seed(stage.name, keys[p], r, 0), "", dict(pt),
+                         seed_key=keys[p])
                for p, pt in enumerate(points) for r in range(reps)]
         return self._run_new(stage, new, label)
+
+    def _seed_keys(self, stage: StageResult, first: int, points: Sequence[Mapping[str, float]]) -> list[int]:
+        """The point index each new point's seeds derive from.
+
+        Its own index, unless the test shares a seed's prepared specimen across design points
+        (:meth:`VirtualTest.seed_shared_across_points`): then every distinct point of the stage
+        derives from index ``j``, where ``j`` counts the earlier points with the same values (0 for
+        the first), so replicate ``r`` of all distinct points shares one specimen while repeated
+        points (response-surface centres) still get seeds of their own.
+        """
+        if not self._shared_seeds:
+            return [first + p for p in range(len(points))]
+        seen: list[dict] = [dict(r.values) for r in stage.records if r.replicate == 0]
+        keys = []
+        for pt in points:
+            keys.append(sum(v == dict(pt) for v in seen))
+            seen.append(dict(pt))
+        return keys
 
     def add_replicates(self, stage: StageResult, upto: int, points: Sequence[int],
                        label: str | None = None) -> list[RunRecord]:
@@ -348,8 +375,11 @@ class Campaign:
         have: dict[int, int] = {}
         for run in stage.records:
             have[run.point] = max(have.get(run.point, 0), run.replicate + 1)
-        new = [RunRecord(stage.name, p, r, 0, derive_seed(stage.name, p, r, 0), "",
-                         dict(next(x.values for x in stage.records if x.point == p)))
+        def like(p):
+            return next(x for x in stage.records if x.point == p)
+
+        new = [RunRecord(stage.name, p, r, 0, derive_seed(stage.name, _key(like(p)), r, 0), "", dict(like(p).values),
+                         seed_key=like(p).seed_key)
                for p in points for r in range(have.get(p, 0), int(upto))]
         stage.replicates = max(stage.replicates, int(upto))
         return self._run_new(stage, new, label) if new else []
@@ -500,7 +530,7 @@ class Campaign:
         run.error_kind, run.error = kind, msg
         if self.policy == "retry" and run.attempt < self.max_retries:
             run.attempt += 1
-            run.seed = derive_seed(run.stage, run.point, run.replicate, run.attempt)
+            run.seed = derive_seed(run.stage, _key(run), run.replicate, run.attempt)
             return True
         run.status = "failed" if self.policy == "abort" else "dropped"
         return False

@@ -33,6 +33,7 @@ class RunRecord:
     engine_cpu_s: float = 0.0
     failed_attempts: list[dict[str, Any]] = field(default_factory=list)
     lost: int = 0                       # resubmissions after a lost worker (not attempts: same seed)
+    seed_key: int = -1                  # the point index its seed derives from (-1: its own point)
 
 
 @dataclass

@@ -132,3 +132,30 @@ def test_rsm_designs():
     assert d2.shape == (11, 2) and len({tuple(r) for r in d2}) == 9
     d1, _ = rsm_design(1, 2)
     assert sorted(set(d1[:, 0])) == [-1.0, 0.0, 1.0]
+
+
+def test_a_shared_specimen_gives_every_distinct_point_the_replicates_seeds(counter, tmp_path, monkeypatch):
+    """A test whose seed is a prepared specimen (the repose test's shared packing): replicate r of
+    every distinct point of a stage gets one seed (the packing is made once per replicate), a
+    repeated point (a second centre) gets seeds of its own, and topping a point up keeps the rule."""
+    import fake_engine
+
+    monkeypatch.setattr(fake_engine.FakeTest, "seed_shared_across_points", lambda self, p: True, raising=False)
+    sc = scenario.load(str(FAKE))
+    camp = Campaign(tmp_path / "c", sc, jobs=2)
+    D, pts, fids, lo, hi = pb_points(sc)
+    centre = {f.id: f.natural(0.0) for f in sc.factors}
+    st = camp.run_stage("pb", [centre, *pts[:3], centre], np.vstack([np.zeros((1, len(fids))), D[:3],
+                                                                     np.zeros((1, len(fids)))]),
+                        fids, lo, hi, replicates=2)
+    seeds = {(r.point, r.replicate): r.seed for r in st.records}
+    for r in range(2):
+        assert len({seeds[(p, r)] for p in range(4)}) == 1          # the distinct points share replicate r's seed
+        assert seeds[(4, r)] not in {seeds[(p, q)] for p in range(4) for q in range(2)}  # the repeated centre
+    assert seeds[(0, 0)] == derive_seed("01_pb", 0, 0) and seeds[(4, 1)] == derive_seed("01_pb", 1, 1)
+    camp.add_replicates(st, 3, range(1, 4))
+    assert {r.seed for r in st.records if r.replicate == 2} == {derive_seed("01_pb", 0, 2)}
+    # without the shared specimen (the default) every point has its own seeds, as before
+    monkeypatch.setattr(fake_engine.FakeTest, "seed_shared_across_points", lambda self, p: False, raising=False)
+    st2 = Campaign(tmp_path / "c2", sc, jobs=2).run_stage("pb", pts[:3], D[:3], fids, lo, hi, replicates=1)
+    assert [r.seed for r in st2.records] == [derive_seed("01_pb", p, 0) for p in range(3)]

@@ -37,6 +37,13 @@ def test_per_run_packing_is_poured_with_the_points_own_values():
         assert getattr(pa, name) == getattr(type(pa)(), name)
 
 
+def test_a_shared_packing_makes_the_seed_a_specimen_for_the_campaign():
+    test = get_test("repose")
+    assert test.seed_shared_across_points(_sc(packing="shared").params)
+    assert not test.seed_shared_across_points(_sc().params)
+    assert not get_test("bend").seed_shared_across_points(None)
+
+
 def test_run_id_follows_the_packing():
     test = get_test("repose")
 

@@ -55,6 +55,15 @@ class VirtualTest(ABC):
         """Runs this one starts from (none by default)."""
         return ()
 
+    def seed_shared_across_points(self, params: Any) -> bool:
+        """Whether a seed stands for a prepared specimen every design point can start from.
+
+        True: a campaign gives replicate ``r`` of every distinct design point of a stage the
+        same seed, so the preparation (a prerequisite run) is paid once per replicate and the
+        points are compared on common specimens (common random numbers).  False by default.
+        """
+        return False
+
     @abstractmethod
     def write_inputs(self, params: Any, seed: int, run_dir: Path) -> str:
         """Write every input file into ``run_dir``; return the main input's file name."""

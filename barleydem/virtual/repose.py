@@ -277,6 +277,10 @@ class ReposeTest(VirtualTest):
     def prerequisites(self, params: ReposeParams) -> tuple[Prerequisite, ...]:
         return (Prerequisite(ReposePackingTest.name, packing_params(params), ("packed.restart",)),)
 
+    def seed_shared_across_points(self, params: ReposeParams) -> bool:
+        """A shared packing is the specimen: every design point of a seed starts from it."""
+        return params.packing == "shared"
+
     def derived(self, p: ReposeParams) -> dict[str, float | int]:
         """Numbers computed from the parameters (all echoed into the engine log)."""
         d = _common(p)
