@@ -49,7 +49,7 @@ from .box import Box
 from .decide import (Reach, ScreenDecision, answer_uncertainty, box_reach, detectable_effect,  # noqa: F401
                      lack_of_fit, physical_band, screen, steepest_path, verification_stats,
                      widen_flat)
-from .plan import BudgetExceeded, first_batch, plan_campaign, pooled_point_sd, screening_extra, topup
+from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, topup
 from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
@@ -253,24 +253,20 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     record.deterministic = plan.deterministic
     D = design.plackett_burman(len(fids), cal.pb_runs)
     # the centre runs above are the design's centre rows (design.screening_design); the two-level
-    # rows run first with half the planned seeds, then with as many as their pooled sd asks for
+    # rows run with the planned seeds, then with more if their pooled sd asks for more
     n_centre = len(stage.point_means())
-    stage.replicates = first_batch(plan.replicates)
+    stage.replicates = plan.replicates
     camp.add_points(stage, [box.point(row) for row in D], D)
     if not plan.deterministic:
         sd_p, df = pooled_point_sd(stage.point_means())
         r, rule = topup(sc, sd_p, df, stage.replicates)
-        note(f"screening: {stage.replicates} seeds per point first; {rule}: "
-             + (f"{r - stage.replicates} more seeds per point" if r > stage.replicates else "no more seeds")
-             + f"; later stages run {r} per point")
-        record.plan["topup"] = {"first_batch": stage.replicates, "pooled_sd": sd_p, "df": df, "replicates": r,
+        r = max(r, plan.replicates)
+        note(f"screening: {plan.replicates} seeds per point planned; {rule}: "
+             + (f"{r - plan.replicates} more seeds per point" if r > plan.replicates else "no more seeds"))
+        record.plan["topup"] = {"planned": plan.replicates, "pooled_sd": sd_p, "df": df, "replicates": r,
                                 "rule": rule}
-        first = stage.replicates
         camp.add_replicates(stage, r, range(n_centre, n_centre + D.shape[0]))
-        stage.replicates, later = max(first, r), r
-    else:
-        later = stage.replicates
-    record.replicates = later
+    record.replicates = stage.replicates
     z, y = stage.long()
     fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
     d = screen(fit, fids, cal.alpha, cal.multiplicity)

@@ -12,10 +12,11 @@ the fallback without any sd); when the cap binds the plan states the power reach
 A deterministic pilot (all centre runs identical) plans 1 seed and marks the campaign
 deterministic: identical repeats are then not run (one BBD centre, one verification run).
 
-The screening runs in two batches (:func:`first_batch`, :func:`topup`): half the planned seeds
-first, then as many as the first batch's pooled sd (with its many more degrees of freedom) asks
-for.  Later stages run that count; their tests use the pooled sd over all design points (what
-OLS on all replicate rows does).
+After the screening points ran, the seed sd pooled over them (many more degrees of freedom than
+the pilot's) replans (:func:`topup`), and the points get more seeds if it asks for more (never
+fewer than planned: fewer seeds, although enough for the screening's power, made the steepest
+path's direction unreliable; docs/measurements.md).  Later stages run the screening's count;
+their tests use the pooled sd over all design points (what OLS on all replicate rows does).
 
 :func:`plan_campaign` is pure; :func:`barleydem.calibrate.run_calibration` prints the plan and
 refuses to go on (:class:`BudgetExceeded`, exit 3 from the CLI) when the planned CPU-hours exceed
@@ -33,7 +34,7 @@ from scipy import stats
 from . import inference
 
 __all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of", "screening_extra",
-           "replicate_plan_entry", "first_batch", "topup", "pooled_point_sd", "sd_upper_bound"]
+           "replicate_plan_entry", "topup", "pooled_point_sd", "sd_upper_bound"]
 
 POWER = 0.8
 PILOT_SD_LEVEL = 0.8  # the seeds are planned for the pilot sd's 80 % upper confidence bound
@@ -151,16 +152,6 @@ def sd_upper_bound(sd: float, n: int, level: float = PILOT_SD_LEVEL, df: int | N
     return float(sd * math.sqrt(df / stats.chi2.ppf(1.0 - level, df)))
 
 
-def first_batch(planned: int) -> int:
-    """Seeds per screening point run first: half the plan (at least 2), the rest only if asked.
-
-    The plan comes from the pilot's few centre runs, whose sd bound is wide (1.73x the estimate
-    for 4 runs); the first batch's replicates pool into an sd with many more degrees of freedom,
-    from which :func:`topup` decides how many seeds the points really need.
-    """
-    return int(planned) if planned <= 2 else max(2, math.ceil(planned / 2))
-
-
 def pooled_point_sd(point_means: Sequence[tuple[float, float, int]]) -> tuple[float, int]:
     """(sd, df) pooled over design points from their (mean, sd, n): ``sum((n_i - 1) s_i^2) / sum(n_i - 1)``."""
     rows = [(sd, n) for _, sd, n in point_means if n > 1 and math.isfinite(sd)]
@@ -171,7 +162,7 @@ def pooled_point_sd(point_means: Sequence[tuple[float, float, int]]) -> tuple[fl
 
 
 def topup(sc, pooled_sd: float, df: int, current: int) -> tuple[int, str]:
-    """Seeds per screening point after the first batch, from the pooled sd of its replicates.
+    """Seeds per screening point after its planned seeds ran, from the pooled sd of its replicates.
 
     Parameters
     ----------
@@ -187,12 +178,12 @@ def topup(sc, pooled_sd: float, df: int, current: int) -> tuple[int, str]:
     -------
     (int, str)
         The seeds per point the pooled sd asks for (at least 2, at most ``max_replicates``; the
-        screening tops its points up to it, later stages run it) and the rule in words.
+        screening tops its points up to it when that is more than they have) and the rule in words.
     """
     cal, tgt = sc.calibration, sc.target
     cap = cal.max_replicates or cal.replicates
     if not (df >= 2 and math.isfinite(pooled_sd) and pooled_sd > 0):
-        return current, f"no pooled seed sd (df {df}): the first batch's {current} seeds per point stand"
+        return current, f"no pooled seed sd (df {df}): the {current} seeds per point stand"
     effect, _ = relevant_effect_of(cal, tgt)
     bound = sd_upper_bound(pooled_sd, 0, df=df)
     rp = inference.replicates_for_power(effect, bound, cal.pb_runs, len(sc.factors), cal.alpha, POWER,

@@ -83,10 +83,6 @@ def test_the_pilot_sd_bound_covers_the_true_sd_at_its_level():
     assert np.mean(sds < 1.0) > 0.55
 
 
-def test_first_batch_is_half_the_plan_and_never_below_two():
-    assert [plan_mod.first_batch(r) for r in (1, 2, 3, 4, 5, 10)] == [1, 2, 2, 2, 3, 5]
-
-
 def test_pooled_point_sd_by_hand():
     # points with (sd, n): (1, 3), (2, 2), one single run (no df), one without any result
     sd, df = plan_mod.pooled_point_sd([(0.0, 1.0, 3), (0.0, 2.0, 2), (5.0, math.nan, 1), (math.nan, math.nan, 0)])
@@ -105,5 +101,5 @@ def test_topup_plans_from_the_pooled_sd_bound_with_its_df():
     assert r == max(2, want) and "27 df" in rule
     big, rule = plan_mod.topup(sc, 3.0, 27, 3)          # a large sd asks for more, up to the cap
     assert big == 10 and "capped by max_replicates = 10" in rule
-    same, rule = plan_mod.topup(sc, math.nan, 0, 3)     # no df: the first batch stands
+    same, rule = plan_mod.topup(sc, math.nan, 0, 3)     # no df: the seeds run stand
     assert same == 3 and "no pooled seed sd" in rule

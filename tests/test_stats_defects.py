@@ -191,25 +191,29 @@ def test_a_box_too_narrow_for_the_noise_is_widened_not_a_stop(counter, tmp_path)
     assert abs(fake_engine.true_response(rec["params_chosen"]) - 20.0) < 0.5
 
 
-def test_screening_seeds_follow_the_pooled_sd_not_only_the_pilot(counter, tmp_path):
-    """fake-plane at noise sd 1.0, noise set 4: the 4-run pilot's 80 % bound plans 8 seeds a point.
-    The old screening ran all 8 (96 two-level runs); now half run first, their pooled sd (39 df)
-    asks for fewer, so no more run, and the later stages use what the pooled sd asks for.  A rerun
-    of the same campaign starts no engine run (the decision is reproducible)."""
+def test_screening_seeds_are_topped_up_when_the_pooled_sd_asks_for_more(counter, tmp_path):
+    """fake-plane at noise sd 1.0, noise set 8: the 4-run pilot's bound plans 2 seeds a point, but
+    the screening's pooled sd (15 df) asks for 3.  The old screening ran 2 (4 + 24 runs); now every
+    two-level point gets a third seed (the one it would have had if 3 had been planned), the later
+    stages run 3, and a rerun of the campaign starts no engine run (the decision is reproducible)."""
     import dataclasses
 
-    sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 4.0})
+    from barleydem.identity import derive_seed
+
+    sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 8.0})
     sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, max_replicates=10))
     out = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
     out.write(tmp_path / "calibration.json")
     rec = json.loads((tmp_path / "calibration.json").read_text())
     top = rec["plan"]["topup"]
-    assert rec["plan"]["replicates"] == 8 and top["first_batch"] == 4
-    assert top["df"] == 12 * 3 + 3 and top["replicates"] < 8
-    assert rec["run_counts"]["01_pb"] == 4 + 12 * 4
-    assert rec["stages"]["pb"]["replicate_plan"]["replicates"] == 4
+    assert rec["plan"]["replicates"] == 2 and top["planned"] == 2 and top["df"] == 12 + 3 and top["replicates"] == 3
+    assert rec["run_counts"]["01_pb"] == 4 + 12 * 3
+    assert rec["stages"]["pb"]["replicate_plan"]["replicates"] == 3
+    pb = pd.read_csv(tmp_path / "camp" / "designs" / "01_pb.csv")
+    third = pb[pb["replicate"] == 2]
+    assert len(third) == 12 + 1 and all(s == derive_seed("01_pb", p, 2) for p, s in zip(third["point"], third["seed"]))
     later = [s for name, s in rec["stage_summaries"].items() if "_bbd" in name]
-    assert later and all(s["replicate_runs_ok"] % top["replicates"] == 0 for s in later)
+    assert later and all(s["replicate_runs_ok"] % 3 == 0 for s in later)
     calls = counter.read_text().count("\n")
     again = run_calibration(Campaign(tmp_path / "camp", sc, jobs=2))
     assert again.status == out.status and counter.read_text().count("\n") == calls
