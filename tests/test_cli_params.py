@@ -37,7 +37,7 @@ def test_scenario_listing_has_every_field_with_value_unit_range_and_doc():
         value = getattr(sc.params, f.name)
         assert r["value"] == (list(value) if isinstance(value, tuple) else value), f.name
         assert (r["unit"], r["lo"], r["hi"], r["doc"]) == (meta["unit"], meta["lo"], meta["hi"], meta["doc"])
-    assert rows["n_stems"]["value"] == 120 and rows["n_stems"]["default"] == 450
+    assert rows["n_stems"]["value"] == 180 and rows["n_stems"]["default"] == 450
     assert rows["friction_ss"]["factor"] == "x2" and rows["n_stems"]["factor"] is None
     assert d["factors"] == [{"id": f.id, "param": f.param, "low": f.low, "high": f.high, "label": f.label,
                              "unit": ""} for f in sc.factors]

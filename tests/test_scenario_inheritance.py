@@ -185,7 +185,7 @@ def test_campaign_freezes_a_based_scenario_fully_resolved(tmp_path):
     camp = Campaign(tmp_path / "c", sc)
     frozen = (tmp_path / "c" / "scenario.toml").read_text()
     data = tomllib.loads(frozen)
-    assert "base" not in data["scenario"] and data["params"]["n_stems"] == 120
+    assert "base" not in data["scenario"] and data["params"]["n_stems"] == 180
     assert data["params"]["tube_diameter_mm"] == 50.0  # from paper-rigid, written out
     assert "paper-rigid.toml" in frozen.splitlines()[3]   # the header names the chain
     again = scenario.load(str(tmp_path / "c" / "scenario.toml"))
