@@ -150,8 +150,7 @@ class Campaign:
         self.progress = progress
         self._execute = execute or runner.execute
         self.test = get_test(scenario.test)
-        shared = getattr(self.test, "seed_shared_across_points", None)
-        self._shared_seeds = bool(shared(scenario.params)) if shared else False
+        self._shared_seeds = bool(self.test.seed_shared_across_points(scenario.params))
         self.hash = scenario_hash(scenario)
         self.runs_dir = self.root / "runs"
         self.designs_dir = self.root / "designs"
@@ -373,14 +372,13 @@ class Campaign:
             As :meth:`run_stage`.
         """
         have: dict[int, int] = {}
+        first: dict[int, RunRecord] = {}
         for run in stage.records:
             have[run.point] = max(have.get(run.point, 0), run.replicate + 1)
-        def like(p):
-            return next(x for x in stage.records if x.point == p)
-
-        new = [RunRecord(stage.name, p, r, 0, derive_seed(stage.name, _key(like(p)), r, 0), "", dict(like(p).values),
-                         seed_key=like(p).seed_key)
-               for p in points for r in range(have.get(p, 0), int(upto))]
+            first.setdefault(run.point, run)
+        new = [RunRecord(stage.name, p, r, 0, derive_seed(stage.name, _key(first[p]), r, 0), "",
+                         dict(first[p].values), seed_key=first[p].seed_key)
+               for p in points for r in range(have[p], int(upto))]
         stage.replicates = max(stage.replicates, int(upto))
         return self._run_new(stage, new, label) if new else []
 

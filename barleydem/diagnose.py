@@ -293,6 +293,7 @@ class Diagnosis(RecordMixin):
     def build_surrogate(self) -> gap.Surrogate:
         """Anchor, Jacobian and fingerprint runs at every condition (shared by all diagnoses)."""
         C, p = len(self.conds), len(self.params)
+        steps = self._resolution_steps()
         pts = []
         for c in range(C):
             pts.append((self.u0, c, None, None, "anchor"))
@@ -303,10 +304,10 @@ class Diagnosis(RecordMixin):
             for e in self.effects:
                 for m in e.probe:
                     pts.append((self.u0, c, e, m, f"fingerprint {e.name}"))
-            for d in self._resolution_steps():
+            for d in steps:
                 pts.append((self.u0 + d, c, None, None, "resolution"))
         vals = self.evaluate(pts, "surrogate (anchor, Jacobian, fingerprints, resolution)")
-        per = 1 + p + sum(len(e.probe) for e in self.effects) + RESOLUTION_RUNS
+        per = 1 + p + sum(len(e.probe) for e in self.effects) + len(steps)
         y0 = self._combine([vals[c * per] for c in range(C)])
         J = np.zeros((len(self.rows), p))
         effects = {}
@@ -323,8 +324,9 @@ class Diagnosis(RecordMixin):
         if bad.any():
             raise DiagnosisError("the model gives no finite value for " + ", ".join(
                 self.rows[i].label for i in np.flatnonzero(bad)) + " at the scenario's parameters")
-        res = [self._combine([vals[c * per + k + q] for c in range(C)]) - y0 - J @ d
-               for q, d in enumerate(self._resolution_steps())]
+        k_res = per - len(steps)  # the resolution runs come last in each condition's block
+        res = [self._combine([vals[c * per + k_res + q] for c in range(C)]) - y0 - J @ d
+               for q, d in enumerate(steps)]
         self.var_res = resolution_variance(res, len(self.rows))
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
 

@@ -152,6 +152,18 @@ def sd_upper_bound(sd: float, n: int, level: float = PILOT_SD_LEVEL, df: int | N
     return float(sd * math.sqrt(df / stats.chi2.ppf(1.0 - level, df)))
 
 
+def _cap(cal) -> int:
+    """The most seeds a point gets: ``max_replicates``, else ``replicates``."""
+    return cal.max_replicates or cal.replicates
+
+
+def _power_plan(sc, effect: float, sd: float):
+    """:func:`barleydem.inference.replicates_for_power` for the scenario's screening design and cap."""
+    cal = sc.calibration
+    return inference.replicates_for_power(effect, sd, cal.pb_runs, len(sc.factors), cal.alpha, POWER,
+                                          cal.multiplicity, max_replicates=max(_cap(cal), 2))
+
+
 def pooled_point_sd(point_means: Sequence[tuple[float, float, int]]) -> tuple[float, int]:
     """(sd, df) pooled over design points from their (mean, sd, n): ``sum((n_i - 1) s_i^2) / sum(n_i - 1)``."""
     rows = [(sd, n) for _, sd, n in point_means if n > 1 and math.isfinite(sd)]
@@ -180,14 +192,12 @@ def topup(sc, pooled_sd: float, df: int, current: int) -> tuple[int, str]:
         The seeds per point the pooled sd asks for (at least 2, at most ``max_replicates``; the
         screening tops its points up to it when that is more than they have) and the rule in words.
     """
-    cal, tgt = sc.calibration, sc.target
-    cap = cal.max_replicates or cal.replicates
+    cap = _cap(sc.calibration)
     if not (df >= 2 and math.isfinite(pooled_sd) and pooled_sd > 0):
         return current, f"no pooled seed sd (df {df}): the {current} seeds per point stand"
-    effect, _ = relevant_effect_of(cal, tgt)
+    effect, _ = relevant_effect_of(sc.calibration, sc.target)
     bound = sd_upper_bound(pooled_sd, 0, df=df)
-    rp = inference.replicates_for_power(effect, bound, cal.pb_runs, len(sc.factors), cal.alpha, POWER,
-                                        cal.multiplicity, max_replicates=max(cap, 2))
+    rp = _power_plan(sc, effect, bound)
     r = max(2, min(int(rp.replicates), int(cap)))
     rule = (f"pooled seed sd {pooled_sd:.4g} ({df} df, {100 * PILOT_SD_LEVEL:.0f} % upper bound {bound:.4g}) "
             f"asks for {rp.replicates} seeds per point for power {POWER:g} at {effect:.4g}"
@@ -217,8 +227,7 @@ def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[
     CampaignPlan
     """
     cal, tgt = sc.calibration, sc.target
-    k = len(sc.factors)
-    cap = cal.max_replicates or cal.replicates
+    cap = _cap(cal)
     effect, effect_from = relevant_effect_of(cal, tgt)
     sd, det = _pilot_sd(pilot_values)
     if deterministic is not None:
@@ -241,8 +250,7 @@ def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[
                                  f"= {cap} seeds per point, power not planned"), "none"
         sd = math.nan
     else:
-        rp = inference.replicates_for_power(effect, sd, cal.pb_runs, k, cal.alpha, POWER, cal.multiplicity,
-                                            max_replicates=max(cap, 2))
+        rp = _power_plan(sc, effect, sd)
         r, power = rp.replicates, _plan_dict(rp)
         rule = rp.rule + (f" (capped by max_replicates = {cap}: the power reached is {rp.power:.2f})"
                           if rp.capped else "")
