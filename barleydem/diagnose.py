@@ -78,7 +78,14 @@ log = logging.getLogger(__name__)
 STEP = math.log(1.25)
 PRIOR_SD = 1.0
 MISS_TOL = 0.5
-MAX_CORRECTIONS = 3
+MAX_CORRECTIONS = 4
+#: after a secant correction that still misses, measure the slopes anew at the best verified run
+#: (one step per parameter and magnitude) and bound the next step by a trust region: the secant
+#: update learns one direction per run, and the bow's fingerprint changes with the parameters in
+#: all of them (the bow twin's verifications missed by 2-7 sigma after three secant steps)
+RELINEARISE = True
+#: the magnitude step of those slopes, in units of the effect's widest probe offset
+RELIN_M_STEP = 0.5
 #: the deterministic model's resolution: runs per condition at the anchor, each parameter moved by
 #: +-RESOLUTION_STEP (log) in a full two-level pattern; an observable's jump beyond the Jacobian's
 #: prediction there is how far the model itself resolves it (discrete bond breaks make the peak's
@@ -374,6 +381,7 @@ class Diagnosis(RecordMixin):
         dirs: dict[int, Any] = {}
         real = prev[2]
         tried: list[tuple] = []  # every verified point: (u, m, real values, surrogate miss)
+        radius, relinearised = 1.0, set()  # trust region (in STEP and magnitude-scale units)
         while True:
             pred = sc.predict(u, name, m) if effect else sc.predict(u)
             got = self._combine(self.evaluate([(u, c, effect, m, f"verify {label}") for c in self.cal],
@@ -407,6 +415,29 @@ class Diagnosis(RecordMixin):
                                     "why": "the verified run nearest the calibration data"})
                 break
             corrections += 1
+            if SECANT and RELINEARISE and corrections > 1:
+                # the secant step missed as well: slopes measured at the best verified run so far,
+                # and a step from it bounded by a trust region that halves after a step that did
+                # not improve on that run
+                k = best_verified([t[2] for t in tried], y, s)
+                ub, mb, rb, _ = tried[k]
+                if k != len(tried) - 1:
+                    radius *= 0.5
+                if k not in relinearised:
+                    sc = self._relinearised(sc, effect, ub, mb, rb, label)
+                    relinearised.add(k)
+                lo_u = np.maximum(self.bounds[0], ub - radius * STEP)
+                hi_u = np.minimum(self.bounds[1], ub + radius * STEP)
+                mb_tr = m_bounds
+                if effect is not None and effect.kind != "binary":
+                    ms = self._m_scale(effect)
+                    mb_tr = (max(m_bounds[0], mb - radius * ms), min(m_bounds[1], mb + radius * ms))
+                history[-1].update({"next": "slopes measured here" if k == len(tried) - 1 else
+                                    f"back to verified run {k}", "trust_radius": radius})
+                f = gap.fit(sc, y, s, effect=name, m_bounds=mb_tr, prior_sd=PRIOR_SD, u_bounds=(lo_u, hi_u),
+                            m_start=mb)
+                u, m = f.u, (f.m if effect is not None else None)
+                continue
             if SECANT:
                 sc = sc.secant_updated(prev[0], prev[2], u, real, name, prev[1], m, u_scale=STEP,
                                        m_scale=self._m_scale(effect))
@@ -425,6 +456,44 @@ class Diagnosis(RecordMixin):
         cov = self._param_cov(sur, ci, s, effect, m)
         return {"fit": f, "f": f_all, "miss": miss, "history": history, "cov": cov, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
+
+    def _relinearised(self, sc: gap.Surrogate, effect: fx.Effect | None, u, m, real, label: str) -> gap.Surrogate:
+        """The calibration surrogate with its slopes measured at ``(u, m)``, passing through the run there.
+
+        One forward step per parameter (:data:`STEP`, backward at an upper bound) and, for a
+        continuous effect, one magnitude step of :data:`RELIN_M_STEP` times its scale; a step
+        whose run failed keeps the old slope.  The effect's curvature ``b`` is kept, so its
+        linear coefficient is set from the measured slope at ``m``.
+        """
+        ci, name = self.cal_idx, (effect.name if effect else None)
+        u = np.asarray(u, float)
+        pts = []
+        for j in range(len(self.params)):
+            uj = u.copy()
+            uj[j] += STEP if u[j] + STEP <= self.bounds[1][j] else -STEP
+            pts.append((uj, m))
+        dm = 0.0
+        if effect is not None and effect.kind != "binary":
+            lo, hi = self._m_bounds(effect)
+            dm = RELIN_M_STEP * self._m_scale(effect)
+            dm = dm if m + dm <= hi else -dm
+            pts.append((u, m + dm))
+        nc = len(self.cal)
+        vals = self.evaluate([(uu, c, effect, mm, f"slopes {label}") for uu, mm in pts for c in self.cal],
+                             f"slopes {label}", allow_fail=True)
+        J = sc.J.copy()
+        effects = dict(sc.effects)
+        for k, (uu, mm) in enumerate(pts):
+            d = self._combine(vals[k * nc:(k + 1) * nc])[ci] - real
+            if k < len(self.params):
+                slope = d / (uu[k] - u[k])
+                J[:, k] = np.where(np.isfinite(slope), slope, J[:, k])
+            else:
+                e = sc.effects[name]
+                # forward difference of a quadratic: a + b (2 (m - m0) + dm)
+                a = d / dm - e.b * (2.0 * (m - e.m0) + dm)
+                effects[name] = gap.EffectModel(np.where(np.isfinite(a), a, e.a), e.b, e.m0, e.binary)
+        return gap.Surrogate(sc.y0, sc.u0, J, effects).reanchored(u, real, name, m)
 
     def _m_scale(self, e: fx.Effect | None) -> float:
         """Typical magnitude step of an effect (its widest probe), the metric of the secant update."""

@@ -25,6 +25,7 @@ class RecordMixin:
             MAX_CORRECTIONS,
             MISS_TOL,
             PRIOR_SD,
+            RELINEARISE,
             SECANT,
             STEP,
         )
@@ -96,7 +97,8 @@ class RecordMixin:
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
                            "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
                            "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL,
-                           "max_corrections": MAX_CORRECTIONS, "secant_update": SECANT},
+                           "max_corrections": MAX_CORRECTIONS, "secant_update": SECANT,
+                           "relinearise": RELINEARISE},
             "failed_runs": self.failures,
             "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
         }

@@ -125,6 +125,8 @@ def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, m
         return gap.Surrogate(new.y0, new.u0, 0.2 * new.J, new.effects)
 
     monkeypatch.setattr(gap.Surrogate, "secant_updated", too_flat)
+    monkeypatch.setattr(diagnose, "RELINEARISE", False)  # the slopes measured anew would rescue it
+    monkeypatch.setattr(diagnose, "MAX_CORRECTIONS", 3)  # a fourth secant step happens to land
     c = bow_twin(sc, tmp_path, monkeypatch)
     hist = c["verification"]
     verified = [h for h in hist if h.get("max_miss_sigma") is not None]
@@ -133,3 +135,27 @@ def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, m
     assert chosen, hist
     k = chosen[-1]["chosen"]
     assert k < len(verified) - 1 and chosen[-1]["u"] == verified[k]["u"]
+
+
+def test_slopes_measured_anew_rescue_corrections_whose_secant_slopes_are_wrong(sc, tmp_path, monkeypatch):
+    # the same sabotaged secant update (slopes 5x too small): without new slopes the corrections
+    # overshoot and run out several sigma off; with the slopes measured at the best verified run
+    # and a trust-region step the bow converges to the twin's magnitude
+    real_update = gap.Surrogate.secant_updated
+
+    def too_flat(self, *a, **k):
+        new = real_update(self, *a, **k)
+        return gap.Surrogate(new.y0, new.u0, 0.2 * new.J, new.effects)
+
+    monkeypatch.setattr(gap.Surrogate, "secant_updated", too_flat)
+    monkeypatch.setattr(diagnose, "RELINEARISE", False)
+    old = bow_twin(sc, tmp_path / "old", monkeypatch)
+    old_best = min(h["max_miss_sigma"] for h in old["verification"] if h.get("max_miss_sigma") is not None)
+    assert old_best > diagnose.MISS_TOL
+    monkeypatch.setattr(diagnose, "RELINEARISE", True)
+    c = bow_twin(sc, tmp_path / "new", monkeypatch)
+    hist = [h for h in c["verification"] if h.get("max_miss_sigma") is not None]
+    assert hist[-1]["max_miss_sigma"] <= diagnose.MISS_TOL, hist
+    assert any(h.get("next") == "slopes measured here" for h in hist)
+    assert all(h["trust_radius"] <= 1.0 for h in hist if "trust_radius" in h)
+    assert c["fitted_value"] == pytest.approx(-2.5, rel=0.08)
