@@ -60,7 +60,7 @@ calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, 20+ short 
 	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
-	    --min-runs 16 --expect no_significant_effect --expect calibrated
+	    --min-runs 16 --expect no_significant_effect --expect calibrated --blocks
 
 calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~24 runs of a few seconds; must calibrate
 	rm -rf campaigns/tiny-calibrate-flexible

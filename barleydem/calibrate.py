@@ -269,14 +269,23 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     record.replicates = stage.replicates
     z, y = stage.long()
     fit = surface.fit_coded(z, y, fids, model="linear", response=tgt.response, box=box)
-    d = screen(fit, fids, cal.alpha, cal.multiplicity)
+    # a shared packing is a block: the effects are tested within packings (inference.blocks)
+    blocked = (inference.blocked_first_order(z, y, stage.seeds(), fids)
+               if camp.shared_specimens and not plan.deterministic else None)
+    d = screen(fit, fids, cal.alpha, cal.multiplicity, blocked=blocked)
     record.screening = Screening(
         stage.name, f"Plackett-Burman, {D.shape[0]} runs x {len(fids)} factors, {stage.replicates} seeds per run, "
                     f"{cal.pb_centers} centre runs", {f: d.effects[f] for f in fids}, d.p, d.seed_sd,
-        "pure error (seed-to-seed scatter)" if d.pure_error else
+        ("seed-to-seed scatter within a shared packing: the packings are blocks" if blocked is not None else
+         "pure error (seed-to-seed scatter)") if d.pure_error else
         "residual sd: no seed replicates, so this is model misfit plus any seed noise",
         d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
     record.screening.extra = screening_extra(d, plan, z, y, cal.alpha, note)
+    if blocked is not None:
+        record.screening.extra["blocks"] = blocked.to_dict()
+        note(f"screening: the {blocked.n_blocks} shared packings are blocks: seed sd within a packing "
+             f"{blocked.sd_within:.4g} ({blocked.df_within} df) against {blocked.sd_unblocked:.4g} "
+             f"({blocked.df_unblocked} df) unblocked; packing-to-packing sd {blocked.sd_between:.4g}")
     if "topup" in record.plan:
         record.screening.extra["replicate_plan"].update(replicates=stage.replicates, topup=record.plan["topup"])
     record.significant, record.fixed = d.significant, _fixed_values(sc, d.significant)

@@ -150,7 +150,7 @@ class Campaign:
         self.progress = progress
         self._execute = execute or runner.execute
         self.test = get_test(scenario.test)
-        self._shared_seeds = bool(self.test.seed_shared_across_points(scenario.params))
+        self.shared_specimens = bool(self.test.seed_shared_across_points(scenario.params))
         self.hash = scenario_hash(scenario)
         self.runs_dir = self.root / "runs"
         self.designs_dir = self.root / "designs"
@@ -344,7 +344,7 @@ class Campaign:
         the first), so replicate ``r`` of all distinct points shares one specimen while repeated
         points (response-surface centres) still get seeds of their own.
         """
-        if not self._shared_seeds:
+        if not self.shared_specimens:
             return [first + p for p in range(len(points))]
         seen: list[dict] = [dict(r.values) for r in stage.records if r.replicate == 0]
         keys = []

@@ -104,21 +104,31 @@ class ScreenDecision:
                 "p_adjusted": dict(self.p_adjusted), "controlled": self.controlled}
 
 
-def screen(fit, factors: list[str], alpha: float, method: str = "holm", power: float = 0.8) -> ScreenDecision:
+def screen(fit, factors: list[str], alpha: float, method: str = "holm", power: float = 0.8,
+           blocked=None) -> ScreenDecision:
     """Significant factors of a first-order fit, with the error rate over the factors controlled.
 
     :func:`barleydem.inference.screening_decisions` (Holm by default, ``fdr_bh`` or ``none``)
     on the main effects' p-values; the noise threshold is the effect found with ``power``.
+    With ``blocked`` (:func:`barleydem.inference.blocked_first_order`: the shared packing as a
+    block) the p-values, the sd and the threshold are those within a packing; the effects are
+    the fit's (complete blocks leave them unchanged).
     """
-    p = {f: float(fit.anova.loc[f, "p"]) for f in factors}
     effects = fit.effects or {f: 2.0 * fit.coef_coded[f] for f in factors}
-    has_pe = math.isfinite(fit.pure_error_sd)
+    a_test = inference.planning_alpha(alpha, len(factors), method)
+    if blocked is not None:
+        p = {f: float(blocked.p[f]) for f in factors}
+        has_pe, sd = True, blocked.sd_within
+        threshold = inference.detectable_effect_at_power(sd, blocked.n_two_level, blocked.df_within, a_test, power)
+    else:
+        p = {f: float(fit.anova.loc[f, "p"]) for f in factors}
+        has_pe = math.isfinite(fit.pure_error_sd)
+        sd = fit.pure_error_sd if has_pe else fit.std_dev
+        threshold = detectable_effect(fit, a_test, power)
     finite = {f: v for f, v in p.items() if math.isfinite(v)}
     dec = inference.screening_decisions(finite, alpha, method) if finite else None
-    a_test = inference.planning_alpha(alpha, len(factors), method)
     return ScreenDecision([f for f in factors if dec is not None and f in dec.significant], p, effects,
-                          detectable_effect(fit, a_test, power), fit.pure_error_sd if has_pe else fit.std_dev,
-                          has_pe, method, dict(dec.p_adjusted) if dec else {}, a_test,
+                          threshold, sd, has_pe, method, dict(dec.p_adjusted) if dec else {}, a_test,
                           dec.controlled if dec else "no p-values: the screening fit has no residual")
 
 

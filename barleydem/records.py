@@ -98,6 +98,10 @@ class StageResult:
         z = np.array([self.coded[r.point] for r in rows]) if rows else np.empty((0, len(self.factors)))
         return z, np.array([r.response for r in rows], dtype=float)
 
+    def seeds(self) -> list[int]:
+        """The seed of every finished replicate, in the order of :meth:`long` (a shared specimen's block)."""
+        return [r.seed for r in self.ok()]
+
     def point_means(self) -> list[tuple[float, float, int]]:
         """Per design point: (mean, sd, n) of the finished replicates (NaN when none)."""
         out = []

@@ -4,13 +4,14 @@ Used by the make targets ``calibrate-tiny-rigid`` / ``calibrate-tiny-flexible`` 
 CI) after ``barleydem calibrate``::
 
     python scripts/check_campaign.py CAMPAIGN --expect calibrated [--expect STATUS ...]
-        [--min-runs N] [--engine liggghts|lammps] [--exit-code RC]
+        [--min-runs N] [--engine liggghts|lammps] [--exit-code RC] [--blocks]
 
 It reads ``CAMPAIGN/calibration.json`` and fails (exit status 1, one line per problem)
 when the status is not one of the expected ones, or when the record is not internally
 consistent: an empty message, a stage with no runs, a total that is not the sum of the
 stages, a calibrated record without its verification, an exit status that does not match
-the status (0 calibrated, 3 stopped), runs made by another engine than the one named.
+the status (0 calibrated, 3 stopped), runs made by another engine than the one named, and
+(``--blocks``) a screening on shared packings without its block term.
 """
 from __future__ import annotations
 
@@ -91,6 +92,18 @@ def _check_calibrated(rec: Mapping[str, Any], counts: Mapping[str, Any]) -> list
     return problems
 
 
+def check_blocks(rec: Mapping[str, Any]) -> list[str]:
+    """Problems if the screening did not test its effects within shared packings (``stages.pb.blocks``)."""
+    b = (rec.get("stages") or {}).get("pb", {}).get("blocks")
+    if not isinstance(b, Mapping):
+        return ["the screening has no block term although its packings are shared (stages.pb.blocks missing)"]
+    sd, df, n = b.get("sd_within"), b.get("df_within"), b.get("n_blocks")
+    if not (isinstance(n, int) and n >= 2 and isinstance(df, int) and df >= 1
+            and isinstance(sd, (int, float)) and math.isfinite(sd) and sd > 0):
+        return [f"the screening's block term is not usable: {n!r} packings, sd within {sd!r} on {df!r} df"]
+    return []
+
+
 def check_engine(campaign: Path, engine: str) -> list[str]:
     """Problems if the campaign's runs were not made by ``engine`` (from each run's result.json)."""
     results = sorted((campaign / "runs").glob("*/result.json"))
@@ -110,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--min-runs", type=int, default=1, help="least number of runs in total (default 1)")
     ap.add_argument("--engine", help="every run must have been made by this engine (liggghts, lammps)")
     ap.add_argument("--exit-code", type=int, help="exit status of `barleydem calibrate`, checked against the status")
+    ap.add_argument("--blocks", action="store_true",
+                    help="the screening must test its effects within shared packings (stages.pb.blocks)")
     args = ap.parse_args(argv)
     path = args.campaign / "calibration.json"
     try:
@@ -123,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     problems = check_record(rec, set(args.expect), args.min_runs, args.exit_code)
     if args.engine:
         problems += check_engine(args.campaign, args.engine)
+    if args.blocks:
+        problems += check_blocks(rec)
     counts = rec.get("run_counts") or {}
     print(f"{path}: status {rec.get('status')} | {rec.get('message')}")
     print(f"runs per stage: {counts} (total {rec.get('runs_total')}); wall {rec.get('wall_s')} s; "

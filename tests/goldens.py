@@ -60,6 +60,52 @@ ANALYZE: dict[str, list[str]] = {
 }
 
 
+#: numbers in a golden text agree when within this relative (or, near zero, absolute) tolerance,
+#: or within one unit of the last digit printed: the same code on another CPU or BLAS build
+#: differs in the last digits of least-squares sums (1e-14 relative), an optimiser's stopping
+#: point carries that to ~1e-9, and a number printed to 6 digits can round the other way
+REL_TOL, ABS_TOL = 1e-6, 1e-9
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+#: run ids and other 16-hex-digit hashes of a run's exact parameters (they follow the last digits)
+_HASH = re.compile(r"(?<![\w.])(?=[0-9]*[a-f])[0-9a-f]{16}(?![\w.])")
+
+
+def _tokens(text: str) -> tuple[list[str], list[str]]:
+    masked = _HASH.sub("<hash>", text)
+    return _NUMBER.split(masked), _NUMBER.findall(masked)
+
+
+def _last_digit(tok: str) -> float:
+    """One unit of the last digit of a printed decimal (``0.619385`` -> 1e-6, ``2.5e-05`` -> 1e-6; 0 for an integer)."""
+    mant, _, exp = tok.lower().partition("e")
+    if "." not in mant and not exp:
+        return 0.0  # an integer (a count, a seed) compares exactly
+    decimals = len(mant.split(".")[1]) if "." in mant else 0
+    return 10.0 ** (-decimals + (int(exp) if exp else 0))
+
+
+def difference(text: str, want: str) -> str | None:
+    """None when ``text`` equals ``want`` but for numbers within the tolerance above and run
+    hashes; else where they first differ."""
+    if text == want:
+        return None
+    (ws, wn), (gs, gn) = _tokens(want), _tokens(text)
+    if ws != gs or len(wn) != len(gn):
+        k = next((i for i, (a, b) in enumerate(zip(ws, gs)) if a != b), min(len(ws), len(gs)))
+        return (f"text differs near {ws[k][:80]!r} (golden) / {gs[k][:80]!r} (fresh)"
+                if k < min(len(ws), len(gs)) else "a different number of fields")
+    for i, (ta, tb) in enumerate(zip(wn, gn)):
+        if _last_digit(ta) == 0.0 and _last_digit(tb) == 0.0:
+            if ta != tb:
+                return f"integer {i} differs: {ta} (golden) / {tb} (fresh), after {ws[i][-60:]!r}"
+            continue
+        a, b = float(ta), float(tb)
+        tol = max(REL_TOL * max(abs(a), abs(b)), ABS_TOL, 1.01 * max(_last_digit(ta), _last_digit(tb)))
+        if not abs(a - b) <= tol:
+            return f"number {i} differs: {ta} (golden) / {tb} (fresh), after {ws[i][-60:]!r}"
+    return None
+
+
 def fake_variant(folder: Path, name: str, params: str = "", target: float | None = None,
                  calibration: str = "") -> Path:
     """A copy of fake-plane named ``name`` in ``folder``: given ``[params]`` / ``[calibration]`` lines

@@ -115,3 +115,16 @@ def test_a_stop_is_accepted_when_expected():
     assert check_campaign.check_record(rec, {"no_significant_effect", "calibrated"}, 16, exit_code=3) == []
     assert check_campaign.check_record(rec, {"no_significant_effect"}, 16, exit_code=0) == [
         "barleydem calibrate exited with 0, but status 'no_significant_effect' means 3"]
+
+
+def test_blocks_are_required_when_asked(calibrated):
+    rec = json.loads((calibrated / "calibration.json").read_text())
+    # the fake campaign does not share packings: its screening has no block term
+    assert check_campaign.check_blocks(rec) and "block term" in check_campaign.check_blocks(rec)[0]
+    ok = copy.deepcopy(rec)
+    ok["stages"]["pb"]["blocks"] = {"n_blocks": 4, "df_within": 33, "sd_within": 2.1}
+    assert check_campaign.check_blocks(ok) == []
+    ok["stages"]["pb"]["blocks"]["sd_within"] = float("nan")
+    assert "not usable" in check_campaign.check_blocks(ok)[0]
+    r = script(calibrated, "--expect", "calibrated", "--blocks")
+    assert r.returncode == 1 and "block term" in r.stdout + r.stderr

@@ -2,7 +2,8 @@
 
 The golden files under tests/golden/ were written by ``python tests/golden/regenerate.py``
 (see ``tests/goldens.py`` for what is normalised); a deliberate change of behaviour
-regenerates them in the same commit.
+regenerates them in the same commit.  Numbers agree within ``goldens.REL_TOL`` (last-digit
+differences between CPUs and BLAS builds are not behaviour); text, counts and decisions exactly.
 """
 from __future__ import annotations
 
@@ -16,14 +17,16 @@ def test_fake_campaign_matches_golden(name, counter, tmp_path):
     fresh = goldens.run_campaign(name, tmp_path)
     for fname, text in fresh.items():
         want = (goldens.GOLDEN / "campaigns" / name / fname).read_text()
-        assert text == want, f"{name}/{fname} differs from the golden copy"
+        diff = goldens.difference(text, want)
+        assert diff is None, f"{name}/{fname} differs from the golden copy: {diff}"
 
 
 @pytest.mark.parametrize("as_json", [False, True], ids=["text", "json"])
 @pytest.mark.parametrize("name", list(goldens.ANALYZE))
 def test_analyze_matches_golden(name, as_json):
     want = (goldens.GOLDEN / "analyze" / f"{name}.{'json' if as_json else 'txt'}").read_text()
-    assert goldens.run_analyze(name, as_json) == want
+    diff = goldens.difference(goldens.run_analyze(name, as_json), want)
+    assert diff is None, diff
 
 
 def test_every_golden_file_exists():
@@ -75,3 +78,13 @@ def test_report_command_names_a_missing_stage_design(counter, tmp_path):
     (tmp_path / "camp" / "designs" / "01_pb.csv").unlink()
     r = CliRunner().invoke(main, ["report", str(tmp_path / "camp")])
     assert r.exit_code == 2 and "the design of stage 01_pb is missing" in r.output
+
+
+def test_the_golden_comparison_tolerates_last_digits_only():
+    want = '{"f": 64.37283393216923, "id": "059cf76bbb5e84d4", "runs": 52, "status": "calibrated"}'
+    assert goldens.difference(want.replace("3216923", "321694").replace("059cf76bbb5e84d4", "89f264362198174a"),
+                              want) is None
+    assert goldens.difference(want.replace("64.37", "64.38"), want) is not None      # a real change
+    assert goldens.difference(want.replace("52", "53"), want) is not None            # a count
+    assert goldens.difference(want.replace("52", "52000001"), want) is not None      # exactly, however large
+    assert goldens.difference(want.replace("calibrated", "stopped"), want) is not None  # a decision

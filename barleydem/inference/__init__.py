@@ -5,6 +5,7 @@ Submodules, each built on statsmodels / scipy rather than hand-written formulas:
 * :mod:`.power` - replicate planning for a stated power, detectable effect at a power;
 * :mod:`.screening` - Holm / Benjamini-Hochberg screening decisions, post-selection flags,
   curvature test with centre runs, pure error from the cell-means model;
+* :mod:`.blocks` - the shared packing as a block of the screening fit;
 * :mod:`.assumptions` - deterministic responses (identical replicates) and the equal-variance
   check with HC3 / WLS errors;
 * :mod:`.anova` - the ANOVA of :func:`barleydem.surface.fit_coded` from statsmodels' results;
@@ -19,6 +20,7 @@ from .answer import (BootstrapAnswer, InverseRegion, bootstrap_answer, closest_s
                      inverse_prediction_region, plot_region, response_interval)
 from .assumptions import (ReplicateStructure, VarianceCheck, coefficient_table, collapse_replicates,
                           replicate_structure, variance_check)
+from .blocks import BlockedFit, blocked_first_order
 from .path import BoundedPath, bounded_steepest_path
 from .power import (ReplicatePlan, detectable_effect_at_power, detectable_effect_from_fit, effect_power,
                     planning_alpha, relevant_effect, replicates_for_power)
@@ -33,6 +35,7 @@ __all__ = [
     "ReplicateStructure", "VarianceCheck", "coefficient_table", "collapse_replicates", "replicate_structure",
     "variance_check",
     "BoundedPath", "bounded_steepest_path",
+    "BlockedFit", "blocked_first_order",
     "ReplicatePlan", "detectable_effect_at_power", "detectable_effect_from_fit", "effect_power",
     "planning_alpha", "relevant_effect", "replicates_for_power",
     "MULTIPLICITY", "CurvatureTest", "ScreeningDecision", "curvature_test", "pure_error",
