@@ -640,13 +640,21 @@ class Diagnosis(RecordMixin):
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
                         "held_out_rows_compared": len(both),
                         "shrinkage_interval": self._interval(sur, base, res, e, sig0)})
+            if out["shrinkage_interval"] is None and any(h.get("failed") for h in base["history"] + res["history"]):
+                out["shrinkage_interval_note"] = (
+                    "no interval: a verification run of the " + ("baseline" if any(h.get("failed") for h in
+                    base["history"]) else e.name) + " failed at a calibration condition, and the bootstrap's "
+                    "linear surrogates cannot know where the model stops running")
         return out
 
     def _interval(self, sur, base, res, e, sig0):
         """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs."""
         ci, hi = self.cal_idx, self.held_idx
         hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
-        if not len(hi):
+        if not len(hi) or any(h.get("failed") for h in base["history"] + res["history"]):
+            # a calibration that was held back by failed runs: refitting its surrogate to resampled
+            # data would move it where the model does not run, and the interval would not hold
+            # the shrinkage measured on the real runs (the solid twin: 0.27 with [-4.25, -0.04])
             return None
         m = res["m"] if res["m"] is not None else 1.0
         # each model's own calibration surrogate: re-anchored at its last real run, with its secant-updated slopes

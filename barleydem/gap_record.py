@@ -93,6 +93,7 @@ class RecordMixin:
             "fitted_value": winner["fitted_value"] if winner else None,
             "shrinkage": winner["shrinkage"] if winner else None,
             "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
+            "shrinkage_interval_note": winner.get("shrinkage_interval_note") if winner else None,
             "verdict": self.verdict(cause, ranked, where),
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
                            "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,

@@ -165,7 +165,7 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
           "|---|---|---|---|---|---|---|---|---|"]
     for c in rec["candidates"]:
         iv = c.get("shrinkage_interval")
-        ivs = f" [{_fmt(iv[0], '.2f')}, {_fmt(iv[1], '.2f')}]" if iv else ""
+        ivs = f" [{_fmt(iv[0], '.2f')}, {_fmt(iv[1], '.2f')}]" if iv else (" (no interval)" if c.get("shrinkage_interval_note") else "")
         L.append(f"| {c['rank']} | {c['effect']} | {'yes' if c['identifiable'] else 'no'} ({_fmt(c['r'], '.3f')}) "
                  f"| {_fmt(c['fitted_value'])} | {_fmt(c['delta_bic'], '.1f')} | {_fmt(c['lr_p'], '.2g')} "
                  f"| {_fmt(c['gap_before'], '.2f')} | {_fmt(c['gap_after'], '.2f')} | {_fmt(c['shrinkage'], '.2f')}{ivs} |")

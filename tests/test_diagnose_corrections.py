@@ -107,6 +107,11 @@ def test_a_failed_calibration_run_is_data_not_a_crash(sc, tmp_path):
     # a baseline held below the loads it cannot run: the calibration gap is flagged, not hidden
     assert any(w.endswith("@span_mm=22") and w.startswith("peak_load_N") for w in g["where"])
     assert "solid_core" in g["not_identifiable"]  # absorbed in this stand-in
+    # an interval whose bootstrap would refit the baseline where the model does not run is not given
+    assert any(c["shrinkage"] is not None for c in g["candidates"])
+    for c in g["candidates"]:
+        if c["shrinkage"] is not None:
+            assert c["shrinkage_interval"] is None and "failed" in c["shrinkage_interval_note"]
 
 
 def test_best_verified_is_the_least_chi_square_run():
