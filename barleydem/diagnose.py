@@ -422,7 +422,13 @@ class Diagnosis(RecordMixin):
                 k = best_verified([t[2] for t in tried], y, s)
                 ub, mb, rb, _ = tried[k]
                 if k != len(tried) - 1:
-                    radius *= 0.5
+                    # the last step did not improve: the next one is at most half as long (a radius
+                    # halved from one that the step did not fill would return the same point)
+                    last_u, last_m = np.asarray(tried[-1][0]), tried[-1][1]
+                    length = float(np.max(np.abs(last_u - ub))) / STEP
+                    if effect is not None and effect.kind != "binary":
+                        length = max(length, abs(last_m - mb) / self._m_scale(effect))
+                    radius = 0.5 * min(radius, length)
                 if k not in relinearised:
                     sc = self._relinearised(sc, effect, ub, mb, rb, label)
                     relinearised.add(k)

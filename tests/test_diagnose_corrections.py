@@ -163,4 +163,7 @@ def test_slopes_measured_anew_rescue_corrections_whose_secant_slopes_are_wrong(s
     assert hist[-1]["max_miss_sigma"] <= diagnose.MISS_TOL, hist
     assert any(h.get("next") == "slopes measured here" for h in hist)
     assert all(h["trust_radius"] <= 1.0 for h in hist if "trust_radius" in h)
+    # no correction verifies a point twice (a halved radius the rejected step did not fill would)
+    pts = [tuple(np.round(h["u"], 12)) + (round(h["m"], 12),) for h in hist]
+    assert len(set(pts)) == len(pts), hist
     assert c["fitted_value"] == pytest.approx(-2.5, rel=0.08)
