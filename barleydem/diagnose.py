@@ -421,23 +421,22 @@ class Diagnosis(RecordMixin):
                 # not improve on that run
                 k = best_verified([t[2] for t in tried], y, s)
                 ub, mb, rb, _ = tried[k]
+                free_m = effect is not None and effect.kind != "binary"
+                ms = self._m_scale(effect)
                 if k != len(tried) - 1:
                     # the last step did not improve: the next one is at most half as long (a radius
                     # halved from one that the step did not fill would return the same point)
                     last_u, last_m = np.asarray(tried[-1][0]), tried[-1][1]
                     length = float(np.max(np.abs(last_u - ub))) / STEP
-                    if effect is not None and effect.kind != "binary":
-                        length = max(length, abs(last_m - mb) / self._m_scale(effect))
+                    if free_m:
+                        length = max(length, abs(last_m - mb) / ms)
                     radius = 0.5 * min(radius, length)
                 if k not in relinearised:
                     sc = self._relinearised(sc, effect, ub, mb, rb, label)
                     relinearised.add(k)
                 lo_u = np.maximum(self.bounds[0], ub - radius * STEP)
                 hi_u = np.minimum(self.bounds[1], ub + radius * STEP)
-                mb_tr = m_bounds
-                if effect is not None and effect.kind != "binary":
-                    ms = self._m_scale(effect)
-                    mb_tr = (max(m_bounds[0], mb - radius * ms), min(m_bounds[1], mb + radius * ms))
+                mb_tr = (max(m_bounds[0], mb - radius * ms), min(m_bounds[1], mb + radius * ms)) if free_m else m_bounds
                 history[-1].update({"next": "slopes measured here" if k == len(tried) - 1 else
                                     f"back to verified run {k}", "trust_radius": radius})
                 f = gap.fit(sc, y, s, effect=name, m_bounds=mb_tr, prior_sd=PRIOR_SD, u_bounds=(lo_u, hi_u),
@@ -480,9 +479,8 @@ class Diagnosis(RecordMixin):
             pts.append((uj, m))
         dm = 0.0
         if effect is not None and effect.kind != "binary":
-            lo, hi = self._m_bounds(effect)
             dm = RELIN_M_STEP * self._m_scale(effect)
-            dm = dm if m + dm <= hi else -dm
+            dm = dm if m + dm <= self._m_bounds(effect)[1] else -dm
             pts.append((u, m + dm))
         nc = len(self.cal)
         vals = self.evaluate([(uu, c, effect, mm, f"slopes {label}") for uu, mm in pts for c in self.cal],
@@ -644,23 +642,25 @@ class Diagnosis(RecordMixin):
             gb, ga = gap.gap(z0[both]), gap.gap(za[both])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
-                        "held_out_rows_compared": len(both),
-                        "shrinkage_interval": self._interval(sur, base, res, e, sig0)})
-            if out["shrinkage_interval"] is None and any(h.get("failed") for h in base["history"] + res["history"]):
+                        "held_out_rows_compared": len(both)})
+            # a calibration held back by failed runs gets no interval: refitting its surrogate to
+            # resampled data would move it where the model does not run, and the interval would not
+            # hold the shrinkage measured on the real runs (the solid twin: 0.27 with [-4.25, -0.04])
+            held_back = [who for who, r in (("baseline", base), (e.name, res))
+                         if any(h.get("failed") for h in r["history"])]
+            if held_back:
                 out["shrinkage_interval_note"] = (
-                    "no interval: a verification run of the " + ("baseline" if any(h.get("failed") for h in
-                    base["history"]) else e.name) + " failed at a calibration condition, and the bootstrap's "
-                    "linear surrogates cannot know where the model stops running")
+                    f"no interval: a verification run of the {held_back[0]} failed at a calibration "
+                    f"condition, and the bootstrap's linear surrogates cannot know where the model stops running")
+            else:
+                out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0)
         return out
 
     def _interval(self, sur, base, res, e, sig0):
         """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs."""
         ci, hi = self.cal_idx, self.held_idx
         hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
-        if not len(hi) or any(h.get("failed") for h in base["history"] + res["history"]):
-            # a calibration that was held back by failed runs: refitting its surrogate to resampled
-            # data would move it where the model does not run, and the interval would not hold
-            # the shrinkage measured on the real runs (the solid twin: 0.27 with [-4.25, -0.04])
+        if not len(hi):
             return None
         m = res["m"] if res["m"] is not None else 1.0
         # each model's own calibration surrogate: re-anchored at its last real run, with its secant-updated slopes

@@ -120,9 +120,8 @@ def test_best_verified_is_the_least_chi_square_run():
     assert diagnose.best_verified(reals, y, s) == 1
 
 
-def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, monkeypatch):
-    # sabotaged secant update: slopes 5x too small after every correction, so the next step
-    # overshoots; the result must be the verified run nearest the data, not the last one
+def sabotage_secant(monkeypatch):
+    """Secant updates whose slopes come out 5x too small, so the next correction overshoots."""
     real_update = gap.Surrogate.secant_updated
 
     def too_flat(self, *a, **k):
@@ -130,6 +129,12 @@ def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, m
         return gap.Surrogate(new.y0, new.u0, 0.2 * new.J, new.effects)
 
     monkeypatch.setattr(gap.Surrogate, "secant_updated", too_flat)
+
+
+def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, monkeypatch):
+    # sabotaged secant update: slopes 5x too small after every correction, so the next step
+    # overshoots; the result must be the verified run nearest the data, not the last one
+    sabotage_secant(monkeypatch)
     monkeypatch.setattr(diagnose, "RELINEARISE", False)  # the slopes measured anew would rescue it
     monkeypatch.setattr(diagnose, "MAX_CORRECTIONS", 3)  # a fourth secant step happens to land
     c = bow_twin(sc, tmp_path, monkeypatch)
@@ -146,13 +151,7 @@ def test_slopes_measured_anew_rescue_corrections_whose_secant_slopes_are_wrong(s
     # the same sabotaged secant update (slopes 5x too small): without new slopes the corrections
     # overshoot and run out several sigma off; with the slopes measured at the best verified run
     # and a trust-region step the bow converges to the twin's magnitude
-    real_update = gap.Surrogate.secant_updated
-
-    def too_flat(self, *a, **k):
-        new = real_update(self, *a, **k)
-        return gap.Surrogate(new.y0, new.u0, 0.2 * new.J, new.effects)
-
-    monkeypatch.setattr(gap.Surrogate, "secant_updated", too_flat)
+    sabotage_secant(monkeypatch)
     monkeypatch.setattr(diagnose, "RELINEARISE", False)
     old = bow_twin(sc, tmp_path / "old", monkeypatch)
     old_best = min(h["max_miss_sigma"] for h in old["verification"] if h.get("max_miss_sigma") is not None)
