@@ -27,6 +27,14 @@ def test_shared_packing_ignores_the_design_point():
     assert packing_params(_sc(packing="shared", pack_friction_ss=0.7).params) != packing_params(a.params)
 
 
+def test_two_time_steps_start_from_one_packing():
+    """The packing is poured at the default time step: a run at another time step (the paired
+    time-step comparison of docs/measurements.md) starts from the same packing."""
+    a, b = _sc(packing="shared"), _sc(packing="shared", dt_rayleigh_fraction=0.5)
+    assert packing_params(a.params) == packing_params(b.params)
+    assert packing_params(b.params).dt_rayleigh_fraction == 0.25
+
+
 def test_per_run_packing_is_poured_with_the_points_own_values():
     a, b = _sc(x2=0.5), _sc(x2=0.9)
     pa, pb = packing_params(a.params), packing_params(b.params)

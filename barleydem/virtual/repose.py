@@ -127,8 +127,12 @@ PACKING_TEMPLATE = "repose_packing.liggghts"
 CONTACT = ("restitution_ss", "friction_ss", "rolling_ss", "restitution_sw", "friction_sw", "rolling_sw")
 # parameters that act only after the packing: set to their defaults in the packing's own
 # parameters, so that runs differing only in these share a packing (anything not listed
-# here, including future fields, keeps its value: the safe side is an unneeded re-packing)
-POINT_ONLY = ("resettle_s", "lift_speed_m_s", "runout_max_s", "static_fraction", "dwell_s", "dump_every_s")
+# here, including future fields, keeps its value: the safe side is an unneeded re-packing).
+# The time step is among them: the packing is preparation, poured and settled at the default
+# fraction of the Rayleigh time, and the test sets its own time step after reading the restart,
+# so runs at two time steps start from one packing (a paired comparison of the time step).
+POINT_ONLY = ("resettle_s", "lift_speed_m_s", "runout_max_s", "static_fraction", "dwell_s", "dump_every_s",
+              "dt_rayleigh_fraction")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(ReposeParams)}
 
 
