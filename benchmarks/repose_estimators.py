@@ -4,15 +4,17 @@ Reads the final dumps of the repose runs under the given roots (no engine run), 
 every estimator (:data:`ESTIMATORS`) and the collapse classification, and prints per set of
 seeds and estimator:
 
-* per design point (the stem-stem friction x2): runs, collapsed runs, mean and sd over the
-  collapsed runs;
+* per design point (the stem-stem friction x2; the time step or the lift speed with
+  ``--points dt|lift``): runs,
+  collapsed runs, mean and sd over the collapsed runs;
 * the single-run seed sd pooled over the points, and the figure of merit
   ``sd x sqrt(engine CPU-min per run)``; the CPU per run is the point's own engine CPU
   plus its packing's CPU shared by ``--amortise`` points (the points that start from one
   packing: 2 in a two-point study, one stage's design points in a campaign);
 * the x2 signal ``(mean at the high x2 - mean at the low x2) / pooled sd``;
 * the correlation between the two points over the seeds they share a packing with
-  (common random numbers help a difference only as far as this is positive).
+  (common random numbers help a difference only as far as this is positive), and the paired
+  difference (high - low) over those seeds with its 95 % t interval.
 
 Every run's row (scenario, template hash, commit, seed, set, point, all estimators,
 collapse, engine CPU per phase) is written to ``--csv`` (appended rows replace rows of the
@@ -77,6 +79,7 @@ def analyse_run(run_dir: Path) -> dict:
         est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi, views=views)["angle_profile_deg"]
     row = {"run_id": res["run_id"], "scenario": res["scenario"], "template_hash": spec["template_hash"],
            "seed": res["seed"], "packing": p.get("packing", "per_run"), "x2": p["friction_ss"],
+           "dt": p.get("dt_rayleigh_fraction", 0.25), "lift": p.get("lift_speed_m_s", 0.1),
            "collapsed": est["collapsed"], "height_ratio": round(est["height_ratio"], 4),
            "outside_tube_fraction": round(est["outside_tube_fraction"], 4),
            "heap_height_mm": round(est["heap_height_mm"], 2), "packed_height_mm": round(1e3 * top, 2),
@@ -104,25 +107,26 @@ def _sets(items: list[str]) -> dict[int, str]:
     return out
 
 
-def table(rows: list[dict], amortise: list[int]) -> None:
-    """Print the per-estimator table of one set of rows (see the module doc)."""
-    pts = sorted({r["x2"] for r in rows})
+def table(rows: list[dict], amortise: list[int], by: str = "x2") -> None:
+    """Print the per-estimator table of one set of rows (see the module doc); ``by`` is the
+    row column that names the design point ("x2" or "dt")."""
+    pts = sorted({r[by] for r in rows})
     seeds = sorted({r["seed"] for r in rows})
     cpu_pt = np.mean([r["point_cpu_s"] for r in rows]) / 60
     packs = {r["packing_id"]: r["packing_cpu_s"] for r in rows if r["packing_id"]}
     cpu_pack = np.nanmean(list(packs.values())) / 60 if packs else 0.0
     n_pack_share = sum(1 for r in rows if r["packing_id"]) / max(1, len(packs))
-    print(f"  {len(rows)} runs on {len(seeds)} seeds, points x2 = {pts}; collapsed "
+    print(f"  {len(rows)} runs on {len(seeds)} seeds, points {by} = {pts}; collapsed "
           f"{sum(r['collapsed'] for r in rows)}; engine CPU per run {cpu_pt:.2f} min + packing {cpu_pack:.2f} min "
           f"(measured: {n_pack_share:.1f} runs per packing)")
     cost = {a: cpu_pt + cpu_pack / a for a in amortise}
     head = "  ".join(f"merit/{a}" for a in amortise)
-    print(f"  {'estimator':24s} " + " ".join(f"{'x2=' + str(x):>16s}" for x in pts)
-          + f" {'pooled sd':>9s}  {head}  {'signal':>6s}  {'r(pair)':>7s}")
+    print(f"  {'estimator':24s} " + " ".join(f"{by + '=' + str(x):>16s}" for x in pts)
+          + f" {'pooled sd':>9s}  {head}  {'signal':>6s}  {'r(pair)':>7s}  {'paired diff (95 % CI)':>24s}")
     for key in ESTIMATORS:
         cells, ss, dof, means = [], 0.0, 0, []
         for x in pts:
-            v = np.array([r[key] for r in rows if r["x2"] == x and r["collapsed"]], float)
+            v = np.array([r[key] for r in rows if r[by] == x and r["collapsed"]], float)
             v = v[np.isfinite(v)]
             means.append(v.mean() if len(v) else math.nan)
             if len(v) > 1:
@@ -132,20 +136,27 @@ def table(rows: list[dict], amortise: list[int]) -> None:
         sd = math.sqrt(ss / dof) if dof else math.nan
         merits = "  ".join(f"{sd * math.sqrt(c):8.2f}" for c in cost.values())
         signal = (means[-1] - means[0]) / sd if len(pts) > 1 and sd > 0 else math.nan
-        r = _pair_corr(rows, key, pts)
+        pairs = _pairs(rows, key, pts, by)
+        r = float(np.corrcoef(pairs.T)[0, 1]) if len(pairs) > 2 else math.nan
+        diff = "-"
+        if len(pairs) > 2:
+            dd = pairs[:, 1] - pairs[:, 0]
+            half = stats.t.ppf(0.975, len(dd) - 1) * dd.std(ddof=1) / math.sqrt(len(dd))
+            diff = f"{dd.mean():+.2f} [{dd.mean() - half:+.2f}, {dd.mean() + half:+.2f}] ({len(dd)})"
         print(f"  {key:24s} " + " ".join(f"{c:>16s}" for c in cells) + f" {sd:9.2f}  {merits}  {signal:6.2f}"
-              f"  {r:7.2f}")
+              f"  {r:7.2f}  {diff:>24s}")
 
 
-def _pair_corr(rows: list[dict], key: str, pts: list) -> float:
+def _pairs(rows: list[dict], key: str, pts: list, by: str) -> np.ndarray:
+    """(low point, high point) values of the seeds whose two points both collapsed on one packing."""
     if len(pts) < 2:
-        return math.nan
-    by = {}
+        return np.empty((0, 2))
+    per_seed = {}
     for r in rows:
         if r["collapsed"] and r["packing"] == "shared" and math.isfinite(r[key]):
-            by.setdefault(r["seed"], {})[r["x2"]] = r[key]
-    pairs = np.array([(d[pts[0]], d[pts[-1]]) for d in by.values() if pts[0] in d and pts[-1] in d])
-    return float(np.corrcoef(pairs.T)[0, 1]) if len(pairs) > 2 else math.nan
+            per_seed.setdefault(r["seed"], {})[r[by]] = r[key]
+    return np.array([(d[pts[0]], d[pts[-1]]) for d in per_seed.values() if pts[0] in d and pts[-1] in d],
+                    float).reshape(-1, 2)
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -160,7 +171,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
-        for r in sorted(allrows, key=lambda r: (str(r["scenario"]), str(r["set"]), int(r["seed"]), float(r["x2"]))):
+        for r in sorted(allrows, key=lambda r: (str(r["scenario"]), str(r["set"]), int(r["seed"]), float(r["x2"]), float(r.get("dt") or 0.25),
+                                                     float(r.get("lift") or 0.1))):
             w.writerow(r)
 
 
@@ -169,6 +181,8 @@ def main() -> int:
     ap.add_argument("roots", nargs="+", type=Path, help="run roots (folders holding repose-* run folders)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=FIRST-LAST", help="seed sets")
     ap.add_argument("--amortise", type=int, action="append", default=[], help="points per packing (merit)")
+    ap.add_argument("--points", choices=("x2", "dt", "lift"), default="x2",
+                    help="what names a design point: the stem-stem friction, the time step or the lift speed")
     ap.add_argument("--csv", type=Path)
     a = ap.parse_args()
     sets = _sets(a.set)
@@ -195,7 +209,7 @@ def main() -> int:
             sub = [r for r in rows if r["set"] == name and r["scenario"] == scen]
             if sub:
                 print(f"\n{scen}, set {name}:")
-                table(sub, amortise)
+                table(sub, amortise, a.points)
     if a.csv and rows:
         write_csv(a.csv, rows)
         print(f"\n{len(rows)} rows merged into {a.csv}")
