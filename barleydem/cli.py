@@ -34,3 +34,5 @@ from .cli_diagnose import diagnose_cmd  # noqa: E402
 main.add_command(diagnose_cmd)
 from .cli_synth import synth_cmd  # noqa: E402
 main.add_command(synth_cmd)
+from .cli_store import store_cmd  # noqa: E402
+main.add_command(store_cmd)

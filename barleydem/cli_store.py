@@ -1,0 +1,57 @@
+"""``barleydem store pack|unpack``: carry finished runs to another machine (see :mod:`barleydem.store`)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+class StoreCliError(click.ClickException):
+    """A store or an archive that cannot be packed or unpacked; exits with status 2."""
+
+    exit_code = 2
+
+
+@click.group("store")
+def store_cmd() -> None:
+    """Carry finished runs between machines: a rerun of the same command elsewhere resumes from them."""
+
+
+@store_cmd.command("pack")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="The archive to write (.tar.gz).")
+def pack_cmd(store: Path, out: Path) -> None:
+    """Pack the finished (and failed) runs of STORE into an archive.
+
+    STORE is a folder of run folders: a campaign's runs/, the diagnosis store
+    (campaigns/store) or a benchmark's output folder.  Packed per run: spec.json, result.json
+    or FAILED.json, the small outputs the reports draw, and the files other runs link to (a
+    shared repose packing's restart); dumps and logs stay behind.
+    """
+    from .store import StoreError, pack
+
+    try:
+        s = pack(store, out)
+    except StoreError as exc:
+        raise StoreCliError(str(exc)) from None
+    click.echo(f"{s.line('packed')} into {out} ({s.bytes / 1e6:.2f} MB)")
+
+
+@store_cmd.command("unpack")
+@click.argument("archive", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("store", type=click.Path(path_type=Path))
+def unpack_cmd(archive: Path, store: Path) -> None:
+    """Unpack ARCHIVE (from `barleydem store pack`) into the run folder STORE.
+
+    Runs STORE already holds are kept as they are; each run folder is written whole or not
+    at all.  Then rerun the campaign, diagnosis or benchmark with the same store: it reads
+    the unpacked runs back and runs only what is missing.
+    """
+    from .store import StoreError, unpack
+
+    try:
+        s = unpack(archive, store)
+    except StoreError as exc:
+        raise StoreCliError(str(exc)) from None
+    click.echo(f"{s.line('unpacked')} into {store}")
