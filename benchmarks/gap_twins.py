@@ -43,6 +43,9 @@ def main_(argv=None) -> None:
     ap.add_argument("--set", dest="sets", action="append", default=None,
                     help="the twins' true parameters (default: x7 x1.2, x9 x0.9 of the scenario's)")
     ap.add_argument("--twins", default=",".join(DEFAULT_TWINS), help="which twins (names of DEFAULT_TWINS)")
+    ap.add_argument("--magnitude", action="append", default=[], metavar="EFFECT=VALUE",
+                    help="a twin's withheld magnitude instead of DEFAULT_TWINS' (repeatable); the output "
+                         "names carry it")
     ap.add_argument("--noise-cv", type=float, default=0.03)
     ap.add_argument("--replicates", type=int, default=5)
     ap.add_argument("--seed", type=int, default=1)
@@ -60,9 +63,17 @@ def main_(argv=None) -> None:
     conds = a.condition or []
     a.out.mkdir(parents=True, exist_ok=True)
     rows = []
+    mags = dict(DEFAULT_TWINS)
+    chosen = {}
+    for item in a.magnitude:
+        key, _, val = item.partition("=")
+        if key not in DEFAULT_TWINS or DEFAULT_TWINS[key] is None or not val:
+            sys.exit(f"--magnitude {item}: give EFFECT=VALUE with EFFECT one of "
+                     f"{', '.join(k for k, v in DEFAULT_TWINS.items() if v is not None)}")
+        chosen[key] = mags[key] = float(val)
     for name in a.twins.split(","):
-        mag = DEFAULT_TWINS[name]
-        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}{a.tag}"
+        mag = mags[name]
+        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}{a.tag}" + (f"-m{mag:g}" if name in chosen else "")
         csv = a.out / f"{tag}.csv"
         args = ["synth", "flexible", "--scenario", a.scenario, "--store", str(a.store), "--jobs", str(a.jobs),
                 "--noise-cv", str(a.noise_cv), "--replicates", str(a.replicates), "--seed", str(a.seed),
