@@ -183,8 +183,16 @@ def main() -> int:
     ap.add_argument("--amortise", type=int, action="append", default=[], help="points per packing (merit)")
     ap.add_argument("--points", choices=("x2", "dt", "lift"), default="x2",
                     help="what names a design point: the stem-stem friction, the time step or the lift speed")
+    ap.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
+                    help="keep only the runs with this value (dt, lift or x2; repeatable), e.g. dt=0.25")
     ap.add_argument("--csv", type=Path)
     a = ap.parse_args()
+    where = {}
+    for item in a.where:
+        col, _, val = item.partition("=")
+        if col not in ("dt", "lift", "x2") or not val:
+            ap.error(f"--where {item}: give dt=VALUE, lift=VALUE or x2=VALUE")
+        where[col] = float(val)
     sets = _sets(a.set)
     amortise = a.amortise or [1, 2, 12]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -204,9 +212,10 @@ def main() -> int:
                 row["scenario_hash"] = ""
             row["commit"] = commit
             rows.append(row)
-    for name in sorted({r["set"] for r in rows}):
-        for scen in sorted({r["scenario"] for r in rows}):
-            sub = [r for r in rows if r["set"] == name and r["scenario"] == scen]
+    shown = [r for r in rows if all(math.isclose(float(r[c]), v) for c, v in where.items())]
+    for name in sorted({r["set"] for r in shown}):
+        for scen in sorted({r["scenario"] for r in shown}):
+            sub = [r for r in shown if r["set"] == name and r["scenario"] == scen]
             if sub:
                 print(f"\n{scen}, set {name}:")
                 table(sub, amortise, a.points)
