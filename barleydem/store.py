@@ -20,7 +20,6 @@ already holds is kept as it is (its run id names the same run) and counted as sk
 """
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
@@ -30,8 +29,12 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .runner import write_json_atomic
+
+#: a finished run folder holds one of these (a failed run is data too)
+FINISHED = ("result.json", "FAILED.json")
 #: what a resumed command reads from a run folder
-RECORDS = ("spec.json", "result.json", "FAILED.json")
+RECORDS = ("spec.json",) + FINISHED
 #: small outputs drawn by the reports (the bend's load curve, the repose heap's side view)
 OUTPUTS = ("load_curve.csv", "heap_side.png")
 #: a run folder's name: ``<test>-<run id>``
@@ -98,7 +101,7 @@ def pack(store: Path | str, out: Path | str) -> Summary:
         with tarfile.open(tmp, "w:gz") as tar:
             for d in folders:
                 records = [n for n in RECORDS if (d / n).is_file() and not (d / n).is_symlink()]
-                if "result.json" not in records and "FAILED.json" not in records:
+                if not set(FINISHED) & set(records):
                     continue  # unfinished (or running): nothing a resumed command could read
                 names = records + [n for n in OUTPUTS if (d / n).is_file() and not (d / n).is_symlink()]
                 extra = sorted(linked.get(d.name, ()))
@@ -131,7 +134,7 @@ def _members(archive: Path, tar: tarfile.TarFile) -> dict[str, dict[str, tarfile
                              f"(<test>-<16 hex digits>/<file name>); nothing was unpacked")
         folders.setdefault(parts[0], {})[parts[1]] = m
     for name, files in folders.items():
-        if "spec.json" not in files or not ({"result.json", "FAILED.json"} & set(files)):
+        if "spec.json" not in files or not (set(FINISHED) & set(files)):
             raise StoreError(f"{archive}: run folder {name} has no spec.json and result.json (or FAILED.json); "
                              f"nothing was unpacked")
     return folders
@@ -152,7 +155,7 @@ def unpack(archive: Path | str, store: Path | str) -> Summary:
         store.mkdir(parents=True, exist_ok=True)
         for name, files in sorted(folders.items()):
             dest = store / name
-            if dest.exists() and any((dest / n).is_file() for n in ("result.json", "FAILED.json")):
+            if dest.exists() and any((dest / n).is_file() for n in FINISHED):
                 summary.skipped.append(name)
                 continue
             tmp = Path(tempfile.mkdtemp(prefix=f".unpack-{name}.", dir=store))
@@ -161,8 +164,9 @@ def unpack(archive: Path | str, store: Path | str) -> Summary:
                     fh = tar.extractfile(m)
                     data = fh.read() if fh is not None else b""
                     if fname == "result.json":
-                        data = _relocated(archive, name, data, dest)
-                    (tmp / fname).write_bytes(data)
+                        write_json_atomic(tmp / fname, _relocated(archive, name, data, dest))
+                    else:
+                        (tmp / fname).write_bytes(data)
                 if dest.exists():  # an unfinished folder of the same run: replaced by the finished one
                     shutil.rmtree(dest)
                 os.replace(tmp, dest)
@@ -175,7 +179,7 @@ def unpack(archive: Path | str, store: Path | str) -> Summary:
     return summary
 
 
-def _relocated(archive: Path, name: str, data: bytes, dest: Path) -> bytes:
+def _relocated(archive: Path, name: str, data: bytes, dest: Path) -> dict:
     """``result.json`` with ``run_dir`` naming its new folder (the rest as it was)."""
     try:
         res = json.loads(data)
@@ -185,6 +189,4 @@ def _relocated(archive: Path, name: str, data: bytes, dest: Path) -> bytes:
         raise StoreError(f"{archive}: {name}/result.json is not a JSON object; nothing more was unpacked")
     if "run_dir" in res:
         res["run_dir"] = str(dest.resolve())
-    buf = io.StringIO()
-    json.dump(res, buf, indent=2, sort_keys=True)
-    return (buf.getvalue() + "\n").encode()
+    return res

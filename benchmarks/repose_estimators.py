@@ -45,12 +45,16 @@ from repose_profile import profile  # noqa: E402
 from barleydem import scenario  # noqa: E402
 from barleydem.dumps import read_dump  # noqa: E402
 from barleydem.responses import repose  # noqa: E402
+from barleydem.virtual.repose import ReposeParams  # noqa: E402
 
 ESTIMATORS = ("angle_profile_deg", "angle_profile_trim_deg", "angle_profile_mean_deg", "angle_image_ts_deg",
               "angle_image_median_deg", "angle_image_deg", "angle_deg", "angle_hr_deg",
               "angle_profile_deg@10-90", "angle_profile_deg@30-70", "angle_image_trim_deg")
 # other fit windows of the median profile (lo, hi fractions of the apex height)
 WINDOWS = {"angle_profile_deg@10-90": (0.1, 0.9), "angle_profile_deg@30-70": (0.3, 0.7)}
+#: the row columns that can name a design point, and the parameter each one is
+POINT_PARAMS = {"x2": "friction_ss", "dt": "dt_rayleigh_fraction", "lift": "lift_speed_m_s"}
+_POINT_DEFAULTS = {c: getattr(ReposeParams(), n) for c, n in POINT_PARAMS.items()}
 PHASES = ("fill", "settle", "resettle", "lift", "runout")
 
 
@@ -78,8 +82,8 @@ def analyse_run(run_dir: Path) -> dict:
     for key, (lo, hi) in WINDOWS.items():
         est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi, views=views)["angle_profile_deg"]
     row = {"run_id": res["run_id"], "scenario": res["scenario"], "template_hash": spec["template_hash"],
-           "seed": res["seed"], "packing": p.get("packing", "per_run"), "x2": p["friction_ss"],
-           "dt": p.get("dt_rayleigh_fraction", 0.25), "lift": p.get("lift_speed_m_s", 0.1),
+           "seed": res["seed"], "packing": p.get("packing", "per_run"),
+           **{c: p.get(n, _POINT_DEFAULTS[c]) for c, n in POINT_PARAMS.items()},
            "collapsed": est["collapsed"], "height_ratio": round(est["height_ratio"], 4),
            "outside_tube_fraction": round(est["outside_tube_fraction"], 4),
            "heap_height_mm": round(est["heap_height_mm"], 2), "packed_height_mm": round(1e3 * top, 2),
@@ -109,7 +113,7 @@ def _sets(items: list[str]) -> dict[int, str]:
 
 def table(rows: list[dict], amortise: list[int], by: str = "x2") -> None:
     """Print the per-estimator table of one set of rows (see the module doc); ``by`` is the
-    row column that names the design point ("x2" or "dt")."""
+    row column that names the design point (a key of :data:`POINT_PARAMS`)."""
     pts = sorted({r[by] for r in rows})
     seeds = sorted({r["seed"] for r in rows})
     cpu_pt = np.mean([r["point_cpu_s"] for r in rows]) / 60
@@ -171,8 +175,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
-        for r in sorted(allrows, key=lambda r: (str(r["scenario"]), str(r["set"]), int(r["seed"]), float(r["x2"]), float(r.get("dt") or 0.25),
-                                                     float(r.get("lift") or 0.1))):
+        for r in sorted(allrows, key=lambda r: (str(r["scenario"]), str(r["set"]), int(r["seed"]),
+                                                     *(float(r.get(c) or _POINT_DEFAULTS[c]) for c in POINT_PARAMS))):
             w.writerow(r)
 
 
@@ -181,7 +185,7 @@ def main() -> int:
     ap.add_argument("roots", nargs="+", type=Path, help="run roots (folders holding repose-* run folders)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=FIRST-LAST", help="seed sets")
     ap.add_argument("--amortise", type=int, action="append", default=[], help="points per packing (merit)")
-    ap.add_argument("--points", choices=("x2", "dt", "lift"), default="x2",
+    ap.add_argument("--points", choices=tuple(POINT_PARAMS), default="x2",
                     help="what names a design point: the stem-stem friction, the time step or the lift speed")
     ap.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
                     help="keep only the runs with this value (dt, lift or x2; repeatable), e.g. dt=0.25")
@@ -190,7 +194,7 @@ def main() -> int:
     where = {}
     for item in a.where:
         col, _, val = item.partition("=")
-        if col not in ("dt", "lift", "x2") or not val:
+        if col not in POINT_PARAMS or not val:
             ap.error(f"--where {item}: give dt=VALUE, lift=VALUE or x2=VALUE")
         where[col] = float(val)
     sets = _sets(a.set)
