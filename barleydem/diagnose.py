@@ -640,9 +640,16 @@ class Diagnosis(RecordMixin):
             # rows where either model's run failed are left out of both gaps (like with like)
             both = hi[np.isfinite(z0[hi]) & np.isfinite(za[hi])]
             gb, ga = gap.gap(z0[both]), gap.gap(za[both])
+            t = gap.held_gap_test(z0[both])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
-                        "held_out_rows_compared": len(both)})
+                        "held_out_rows_compared": len(both), "gap_before_chi2": t["chi2"],
+                        "gap_before_p": t["p"], "held_out_gap": bool(t["p"] <= gap.HELD_GAP_P)})
+            if not out["held_out_gap"]:
+                out["shrinkage_note"] = (
+                    f"no held-out gap to shrink: the baseline already predicts the {t['n']} held-out "
+                    f"observations within their uncertainty (chi2 {t['chi2']:.1f} on {t['n']}, p = {t['p']:.2f} > "
+                    f"{gap.HELD_GAP_P:g}), so the shrinkage there measures noise, not {e.name}")
             # a calibration held back by failed runs gets no interval: refitting its surrogate to
             # resampled data would move it where the model does not run, and the interval would not
             # hold the shrinkage measured on the real runs (the solid twin: 0.27 with [-4.25, -0.04])

@@ -128,6 +128,25 @@ def gap(z: np.ndarray) -> float:
     return float(math.sqrt(max(m * m - 1.0, 0.0))) if math.isfinite(m) else math.nan
 
 
+#: the baseline's held-out discrepancy is a gap to shrink only when its chi-square rejects "no
+#: discrepancy" at this level; otherwise a shrinkage measures noise, not the chosen effect
+HELD_GAP_P = 0.05
+
+
+def held_gap_test(z: np.ndarray) -> dict[str, float]:
+    """Is there a held-out gap at all?  ``chi2 = sum z^2`` against ``chi^2(n)`` (no discrepancy).
+
+    Returns ``chi2``, ``n`` and the upper-tail ``p``; ``p > HELD_GAP_P`` means the baseline already
+    predicts these observations within their uncertainty, so a shrinkage there is not a test.
+    """
+    z = np.asarray(z, float)
+    z = z[np.isfinite(z)]
+    if not len(z):
+        return {"chi2": math.nan, "n": 0, "p": math.nan}
+    c = float(np.sum(z * z))
+    return {"chi2": c, "n": int(len(z)), "p": float(stats.chi2.sf(c, len(z)))}
+
+
 def shrinkage(before: float, after: float) -> float:
     """``1 - after / before`` (nan when there was no gap)."""
     return 1.0 - after / before if before > 0 else math.nan

@@ -94,6 +94,8 @@ class RecordMixin:
             "shrinkage": winner["shrinkage"] if winner else None,
             "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
             "shrinkage_interval_note": winner.get("shrinkage_interval_note") if winner else None,
+            "held_out_gap": winner.get("held_out_gap") if winner else None,
+            "shrinkage_note": winner.get("shrinkage_note") if winner else None,
             "verdict": self.verdict(cause, ranked, where),
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
                            "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
@@ -126,6 +128,9 @@ class RecordMixin:
         if cause:
             c = next(c for c in ranked if c["effect"] == cause)
             s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
+            if c.get("held_out_gap") is False:
+                s = (f"; no held-out gap to shrink (the baseline predicts the held-out conditions within noise, "
+                     f"p = {c['gap_before_p']:.2f}): the held-out data do not test it")
             amb = ""
             if c.get("ambiguous_with"):
                 amb = (f"; the calibration data barely tell it from {', '.join(c['ambiguous_with'])} "

@@ -175,6 +175,8 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
     for c in rec["candidates"]:
         if c.get("note"):
             L.append(f"- {c['effect']}: {c['note']}")
+        if c.get("shrinkage_note"):
+            L.append(f"- {c['effect']}: {c['shrinkage_note']}")
         if c.get("moves"):
             ch = c.get("change_at_probe", {})
             L.append(f"- {c['effect']} at {c['probe']:g} moves (>1 sigma; change in %, the drop fraction absolute): "

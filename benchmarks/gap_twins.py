@@ -103,10 +103,12 @@ def main_(argv=None) -> None:
         rec = {"twin": name, "magnitude": mag, "cause": g["cause"], "correct": g["cause"] == truth,
                "not_identifiable": g["not_identifiable"], "fitted_value": g["fitted_value"],
                "shrinkage": g["shrinkage"], "shrinkage_interval": g["shrinkage_interval"],
+               "held_out_gap": g.get("held_out_gap"),
                "where": g["where"], "verdict": g["verdict"], "runs": g["runs"], "wall_s": g["wall_s"],
                "wall_synth_s": round(t_synth, 1), "wall_diagnose_s": round(t_diag, 1),
                "candidates": {k: {x: c.get(x) for x in ("r", "delta_bic", "lr_p", "fitted_value", "gap_before",
-                                                        "gap_after", "shrinkage", "identifiable", "moves")}
+                                                        "gap_after", "gap_before_p", "shrinkage", "identifiable",
+                                                        "moves")}
                               for k, c in cand.items()}}
         if mag is not None and g["fitted_value"] is not None and g["cause"] == name and m0 is not None:
             # relative to the true magnitude and to the true departure from the model's assumed value
@@ -124,8 +126,8 @@ def summary(rows) -> str:
     L = ["| withheld \\ named | " + " | ".join(causes) + " |", "|---" * (len(causes) + 1) + "|"]
     for r in rows:
         L.append(f"| {r['twin']} | " + " | ".join("1" if str(r["cause"]) == c else "" for c in causes) + " |")
-    L += ["", "| twin | true | fitted | error vs true | error vs departure | shrinkage [90 %] | flagged (moved by the effect) | "
-          "runs (fresh) | engine CPU s (fresh) | wall s |", "|---|---|---|---|---|---|---|---|---|---|"]
+    L += ["", "| twin | true | fitted | error vs true | error vs departure | gap before -> after (p before) | shrinkage [90 %] | flagged (moved by the effect) | "
+          "runs (fresh) | engine CPU s (fresh) | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         iv = r.get("shrinkage_interval")
         sh = "-" if r["shrinkage"] is None else f"{r['shrinkage']:.2f}" + (f" [{iv[0]:.2f}, {iv[1]:.2f}]" if iv else "")
@@ -133,8 +135,11 @@ def summary(rows) -> str:
         e1 = "-" if r.get("magnitude_rel_error") is None else f"{100 * r['magnitude_rel_error']:+.0f} %"
         e2 = "-" if r.get("departure_rel_error") is None else f"{100 * r['departure_rel_error']:+.0f} %"
         moves = set((r["candidates"].get(r["twin"]) or {}).get("moves") or [])
+        named = r["candidates"].get(str(r["cause"])) or {}
+        gb, ga, pb = named.get("gap_before"), named.get("gap_after"), named.get("gap_before_p")
+        gaps = "-" if gb is None else f"{gb:.2f} -> {ga:.2f}" + ("" if pb is None else f" ({pb:.2g})")
         fl = f"{len(r['where'])}" + (f" ({sum(w in moves for w in r['where'])} moved by it)" if moves else "")
-        L.append(f"| {r['twin']} | {r['magnitude']} | {fv} | {e1} | {e2} | {sh} | {fl} | "
+        L.append(f"| {r['twin']} | {r['magnitude']} | {fv} | {e1} | {e2} | {gaps} | {sh} | {fl} | "
                  f"{r['runs']['total']} ({r['runs']['fresh']}) | {r['runs']['engine_cpu_s_fresh']:.0f} | "
                  f"{r['wall_s']:.0f} |")
     return "\n".join(L)

@@ -78,6 +78,7 @@ def test_withheld_bow_is_named_recovered_and_shrinks_the_held_out_gap(sc, tmp_pa
     g = diagnose(sc, tmp_path, {"initial_bow_mm": -2.5})
     assert g["cause"] == "initial_bow"
     assert g["fitted_value"] == pytest.approx(-2.5, rel=0.25)
+    assert g["held_out_gap"] is True and g["shrinkage_note"] is None
     assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] < g["shrinkage"] <= g["shrinkage_interval"][1] + 1e-9
     assert any(w.startswith("peak_load_N@") or w.startswith("disp_at_peak_mm@") for w in g["where"])
     solid = next(c for c in g["candidates"] if c["effect"] == "solid_core")
@@ -100,6 +101,9 @@ def test_null_twin_names_no_cause(sc, tmp_path):
     assert g["cause"] is None and g["fitted_value"] is None
     assert "none beats the baseline" in g["verdict"]
     assert not g["where"]
+    # a candidate recalibrated on null data has no held-out gap to shrink, and the record says so
+    tried = [c for c in g["candidates"] if c["gap_before"] is not None]
+    assert tried and all(c["held_out_gap"] is False and "no held-out gap" in c["shrinkage_note"] for c in tried)
     base = g["baseline"]["params"]
     assert base["normal_stiffness_N_m3"] == pytest.approx(3.0e12, rel=0.05)
     assert base["normal_strength_Pa"] == pytest.approx(0.9e8, rel=0.05)

@@ -118,6 +118,21 @@ def test_gap_and_shrinkage():
     assert math.isnan(gap.shrinkage(0.0, 1.0))
 
 
+def test_held_gap_test_known_values_and_its_false_alarm_rate():
+    # chi-square of 5 unit z's is 5 on 5 degrees of freedom: p = 0.4159 (tables); z = 0 gives p = 1
+    t = gap.held_gap_test(np.ones(5))
+    assert t["chi2"] == pytest.approx(5.0) and t["n"] == 5 and t["p"] == pytest.approx(0.4159, abs=1e-4)
+    assert gap.held_gap_test(np.zeros(3))["p"] == pytest.approx(1.0)
+    assert gap.held_gap_test(np.array([4.0, 0.0, np.nan]))["n"] == 2  # nan rows (failed runs) left out
+    assert math.isnan(gap.held_gap_test(np.array([np.nan]))["p"])
+    # without a discrepancy the test claims a held-out gap in ~HELD_GAP_P of draws; with a 3-sigma one, nearly always
+    rng = np.random.default_rng(7)
+    alarms = np.mean([gap.held_gap_test(rng.standard_normal(5))["p"] <= gap.HELD_GAP_P for _ in range(4000)])
+    assert alarms == pytest.approx(gap.HELD_GAP_P, abs=0.015)
+    hits = np.mean([gap.held_gap_test(3.0 + rng.standard_normal(5))["p"] <= gap.HELD_GAP_P for _ in range(500)])
+    assert hits > 0.99
+
+
 def test_bootstrap_interval_brackets_the_true_shrinkage():
     rng = np.random.default_rng(5)
     sur = _linear_world(rng, n=14)
