@@ -97,6 +97,10 @@ MAX_BACKTRACKS = 2
 #: Broyden's secant update of the slopes in the corrections (False: the old re-anchoring with the
 #: probes' slopes, a chord method; kept switchable for the comparison in the tests)
 SECANT = True
+#: every model (the baseline, a candidate that beats it) judged with its own resolution, measured
+#: at its own calibrated point (:meth:`Diagnosis.own_resolution`, RESOLUTION_RUNS runs per
+#: condition); False: the anchor's resolution for every model (kept switchable for the tests)
+OWN_RESOLUTION = True
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -458,8 +462,7 @@ class Diagnosis(RecordMixin):
         dirs.update({c: d for c, d in zip(others, self._last_dirs if others else [])})
         f_all = self._combine(vals)
         f_all[ci] = real
-        cov = self._param_cov(sur, ci, s, effect, m)
-        return {"fit": f, "f": f_all, "miss": miss, "history": history, "cov": cov, "m": m,
+        return {"fit": f, "f": f_all, "miss": miss, "history": history, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
 
     def _relinearised(self, sc: gap.Surrogate, effect: fx.Effect | None, u, m, real, label: str) -> gap.Surrogate:
@@ -537,7 +540,8 @@ class Diagnosis(RecordMixin):
         ci = self.cal_idx
         return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
 
-    def _param_cov(self, sur, ci, s, effect, m) -> np.ndarray:
+    def _param_cov(self, sur, ci, s) -> np.ndarray:
+        """Covariance of the calibrated log-parameters: weighted least squares with the prior."""
         J = sur.J[ci] / s[:, None]
         A = J.T @ J + np.eye(J.shape[1]) / PRIOR_SD ** 2
         return np.linalg.inv(A)
@@ -551,14 +555,47 @@ class Diagnosis(RecordMixin):
         return e.lo, e.hi
 
     def sigmas(self, res: Mapping[str, Any], sur: gap.Surrogate) -> dict[str, np.ndarray]:
-        """Components of sigma^2 for every row (see the module docstring)."""
+        """Components of sigma^2 for every row (see the module docstring).
+
+        The simulation variance is the model's own resolution at its calibrated point
+        (``res["var_res"]``, :meth:`own_resolution`) when measured, else the anchor's; the
+        parameters' covariance is weighted by the same resolution, so a rougher model carries
+        both its jumps and the looser parameters they leave.
+        """
         ci = self.cal_idx
+        var_sim = res.get("var_res")
+        var_sim = self.var_res if var_sim is None else var_sim
         var_sur = np.zeros(len(self.rows))
         var_sur[ci] = res["miss"] ** 2
-        var_par = np.einsum("ij,jk,ik->i", sur.J, res["cov"], sur.J)
+        cov = self._param_cov(sur, ci, np.sqrt(self.var_obs + var_sim)[ci])
+        var_par = np.einsum("ij,jk,ik->i", sur.J, cov, sur.J)
         var_par[ci] = 0.0
-        return {"var_obs": self.var_obs, "var_sim": self.var_res, "var_surrogate": var_sur,
+        return {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,
                 "var_param": var_par}
+
+    def own_resolution(self, res: dict[str, Any], sur: gap.Surrogate, effect: fx.Effect | None,
+                       label: str) -> np.ndarray:
+        """The resolution of one model at its own calibrated point, at every condition.
+
+        :data:`RESOLUTION_RUNS` runs per condition with the calibrated parameters moved by
+        :data:`RESOLUTION_STEP` around the model's result (the effect at its fitted magnitude),
+        the jumps beyond the Jacobian's prediction as in :func:`resolution_variance`.  The
+        anchor's resolution is the hollow stem's at the scenario's parameters; another section,
+        a bow or parameters far from the anchor break bonds in another order (the solid twin's
+        calibration landed where its 30 mm peak sat 2 % above the trend of its 34 mm runs).
+        Stored in ``res["var_res"]``; a row whose runs failed keeps the anchor's value.
+        """
+        u, m = np.asarray(res["fit"].u, float), res["m"]
+        steps = self._resolution_steps()
+        C = len(self.conds)
+        pts = [(u + d, c, effect, m, f"resolution {label}") for d in steps for c in range(C)]
+        vals = self.evaluate(pts, f"resolution {label}", allow_fail=True)
+        resid = [self._combine(vals[q * C:(q + 1) * C]) - res["f"] - sur.J @ d for q, d in enumerate(steps)]
+        r = np.asarray(resid, float)
+        v = resolution_variance(resid, len(self.rows))
+        v = np.where(np.isfinite(r).any(axis=0), v, self.var_res)
+        res["var_res"] = v
+        return v
 
     # ------------------------------------------------------------------ the whole diagnosis
     def run(self) -> dict[str, Any]:
@@ -576,6 +613,8 @@ class Diagnosis(RecordMixin):
         # that no parameter controls
         self.s_obs = np.sqrt(self.var_obs + self.var_res)
         base = self.calibrate(sur, None, "baseline")
+        if OWN_RESOLUTION:
+            self.own_resolution(base, sur, None, "baseline")
         comp = self.sigmas(base, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z0 = gap.standardised(self.y, base["f"], sig)
@@ -622,26 +661,37 @@ class Diagnosis(RecordMixin):
                            f"condition (r = {r:.3g} < {gap.R_MIN})")
             return out
         res = self.calibrate(sur, e, e.name, start=base)
+        chi2 = self._chi2(res["f"])
+        k = len(self.params) + (0 if e.kind == "binary" else 1)
+        cf = gap.Fit(res["fit"].u, res["m"], chi2, np.full(len(ci), np.nan), k, len(ci), True)  # z: not compared
+        cmp = gap.compare(base_fit, cf)
+        beats = gap.beats_baseline(cmp)
+        if OWN_RESOLUTION and beats:
+            # a candidate that beats the baseline is judged, like the baseline, with its own resolution
+            # at its own calibrated point (its gap is the one reported); the candidates that do not
+            # keep the anchor's (not worth RESOLUTION_RUNS runs per condition each)
+            self.own_resolution(res, sur, e, e.name)
+            out["resolution_sd_own"] = {self.rows[i].label: float(math.sqrt(v)) for i, v in enumerate(res["var_res"])}
         comp = self.sigmas(res, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)
-        chi2 = self._chi2(res["f"])
-        k = len(self.params) + (0 if e.kind == "binary" else 1)
-        cf = gap.Fit(res["fit"].u, res["m"], chi2, z[ci], k, len(ci), True)
-        cmp = gap.compare(base_fit, cf)
         out.update({"delta_bic": cmp["delta_bic"], "delta_chi2": cmp["delta_chi2"], "lr_p": cmp["lr_p"],
-                    "score": -cmp["delta_bic"], "fitted_value": res["m"], "beats_baseline": gap.beats_baseline(cmp),
+                    "score": -cmp["delta_bic"], "fitted_value": res["m"], "beats_baseline": beats,
                     "chi2": chi2, "params_fitted": self._natural(res["fit"].u), "verification": res["history"],
                     "run_dirs": res["run_dirs"],
                     "sim": res["f"].tolist(), "z": z.tolist()})
         if len(hi):
-            # one sigma for before and after (the baseline's), so the two gaps compare like with like
-            za = gap.standardised(self.y, res["f"], sig0)
+            # each model judged with its own full uncertainty (sigma of the baseline for z0, the
+            # candidate's for za); the baseline's sigma for both is kept beside it (*_same_sigma)
+            za0 = gap.standardised(self.y, res["f"], sig0)
+            za = z if OWN_RESOLUTION else za0
             # rows where either model's run failed are left out of both gaps (like with like)
             both = hi[np.isfinite(z0[hi]) & np.isfinite(za[hi])]
             gb, ga = gap.gap(z0[both]), gap.gap(za[both])
             t = gap.held_gap_test(z0[both])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
+                        "gap_after_same_sigma": gap.gap(za0[both]),
+                        "shrinkage_same_sigma": gap.shrinkage(gb, gap.gap(za0[both])),
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
                         "held_out_rows_compared": len(both), "gap_before_chi2": t["chi2"],
                         "gap_before_p": t["p"], "held_out_gap": bool(t["p"] <= gap.HELD_GAP_P)})
@@ -660,10 +710,10 @@ class Diagnosis(RecordMixin):
                     f"no interval: a verification run of the {held_back[0]} failed at a calibration "
                     f"condition, and the bootstrap's linear surrogates cannot know where the model stops running")
             else:
-                out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0)
+                out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0, sig if OWN_RESOLUTION else None)
         return out
 
-    def _interval(self, sur, base, res, e, sig0):
+    def _interval(self, sur, base, res, e, sig0, sig_c=None):
         """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs."""
         ci, hi = self.cal_idx, self.held_idx
         hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
@@ -678,7 +728,8 @@ class Diagnosis(RecordMixin):
         lo, up = gap.bootstrap_shrinkage(cal, held, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
                                          self._m_bounds(e), n_boot=self.n_boot, prior_sd=PRIOR_SD,
                                          u_bounds=self.bounds, rng=np.random.default_rng(20261215),
-                                         scale_held=sig0[hi], sur_cal_effect=cal_e)
+                                         scale_held=sig0[hi], sur_cal_effect=cal_e,
+                                         scale_held_after=None if sig_c is None else sig_c[hi])
         return [lo, up]
 
     @staticmethod

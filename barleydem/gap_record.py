@@ -51,7 +51,10 @@ class RecordMixin:
         notes.append("the bend model is deterministic (no jitter; the seed changes nothing); its simulation "
                      "variance is its resolution, measured by runs at the anchor with every calibrated parameter "
                      f"moved by 2 %: the jumps beyond the Jacobian's prediction (sd, log units ~ %) are "
-                     + (", ".join(rough[:6]) + (" ..." if len(rough) > 6 else "") if rough else "0 on every row"))
+                     + (", ".join(rough[:6]) + (" ..." if len(rough) > 6 else "") if rough else "0 on every row")
+                     + "; these weigh the fits and the model comparison, while each judged model (the baseline, a "
+                       "candidate that beats it) has its z from its own resolution, measured the same way at its own "
+                       "calibrated point (sigma_components.var_sim; candidates' resolution_sd_own)")
         for o in self.data.for_test(self.test):
             if o.n > 1 and o.sd is not None and o.mean:
                 notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "

@@ -244,3 +244,44 @@ def test_a_jumpy_observable_is_weighed_by_the_models_resolution(sc, tmp_path):
     assert g["runs"]["by_purpose"]["resolution"] == 4 * len(CONDS)
     assert g["cause"] is None, g["verdict"]
     assert any("resolution" in n for n in g["notes"])
+
+
+class EffectJumpyPool(FakePool):
+    """The stand-in whose stem with an effect switched on (a bow, other tool friction) breaks its bonds
+    in a parameter-dependent order: its peak, travel and energy jump by up to 1 %; the scenario's stem
+    is smooth."""
+
+    def _one(self, sc, purpose):
+        res = super()._one(sc, purpose)
+        if sc.params.initial_bow_mm != 0.0 or sc.params.friction_sw != 0.6:
+            obs = dict(res["observables"])
+            key = json.dumps([round(sc.params.normal_stiffness_N_m3, -6), round(sc.params.normal_strength_Pa, 0),
+                              sc.params.span_mm, round(sc.params.initial_bow_mm, 6), round(sc.params.friction_sw, 6)])
+            j = 0.01 * (2 * int(hashlib.sha256(key.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF - 1)
+            for k in ("peak_load_N", "disp_at_peak_mm", "energy_to_peak_mJ"):
+                obs[k] *= 1 + j
+            res["observables"] = obs
+        return res
+
+
+def test_each_judged_model_has_its_own_resolution(sc, tmp_path):
+    """The anchor's resolution (the scenario's stem: smooth) weighs the fits; the baseline and the named
+    cause are each judged with the resolution measured at their own calibrated point, so the jumps of
+    the stem with the effect enter its sigma (they did not before: every model had the anchor's 0)."""
+    data = read_physical(twin_csv(tmp_path / "twin.csv", sc, {"initial_bow_mm": -2.5}))
+    g = Diagnosis(sc, data, EffectJumpyPool(tmp_path / "store", jobs=2), n_boot=20).run()
+    by = g["runs"]["by_purpose"]
+    assert by["resolution"] == by["resolution baseline"] == 4 * len(CONDS)
+    assert g["cause"] in ("initial_bow", "tool_friction"), g["verdict"]
+    won = next(c for c in g["candidates"] if c["effect"] == g["cause"])
+    assert by[f"resolution {won['effect']}"] == 4 * len(CONDS)
+    own = won["resolution_sd_own"]
+    # uniform jumps of +-1 %: sd 0.58 %; four runs estimate it within a factor ~2.5
+    assert all(0.0015 < own[k] < 0.015 for k in own if k.startswith(("peak", "disp_at_peak", "energy")))
+    assert all(own[k] < 1e-6 for k in own if k.startswith(("stiffness", "slope")))
+    # the baseline (the scenario's stem) keeps a smooth resolution of its own
+    assert all(o["sigma_components"]["var_sim"] < 1e-10 for o in g["observables"])
+    # its held-out gap is read with its own sigma (wider than the baseline's), the other number beside it
+    assert won["shrinkage"] >= won["shrinkage_same_sigma"] - 1e-9
+    # candidates that do not beat the baseline are not given resolution runs
+    assert all(f"resolution {c['effect']}" not in by for c in g["candidates"] if not c["beats_baseline"])
