@@ -32,7 +32,9 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    resolution: :data:`RESOLUTION_RUNS` runs per condition at the anchor with the calibrated
    parameters moved by 2 %, whose jumps beyond the Jacobian's prediction are
    :func:`resolution_variance`; the fits and the model comparison weigh by physical noise and
-   resolution together) +
+   this resolution together, while each judged model, the baseline and a candidate that beats
+   it, has its z from its own resolution, measured the same way at its own calibrated point:
+   :meth:`Diagnosis.own_resolution`) +
    surrogate variance (the last verification's miss at the calibration condition) +
    the calibrated parameters' uncertainty propagated to the held-out conditions
    (``J_h Cov(u) J_h^T`` with ``Cov(u)`` from the weighted least squares).
@@ -42,8 +44,11 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    comparison (BIC, likelihood ratio) on the calibration observations, with the real runs'
    chi-square under the physical noise alone (a candidate whose verification did not
    converge is penalised, never helped, by its surrogate's miss).
-6. **How far.**  Held-out gap (RMS z over the other conditions) before / after, shrinkage
-   and a bootstrap interval (:func:`barleydem.gap.bootstrap_shrinkage`).
+6. **How far.**  Held-out gap (:func:`barleydem.gap.gap`, beyond noise, over the other
+   conditions) before / after, each model with its own sigma, shrinkage and a bootstrap interval
+   (:func:`barleydem.gap.bootstrap_shrinkage`), read only where the baseline's held-out gap is
+   real (:func:`barleydem.gap.held_gap_test`); the shrinkage with the baseline's sigma for both
+   is kept beside it.
 
 The calibration uses only the calibration condition(s) (default: the scenario's own;
 ``--calibrate-at`` names one or more); the other conditions are held out, so the shrinkage
