@@ -26,7 +26,9 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    corrections run out, the result is the verified run nearest the calibration data
    (:func:`best_verified`: a step can overshoot on a rough response).  Then real
    runs at the fitted point at every other
-   condition.  Every final number (z, chi2, BIC, gap, shrinkage) is from real runs.
+   condition.  The model comparison (chi2, BIC) is on the verified real runs; a judged model's
+   z, gap and shrinkage are on the local mean of its verified run and its own resolution runs,
+   with its point moved by the least-squares step that mean asks for (:meth:`Diagnosis.local_mean_step`).
 4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
    physical variance of the mean + simulation variance (for the deterministic model its
    resolution: :data:`RESOLUTION_RUNS` runs per condition at the anchor with the calibrated
@@ -106,6 +108,14 @@ SECANT = True
 #: at its own calibrated point (:meth:`Diagnosis.own_resolution`, RESOLUTION_RUNS runs per
 #: condition); False: the anchor's resolution for every model (kept switchable for the tests)
 OWN_RESOLUTION = True
+#: a judged model's values are the local mean of its verified run and its own resolution runs,
+#: and its point takes one more weighted least-squares step on that mean, predicted by the slopes
+#: (:meth:`Diagnosis.local_mean_step`; no further run).  The verification keeps the run nearest
+#: the data, and on a jumpy response that run's jumps lean toward the data: the solid twin's
+#: calibrated 30 and 22 mm peaks matched the truth's with x9 2.2 % low, and its 34 mm energy,
+#: where no jump helped, came out 5 % low (z 3.9).  The resolution runs' pattern is centred on
+#: the point, so their mean needs no slopes to first order.  False: the verified run's values
+RESOLUTION_MEAN = True
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -381,7 +391,7 @@ class Diagnosis(RecordMixin):
         u, m = f.u, (f.m if effect is not None else None)
         if start is not None and SECANT:
             m_off = 0.0 if effect.kind == "binary" else effect.baseline(self.sc)
-            prev = (np.asarray(start["fit"].u), m_off, np.asarray(start["cal_real"]))
+            prev = (np.asarray(start.get("verified", start)["fit"].u), m_off, np.asarray(start["cal_real"]))
         else:
             prev = self._nearest_build_point(sc0, effect, u, m)
         good = prev
@@ -600,7 +610,73 @@ class Diagnosis(RecordMixin):
         v = resolution_variance(resid, len(self.rows))
         v = np.where(np.isfinite(r).any(axis=0), v, self.var_res)
         res["var_res"] = v
+        if RESOLUTION_MEAN:
+            self.local_mean_step(res, sur, effect, r)
         return v
+
+    def local_mean_step(self, res: dict[str, Any], sur: gap.Surrogate, effect: fx.Effect | None,
+                        resid: np.ndarray) -> None:
+        """Replace a model's verified run by the local mean of its runs, and step its point on that mean.
+
+        ``resid`` (runs x rows) are the resolution runs' values minus the verified run's minus the
+        slopes' share of each small step, so the local mean is ``f + sum(resid) / (1 + n)`` over
+        the ``n`` finite ones (the verified run counts once).  The calibration surrogate
+        (``res["sur_cal"]``, its slopes secant-updated in the verification) is re-anchored at that
+        mean and at the verified run, and fitted to the calibration data from each; the step is the
+        difference of the two solutions (so it is 0 where the runs agree: a smooth model, or one
+        whose verification ran out of corrections, gets no unverified correction), bounded by one
+        Jacobian step (:data:`STEP`; for a continuous effect one magnitude scale); the model's
+        values at the new point are the mean plus the slopes' prediction of the step (the calibration surrogate's at
+        the calibration rows, the shared surrogate's, with the effect's fingerprint, elsewhere).
+        ``res["fit"]``, ``res["m"]`` and ``res["f"]`` become the stepped point and values; the
+        verified run's are kept in ``res["verified"]`` (the model comparison uses those: every
+        model, judged or not, is compared on its verified run).  A row without a finite mean, or a
+        calibration row without one, leaves everything as it was.
+        """
+        ci = self.cal_idx
+        f = np.asarray(res["f"], float)
+        ok = np.isfinite(resid)
+        fbar = f + np.where(ok, resid, 0.0).sum(axis=0) / (1.0 + ok.sum(axis=0))
+        if not np.all(np.isfinite(fbar[ci])):
+            return
+        name = effect.name if effect is not None else None
+        u, m = np.asarray(res["fit"].u, float), res["m"]
+        free_m = effect is not None and effect.kind != "binary"
+        m_b = self._m_bounds(effect) if effect is not None else None
+
+        def solve(values):
+            s_ = res["sur_cal"].reanchored(u, values[ci], name, m)
+            return s_, gap.fit(s_, self.y[ci], self.s_obs[ci], effect=name, m_bounds=m_b, prior_sd=PRIOR_SD,
+                               u_bounds=self.bounds, m_start=m if free_m else None)
+
+        # the step is the difference of the two solutions on the same slopes: 0 where the runs
+        # agree (a smooth model gets no unverified correction), the jumps' lean where they do not
+        _, fit_run = solve(f)
+        sc, fit_mean = solve(fbar)
+        lo = np.maximum(self.bounds[0], u - STEP)
+        hi = np.minimum(self.bounds[1], u + STEP)
+        u1 = np.clip(u + (np.asarray(fit_mean.u) - np.asarray(fit_run.u)), lo, hi)
+        m1 = m
+        if free_m:
+            ms = self._m_scale(effect)
+            m1 = float(np.clip(m + (fit_mean.m - fit_run.m), max(m_b[0], m - ms), min(m_b[1], m + ms)))
+
+        def moved(s_: gap.Surrogate) -> np.ndarray:
+            if effect is None:
+                return s_.predict(u1) - s_.predict(u)
+            return s_.predict(u1, name, m1) - s_.predict(u, name, m)
+
+        f1 = fbar + moved(sur)
+        f1[ci] = fbar[ci] + moved(res["sur_cal"])
+        res["verified"] = {"u": u.tolist(), "m": m, "f": f, "fit": res["fit"]}
+        res["local_mean"] = {"runs": (1 + ok.sum(axis=0)).astype(int).tolist(),
+                             "step_log": (u1 - u).tolist(), "m_step": None if m is None else float(m1 - m),
+                             "at_step_bound": bool(np.any(np.isclose(u1, lo) & (lo > self.bounds[0]))
+                                                   or np.any(np.isclose(u1, hi) & (hi < self.bounds[1])))}
+        res["fit"] = dataclasses.replace(res["fit"], u=u1, m=m1)
+        res["m"] = m1
+        res["f"] = f1
+        res["sur_cal_mean"] = sc
 
     # ------------------------------------------------------------------ the whole diagnosis
     def run(self) -> dict[str, Any]:
@@ -626,7 +702,7 @@ class Diagnosis(RecordMixin):
         # the model comparison uses the physical noise and the resolution only: the real runs are the
         # model's values, and inflating sigma by a surrogate miss would favour a candidate whose
         # verification did not converge
-        chi2_0 = self._chi2(base["f"])
+        chi2_0 = self._chi2(base.get("verified", base)["f"])
         k0, n_cal = len(self.params), len(self.cal_idx)
         base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)
         cands = [self.candidate(e, sur, base, base_fit, sig, z0) for e in self.effects]
@@ -677,6 +753,10 @@ class Diagnosis(RecordMixin):
             # keep the anchor's (not worth RESOLUTION_RUNS runs per condition each)
             self.own_resolution(res, sur, e, e.name)
             out["resolution_sd_own"] = {self.rows[i].label: float(math.sqrt(v)) for i, v in enumerate(res["var_res"])}
+            if "verified" in res:
+                out["params_verified"] = self._natural(res["verified"]["u"])
+                out["fitted_value_verified"] = res["verified"]["m"]
+                out["local_mean"] = res["local_mean"]
         comp = self.sigmas(res, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)
@@ -726,7 +806,7 @@ class Diagnosis(RecordMixin):
             return None
         m = res["m"] if res["m"] is not None else 1.0
         # each model's own calibration surrogate: re-anchored at its last real run, with its secant-updated slopes
-        cal, cal_e = base["sur_cal"], res["sur_cal"]
+        cal, cal_e = base.get("sur_cal_mean", base["sur_cal"]), res.get("sur_cal_mean", res["sur_cal"])
         sb = sur.rows(hi).reanchored(base["fit"].u, base["f"][hi])
         sa = sur.rows(hi).reanchored(res["fit"].u, res["f"][hi], e.name, m)
         held = gap.Surrogate(sb.y0, sb.u0, sb.J, {e.name: self._effect_through(sb, sa, e, m)})

@@ -55,6 +55,15 @@ class RecordMixin:
                      + "; these weigh the fits and the model comparison, while each judged model (the baseline, a "
                        "candidate that beats it) has its z from its own resolution, measured the same way at its own "
                        "calibrated point (sigma_components.var_sim; candidates' resolution_sd_own)")
+        if "local_mean" in base:
+            lm = base["local_mean"]
+            notes.append(f"each judged model's values are the local mean of its verified run and its resolution runs "
+                         f"({max(lm['runs'])} runs at each condition), and its parameters took one more least-squares "
+                         f"step on that mean, predicted by the slopes (baseline: log step "
+                         + ", ".join(f"{p} {d:+.4f}" for p, d in zip(self.params, lm["step_log"]))
+                         + ("; at the step's bound" if lm["at_step_bound"] else "")
+                         + "): the verified run is the one nearest the data, and its jumps lean toward them "
+                           "(baseline.params_verified, candidates' params_verified)")
         for o in self.data.for_test(self.test):
             if o.n > 1 and o.sd is not None and o.mean:
                 notes.append(f"variance gap: {o.label()} scatters {100 * o.sd / abs(o.mean):.1f} % (CV) over "
@@ -88,7 +97,9 @@ class RecordMixin:
             "conditions": [c or {"scenario": True} for c in self.conds],
             "baseline": {"params": base_params, "chi2": chi2_0, "n_cal": len(self.cal_idx),
                          "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),
-                         "verification": base["history"], "run_dirs": base["run_dirs"]},
+                         "verification": base["history"], "run_dirs": base["run_dirs"],
+                         "params_verified": self._natural(base["verified"]["u"]) if "verified" in base else base_params,
+                         "local_mean": base.get("local_mean")},
             "observables": obs, "where": where, "where_segments": segs,
             "candidates": ranked, "cause": cause,
             "not_identifiable": undetermined,

@@ -283,5 +283,51 @@ def test_each_judged_model_has_its_own_resolution(sc, tmp_path):
     assert all(o["sigma_components"]["var_sim"] < 1e-10 for o in g["observables"])
     # its held-out gap is read with its own sigma (wider than the baseline's), the other number beside it
     assert won["shrinkage"] >= won["shrinkage_same_sigma"] - 1e-9
+    # each judged model's values are the local mean of its verified run and its 4 resolution runs
+    assert won["local_mean"]["runs"] == [5] * len(won["sim"]) and "params_verified" in won
+    assert g["baseline"]["local_mean"]["runs"] == [5] * len(g["observables"])
+    assert any("local mean" in n for n in g["notes"])
     # candidates that do not beat the baseline are not given resolution runs
     assert all(f"resolution {c['effect']}" not in by for c in g["candidates"] if not c["beats_baseline"])
+
+
+def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
+    """By hand, on a linear model: the verified run sits where a jump (b) at the calibration rows
+    exactly hides its parameter error (the run matches the data: the winner's curse of keeping the run
+    nearest the data); the four resolution runs around it are smooth.  The local mean of five runs
+    carries b / 5, so one least-squares step leaves 1/5 of the parameter error, and the held-out rows
+    (no jump) are predicted at the stepped point by the slopes."""
+    from barleydem import gap
+
+    J = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, -1.0], [0.5, 1.5]])
+    a = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    ci, hi = np.array([0, 1, 2]), np.array([3, 4])
+    u_true, u_v = np.array([0.05, -0.02]), np.array([0.08, -0.04])
+    smooth = lambda u: a + J @ u  # noqa: E731
+    b = np.zeros(5)
+    b[ci] = J[ci] @ (u_true - u_v)
+    f_run = smooth(u_v) + b
+    resid = np.array([-b] * 4)  # the resolution runs are smooth: value - f_run - J d = -b
+    d = Diagnosis.__new__(Diagnosis)
+    d.cal_idx, d.held_idx, d.params = ci, hi, ["x7", "x9"]
+    d.y = smooth(u_true)
+    d.s_obs = np.full(5, 1e-3)
+    d.bounds = (np.full(2, -1.0), np.full(2, 1.0))
+    sur = gap.Surrogate(smooth(u_v), u_v.copy(), J)
+    res = {"f": f_run.copy(), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True), "m": None,
+           "sur_cal": sur.rows(ci).reanchored(u_v, f_run[ci])}
+    assert np.allclose(f_run[ci], d.y[ci])  # the verified run matches the data at the wrong point
+    d.local_mean_step(res, sur, None, resid)
+    err = np.asarray(res["fit"].u) - u_true
+    assert np.allclose(err, (u_v - u_true) / 5, atol=1e-5)
+    assert np.allclose(res["f"][hi], smooth(u_true + (u_v - u_true) / 5)[hi], atol=1e-5)
+    assert res["verified"]["u"] == pytest.approx(u_v.tolist()) and np.allclose(res["verified"]["f"], f_run)
+    assert res["local_mean"]["runs"] == [5] * 5 and not res["local_mean"]["at_step_bound"]
+    # a calibration row without a finite mean leaves the model as verified
+    res2 = {**res, "f": f_run.copy(), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True)}
+    res2.pop("verified")
+    f_nan = f_run.copy()
+    f_nan[0] = np.nan
+    res2["f"] = f_nan
+    d.local_mean_step(res2, sur, None, resid)
+    assert "verified" not in res2 and np.asarray(res2["fit"].u) == pytest.approx(u_v)
