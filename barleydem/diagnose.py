@@ -138,6 +138,11 @@ def resolution_variance(residuals: Sequence[np.ndarray], n_rows: int) -> np.ndar
     return np.where(n > 0, ss / np.maximum(n, 1) / 2.0, 0.0)
 
 
+def jumps(values: Sequence[np.ndarray], centre: np.ndarray, J: np.ndarray, steps: Sequence[np.ndarray]) -> list:
+    """Per resolution run, its values minus the centre run's minus the slopes' share of its step."""
+    return [np.asarray(v, float) - centre - J @ d for v, d in zip(values, steps)]
+
+
 def best_verified(reals, y, s) -> int:
     """Index of the real run (values on the calibration rows) with the least chi-square against ``y``, ``s``."""
     chi2 = [float(np.sum(((np.asarray(r, float) - y) / s) ** 2)) for r in reals]
@@ -351,8 +356,8 @@ class Diagnosis(RecordMixin):
             raise DiagnosisError("the model gives no finite value for " + ", ".join(
                 self.rows[i].label for i in np.flatnonzero(bad)) + " at the scenario's parameters")
         k_res = per - len(steps)  # the resolution runs come last in each condition's block
-        res = [self._combine([vals[c * per + k_res + q] for c in range(C)]) - y0 - J @ d
-               for q, d in enumerate(steps)]
+        res = jumps([self._combine([vals[c * per + k_res + q] for c in range(C)]) for q in range(len(steps))],
+                    y0, J, steps)
         self.var_res = resolution_variance(res, len(self.rows))
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
 
@@ -605,7 +610,7 @@ class Diagnosis(RecordMixin):
         C = len(self.conds)
         pts = [(u + d, c, effect, m, f"resolution {label}") for d in steps for c in range(C)]
         vals = self.evaluate(pts, f"resolution {label}", allow_fail=True)
-        resid = [self._combine(vals[q * C:(q + 1) * C]) - res["f"] - sur.J @ d for q, d in enumerate(steps)]
+        resid = jumps([self._combine(vals[q * C:(q + 1) * C]) for q in range(len(steps))], res["f"], sur.J, steps)
         r = np.asarray(resid, float)
         v = resolution_variance(resid, len(self.rows))
         v = np.where(np.isfinite(r).any(axis=0), v, self.var_res)
@@ -772,11 +777,10 @@ class Diagnosis(RecordMixin):
             za = z if OWN_RESOLUTION else za0
             # rows where either model's run failed are left out of both gaps (like with like)
             both = hi[np.isfinite(z0[hi]) & np.isfinite(za[hi])]
-            gb, ga = gap.gap(z0[both]), gap.gap(za[both])
+            gb, ga, ga0 = gap.gap(z0[both]), gap.gap(za[both]), gap.gap(za0[both])
             t = gap.held_gap_test(z0[both])
             out.update({"gap_before": gb, "gap_after": ga, "shrinkage": gap.shrinkage(gb, ga),
-                        "gap_after_same_sigma": gap.gap(za0[both]),
-                        "shrinkage_same_sigma": gap.shrinkage(gb, gap.gap(za0[both])),
+                        "gap_after_same_sigma": ga0, "shrinkage_same_sigma": gap.shrinkage(gb, ga0),
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
                         "held_out_rows_compared": len(both), "gap_before_chi2": t["chi2"],
                         "gap_before_p": t["p"], "held_out_gap": bool(t["p"] <= gap.HELD_GAP_P)})
