@@ -116,14 +116,6 @@ OWN_RESOLUTION = True
 #: where no jump helped, came out 5 % low (z 3.9).  The resolution runs' pattern is centred on
 #: the point, so their mean needs no slopes to first order.  False: the verified run's values
 RESOLUTION_MEAN = True
-#: a judged model's parameter covariance and its propagation to every row use its own local slopes,
-#: the least-squares plane through its verified run and its resolution runs (their two-level
-#: pattern at +-2 %).  The anchor's slopes are
-#: the hollow stem's at the scenario's parameters; the solid stem's 30 mm observables do not move
-#: with x9 at all (the +-2 % runs are identical) and its 22 mm peak moves 0.24 % per % where the
-#: hollow one moves 1.1 %, so the anchor's slopes pinned x9 by the peaks and understated the
-#: held-out uncertainty that x9 carries.  False: the anchor's slopes (kept switchable)
-OWN_SLOPES = True
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -149,28 +141,6 @@ def resolution_variance(residuals: Sequence[np.ndarray], n_rows: int) -> np.ndar
 def jumps(values: Sequence[np.ndarray], centre: np.ndarray, J: np.ndarray, steps: Sequence[np.ndarray]) -> list:
     """Per resolution run, its values minus the centre run's minus the slopes' share of its step."""
     return [np.asarray(v, float) - centre - J @ d for v, d in zip(values, steps)]
-
-
-def local_fit(centre: np.ndarray, values: Sequence[np.ndarray], steps: Sequence[np.ndarray]
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Per row, the least-squares plane through a centre run and runs at small ``steps`` from it.
-
-    Returns the plane's value at the centre (the local mean: with a centred pattern, the mean of
-    the runs) and its slopes (rows x parameters).  A row whose centre is not finite, or whose
-    finite runs do not determine a plane, gets NaN in both.
-    """
-    X = np.vstack([np.zeros(len(steps[0]))] + [np.asarray(d, float) for d in steps])
-    A = np.hstack([np.ones((len(X), 1)), X])
-    V = np.vstack([np.asarray(centre, float)] + [np.asarray(v, float) for v in values])
-    n_rows, p = V.shape[1], X.shape[1]
-    mean, slopes = np.full(n_rows, np.nan), np.full((n_rows, p), np.nan)
-    for i in range(n_rows):
-        ok = np.isfinite(V[:, i])
-        if not ok[0] or np.linalg.matrix_rank(A[ok]) < p + 1:
-            continue
-        coef, *_ = np.linalg.lstsq(A[ok], V[ok, i], rcond=None)
-        mean[i], slopes[i] = coef[0], coef[1:]
-    return mean, slopes
 
 
 def best_verified(reals, y, s) -> int:
@@ -590,9 +560,9 @@ class Diagnosis(RecordMixin):
         ci = self.cal_idx
         return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
 
-    def _param_cov(self, J_cal, s) -> np.ndarray:
+    def _param_cov(self, sur, ci, s) -> np.ndarray:
         """Covariance of the calibrated log-parameters: weighted least squares with the prior."""
-        J = J_cal / s[:, None]
+        J = sur.J[ci] / s[:, None]
         A = J.T @ J + np.eye(J.shape[1]) / PRIOR_SD ** 2
         return np.linalg.inv(A)
 
@@ -610,17 +580,15 @@ class Diagnosis(RecordMixin):
         The simulation variance is the model's own resolution at its calibrated point
         (``res["var_res"]``, :meth:`own_resolution`) when measured, else the anchor's; the
         parameters' covariance is weighted by the same resolution, so a rougher model carries
-        both its jumps and the looser parameters they leave, and it is built and propagated with
-        the model's own local slopes (``res["J_own"]``, :data:`OWN_SLOPES`) where measured.
+        both its jumps and the looser parameters they leave.
         """
         ci = self.cal_idx
         var_sim = res.get("var_res")
         var_sim = self.var_res if var_sim is None else var_sim
         var_sur = np.zeros(len(self.rows))
         var_sur[ci] = res["miss"] ** 2
-        J = res.get("J_own", sur.J) if OWN_SLOPES else sur.J
-        cov = self._param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci])
-        var_par = np.einsum("ij,jk,ik->i", J, cov, J)
+        cov = self._param_cov(sur, ci, np.sqrt(self.var_obs + var_sim)[ci])
+        var_par = np.einsum("ij,jk,ik->i", sur.J, cov, sur.J)
         var_par[ci] = 0.0
         return {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,
                 "var_param": var_par}
@@ -631,73 +599,58 @@ class Diagnosis(RecordMixin):
 
         :data:`RESOLUTION_RUNS` runs per condition with the calibrated parameters moved by
         :data:`RESOLUTION_STEP` around the model's result (the effect at its fitted magnitude),
-        the jumps beyond the anchor's Jacobian as in :func:`resolution_variance` (conservative:
-        where the model's slopes differ from the anchor's, the difference counts as jumps), and
-        the slopes of the runs' least-squares plane (:func:`local_fit`) in ``res["J_own"]``.  The
+        the jumps beyond the Jacobian's prediction as in :func:`resolution_variance`.  The
         anchor's resolution is the hollow stem's at the scenario's parameters; another section,
-        a bow or parameters far from the anchor break bonds in another order, and move with the
-        parameters in other proportions (the solid stem's 30 mm runs do not move with x9 at all).
-        Stored in ``res["var_res"]``; a row whose runs failed keeps the anchor's value and slopes.
+        a bow or parameters far from the anchor break bonds in another order (the solid twin's
+        calibration landed where its 30 mm peak sat 2 % above the trend of its 34 mm runs).
+        Stored in ``res["var_res"]``; a row whose runs failed keeps the anchor's value.
         """
         u, m = np.asarray(res["fit"].u, float), res["m"]
         steps = self._resolution_steps()
         C = len(self.conds)
         pts = [(u + d, c, effect, m, f"resolution {label}") for d in steps for c in range(C)]
         vals = self.evaluate(pts, f"resolution {label}", allow_fail=True)
-        per_step = [self._combine(vals[q * C:(q + 1) * C]) for q in range(len(steps))]
-        f = np.asarray(res["f"], float)
-        r = np.asarray(jumps(per_step, f, sur.J, steps), float)
-        ok = np.isfinite(r).any(axis=0)
-        v = resolution_variance(list(r), len(self.rows))
-        mean, J_own = local_fit(f, per_step, steps)
-        planed = np.isfinite(mean)
-        if OWN_SLOPES:
-            res["J_own"] = np.where(planed[:, None], J_own, sur.J)
-        v = np.where(ok, v, self.var_res)
+        resid = jumps([self._combine(vals[q * C:(q + 1) * C]) for q in range(len(steps))], res["f"], sur.J, steps)
+        r = np.asarray(resid, float)
+        v = resolution_variance(resid, len(self.rows))
+        v = np.where(np.isfinite(r).any(axis=0), v, self.var_res)
         res["var_res"] = v
-        res["local_runs"] = (1 + np.isfinite(np.asarray(per_step, float)).sum(axis=0)).astype(int).tolist()
         if RESOLUTION_MEAN:
-            self.local_mean_step(res, sur, effect, np.where(planed, mean, f))
+            self.local_mean_step(res, sur, effect, r)
         return v
 
     def local_mean_step(self, res: dict[str, Any], sur: gap.Surrogate, effect: fx.Effect | None,
-                        fbar: np.ndarray) -> None:
+                        resid: np.ndarray) -> None:
         """Replace a model's verified run by the local mean of its runs, and step its point on that mean.
 
-        ``fbar`` is the local mean at the verified point (:func:`local_fit`: the plane through the
-        verified run and the resolution runs, at its centre).  The slopes (the model's own,
-        ``res["J_own"]``, with :data:`OWN_SLOPES`; else the calibration surrogate's at the
-        calibration rows and the anchor's elsewhere), with the effect's magnitude slope of the
-        calibration surrogate, are anchored at that mean and at the verified run and fitted to
-        the calibration data from each; the step is the difference of the two solutions (so it is
-        0 where the runs agree: a smooth model, or one whose verification ran out of corrections,
-        gets no unverified correction), bounded by one Jacobian step (:data:`STEP`; for a
-        continuous effect one magnitude scale).  The model's values at the new point are the mean
-        plus the slopes' prediction of the step (with the effect's fingerprint away from the
-        calibration rows).  ``res["fit"]``, ``res["m"]`` and ``res["f"]`` become the stepped point
-        and values; the verified run's are kept in ``res["verified"]`` (the model comparison uses
-        those: every model, judged or not, is compared on its verified run).  A calibration row
-        without a finite mean leaves everything as it was.
+        ``resid`` (runs x rows) are the resolution runs' values minus the verified run's minus the
+        slopes' share of each small step, so the local mean is ``f + sum(resid) / (1 + n)`` over
+        the ``n`` finite ones (the verified run counts once).  The calibration surrogate
+        (``res["sur_cal"]``, its slopes secant-updated in the verification) is re-anchored at that
+        mean and at the verified run, and fitted to the calibration data from each; the step is the
+        difference of the two solutions (so it is 0 where the runs agree: a smooth model, or one
+        whose verification ran out of corrections, gets no unverified correction), bounded by one
+        Jacobian step (:data:`STEP`; for a continuous effect one magnitude scale); the model's
+        values at the new point are the mean plus the slopes' prediction of the step (the calibration surrogate's at
+        the calibration rows, the shared surrogate's, with the effect's fingerprint, elsewhere).
+        ``res["fit"]``, ``res["m"]`` and ``res["f"]`` become the stepped point and values; the
+        verified run's are kept in ``res["verified"]`` (the model comparison uses those: every
+        model, judged or not, is compared on its verified run).  A row without a finite mean, or a
+        calibration row without one, leaves everything as it was.
         """
         ci = self.cal_idx
         f = np.asarray(res["f"], float)
-        fbar = np.asarray(fbar, float)
+        ok = np.isfinite(resid)
+        fbar = f + np.where(ok, resid, 0.0).sum(axis=0) / (1.0 + ok.sum(axis=0))
         if not np.all(np.isfinite(fbar[ci])):
             return
         name = effect.name if effect is not None else None
         u, m = np.asarray(res["fit"].u, float), res["m"]
         free_m = effect is not None and effect.kind != "binary"
         m_b = self._m_bounds(effect) if effect is not None else None
-        if OWN_SLOPES and "J_own" in res:
-            J_all = np.asarray(res["J_own"], float)
-        else:
-            J_all = sur.J.copy()
-            J_all[ci] = res["sur_cal"].J
-        slopes_cal = gap.Surrogate(f[ci], self.u0.copy(), J_all[ci], res["sur_cal"].effects)
-        slopes_all = gap.Surrogate(f, self.u0.copy(), J_all, sur.effects)
 
         def solve(values):
-            s_ = slopes_cal.reanchored(u, values[ci], name, m)
+            s_ = res["sur_cal"].reanchored(u, values[ci], name, m)
             return s_, gap.fit(s_, self.y[ci], self.s_obs[ci], effect=name, m_bounds=m_b, prior_sd=PRIOR_SD,
                                u_bounds=self.bounds, m_start=m if free_m else None)
 
@@ -718,10 +671,10 @@ class Diagnosis(RecordMixin):
                 return s_.predict(u1) - s_.predict(u)
             return s_.predict(u1, name, m1) - s_.predict(u, name, m)
 
-        f1 = fbar + moved(slopes_all)
-        f1[ci] = fbar[ci] + moved(slopes_cal)
+        f1 = fbar + moved(sur)
+        f1[ci] = fbar[ci] + moved(res["sur_cal"])
         res["verified"] = {"u": u.tolist(), "m": m, "f": f, "fit": res["fit"]}
-        res["local_mean"] = {"runs": res.get("local_runs", [1] * len(f)),
+        res["local_mean"] = {"runs": (1 + ok.sum(axis=0)).astype(int).tolist(),
                              "step_log": (u1 - u).tolist(), "m_step": None if m is None else float(m1 - m),
                              "at_step_bound": bool(np.any(np.isclose(u1, lo) & (lo > self.bounds[0]))
                                                    or np.any(np.isclose(u1, hi) & (hi < self.bounds[1])))}
