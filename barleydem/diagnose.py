@@ -116,6 +116,18 @@ OWN_RESOLUTION = True
 #: where no jump helped, came out 5 % low (z 3.9).  The resolution runs' pattern is centred on
 #: the point, so their mean needs no slopes to first order.  False: the verified run's values
 RESOLUTION_MEAN = True
+#: a judged model's parameter covariance, its propagation to every row and its local-mean step use
+#: its own local slopes where they are measured well: the least-squares plane through its verified
+#: run and its resolution runs (their two-level pattern at +-2 %), row by row where its slopes'
+#: standard errors are at most :data:`SLOPE_SE_MAX`; elsewhere the anchor's.  The anchor's slopes
+#: are the hollow stem's at the scenario's parameters; the solid stem's 30 mm peak, travel and
+#: energy move 0.3-0.6 % per % of x9 where the anchor's move 0.7-1.8 %, so the anchor's slopes
+#: pinned x9 by the 30 mm rows and understated the held-out uncertainty that x9 carries.  A
+#: plane through three runs (two failed), or through runs whose jumps swamp a 2 % step (the bow
+#: twin's 30 mm peak: slope 4.3 +- 1.4), says nothing, so those rows keep the anchor's.
+OWN_SLOPES = True
+#: the largest standard error (log change per log change) of a trusted own slope
+SLOPE_SE_MAX = 0.25
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -141,6 +153,37 @@ def resolution_variance(residuals: Sequence[np.ndarray], n_rows: int) -> np.ndar
 def jumps(values: Sequence[np.ndarray], centre: np.ndarray, J: np.ndarray, steps: Sequence[np.ndarray]) -> list:
     """Per resolution run, its values minus the centre run's minus the slopes' share of its step."""
     return [np.asarray(v, float) - centre - J @ d for v, d in zip(values, steps)]
+
+
+def local_fit(centre: np.ndarray, values: Sequence[np.ndarray], steps: Sequence[np.ndarray],
+              sd_floor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row, the least-squares plane through a centre run and runs at small ``steps`` from it.
+
+    Returns the plane's value at the centre (the local mean: with a centred pattern, the mean of
+    the runs), its slopes (rows x parameters) and their standard errors, from the runs' scatter
+    about the plane but at least ``sd_floor`` (per row: a scatter on two degrees of freedom
+    looks small by chance one time in ten).  A row whose centre is not finite, or with fewer than
+    ``p + 2`` finite runs (no degree of freedom left for the scatter), gets NaN in all three.
+    """
+    X = np.vstack([np.zeros(len(steps[0]))] + [np.asarray(d, float) for d in steps])
+    A = np.hstack([np.ones((len(X), 1)), X])
+    V = np.vstack([np.asarray(centre, float)] + [np.asarray(v, float) for v in values])
+    n_rows, p = V.shape[1], X.shape[1]
+    mean = np.full(n_rows, np.nan)
+    slopes, se = np.full((n_rows, p), np.nan), np.full((n_rows, p), np.nan)
+    for i in range(n_rows):
+        ok = np.isfinite(V[:, i])
+        dof = int(ok.sum()) - (p + 1)
+        if not ok[0] or dof < 1 or np.linalg.matrix_rank(A[ok]) < p + 1:
+            continue
+        coef, *_ = np.linalg.lstsq(A[ok], V[ok, i], rcond=None)
+        r = V[ok, i] - A[ok] @ coef
+        var = float(r @ r) / dof
+        if sd_floor is not None and np.isfinite(sd_floor[i]):
+            var = max(var, float(sd_floor[i]) ** 2)
+        cov = var * np.linalg.inv(A[ok].T @ A[ok])
+        mean[i], slopes[i], se[i] = coef[0], coef[1:], np.sqrt(np.diag(cov)[1:])
+    return mean, slopes, se
 
 
 def best_verified(reals, y, s) -> int:
@@ -560,9 +603,9 @@ class Diagnosis(RecordMixin):
         ci = self.cal_idx
         return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
 
-    def _param_cov(self, sur, ci, s) -> np.ndarray:
+    def _param_cov(self, J_cal, s) -> np.ndarray:
         """Covariance of the calibrated log-parameters: weighted least squares with the prior."""
-        J = sur.J[ci] / s[:, None]
+        J = J_cal / s[:, None]
         A = J.T @ J + np.eye(J.shape[1]) / PRIOR_SD ** 2
         return np.linalg.inv(A)
 
@@ -580,15 +623,17 @@ class Diagnosis(RecordMixin):
         The simulation variance is the model's own resolution at its calibrated point
         (``res["var_res"]``, :meth:`own_resolution`) when measured, else the anchor's; the
         parameters' covariance is weighted by the same resolution, so a rougher model carries
-        both its jumps and the looser parameters they leave.
+        both its jumps and the looser parameters they leave, and it is built and propagated with
+        the model's own local slopes (``res["J_own"]``, :data:`OWN_SLOPES`) where measured.
         """
         ci = self.cal_idx
         var_sim = res.get("var_res")
         var_sim = self.var_res if var_sim is None else var_sim
         var_sur = np.zeros(len(self.rows))
         var_sur[ci] = res["miss"] ** 2
-        cov = self._param_cov(sur, ci, np.sqrt(self.var_obs + var_sim)[ci])
-        var_par = np.einsum("ij,jk,ik->i", sur.J, cov, sur.J)
+        J = res.get("J_own", sur.J) if OWN_SLOPES else sur.J
+        cov = self._param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci])
+        var_par = np.einsum("ij,jk,ik->i", J, cov, J)
         var_par[ci] = 0.0
         return {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,
                 "var_param": var_par}
@@ -599,58 +644,78 @@ class Diagnosis(RecordMixin):
 
         :data:`RESOLUTION_RUNS` runs per condition with the calibrated parameters moved by
         :data:`RESOLUTION_STEP` around the model's result (the effect at its fitted magnitude),
-        the jumps beyond the Jacobian's prediction as in :func:`resolution_variance`.  The
+        the jumps beyond the anchor's Jacobian as in :func:`resolution_variance` (conservative:
+        where the model's slopes differ from the anchor's, the difference counts as jumps), and
+        the slopes of the runs' least-squares plane (:func:`local_fit`) in ``res["J_own"]`` where
+        their standard errors are at most :data:`SLOPE_SE_MAX` (the anchor's elsewhere).  The
         anchor's resolution is the hollow stem's at the scenario's parameters; another section,
-        a bow or parameters far from the anchor break bonds in another order (the solid twin's
-        calibration landed where its 30 mm peak sat 2 % above the trend of its 34 mm runs).
-        Stored in ``res["var_res"]``; a row whose runs failed keeps the anchor's value.
+        a bow or parameters far from the anchor break bonds in another order, and move with the
+        parameters in other proportions (the solid stem's 30 mm runs do not move with x9 at all).
+        Stored in ``res["var_res"]``; a row whose runs failed keeps the anchor's value and slopes.
         """
         u, m = np.asarray(res["fit"].u, float), res["m"]
         steps = self._resolution_steps()
         C = len(self.conds)
         pts = [(u + d, c, effect, m, f"resolution {label}") for d in steps for c in range(C)]
         vals = self.evaluate(pts, f"resolution {label}", allow_fail=True)
-        resid = jumps([self._combine(vals[q * C:(q + 1) * C]) for q in range(len(steps))], res["f"], sur.J, steps)
-        r = np.asarray(resid, float)
-        v = resolution_variance(resid, len(self.rows))
-        v = np.where(np.isfinite(r).any(axis=0), v, self.var_res)
+        per_step = [self._combine(vals[q * C:(q + 1) * C]) for q in range(len(steps))]
+        f = np.asarray(res["f"], float)
+        r = np.asarray(jumps(per_step, f, sur.J, steps), float)
+        ok = np.isfinite(r).any(axis=0)
+        v = resolution_variance(list(r), len(self.rows))
+        # the anchor's resolution (four runs at the scenario's point) as the least scatter: the
+        # stem's jumps do not vanish at another point because two degrees of freedom missed them
+        mean, J_own, se = local_fit(f, per_step, steps, sd_floor=np.sqrt(self.var_res))
+        planed = np.isfinite(mean)
+        if OWN_SLOPES:
+            trusted = planed & np.all(se <= SLOPE_SE_MAX, axis=1)
+            res["J_own"] = np.where(trusted[:, None], J_own, sur.J)
+            res["own_slope_rows"] = [self.rows[i].label for i in np.flatnonzero(trusted)]
+        v = np.where(ok, v, self.var_res)
         res["var_res"] = v
+        res["local_runs"] = (1 + np.isfinite(np.asarray(per_step, float)).sum(axis=0)).astype(int).tolist()
         if RESOLUTION_MEAN:
-            self.local_mean_step(res, sur, effect, r)
+            self.local_mean_step(res, sur, effect, np.where(planed, mean, f))
         return v
 
     def local_mean_step(self, res: dict[str, Any], sur: gap.Surrogate, effect: fx.Effect | None,
-                        resid: np.ndarray) -> None:
+                        fbar: np.ndarray) -> None:
         """Replace a model's verified run by the local mean of its runs, and step its point on that mean.
 
-        ``resid`` (runs x rows) are the resolution runs' values minus the verified run's minus the
-        slopes' share of each small step, so the local mean is ``f + sum(resid) / (1 + n)`` over
-        the ``n`` finite ones (the verified run counts once).  The calibration surrogate
-        (``res["sur_cal"]``, its slopes secant-updated in the verification) is re-anchored at that
-        mean and at the verified run, and fitted to the calibration data from each; the step is the
-        difference of the two solutions (so it is 0 where the runs agree: a smooth model, or one
-        whose verification ran out of corrections, gets no unverified correction), bounded by one
-        Jacobian step (:data:`STEP`; for a continuous effect one magnitude scale); the model's
-        values at the new point are the mean plus the slopes' prediction of the step (the calibration surrogate's at
-        the calibration rows, the shared surrogate's, with the effect's fingerprint, elsewhere).
-        ``res["fit"]``, ``res["m"]`` and ``res["f"]`` become the stepped point and values; the
-        verified run's are kept in ``res["verified"]`` (the model comparison uses those: every
-        model, judged or not, is compared on its verified run).  A row without a finite mean, or a
-        calibration row without one, leaves everything as it was.
+        ``fbar`` is the local mean at the verified point (:func:`local_fit`: the plane through the
+        verified run and the resolution runs, at its centre).  The slopes (the model's own,
+        ``res["J_own"]``, with :data:`OWN_SLOPES`; else the calibration surrogate's at the
+        calibration rows and the anchor's elsewhere), with the effect's magnitude slope of the
+        calibration surrogate, are anchored at that mean and at the verified run and fitted to
+        the calibration data from each; the step is the difference of the two solutions (so it is
+        0 where the runs agree: a smooth model, or one whose verification ran out of corrections,
+        gets no unverified correction), bounded by one Jacobian step (:data:`STEP`; for a
+        continuous effect one magnitude scale).  The model's values at the new point are the mean
+        plus the slopes' prediction of the step (with the effect's fingerprint away from the
+        calibration rows).  ``res["fit"]``, ``res["m"]`` and ``res["f"]`` become the stepped point
+        and values; the verified run's are kept in ``res["verified"]`` (the model comparison uses
+        those: every model, judged or not, is compared on its verified run).  A calibration row
+        without a finite mean leaves everything as it was.
         """
         ci = self.cal_idx
         f = np.asarray(res["f"], float)
-        ok = np.isfinite(resid)
-        fbar = f + np.where(ok, resid, 0.0).sum(axis=0) / (1.0 + ok.sum(axis=0))
+        fbar = np.asarray(fbar, float)
         if not np.all(np.isfinite(fbar[ci])):
             return
         name = effect.name if effect is not None else None
         u, m = np.asarray(res["fit"].u, float), res["m"]
         free_m = effect is not None and effect.kind != "binary"
         m_b = self._m_bounds(effect) if effect is not None else None
+        if OWN_SLOPES and "J_own" in res:
+            J_all = np.asarray(res["J_own"], float)
+        else:
+            J_all = sur.J.copy()
+            J_all[ci] = res["sur_cal"].J
+        slopes_cal = gap.Surrogate(f[ci], self.u0.copy(), J_all[ci], res["sur_cal"].effects)
+        slopes_all = gap.Surrogate(f, self.u0.copy(), J_all, sur.effects)
 
         def solve(values):
-            s_ = res["sur_cal"].reanchored(u, values[ci], name, m)
+            s_ = slopes_cal.reanchored(u, values[ci], name, m)
             return s_, gap.fit(s_, self.y[ci], self.s_obs[ci], effect=name, m_bounds=m_b, prior_sd=PRIOR_SD,
                                u_bounds=self.bounds, m_start=m if free_m else None)
 
@@ -671,10 +736,10 @@ class Diagnosis(RecordMixin):
                 return s_.predict(u1) - s_.predict(u)
             return s_.predict(u1, name, m1) - s_.predict(u, name, m)
 
-        f1 = fbar + moved(sur)
-        f1[ci] = fbar[ci] + moved(res["sur_cal"])
+        f1 = fbar + moved(slopes_all)
+        f1[ci] = fbar[ci] + moved(slopes_cal)
         res["verified"] = {"u": u.tolist(), "m": m, "f": f, "fit": res["fit"]}
-        res["local_mean"] = {"runs": (1 + ok.sum(axis=0)).astype(int).tolist(),
+        res["local_mean"] = {"runs": res.get("local_runs", [1] * len(f)),
                              "step_log": (u1 - u).tolist(), "m_step": None if m is None else float(m1 - m),
                              "at_step_bound": bool(np.any(np.isclose(u1, lo) & (lo > self.bounds[0]))
                                                    or np.any(np.isclose(u1, hi) & (hi < self.bounds[1])))}
@@ -762,6 +827,7 @@ class Diagnosis(RecordMixin):
                 out["params_verified"] = self._natural(res["verified"]["u"])
                 out["fitted_value_verified"] = res["verified"]["m"]
                 out["local_mean"] = res["local_mean"]
+            out["own_slope_rows"] = res.get("own_slope_rows", [])
         comp = self.sigmas(res, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)

@@ -99,7 +99,7 @@ class RecordMixin:
                          "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),
                          "verification": base["history"], "run_dirs": base["run_dirs"],
                          "params_verified": self._natural(base["verified"]["u"]) if "verified" in base else base_params,
-                         "local_mean": base.get("local_mean")},
+                         "local_mean": base.get("local_mean"), "own_slope_rows": base.get("own_slope_rows", [])},
             "observables": obs, "where": where, "where_segments": segs,
             "candidates": ranked, "cause": cause,
             "not_identifiable": undetermined,

@@ -244,6 +244,13 @@ def test_a_jumpy_observable_is_weighed_by_the_models_resolution(sc, tmp_path):
     assert g["runs"]["by_purpose"]["resolution"] == 4 * len(CONDS)
     assert g["cause"] is None, g["verdict"]
     assert any("resolution" in n for n in g["notes"])
+    # the baseline's own slopes are trusted where its runs lie on a plane (the smooth rows), not where
+    # +-4 % jumps swamp a 2 % step (their standard error ~0.6 > SLOPE_SE_MAX): those keep the anchor's,
+    # but for the chance (~1 in 6) that a 2-degree-of-freedom scatter looks small
+    own = set(g["baseline"]["own_slope_rows"])
+    assert own and all(o["label"] in own for o in g["observables"] if o["name"].startswith(("stiffness", "slope")))
+    rough = [o["label"] for o in g["observables"] if o["name"].startswith(("disp_at_peak", "energy"))]
+    assert len(rough) == 6 and sum(r in own for r in rough) <= 2
 
 
 class EffectJumpyPool(FakePool):
@@ -291,13 +298,42 @@ def test_each_judged_model_has_its_own_resolution(sc, tmp_path):
     assert all(f"resolution {c['effect']}" not in by for c in g["candidates"] if not c["beats_baseline"])
 
 
+def test_local_fit_by_hand():
+    """The plane through a centre run and a centred 2x2 pattern at +-h: slopes from the pattern alone,
+    the centre's jump b shared out as b / 5 in the mean, and the slopes' standard error from the
+    scatter (RSS 0.8 b^2 on 2 degrees of freedom, over sum d^2 = 4 h^2)."""
+    from barleydem.diagnose import local_fit
+
+    h, b = 0.02, 0.01
+    steps = [h * np.array(s) for s in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
+    g = np.array([0.7, 1.5])
+    values = [np.array([0.3 + g @ d, 2.0]) for d in steps]        # row 2 does not move at all
+    centre = np.array([0.3 + b, 2.0])
+    mean, slopes, se = local_fit(centre, values, steps)
+    assert mean == pytest.approx([0.3 + b / 5, 2.0])
+    assert slopes[0] == pytest.approx(g) and slopes[1] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert se[0] == pytest.approx([math.sqrt(0.4 * b * b / (4 * h * h))] * 2) and se[1] == pytest.approx([0, 0], abs=1e-9)
+    # a floor on the scatter (the anchor's resolution) bounds the standard errors from below
+    _, _, se_f = local_fit(centre, values, steps, sd_floor=np.array([0.05, 0.05]))
+    assert se_f == pytest.approx(np.full((2, 2), 0.05 / (2 * h)))
+    # one failed run leaves 1 degree of freedom; two leave none, and a failed centre nothing (NaN)
+    values[0] = np.array([np.nan, 2.0])
+    m1, s1, e1 = local_fit(centre, values, steps)
+    assert np.isfinite(m1).all() and np.isfinite(e1).all()
+    values[1] = np.array([np.nan, 2.0])
+    m2, s2, e2 = local_fit(centre, values, steps)
+    assert np.isnan(m2[0]) and np.isnan(s2[0]).all() and np.isnan(e2[0]).all() and m2[1] == pytest.approx(2.0)
+    assert np.isnan(local_fit(np.array([np.nan, 2.0]), values, steps)[0][0])
+
+
 def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     """By hand, on a linear model: the verified run sits where a jump (b) at the calibration rows
     exactly hides its parameter error (the run matches the data: the winner's curse of keeping the run
     nearest the data); the four resolution runs around it are smooth.  The local mean of five runs
     carries b / 5, so one least-squares step leaves 1/5 of the parameter error, and the held-out rows
-    (no jump) are predicted at the stepped point by the slopes."""
+    (no jump) are predicted at the stepped point by the model's own slopes."""
     from barleydem import gap
+    from barleydem.diagnose import local_fit
 
     J = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, -1.0], [0.5, 1.5]])
     a = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
@@ -307,27 +343,61 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     b = np.zeros(5)
     b[ci] = J[ci] @ (u_true - u_v)
     f_run = smooth(u_v) + b
-    resid = np.array([-b] * 4)  # the resolution runs are smooth: value - f_run - J d = -b
+    steps = [0.02 * np.array(s) for s in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
+    fbar, J_own, _ = local_fit(f_run, [smooth(u_v + d) for d in steps], steps)
+    assert J_own == pytest.approx(J)
     d = Diagnosis.__new__(Diagnosis)
     d.cal_idx, d.held_idx, d.params = ci, hi, ["x7", "x9"]
     d.y = smooth(u_true)
     d.s_obs = np.full(5, 1e-3)
+    d.u0 = np.zeros(2)
     d.bounds = (np.full(2, -1.0), np.full(2, 1.0))
-    sur = gap.Surrogate(smooth(u_v), u_v.copy(), J)
+    # the anchor's slopes are wrong here (x2 on x9): the model's own slopes are the ones used
+    sur = gap.Surrogate(smooth(u_v), u_v.copy(), J * np.array([1.0, 2.0]))
     res = {"f": f_run.copy(), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True), "m": None,
-           "sur_cal": sur.rows(ci).reanchored(u_v, f_run[ci])}
+           "sur_cal": sur.rows(ci).reanchored(u_v, f_run[ci]), "J_own": J_own, "local_runs": [5] * 5}
     assert np.allclose(f_run[ci], d.y[ci])  # the verified run matches the data at the wrong point
-    d.local_mean_step(res, sur, None, resid)
+    d.local_mean_step(res, sur, None, fbar)
     err = np.asarray(res["fit"].u) - u_true
     assert np.allclose(err, (u_v - u_true) / 5, atol=1e-5)
     assert np.allclose(res["f"][hi], smooth(u_true + (u_v - u_true) / 5)[hi], atol=1e-5)
     assert res["verified"]["u"] == pytest.approx(u_v.tolist()) and np.allclose(res["verified"]["f"], f_run)
     assert res["local_mean"]["runs"] == [5] * 5 and not res["local_mean"]["at_step_bound"]
+    # runs that agree (a smooth model) get no step at all, whatever the slopes
+    res_s = {**res, "f": smooth(u_v), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True)}
+    d.local_mean_step(res_s, sur, None, smooth(u_v))
+    assert np.asarray(res_s["fit"].u) == pytest.approx(u_v, abs=1e-9)
     # a calibration row without a finite mean leaves the model as verified
-    res2 = {**res, "f": f_run.copy(), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True)}
+    res2 = {**res, "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True)}
     res2.pop("verified")
-    f_nan = f_run.copy()
+    f_nan = fbar.copy()
     f_nan[0] = np.nan
-    res2["f"] = f_nan
-    d.local_mean_step(res2, sur, None, resid)
+    d.local_mean_step(res2, sur, None, f_nan)
     assert "verified" not in res2 and np.asarray(res2["fit"].u) == pytest.approx(u_v)
+
+
+def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes(monkeypatch):
+    """var_param = J_h Cov(u) J_h^T with Cov(u) = (J_c^T W J_c + I / prior^2)^-1, both J from the
+    judged model's own plane (J_own), not the anchor's: here the anchor says x9 moves the calibration
+    rows three times as much as it does (the hollow stem's peaks against the solid one's), which pins
+    x9 too tightly and understates its share of the held-out uncertainty."""
+    from barleydem import diagnose, gap
+
+    J = np.array([[1.0, 0.0], [0.0, 0.3], [1.0, 0.2], [2.0, -1.0], [0.5, 1.5]])
+    ci, hi = np.array([0, 1, 2]), np.array([3, 4])
+    d = Diagnosis.__new__(Diagnosis)
+    d.cal_idx, d.held_idx, d.rows = ci, hi, [None] * 5
+    d.var_obs = np.full(5, 0.01 ** 2)
+    d.var_res = np.zeros(5)
+    J_anchor = J.copy()
+    J_anchor[ci, 1] *= 3.0
+    sur = gap.Surrogate(np.zeros(5), np.zeros(2), J_anchor)
+    res = {"miss": np.zeros(3), "var_res": np.zeros(5), "J_own": J}
+    Jc = J[ci] / 0.01
+    cov = np.linalg.inv(Jc.T @ Jc + np.eye(2) / diagnose.PRIOR_SD ** 2)
+    want = np.einsum("ij,jk,ik->i", J[hi], cov, J[hi])
+    got = d.sigmas(res, sur)["var_param"]
+    assert got[hi] == pytest.approx(want) and np.all(got[ci] == 0.0)
+    monkeypatch.setattr(diagnose, "OWN_SLOPES", False)
+    anchor = d.sigmas(res, sur)["var_param"]
+    assert anchor[4] < 0.5 * want[1]   # the anchor's slopes understate x9's share there
