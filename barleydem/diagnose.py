@@ -111,10 +111,10 @@ OWN_RESOLUTION = True
 #: a judged model's values are the local mean of its verified run and its own resolution runs,
 #: and its point takes one more weighted least-squares step on that mean, predicted by the slopes
 #: (:meth:`Diagnosis.local_mean_step`; no further run).  The verification keeps the run nearest
-#: the data, and on a jumpy response that run's jumps lean toward the data: the solid twin's
-#: calibrated 30 and 22 mm peaks matched the truth's with x9 2.2 % low, and its 34 mm energy,
-#: where no jump helped, came out 5 % low (z 3.9).  The resolution runs' pattern is centred on
-#: the point, so their mean needs no slopes to first order.  False: the verified run's values
+#: the data, and on a jumpy response that run's jumps lean toward the data (on the twins the
+#: friction magnitude on fresh noise went from -24 % to -0.7 % of the truth, the solid twin's x9
+#: from -2.2 % to -1.7 %; docs/measurements.md).  The resolution runs' pattern is centred on the
+#: point, so their mean needs no slopes to first order.  False: the verified run's values
 RESOLUTION_MEAN = True
 #: a judged model's parameter covariance, its propagation to every row and its local-mean step use
 #: its own local slopes where they are measured well: the least-squares plane through its verified
