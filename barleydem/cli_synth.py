@@ -6,7 +6,15 @@ parameters and ``--effect NAME=VALUE`` switched on) at every ``--condition`` and
 (:mod:`barleydem.physical`).  Noise: each replicate is ``value * exp(cv * N(0, 1))`` (a
 log-normal of CV ~ ``--noise-cv``), seeded by ``--seed``.  ``load_drop_fraction`` is left
 out when the runs saturate it at 0 or 1 (a bounded observable at its bound carries no
-information and cannot take multiplicative noise).  The twin's truth is written into the
+information and cannot take multiplicative noise).
+
+Specimens (``--specimen-cv``, default 0): by default every replicate is the same deterministic
+stem plus measurement noise, so a local jump of the model's response at the twin's truth is in
+every replicate.  A physical bend test breaks its specimen, so each replicate at each condition
+is another stem; with ``--specimen-cv S`` each one is its own run whose calibrated factors
+(the scenario's ``[factors]``: the stem material's bond stiffness and strength) are the truth's
+times ``exp(S * N(0, 1))``, drawn from a generator of its own (the noise draws are the same as
+without specimens).  It costs ``replicates x conditions`` runs instead of one per condition.  The twin's truth is written into the
 CSV's comment lines (the reader skips them) so that a twin study can score a diagnosis.
 
 Conditions: each ``--condition`` is one test condition, ``KEY=VALUE[,KEY=VALUE]``; the
@@ -85,19 +93,35 @@ def default_conditions(sc) -> list[dict[str, float]]:
     return out
 
 
+def specimen_overrides(sc, conds, replicates: int, cv: float, seed: int) -> list[list[dict[str, float]]]:
+    """Per condition, per replicate: the overrides of one specimen (its factors x exp(cv N(0, 1))).
+
+    ``sc`` is the twin's true scenario; every factor parameter of it varies independently.  The
+    generator is seeded by ``(seed, 1)``, apart from the measurement noise's.
+    """
+    rng = np.random.default_rng([seed, 1])
+    params = [f.param for f in sc.factors]
+    return [[{p: float(getattr(sc.params, p)) * math.exp(cv * rng.standard_normal()) for p in params}
+             for _ in range(replicates)] for _ in conds]
+
+
 def twin_rows(results, conds, replicates: int, cv: float, seed: int):
-    """Noisy replicate rows ``(condition, observable, replicate, value, unit)`` from real-run observables."""
+    """Noisy replicate rows ``(condition, observable, replicate, value, unit)`` from real-run observables.
+
+    ``results[i]`` is condition ``i``'s run, or a list of ``replicates`` runs (one per specimen).
+    """
     rng = np.random.default_rng(seed)
     units = {o.name: o.unit for o in BEND}
     rows = []
     names = [o.name for o in BEND if not o.sim_only]
-    drop = [r["observables"]["load_drop_fraction"] for r in results]
+    per = [res if isinstance(res, list) else [res] * replicates for res in results]
+    drop = [r["observables"]["load_drop_fraction"] for res in per for r in res]
     if all(d <= 0.0 or d >= 1.0 for d in drop):
         names.remove("load_drop_fraction")
-    for cond, res in zip(conds, results):
+    for cond, res in zip(conds, per):
         for name in names:
-            v = float(res["observables"][name])
             for k in range(1, replicates + 1):
+                v = float(res[k - 1]["observables"][name])
                 rows.append((cond, name, k, v * math.exp(cv * rng.standard_normal()), units[name]))
     return rows, names
 
@@ -133,14 +157,18 @@ def _c(cond, key) -> str:
               help="Noisy replicates per observable and condition.")
 @click.option("--noise-cv", type=click.FloatRange(0.0, 0.5), default=0.03, show_default=True,
               help="Relative measurement noise (sd / value), e.g. 0.03 for 3 %.")
-@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True, help="Noise seed.")
+@click.option("--specimen-cv", type=click.FloatRange(0.0, 0.2), default=0.0, show_default=True,
+              help="Specimen-to-specimen variation of the calibrated factors (sd of their log); >0 runs one "
+                   "stem per replicate and condition.")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True,
+              help="Seed of the noise (and of the specimens).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=Path("campaigns/store"),
               show_default=True, help="Run store shared with `diagnose` (finished runs are reused).")
 @click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="CSV file to write.")
-def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, seed, store, jobs,
-              out):
+def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, specimen_cv, seed,
+              store, jobs, out):
     """Write twin "physical" data of the MODE (flexible) model, with an effect switched on or none."""
     test = TESTS[mode]
     sc0 = load_scenario(test, scenario_name or "diagnose-flexible", ())
@@ -151,16 +179,24 @@ def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicat
             sc = fx.get(name, test).apply(sc, val)
         conds = parse_conditions(cond_items, test) if cond_items else default_conditions(sc0)
         scs = [sc.with_params(c, source="--condition") for c in conds]
+        specimens = specimen_overrides(sc, conds, replicates, specimen_cv, seed) if specimen_cv > 0 else None
+        if specimens:
+            scs = [s.with_params(o, source="--specimen-cv") for s, per in zip(scs, specimens) for o in per]
     except ScenarioError as exc:
         raise click.UsageError(str(exc)) from None
     pool = make_pool(store, jobs)
-    click.echo(f"barleydem: synth {mode} from {sc.name}, effect {eff or 'none'}, {len(conds)} condition(s)", err=True)
-    results = run_or_exit(lambda: pool.run([(s, "twin") for s in scs], "twin"))
+    click.echo(f"barleydem: synth {mode} from {sc.name}, effect {eff or 'none'}, {len(conds)} condition(s)"
+               + (f", {replicates} specimens each (cv {specimen_cv:g})" if specimens else ""), err=True)
+    flat = run_or_exit(lambda: pool.run([(s, "twin") for s in scs], "twin"))
+    results = [flat[i * replicates:(i + 1) * replicates] for i in range(len(conds))] if specimens else flat
     rows, names = twin_rows(results, conds, replicates, noise_cv, seed)
+    per = [res if isinstance(res, list) else [res] for res in results]
     truth = {"scenario": sc0.name, "set": parse_overrides(overrides), "effect": eff, "conditions": conds,
-             "noise_cv": noise_cv, "replicates": replicates, "seed": seed,
-             "runs": [r["run_id"] for r in results],
-             "model_values": [{k: r["observables"][k] for k in names} for r in results]}
+             "noise_cv": noise_cv, "replicates": replicates, "seed": seed, "specimen_cv": specimen_cv,
+             "runs": [[r["run_id"] for r in res] if specimens else res[0]["run_id"] for res in per],
+             "model_values": [{k: float(np.mean([r["observables"][k] for r in res])) for k in names} for res in per]}
+    if specimens:
+        truth["specimens"] = specimens
     write_twin_csv(out, rows, ["barleydem synth twin data (the diagnosis reads no comment line)",
                                "twin truth: " + json.dumps(truth, sort_keys=True)])
     log = pool.log.as_dict()

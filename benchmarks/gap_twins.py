@@ -48,6 +48,8 @@ def main_(argv=None) -> None:
                          "names carry it")
     ap.add_argument("--noise-cv", type=float, default=0.03)
     ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--specimen-cv", type=float, default=0.0,
+                    help="synth's specimen-to-specimen variation (0: every replicate the same stem); names get -spCV")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--bootstrap", type=int, default=300)
@@ -71,13 +73,14 @@ def main_(argv=None) -> None:
             sys.exit(f"--magnitude {item}: give EFFECT=VALUE with EFFECT one of "
                      f"{', '.join(k for k, v in DEFAULT_TWINS.items() if v is not None)}")
         chosen[key] = mags[key] = float(val)
+    sp = f"-sp{a.specimen_cv:g}" if a.specimen_cv > 0 else ""
     for name in a.twins.split(","):
         mag = mags[name]
-        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}{a.tag}" + (f"-m{mag:g}" if name in chosen else "")
+        tag = f"{name}-cv{a.noise_cv:g}-s{a.seed}{a.tag}" + (f"-m{mag:g}" if name in chosen else "") + sp
         csv = a.out / f"{tag}.csv"
         args = ["synth", "flexible", "--scenario", a.scenario, "--store", str(a.store), "--jobs", str(a.jobs),
                 "--noise-cv", str(a.noise_cv), "--replicates", str(a.replicates), "--seed", str(a.seed),
-                "--out", str(csv)]
+                "--specimen-cv", str(a.specimen_cv), "--out", str(csv)]
         for s in sets:
             args += ["--set", s]
         for c in conds:
@@ -116,7 +119,7 @@ def main_(argv=None) -> None:
             rec["departure_rel_error"] = (g["fitted_value"] - mag) / (mag - m0) if mag != m0 else None
         rows.append(rec)
         print(json.dumps({k: rec[k] for k in ("twin", "cause", "fitted_value", "shrinkage", "wall_s")}), flush=True)
-        (a.out / f"twins-cv{a.noise_cv:g}-s{a.seed}{a.tag}.json").write_text(json.dumps(rows, indent=2, default=str))
+        (a.out / f"twins-cv{a.noise_cv:g}-s{a.seed}{a.tag}{sp}.json").write_text(json.dumps(rows, indent=2, default=str))
 
 
 def summary(rows) -> str:

@@ -401,3 +401,56 @@ def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes(monkeypa
     monkeypatch.setattr(diagnose, "OWN_SLOPES", False)
     anchor = d.sigmas(res, sur)["var_param"]
     assert anchor[4] < 0.5 * want[1]   # the anchor's slopes understate x9's share there
+
+
+def _synth(tmp_path, monkeypatch, name, *extra):
+    """``barleydem synth flexible`` on the stand-in; the CSV's rows and the pool that ran them."""
+    from barleydem import cli_synth
+
+    pools = []
+
+    def fake_pool(store, jobs):
+        pools.append(FakePool(store, jobs or 1))
+        return pools[-1]
+
+    monkeypatch.setattr(cli_synth, "make_pool", fake_pool)
+    out = tmp_path / f"{name}.csv"
+    r = CliRunner().invoke(main, ["synth", "flexible", "--scenario", "diagnose-flexible", "--store",
+                                  str(tmp_path / name), "--set", "normal_stiffness_N_m3=3e12",
+                                  "--condition", "span_mm=30", "--condition", "span_mm=22", *extra,
+                                  "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    truth = json.loads(next(ln for ln in out.read_text().splitlines() if ln.startswith("# twin truth:"))
+                       .split(":", 1)[1])
+    return read_physical(out), pools[0], truth
+
+
+def test_synth_specimens_are_one_stem_per_replicate_and_condition(tmp_path, monkeypatch):
+    sc = scenario.load("diagnose-flexible")
+    same, pool0, _ = _synth(tmp_path, monkeypatch, "same", "--noise-cv", "0")
+    assert pool0.log.fresh == 2  # one deterministic stem per condition
+    spec, pool, truth = _synth(tmp_path, monkeypatch, "spec", "--noise-cv", "0", "--specimen-cv", "0.05")
+    assert pool.log.fresh == 2 * 5 and truth["specimen_cv"] == 0.05 and len(truth["runs"]) == 2
+    draws = np.log([[s[f.param] / (3e12 if f.param == "normal_stiffness_N_m3" else getattr(sc.params, f.param))
+                     for f in sc.factors] for per in truth["specimens"] for s in per])
+    assert draws.shape == (10, 2) and 0.02 < draws.std() < 0.09 and abs(draws.mean()) < 0.05
+
+    def values(data, span):
+        return sorted(v for o in data.observations
+                      if o.observable == "peak_load_N" and dict(o.condition).get("span_mm") == span for v in o.values)
+
+    for span in (30.0, 22.0):
+        a, b = values(same, span), values(spec, span)
+        assert len(a) == len(b) == 5 and max(a) == min(a)  # no noise, no specimens: five equal copies
+        # the stand-in's peak ~ x9: the specimens' spread is their strengths' (peak_k / peak_truth = x9_k / x9)
+        want = sorted(a[0] * s["normal_strength_Pa"] / 1e8 for s in truth["specimens"][0 if span == 30.0 else 1])
+        assert b == pytest.approx(want, rel=1e-9) and np.std(np.log(b)) > 0.01
+
+
+def test_synth_specimens_leave_the_noise_draws_as_they_were(tmp_path, monkeypatch):
+    plain, _, _ = _synth(tmp_path, monkeypatch, "plain")
+    tiny, _, _ = _synth(tmp_path, monkeypatch, "tiny", "--specimen-cv", "1e-9")
+    key = [(o.observable, o.condition, o.replicates) for o in plain.observations]
+    assert len(key) >= 10 and key == [(o.observable, o.condition, o.replicates) for o in tiny.observations]
+    flat = [v for o in plain.observations for v in o.values]
+    assert [v for o in tiny.observations for v in o.values] == pytest.approx(flat, rel=1e-6)
