@@ -673,17 +673,18 @@ class Diagnosis(RecordMixin):
             res["own_slope_rows"] = [self.rows[i].label for i in np.flatnonzero(trusted)]
         v = np.where(ok, v, self.var_res)
         res["var_res"] = v
-        res["local_runs"] = (1 + np.isfinite(np.asarray(per_step, float)).sum(axis=0)).astype(int).tolist()
         if RESOLUTION_MEAN:
-            self.local_mean_step(res, sur, effect, np.where(planed, mean, f))
+            runs = (1 + np.isfinite(np.asarray(per_step, float)).sum(axis=0)).astype(int).tolist()
+            self.local_mean_step(res, sur, effect, np.where(planed, mean, f), runs)
         return v
 
     def local_mean_step(self, res: dict[str, Any], sur: gap.Surrogate, effect: fx.Effect | None,
-                        fbar: np.ndarray) -> None:
+                        fbar: np.ndarray, runs: Sequence[int]) -> None:
         """Replace a model's verified run by the local mean of its runs, and step its point on that mean.
 
         ``fbar`` is the local mean at the verified point (:func:`local_fit`: the plane through the
-        verified run and the resolution runs, at its centre).  The slopes (the model's own,
+        verified run and the resolution runs, at its centre), ``runs`` the number of finite runs
+        behind it per row (recorded).  The slopes (the model's own,
         ``res["J_own"]``, with :data:`OWN_SLOPES`; else the calibration surrogate's at the
         calibration rows and the anchor's elsewhere), with the effect's magnitude slope of the
         calibration surrogate, are anchored at that mean and at the verified run and fitted to
@@ -739,7 +740,7 @@ class Diagnosis(RecordMixin):
         f1 = fbar + moved(slopes_all)
         f1[ci] = fbar[ci] + moved(slopes_cal)
         res["verified"] = {"u": u.tolist(), "m": m, "f": f, "fit": res["fit"]}
-        res["local_mean"] = {"runs": res.get("local_runs", [1] * len(f)),
+        res["local_mean"] = {"runs": list(runs),
                              "step_log": (u1 - u).tolist(), "m_step": None if m is None else float(m1 - m),
                              "at_step_bound": bool(np.any(np.isclose(u1, lo) & (lo > self.bounds[0]))
                                                    or np.any(np.isclose(u1, hi) & (hi < self.bounds[1])))}

@@ -355,9 +355,9 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     # the anchor's slopes are wrong here (x2 on x9): the model's own slopes are the ones used
     sur = gap.Surrogate(smooth(u_v), u_v.copy(), J * np.array([1.0, 2.0]))
     res = {"f": f_run.copy(), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True), "m": None,
-           "sur_cal": sur.rows(ci).reanchored(u_v, f_run[ci]), "J_own": J_own, "local_runs": [5] * 5}
+           "sur_cal": sur.rows(ci).reanchored(u_v, f_run[ci]), "J_own": J_own}
     assert np.allclose(f_run[ci], d.y[ci])  # the verified run matches the data at the wrong point
-    d.local_mean_step(res, sur, None, fbar)
+    d.local_mean_step(res, sur, None, fbar, [5] * 5)
     err = np.asarray(res["fit"].u) - u_true
     assert np.allclose(err, (u_v - u_true) / 5, atol=1e-5)
     assert np.allclose(res["f"][hi], smooth(u_true + (u_v - u_true) / 5)[hi], atol=1e-5)
@@ -365,14 +365,14 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     assert res["local_mean"]["runs"] == [5] * 5 and not res["local_mean"]["at_step_bound"]
     # runs that agree (a smooth model) get no step at all, whatever the slopes
     res_s = {**res, "f": smooth(u_v), "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True)}
-    d.local_mean_step(res_s, sur, None, smooth(u_v))
+    d.local_mean_step(res_s, sur, None, smooth(u_v), [5] * 5)
     assert np.asarray(res_s["fit"].u) == pytest.approx(u_v, abs=1e-9)
     # a calibration row without a finite mean leaves the model as verified
     res2 = {**res, "fit": gap.Fit(u_v.copy(), None, 0.0, np.zeros(3), 2, 3, True)}
     res2.pop("verified")
     f_nan = fbar.copy()
     f_nan[0] = np.nan
-    d.local_mean_step(res2, sur, None, f_nan)
+    d.local_mean_step(res2, sur, None, f_nan, [4] + [5] * 4)
     assert "verified" not in res2 and np.asarray(res2["fit"].u) == pytest.approx(u_v)
 
 
