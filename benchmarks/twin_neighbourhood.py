@@ -23,21 +23,23 @@ import numpy as np
 
 OBSERVABLES = ("stiffness_N_per_m", "peak_load_N", "disp_at_peak_mm", "energy_to_peak_mJ")
 STEP = 1.02
+# the diagnosis' resolution pattern (barleydem.diagnose.Diagnosis._resolution_steps): run q of 4
+# moves parameter j by +-log(STEP) with the sign (-1)^(bit j of q)
+SIGNS = np.array([[(-1.0) ** ((q >> j) & 1) for j in range(2)] for q in range(4)])
 
 
-def factors(q: int, p: int = 2) -> list[float]:
+def factors(q: int) -> list[float]:
     """Parameter factors of pattern run ``q`` (0 = the centre, 1-4 = the two-level +-2 % pattern)."""
     if q == 0:
-        return [1.0] * p
-    return [STEP ** ((-1) ** (((q - 1) >> j) & 1)) for j in range(p)]
+        return [1.0, 1.0]
+    return [STEP ** s for s in SIGNS[q - 1]]
 
 
 def neighbourhood(values: Sequence[float]) -> dict[str, float]:
     """Centre, neighbours' mean, centre's departure (%) and the two local log slopes from 5 runs."""
     v = np.log(np.asarray(values, float))
     h = math.log(STEP)
-    signs = np.array([factors(q) for q in range(1, 5)])
-    signs = np.round(np.log(signs) / h)
+    signs = SIGNS
     mean = float(np.exp(v[1:].mean()))
     return {"centre": float(values[0]), "mean": mean, "departure_percent": 100.0 * (values[0] / mean - 1.0),
             "slope_0": float(signs[:, 0] @ v[1:] / (4 * h)), "slope_1": float(signs[:, 1] @ v[1:] / (4 * h))}
