@@ -870,7 +870,7 @@ class Diagnosis(RecordMixin):
         return out
 
     def _interval(self, sur, base, res, e, sig0, sig_c=None):
-        """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs."""
+        """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs, each with its own slopes."""
         ci, hi = self.cal_idx, self.held_idx
         hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
         if not len(hi):
@@ -878,14 +878,23 @@ class Diagnosis(RecordMixin):
         m = res["m"] if res["m"] is not None else 1.0
         # each model's own calibration surrogate: re-anchored at its last real run, with its secant-updated slopes
         cal, cal_e = base.get("sur_cal_mean", base["sur_cal"]), res.get("sur_cal_mean", res["sur_cal"])
-        sb = sur.rows(hi).reanchored(base["fit"].u, base["f"][hi])
-        sa = sur.rows(hi).reanchored(res["fit"].u, res["f"][hi], e.name, m)
-        held = gap.Surrogate(sb.y0, sb.u0, sb.J, {e.name: self._effect_through(sb, sa, e, m)})
-        lo, up = gap.bootstrap_shrinkage(cal, held, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
+        # each model's slopes at the held-out rows: its own where its runs measured them (as in
+        # its parameter covariance), else the anchor's
+        def held_rows(model):
+            J = model.get("J_own", sur.J) if OWN_SLOPES else sur.J
+            return gap.Surrogate(sur.y0, sur.u0, np.asarray(J, float), sur.effects).rows(hi)
+
+        sb = held_rows(base).reanchored(base["fit"].u, base["f"][hi])
+        se = held_rows(res)
+        sa = se.reanchored(res["fit"].u, res["f"][hi], e.name, m)
+        sbe = se.reanchored(base["fit"].u, base["f"][hi])
+        held_e = gap.Surrogate(sbe.y0, sbe.u0, sbe.J, {e.name: self._effect_through(sbe, sa, e, m)})
+        lo, up = gap.bootstrap_shrinkage(cal, sb, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
                                          self._m_bounds(e), n_boot=self.n_boot, prior_sd=PRIOR_SD,
                                          u_bounds=self.bounds, rng=np.random.default_rng(20261215),
                                          scale_held=sig0[hi], sur_cal_effect=cal_e,
-                                         scale_held_after=None if sig_c is None else sig_c[hi])
+                                         scale_held_after=None if sig_c is None else sig_c[hi],
+                                         sur_held_effect=held_e)
         return [lo, up]
 
     @staticmethod

@@ -388,7 +388,7 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
                         effect: str, m_bounds, n_boot: int = 400, prior_sd: float = 1.0,
                         u_bounds=None, rng: np.random.Generator | None = None, level: float = 0.9,
                         scale_held=None, sur_cal_effect: Surrogate | None = None,
-                        scale_held_after=None) -> tuple[float, float]:
+                        scale_held_after=None, sur_held_effect: Surrogate | None = None) -> tuple[float, float]:
     """Interval of the held-out shrinkage by a parametric bootstrap of the physical means.
 
     Every draw replaces the physical means by ``y + sigma * N(0, 1)`` (calibration and
@@ -399,7 +399,8 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
     ``level`` interval.  ``sur_cal_effect`` (default ``sur_cal``) is the candidate's own
     calibration surrogate when its slopes differ from the baseline's (secant-updated), and
     ``scale_held_after`` (default ``scale_held``) the sigma of the candidate's held-out gap
-    when each model is judged with its own uncertainty.
+    when each model is judged with its own uncertainty, and ``sur_held_effect`` (default
+    ``sur_held``) the candidate's held-out surrogate when its slopes there are its own.
     """
     rng = rng or np.random.default_rng(0)
     sh = s_held if scale_held is None else np.asarray(scale_held, float)
@@ -411,7 +412,8 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
         f0 = fit(sur_cal, yc, s_cal, prior_sd=prior_sd, u_bounds=u_bounds)
         f1 = fit(sur_cal_effect or sur_cal, yc, s_cal, effect=effect, m_bounds=m_bounds, prior_sd=prior_sd, u_bounds=u_bounds)
         g0 = gap(standardised(yh, sur_held.predict(f0.u), sh))
-        g1 = gap(standardised(yh, sur_held.predict(f1.u, effect, f1.m if f1.m is not None else 1.0), sa))
+        g1 = gap(standardised(yh, (sur_held_effect or sur_held).predict(f1.u, effect, f1.m if f1.m is not None else 1.0),
+                              sa))
         vals.append(shrinkage(g0, g1))
     vals = np.asarray(vals)
     vals = vals[np.isfinite(vals)]

@@ -148,3 +148,25 @@ def test_bootstrap_interval_brackets_the_true_shrinkage():
     lo, hi = gap.bootstrap_shrinkage(cal, held, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5), n_boot=100,
                                      prior_sd=100.0, rng=np.random.default_rng(1))
     assert lo < hi and lo > 0.7 and hi <= 1.0
+
+
+def test_bootstrap_judges_the_candidate_on_its_own_held_out_slopes():
+    """The true model (with the effect) moves at the held-out rows with slopes J_true; the baseline's
+    held-out surrogate has other slopes (J_b), and the data sit at u_true away from the anchor, so
+    the slopes matter.  Judged on its own held-out slopes the candidate removes the whole gap in
+    every draw; judged on the baseline's (the interval before each model had its own) it does not."""
+    rng = np.random.default_rng(11)
+    sur = _linear_world(rng, n=14)
+    u_true = np.array([0.6, -0.5])
+    y = sur.predict(u_true, "e", 3.0)
+    s = np.full(14, 0.05)
+    cal = sur.rows(np.arange(7))
+    held_true = sur.rows(np.arange(7, 14))
+    held_b = gap.Surrogate(held_true.y0, held_true.u0, held_true.J * np.array([1.8, 0.3]), held_true.effects)
+    kw = dict(n_boot=100, prior_sd=100.0)
+    lo, hi = gap.bootstrap_shrinkage(cal, held_b, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5),
+                                     rng=np.random.default_rng(1), sur_held_effect=held_true, **kw)
+    assert lo > 0.9 and hi <= 1.0
+    lo_b, hi_b = gap.bootstrap_shrinkage(cal, held_b, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5),
+                                         rng=np.random.default_rng(1), **kw)
+    assert hi_b < lo
