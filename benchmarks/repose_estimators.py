@@ -49,7 +49,7 @@ from barleydem.virtual.repose import ReposeParams  # noqa: E402
 
 ESTIMATORS = ("angle_profile_deg", "angle_profile_trim_deg", "angle_profile_mean_deg", "angle_image_ts_deg",
               "angle_image_median_deg", "angle_image_deg", "angle_deg", "angle_hr_deg",
-              "angle_profile_deg@10-90", "angle_profile_deg@30-70", "angle_image_trim_deg")
+              "angle_profile_deg@10-90", "angle_profile_deg@30-70", "angle_image_trim_deg", "angle_moment_deg")
 # other fit windows of the median profile (lo, hi fractions of the apex height)
 WINDOWS = {"angle_profile_deg@10-90": (0.1, 0.9), "angle_profile_deg@30-70": (0.3, 0.7)}
 #: the row columns that can name a design point, and the parameter each one is
@@ -78,6 +78,7 @@ def analyse_run(run_dir: Path) -> dict:
     centre = (1e-3 * est["apex_x_mm"], 1e-3 * est["apex_y_mm"])
     f = np.array(est["angle_image_flanks"], float)
     est["angle_image_trim_deg"] = float(stats.trim_mean(f[np.isfinite(f)], 0.25))  # 25 % off each end
+    est["angle_moment_deg"] = repose.moment_angle(*xyzr[:3])
     views = repose.side_views(*xyzr)
     for key, (lo, hi) in WINDOWS.items():
         est[key] = repose.profile_angles(*xyzr, centre, lo=lo, hi=hi, views=views)["angle_profile_deg"]

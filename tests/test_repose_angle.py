@@ -29,6 +29,7 @@ def test_cone_angle_within_one_degree(angle, seed, centre, tmp_path):
     assert res["collapsed"]
     for key in repose.ROBUST_RESPONSES:
         assert abs(res[key] - angle) < 1.0, (key, res[key])
+    assert abs(repose.moment_angle(*(heap[c].to_numpy(float) for c in "xyz")) - angle) < 1.0
 
 
 def _stem(start, direction, length=0.04, d=1.6e-3):

@@ -360,6 +360,18 @@ def height_over_radius(x, y, z, rad) -> dict:
             "com_offset_mm": 1e3 * math.hypot(cxm, cym)}
 
 
+def moment_angle(x, y, z) -> float:
+    """``angle_moment_deg`` = atan(2 <z> / <rho>): the slope of the cone with the heap's first moments.
+
+    A solid cone of height ``h`` and base radius ``R`` standing on the floor (z = 0) has its mass
+    at a mean height ``h / 4`` and a mean distance ``R / 2`` from its axis, so ``h / R`` = 2 <z> /
+    <rho>.  The spheres' centres are their masses' centres; distances are from the heap's centre of
+    mass.  Every sphere counts in proportion to where it lies: no contour, no window, no quantile.
+    """
+    rho = np.hypot(x - x.mean(), y - y.mean())
+    return math.degrees(math.atan2(2.0 * float(np.mean(z)), float(np.mean(rho))))
+
+
 # collapse rule (see classify_collapse); checked on the measured runs in docs/measurements.md
 COLLAPSE_MAX_HEIGHT_RATIO = 0.6
 COLLAPSE_MIN_OUTSIDE = 0.2
