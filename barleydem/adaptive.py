@@ -20,7 +20,8 @@ Sequence:
    after ``adaptive_max_runs`` design points.  A deterministic response's run is the model's
    value itself, so there it stops when a run lands in the band (that point is the answer;
    nearest the centre when several did) and the surrogate's certainty only chooses the runs.
-4. **Verification** at that point (``verify_runs`` seeds; one for a deterministic response), and
+4. **Verification** at that point (``verify_runs`` seeds; one for a deterministic response, and none
+   when the answer is a run point of a deterministic response: that run is the verification), and
    **refinement** (:mod:`barleydem.refine`) with the surrogate refitted on every run so far.
 5. **Solution set** from the final posterior (:func:`barleydem.gp.solution_set`).
 
@@ -148,10 +149,19 @@ def _adaptive(camp: Campaign, record: CalibrationRecord, det: Determinism, fids:
     ast.chosen = box.point(z)
     ast.predicted = {"mean": nxt.mean, "sd": nxt.sd, "p_in": nxt.p_in}
     ast.params_chosen = _params(camp, {**fixed, **ast.chosen})
-    stage = camp.run_stage("verify_chosen", [{**fixed, **ast.chosen}], None,
-                           replicates=det.replicates(cal.verify_runs, "verification"))
-    det.observe(stage)
-    v = Verification(stage.name, stage.n_runs, verification_stats([r.response for r in stage.ok()], tgt))
+    ran = _run_at(camp, box, z) if det.deterministic and ast.stop.get("reason") == "run_in_band" else None
+    if ran is not None:
+        # no run that measures nothing: a deterministic response gives every seed the same value, and the
+        # answer is a point already run, so that run is its verification
+        v = Verification(ran.stage, 1, verification_stats([ran.response], tgt))
+        det.saved.append({"where": "verification", "configured": int(cal.verify_runs), "run": 0})
+        note(f"verification: the response is deterministic and the answer is a point already run ({ran.stage}, "
+             f"run {ran.run_id}): that run is its verification (a new seed would repeat its value)")
+    else:
+        stage = camp.run_stage("verify_chosen", [{**fixed, **ast.chosen}], None,
+                               replicates=det.replicates(cal.verify_runs, "verification"))
+        det.observe(stage)
+        v = Verification(stage.name, stage.n_runs, verification_stats([r.response for r in stage.ok()], tgt))
     record.verification = {"chosen": v}
     note(f"verification: mean {v.stats['mean']:.4g} ({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g})")
 
@@ -255,6 +265,18 @@ def _observations(camp, box: Box, det: Determinism):
     var, df = gp.pooled_variance(ys)
     noise = 0.0 if det.deterministic or not df else var
     return z, np.array([y.mean() for y in ys]), np.array([y.size for y in ys]), noise
+
+
+def _run_at(camp, box: Box, z: np.ndarray):
+    """A finished run of the adaptive stages at coded point ``z`` (None when there is none)."""
+    key = tuple(np.round(np.asarray(z, float), 9))
+    for stage in camp.stages:
+        if stage.name[3:] not in _KINDS:
+            continue
+        for run in stage.ok():
+            if tuple(np.round(box.to_coded([run.values[f] for f in box.names]), 9)) == key:
+                return run
+    return None
 
 
 def _fit(camp, box: Box, fixed, det: Determinism) -> gp.Surrogate:

@@ -143,7 +143,9 @@ def verification_plot(record, path: Path) -> Path | None:
     ax.set_xticks(range(len(labels)), labels)
     ax.set_ylabel(t["response"])
     ax.legend(fontsize=7, loc="best")
-    ax.set_title("verification (new seeds)")
+    reused = [k for k, v in record.verification.items() if "verify" not in v.stage]
+    ax.set_title("verification (new seeds)" if not reused else
+                 f"verification ({', '.join(reused)}: its own run, deterministic response)")
     return _save(fig, path)
 
 

@@ -58,6 +58,11 @@ def test_adaptive_finds_the_known_target_of_a_deterministic_response_in_few_runs
     # one run per point: the scenario says the response is deterministic
     assert cal["verification"]["chosen"]["n"] == 1
     assert cal["determinism"]["deterministic"] and cal["determinism"]["replicates_saved"]
+    # a run landed in the band: that run is the answer and its verification (no run that measures nothing)
+    assert cal["adaptive"]["stop"]["reason"] == "run_in_band"
+    assert not any("verify" in k for k in cal["run_counts"]) and cal["verification"]["chosen"]["stage"] != ""
+    assert {"where": "verification", "configured": 4, "run": 0} in cal["determinism"]["replicates_saved"]
+    assert cal["verification"]["chosen"]["values"] == [fake_engine.true_response(cal["params_chosen"])]
     # the solution set: per-factor ranges and sampled points, all consistent with the target
     ss = cal["solution_set"]
     assert set(ss) >= {"factors", "points", "rule"} and set(ss["factors"]) == {"a", "b", "c", "d"}
