@@ -14,8 +14,10 @@ every replicate.  A physical bend test breaks its specimen, so each replicate at
 is another stem; with ``--specimen-cv S`` each one is its own run whose calibrated factors
 (the scenario's ``[factors]``: the stem material's bond stiffness and strength) are the truth's
 times ``exp(S * N(0, 1))``, drawn from a generator of its own (the noise draws are the same as
-without specimens).  It costs ``replicates x conditions`` runs instead of one per condition.  The twin's truth is written into the
-CSV's comment lines (the reader skips them) so that a twin study can score a diagnosis.
+without specimens).  It costs ``replicates x conditions`` runs instead of one per condition.
+
+The twin's truth is written into the CSV's comment lines (the reader skips them) so that a
+twin study can score a diagnosis.
 
 Conditions: each ``--condition`` is one test condition, ``KEY=VALUE[,KEY=VALUE]``; the
 first is the calibration condition.  Default: the scenario's span, then 0.75x and 1.15x of

@@ -25,6 +25,12 @@ precision work
                   LIGGGHTS ``cohesion sjkr``); baseline 0.
     ``curvature`` stems bent to an arc of this radius, mm (``curvature_radius_mm``);
                   baseline 0 (straight).
+    ``length_spread`` relative spread of the stem lengths within each length class
+                  (``length_spread``: lengths uniform on L (1 +- s), as three sub-lengths of
+                  equal counts, :meth:`barleydem.virtual.repose.ReposeParams.sub_lengths_mm`);
+                  baseline 0 (every stem of a class has its class length).  Probe 0.24: the
+                  largest spread whose longest 40 mm stem (46.4 mm) still fits across the
+                  study's 50 mm tube for random-orientation filling.
 
 ``probe`` holds the magnitudes at which the diagnosis measures an effect's fingerprint
 (two, one either side or both on one side of the baseline, so a quadratic in the magnitude
@@ -115,10 +121,12 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "stem-stem cohesion energy density (LIGGGHTS cohesion sjkr)", 0.0, 1.0e7, 0.0, (1.0e5,)),
     Effect("curvature", "repose", "curvature_radius_mm", "continuous", "mm",
            "stems bent to an arc of this radius (0 = straight)", 0.0, 1.0e5, 0.0, (40.0,)),
+    Effect("length_spread", "repose", "length_spread", "continuous", "",
+           "relative spread of stem lengths within each class (uniform on L (1 +- s))", 0.0, 0.5, 0.0, (0.24,)),
 )}
 
-#: the rigid effects the brief leaves for later (named here so a request gets a clear answer)
-LATER = {"length_spread": "relative spread of stem lengths within each class (rigid; not built yet)"}
+#: effects named by the brief that are not built (a request gets a clear answer); none at present
+LATER: dict[str, str] = {}
 
 
 def for_test(test: str) -> dict[str, Effect]:

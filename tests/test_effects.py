@@ -20,14 +20,12 @@ TINY = str(Path(__file__).resolve().parent / "data" / "scenarios" / "tiny-flexib
 def test_registry_has_the_issue_names_and_maps_rigid_ones_to_repose_params():
     assert set(fx.for_test("bend")) == {"tool_friction", "initial_bow", "solid_core"}
     assert {k: e.param for k, e in fx.for_test("repose").items()} == {
-        "cohesion": "cohesion_ss_J_m3", "curvature": "curvature_radius_mm"}
+        "cohesion": "cohesion_ss_J_m3", "curvature": "curvature_radius_mm", "length_spread": "length_spread"}
     from barleydem.virtual.bend import BendParams
     from barleydem.virtual.repose import ReposeParams
     for e in fx.EFFECTS.values():
         cls = BendParams if e.test == "bend" else ReposeParams
         assert e.param in cls.__dataclass_fields__
-    with pytest.raises(ScenarioError, match="not available yet"):
-        fx.get("length_spread", "repose")
     with pytest.raises(ScenarioError, match="known: initial_bow, solid_core, tool_friction"):
         fx.get("glue", "bend")
 
@@ -99,3 +97,44 @@ def test_bow_limits_and_tools_against_the_bowed_stem():
     assert straight.surface_z()[1] - zhi == pytest.approx(1.0 * MM, abs=0.05 * MM)
     # and it is not lowest at the supports, so the supports are not at its global minimum
     assert zlo > st.surface_z()[0] + 0.5 * MM
+
+
+def test_length_spread_pours_three_sub_lengths_per_class_in_equal_counts(tmp_path):
+    """By hand: s = 0.24 on 20/30/40 mm gives the midpoints of three equal-probability bins of the
+    uniform L (1 +- s), L (1 - 0.16), L, L (1 + 0.16); the packing input gets one template per
+    sub-length (its own stem file, type and seeds) and the class's stems split 2/1/1 (12 stems)."""
+    import re
+
+    from barleydem.virtual import get_test
+    from barleydem.virtual.repose import packing_params
+
+    rigid = str(Path(__file__).resolve().parent / "data" / "scenarios" / "tiny-rigid.toml")
+    sc = fx.get("length_spread", "repose").apply(scenario.load(rigid), 0.24)
+    subs = sc.params.sub_lengths_mm()
+    assert subs == [pytest.approx([16.8, 20.0, 23.2]), pytest.approx([25.2, 30.0, 34.8]),
+                    pytest.approx([33.6, 40.0, 46.4])]
+    text = (tmp_path / get_test("repose-packing").write_inputs(packing_params(sc.params), 1, tmp_path)).read_text()
+    tpl = re.findall(r"^fix pts(\S+) all particletemplate/multisphere (\d+) .* nspheres (\d+) .* spheres file "
+                     r"(\S+) .* type (\d+)$", text, re.M)
+    assert [t[0] for t in tpl] == [f"{i}_{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+    assert sorted(int(t[4]) for t in tpl) == list(range(1, 10))
+    for (tid, _, n, fname, _), length in zip(tpl, [x for ls in subs for x in ls]):
+        xyz = np.loadtxt(tmp_path / fname)[:, :3]
+        assert len(xyz) == int(n)
+        # end to end (sphere surfaces) the stem is its sub-length, to one sphere spacing
+        assert abs(1e3 * np.ptp(xyz[:, 0]) + sc.params.sphere_diameter_mm - length) <= sc.params.sphere_spacing_mm
+    ins = re.findall(r"^fix ins\S+ all insert/rate/region seed (\d+) distributiontemplate pdd(\S+) nparticles (\d+)",
+                     text, re.M)
+    per_tpl = {t: int(n) for _, t, n in ins}
+    assert [per_tpl[f"{i}_{j}"] for i in (1, 2, 3) for j in (1, 2, 3)] == [2, 1, 1] * 3
+    seeds = [int(t[1]) for t in tpl] + [int(s) for s, _, _ in ins]
+    assert len(set(seeds)) == len(seeds)
+    # the BARLEYDEM_INSERTED markers stay one per class (summing its sub-lengths' fixes)
+    assert re.findall(r"^variable ins_c(\d) equal (.*)$", text, re.M)[0] == (
+        "1", "f_ins1_1_0[1]+f_ins1_2_0[1]+f_ins1_3_0[1]")
+    # too wide a spread for the tube (random filling) or for the sphere: the key and the limit named
+    with pytest.raises(ScenarioError, match=r"length_spread.*48 mm.*fit across the tube \(46.8 mm\).*below 0.255"):
+        fx.get("length_spread", "repose").apply(scenario.load(rigid), 0.3)
+    short = scenario.load(rigid).with_params({"stem_lengths_mm": [2.0, 30.0, 40.0]})
+    with pytest.raises(ScenarioError, match=r"length_spread.*no longer than a sphere.*below 0.3\b"):
+        short.with_params({"length_spread": 0.31})

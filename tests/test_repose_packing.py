@@ -71,11 +71,14 @@ def test_run_id_follows_the_packing():
 @pytest.mark.engine
 def test_two_points_share_one_packing_made_once_and_restarted_exactly(tmp_path):
     """Two design points of one seed, run at the same time, share one packing (made once,
-    under the lock); each starts exactly from its saved state and the bodies stay rigid."""
+    under the lock); each starts exactly from its saved state and the bodies stay rigid.  The
+    stems have a length spread (the ``length_spread`` effect), so the same real runs show that
+    every sub-length is poured in its planned count."""
+    from barleydem import geometry
     from barleydem.dumps import read_dump
     from barleydem.runner import execute
 
-    points = [_sc(packing="shared", x2=0.5), _sc(packing="shared", x2=0.9)]
+    points = [_sc(packing="shared", x2=0.5, length_spread=0.24), _sc(packing="shared", x2=0.9, length_spread=0.24)]
     with ThreadPoolExecutor(2) as pool:
         res = list(pool.map(lambda sc: execute(sc, 5, tmp_path), points))
     packings = sorted(tmp_path.glob("repose-packing-*"))
@@ -98,6 +101,13 @@ def test_two_points_share_one_packing_made_once_and_restarted_exactly(tmp_path):
         for _, body in final.groupby("id_multisphere"):  # rigid: sphere spacing as in the template
             gaps = np.linalg.norm(np.diff(body[["x", "y", "z"]].to_numpy(), axis=0), axis=1)
             assert np.ptp(gaps) < 1e-6 and 0.7e-3 < gaps.mean() < 0.9e-3
+    # 4 stems a class over its 3 sub-lengths L (1 - 0.16), L, L (1 + 0.16): 2, 1 and 1 stems
+    p = points[0].params
+    want = sorted(n for lengths in p.sub_lengths_mm() for n, c in zip(
+        [len(geometry.stem_centres(x * 1e-3, p.sphere_diameter_mm * 1e-3, p.sphere_spacing_mm * 1e-3, 0.0))
+         for x in lengths], (2, 1, 1)) for _ in range(c))
+    assert sorted(packed.groupby("id_multisphere").size().tolist()) == want and len(set(want)) == 9
+    assert res[0]["stems_inserted_per_class"] == [4, 4, 4]
     # a third point of the same seed reuses the packing without running it
     third = execute(dataclasses.replace(points[0]).with_params({"x3": 0.3}), 5, tmp_path)
     assert third["requires"]["repose-packing"]["cached"] and len(list(tmp_path.glob("repose-packing-*"))) == 1

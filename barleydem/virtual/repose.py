@@ -32,6 +32,10 @@ class ReposeParams:
                                     doc="centre distance of neighbouring spheres in a stem (<= diameter)")
     curvature_radius_mm: float = spec(0.0, 1.0e5, default=0.0, unit="mm",
                                       doc="stem centre-line arc radius; 0 = straight stems")
+    length_spread: float = spec(0.0, 0.5, default=0.0,
+                                doc="relative spread of stem lengths within each class: lengths uniform on "
+                                    "L (1 +- this), as LENGTH_LEVELS sub-lengths of equal counts; 0 = every "
+                                    "stem of a class has its class length")
     tube_diameter_mm: float = spec(5.0, 1000.0, default=50.0, unit="mm", doc="inner diameter of the tube")
     tube_height_mm: float = spec(5.0, 2000.0, default=100.0, unit="mm", doc="height of the physical tube")
     fill_height_mm: float = spec(5.0, 5000.0, default=250.0, unit="mm",
@@ -106,15 +110,42 @@ class ReposeParams:
                                 f"must be <= sphere_diameter_mm ({self.sphere_diameter_mm}) so spheres touch")
         if min(self.stem_lengths_mm) <= self.sphere_diameter_mm:
             raise ScenarioError(source, f"{section}.stem_lengths_mm", "every length must exceed the sphere diameter")
+        reach = (LENGTH_LEVELS - 1) / LENGTH_LEVELS  # the outer sub-lengths are L (1 +- reach s)
+        if min(min(ls) for ls in self.sub_lengths_mm()) <= self.sphere_diameter_mm:
+            raise ScenarioError(source, f"{section}.length_spread",
+                                f"{self.length_spread:g} makes the shortest stem no longer than a sphere "
+                                f"({self.sphere_diameter_mm} mm); allowed: below "
+                                f"{(1 - self.sphere_diameter_mm / min(self.stem_lengths_mm)) / reach:.3g}")
         if self.fill_height_mm < self.tube_height_mm:
             raise ScenarioError(source, f"{section}.fill_height_mm",
                                 f"must be >= tube_height_mm ({self.tube_height_mm})")
-        if max(self.stem_lengths_mm) >= self.tube_diameter_mm - 2 * self.sphere_diameter_mm \
-                and self.fill_orientation == "random":
+        across = self.tube_diameter_mm - 2 * self.sphere_diameter_mm
+        if self.fill_orientation == "random" and max(self.stem_lengths_mm) >= across:
             raise ScenarioError(source, f"{section}.stem_lengths_mm",
                                 "the longest stem must fit across the tube for random-orientation filling")
+        if self.fill_orientation == "random" and max(max(ls) for ls in self.sub_lengths_mm()) >= across:
+            raise ScenarioError(source, f"{section}.length_spread",
+                                f"{self.length_spread:g} makes the longest stem "
+                                f"{max(max(ls) for ls in self.sub_lengths_mm()):.3g} mm; "
+                                f"it must fit across the tube ({across:.3g} mm) for random-orientation filling; "
+                                f"allowed: below {(across / max(self.stem_lengths_mm) - 1) / reach:.3g}")
         if 2 * self.box_half_width_mm <= self.tube_diameter_mm + 4 * self.sphere_diameter_mm:
             raise ScenarioError(source, f"{section}.box_half_width_mm", "the domain must be wider than the tube")
+
+
+    def sub_lengths_mm(self) -> list[list[float]]:
+        """Per length class, the lengths its stems get: the class length, or with ``length_spread``
+        ``s`` the midpoints of LENGTH_LEVELS equal-probability bins of the uniform L (1 +- s)."""
+        if self.length_spread <= 0:
+            return [[float(length)] for length in self.stem_lengths_mm]
+        m = LENGTH_LEVELS
+        return [[float(length) * (1 + self.length_spread * (2 * j + 1 - m) / m) for j in range(m)]
+                for length in self.stem_lengths_mm]
+
+
+#: sub-lengths per class with a length spread (3: L (1 - 2s/3), L, L (1 + 2s/3); their sd is
+#: 0.544 s L against the uniform's 0.577 s L)
+LENGTH_LEVELS = 3
 
 
 def rayleigh_time(radius: float, density: float, shear_modulus: float, poisson: float) -> float:
@@ -212,32 +243,42 @@ class ReposePackingTest(VirtualTest):
         d = p.sphere_diameter_mm * mm
         rng = np.random.default_rng(seed)
         k = len(p.stem_lengths_mm)
+        subs = p.sub_lengths_mm()
+        m = len(subs[0])
         n_orient = 1 if p.fill_orientation == "random" else N_AZIMUTHS
-        seeds = iter(geometry.primes(rng, 2 * k + k * n_orient))
+        seeds = iter(geometry.primes(rng, (2 * k + k * n_orient) * m))
         _stl_files(p, run_dir)
         der = self.derived(p)
         per_class = p.n_stems // k
-        classes, inserts = [], []
-        for i, length in enumerate(p.stem_lengths_mm, 1):
-            centres = geometry.stem_centres(length * mm, d, p.sphere_spacing_mm * mm, p.curvature_radius_mm * mm)
-            fname = f"stem{i}.txt"
-            n_sph = geometry.write_stem(run_dir / fname, centres, d)
+        # one multisphere template per (class, sub-length); without a spread, one per class, named by it
+        classes, templates, inserts = [], [], []
+        for i, lengths in enumerate(subs, 1):
             names = []
-            counts = [per_class // n_orient + (1 if j < per_class % n_orient else 0) for j in range(n_orient)]
-            for j, n in enumerate(counts):
-                if n == 0:
-                    continue
-                name = f"ins{i}_{j}"
-                names.append(name)
-                th = math.pi * j / n_orient  # horizontal: stem axis (x) turned by th about z
-                offset = ((i - 1) * n_orient + j) / (k * n_orient)  # stagger the batches of the fixes
-                inserts.append({"name": name, "cls": i, "n": n, "seed": next(seeds),
-                                "rate": n / p.fill_time_s, "start": 1 + round(offset * der["insert_every"]),
-                                "random": p.fill_orientation == "random",
-                                "q0": math.cos(th / 2), "q3": math.sin(th / 2)})
-            classes.append({"i": i, "file": fname, "nspheres": n_sph, "seed_template": next(seeds),
-                            "seed_dist": next(seeds), "fixes": names})
-        values = {"echo": sorted(der.items()), "classes": classes, "inserts": inserts,
+            counts = [per_class // (m * n_orient) + (1 if q < per_class % (m * n_orient) else 0)
+                      for q in range(m * n_orient)]
+            for jl, length in enumerate(lengths):
+                tid = f"{i}" if m == 1 else f"{i}_{jl + 1}"
+                centres = geometry.stem_centres(length * mm, d, p.sphere_spacing_mm * mm,
+                                                p.curvature_radius_mm * mm)
+                fname = f"stem{tid}.txt"
+                n_sph = geometry.write_stem(run_dir / fname, centres, d)
+                for j in range(n_orient):
+                    n = counts[jl * n_orient + j]
+                    if n == 0:
+                        continue
+                    name = f"ins{i}_{j}" if m == 1 else f"ins{tid}_{j}"
+                    names.append(name)
+                    th = math.pi * j / n_orient  # horizontal: stem axis (x) turned by th about z
+                    # stagger the batches of the fixes
+                    offset = (((i - 1) * m + jl) * n_orient + j) / (k * m * n_orient)
+                    inserts.append({"name": name, "tpl": tid, "n": n, "seed": next(seeds),
+                                    "rate": n / p.fill_time_s, "start": 1 + round(offset * der["insert_every"]),
+                                    "random": p.fill_orientation == "random",
+                                    "q0": math.cos(th / 2), "q3": math.sin(th / 2)})
+                templates.append({"id": tid, "type": (i - 1) * m + jl + 1, "file": fname, "nspheres": n_sph,
+                                  "seed_template": next(seeds), "seed_dist": next(seeds)})
+            classes.append({"i": i, "fixes": names})
+        values = {"echo": sorted(der.items()), "classes": classes, "templates": templates, "inserts": inserts,
                   "rolling_model": p.rolling_model, "cohesion": p.cohesion_ss_J_m3 > 0}
         (run_dir / "in.packing").write_text(render(PACKING_TEMPLATE, values))
         return "in.packing"
