@@ -214,7 +214,8 @@ def _totals(camp: Campaign, t_start: float) -> Totals:
         wall_s=round(time.monotonic() - t_start, 3),
         engine_wall_s_total=round(sum(run.wall_s for run in ok_runs), 3),
         engine_cpu_s_total=round(sum(run.engine_cpu_s for run in ok_runs), 3),
-        engine_runs_this_invocation=int(sum(stage.n_engine_runs for stage in camp.stages)))
+        engine_runs_this_invocation=int(sum(stage.n_engine_runs for stage in camp.stages)),
+        active_wall_s=round(camp.active_wall_s(), 1))
 
 
 # ------------------------------------------------------------------ screening

@@ -299,19 +299,22 @@ class Totals:
     engine_wall_s_total: float
     engine_cpu_s_total: float
     engine_runs_this_invocation: int
+    active_wall_s: float = math.nan                   # :meth:`Campaign.active_wall_s`, every invocation
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (as in ``calibration.json``)."""
         return {"run_counts": self.run_counts, "runs_total": int(sum(self.run_counts.values())),
                 "stage_summaries": self.stage_summaries, "failures": self.failures, "wall_s": self.wall_s,
                 "engine_wall_s_total": self.engine_wall_s_total, "engine_cpu_s_total": self.engine_cpu_s_total,
-                "engine_runs_this_invocation": self.engine_runs_this_invocation}
+                "engine_runs_this_invocation": self.engine_runs_this_invocation,
+                "active_wall_s": None if math.isnan(self.active_wall_s) else self.active_wall_s}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Totals":
         """Read back the JSON form."""
+        aw = d.get("active_wall_s")
         return cls(d["run_counts"], d["stage_summaries"], d["failures"], d["wall_s"], d["engine_wall_s_total"],
-                   d["engine_cpu_s_total"], d["engine_runs_this_invocation"])
+                   d["engine_cpu_s_total"], d["engine_runs_this_invocation"], math.nan if aw is None else float(aw))
 
 
 # ------------------------------------------------------------------ the record

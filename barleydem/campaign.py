@@ -61,7 +61,7 @@ from .virtual import get_test
 log = logging.getLogger(__name__)
 
 __all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "StageFailed", "RunRecord",
-           "StageResult", "Campaign", "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
+           "StageResult", "Campaign", "merged_length", "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
 
 POLICIES = ("retry", "drop", "abort")
 #: FAILED.json kinds that are not a property of the run and are tried again on resume
@@ -73,6 +73,19 @@ MAX_LOST = 3
 def _key(run: RunRecord) -> int:
     """The point index a run's seeds derive from (see :meth:`Campaign._seed_keys`)."""
     return run.point if run.seed_key < 0 else run.seed_key
+
+
+def merged_length(spans: Sequence[tuple[float, float]]) -> float:
+    """Total length of the union of intervals ``(start, end)`` (overlaps counted once)."""
+    total, end = 0.0, -math.inf
+    for a, b in sorted((float(a), float(b)) for a, b in spans if b >= a):
+        if a > end:
+            total += b - a
+            end = b
+        elif b > end:
+            total += b - end
+            end = b
+    return total
 
 
 class CampaignError(RuntimeError):
@@ -548,6 +561,23 @@ class Campaign:
         with self._lock:
             df = merge_results(read_results(path), stage, [f.id for f in self.sc.factors], self._responses())
             write_csv_atomic(df, path)
+
+    def active_wall_s(self) -> float:
+        """Wall time during which at least one of the campaign's finished runs was running, over
+        every invocation (a campaign stopped and resumed in another session counts its sessions,
+        not the time between them).  Each run's interval is from its ``spec.json`` (written when
+        it starts, before its prerequisites such as a shared packing) to its ``result.json``;
+        overlapping runs count once (:func:`merged_length`).  Python's own time between stages is
+        not in it (seconds against the runs' minutes)."""
+        spans = []
+        for stage in self.stages:
+            for run in stage.records:
+                d = self.runs_dir / f"{self.test.name}-{run.run_id}"
+                try:
+                    spans.append(((d / "spec.json").stat().st_mtime, (d / "result.json").stat().st_mtime))
+                except OSError:  # not finished, or its folder is gone
+                    continue
+        return merged_length(spans)
 
     def failures(self) -> list[dict[str, Any]]:
         """Every failed attempt of every stage run so far (JSON-ready)."""

@@ -219,7 +219,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     click.echo(record.message)
     rc = record.run_counts
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
-               f"wall time {record.totals.wall_s:.1f} s; report {rpath}", err=True)
+               f"wall time {record.totals.wall_s:.1f} s (runs in progress over all invocations "
+               f"{record.totals.active_wall_s:.1f} s); report {rpath}", err=True)
     if record.status != "calibrated":
         sys.exit(EXIT_STOPPED)
 

@@ -209,7 +209,8 @@ def _runs(r) -> list[str]:
                  for k, v in tot.stage_summaries.items()])
     L += ["", f"Total runs {sum(tot.run_counts.values())}; engine wall time over all runs "
           f"{_g(tot.engine_wall_s_total, '.1f')} s, engine CPU {_g(tot.engine_cpu_s_total, '.1f')} s; "
-          f"this invocation {_g(tot.wall_s, '.1f')} s. "
+          f"this invocation {_g(tot.wall_s, '.1f')} s; runs in progress over all invocations "
+          f"{_g(tot.active_wall_s, '.1f')} s. "
           f"Failed attempts: {tot.failures['count']} (policy {r.failure_policy['policy']}).", ""]
     return L
 

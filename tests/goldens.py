@@ -8,7 +8,7 @@ Normalisation (what differs from one run to the next, or from machine to machine
 carries no behaviour):
 
 ``calibration.json``
-    dropped: ``wall_s``, ``engine_wall_s_total``, ``engine_cpu_s_total`` and each
+    dropped: ``wall_s``, ``engine_wall_s_total``, ``engine_cpu_s_total``, ``active_wall_s`` and each
     ``stage_summaries.*.wall_s`` (timings); ``scenario.source`` is replaced by the
     scenario file's name (the file lives in a temporary folder); the plan's cost of a run
     measured by the pilot (``plan.run_cost_s``, ``plan.cpu_h``) and every "N CPU-s" /
@@ -149,7 +149,7 @@ def run_campaign(name: str, folder: Path) -> dict[str, str]:
 def normalise_calibration(text: str) -> str:
     """``calibration.json`` without timings and with the scenario file's name as its source."""
     cal = json.loads(text)
-    for key in ("wall_s", "engine_wall_s_total", "engine_cpu_s_total"):
+    for key in ("wall_s", "engine_wall_s_total", "engine_cpu_s_total", "active_wall_s"):
         cal.pop(key, None)
     for summary in cal.get("stage_summaries", {}).values():
         summary.pop("wall_s", None)
@@ -178,6 +178,7 @@ def normalise_report(text: str, source: str) -> str:
     text = re.sub(r"(?m)^(\| \d\d_\w+ \| .* \| )[0-9.]+ \|$", r"\1<s> |", text)
     text = re.sub(r"engine wall time over all runs \S+ s, engine CPU \S+ s; this invocation \S+ s",
                   "engine wall time over all runs <s> s, engine CPU <s> s; this invocation <s> s", text)
+    text = re.sub(r"runs in progress over all invocations \S+ s", "runs in progress over all invocations <s> s", text)
     return _cpu(text)
 
 

@@ -79,6 +79,8 @@ def test_adaptive_finds_the_known_target_of_a_deterministic_response_in_few_runs
     cal2 = json.loads((camp / "calibration.json").read_text())
     assert len(invocations(counter)) == n and cal2["engine_runs_this_invocation"] == 0
     assert cal2["chosen"] == cal["chosen"]
+    # the time runs were in progress is the first invocation's (the rerun ran none)
+    assert 0 < cal["active_wall_s"] <= cal["wall_s"] + 0.1 and cal2["active_wall_s"] == cal["active_wall_s"]
     # barleydem report reads the adaptive record back (the report of the rerun, which read every run from disk)
     md2 = (camp / "report.md").read_text()
     (camp / "report.md").unlink()

@@ -159,3 +159,39 @@ def test_a_shared_specimen_gives_every_distinct_point_the_replicates_seeds(count
     monkeypatch.setattr(fake_engine.FakeTest, "seed_shared_across_points", lambda self, p: False, raising=False)
     st2 = Campaign(tmp_path / "c2", sc, jobs=2).run_stage("pb", pts[:3], D[:3], fids, lo, hi, replicates=1)
     assert [r.seed for r in st2.records] == [derive_seed("01_pb", p, 0) for p in range(3)]
+
+
+def test_merged_length_counts_overlaps_once():
+    from barleydem.campaign import merged_length
+
+    assert merged_length([]) == 0.0
+    # by hand: [0, 10] u [5, 12] = 12; [20, 25] separate; [21, 22] inside it; a reversed span ignored
+    assert merged_length([(5, 12), (0, 10), (20, 25), (21, 22), (30, 29)]) == pytest.approx(17.0)
+
+
+def test_active_wall_time_is_the_union_of_the_runs_intervals_over_invocations(counter, tmp_path):
+    """Two invocations (a stage, then another stage after a 'night'): the runs' intervals come from
+    their spec.json and result.json times, so the gap between the invocations does not count."""
+    import os
+
+    sc = scenario.load(str(FAKE))
+    camp = Campaign(tmp_path / "c", sc, jobs=2)
+    D, pts, fids, lo, hi = pb_points(sc)
+    st = camp.run_stage("pb", pts[:2], D[:2], fids, lo, hi)
+    later = Campaign(tmp_path / "c", sc, jobs=2)  # the resumed campaign sees the first stage too
+    later.run_stage("pb", pts[:2], D[:2], fids, lo, hi)
+    st2 = later.run_stage("path", pts[2:3], D[2:3], fids, lo, hi)
+    runs = [r for s in (st, st2) for r in s.records]
+    assert len(runs) == 2 * sc.calibration.replicates + sc.calibration.replicates
+    t0 = 1.0e9
+    pb = [r for r in runs if r.stage.endswith("pb")]
+    path = [r for r in runs if r.stage.endswith("path")]
+    # by hand: the pb runs start 30 s apart and last 60 s (a chain of overlaps: 30 (n - 1) + 60 s);
+    # the path runs, 10 h later, 100 s apart and 60 s long (disjoint: 60 s each)
+    times = {r.run_id: t0 + 30.0 * i for i, r in enumerate(pb)}
+    times.update({r.run_id: t0 + 36000.0 + 100.0 * j for j, r in enumerate(path)})
+    for rid, a in times.items():
+        d = tmp_path / "c" / "runs" / f"fake-{rid}"
+        os.utime(d / "spec.json", (a, a))
+        os.utime(d / "result.json", (a + 60.0, a + 60.0))
+    assert later.active_wall_s() == pytest.approx(30.0 * (len(pb) - 1) + 60.0 + 60.0 * len(path))
