@@ -132,6 +132,14 @@ def test_length_spread_pours_three_sub_lengths_per_class_in_equal_counts(tmp_pat
     # the BARLEYDEM_INSERTED markers stay one per class (summing its sub-lengths' fixes)
     assert re.findall(r"^variable ins_c(\d) equal (.*)$", text, re.M)[0] == (
         "1", "f_ins1_1_0[1]+f_ins1_2_0[1]+f_ins1_3_0[1]")
+    # horizontal filling (6 azimuths a sub-length): quick-rigid's 60 stems a class still split 20/20/20
+    hz = scenario.load("quick-rigid").with_params({"length_spread": 0.2, "fill_orientation": "horizontal"})
+    text = (tmp_path / get_test("repose-packing").write_inputs(packing_params(hz.params), 1, tmp_path)).read_text()
+    counts: dict[str, int] = {}
+    for _, t, n in re.findall(r"^fix ins\S+ all insert/rate/region seed (\d+) distributiontemplate pdd(\S+) "
+                              r"nparticles (\d+)", text, re.M):
+        counts[t] = counts.get(t, 0) + int(n)
+    assert counts == {f"{i}_{j}": 20 for i in (1, 2, 3) for j in (1, 2, 3)}
     # too wide a spread for the tube (random filling) or for the sphere: the key and the limit named
     with pytest.raises(ScenarioError, match=r"length_spread.*48 mm.*fit across the tube \(46.8 mm\).*below 0.255"):
         fx.get("length_spread", "repose").apply(scenario.load(rigid), 0.3)

@@ -132,7 +132,6 @@ class ReposeParams:
         if 2 * self.box_half_width_mm <= self.tube_diameter_mm + 4 * self.sphere_diameter_mm:
             raise ScenarioError(source, f"{section}.box_half_width_mm", "the domain must be wider than the tube")
 
-
     def sub_lengths_mm(self) -> list[list[float]]:
         """Per length class, the lengths its stems get: the class length, or with ``length_spread``
         ``s`` the midpoints of LENGTH_LEVELS equal-probability bins of the uniform L (1 +- s)."""
@@ -263,7 +262,7 @@ class ReposePackingTest(VirtualTest):
                 fname = f"stem{tid}.txt"
                 n_sph = geometry.write_stem(run_dir / fname, centres, d)
                 for j in range(n_orient):
-                    n = counts[jl * n_orient + j]
+                    n = counts[j * m + jl]  # the remainder goes round the sub-lengths first
                     if n == 0:
                         continue
                     name = f"ins{i}_{j}" if m == 1 else f"ins{tid}_{j}"
