@@ -251,15 +251,20 @@ def _landed(sur: gp.Surrogate, target: float, tol: float) -> gp.NextPoint | None
                         "a run in the band, nearest the centre (deterministic response)")
 
 
-def _observations(camp, box: Box, det: Determinism):
-    """Per-point means of every adaptive run so far: (coded points, means, counts, per-run noise variance)."""
-    groups: dict[tuple, list[float]] = {}
+def _coded_runs(camp, box: Box):
+    """Every finished run of the adaptive stages, with its coded point (rounded to 1e-9) as a key."""
     for stage in camp.stages:
         if stage.name[3:] not in _KINDS:
             continue
         for run in stage.ok():
-            z = tuple(np.round(box.to_coded([run.values[f] for f in box.names]), 9))
-            groups.setdefault(z, []).append(run.response)
+            yield tuple(np.round(box.to_coded([run.values[f] for f in box.names]), 9)), run
+
+
+def _observations(camp, box: Box, det: Determinism):
+    """Per-point means of every adaptive run so far: (coded points, means, counts, per-run noise variance)."""
+    groups: dict[tuple, list[float]] = {}
+    for z, run in _coded_runs(camp, box):
+        groups.setdefault(z, []).append(run.response)
     z = np.array(list(groups), float).reshape(-1, box.k)
     ys = [np.asarray(v, float) for v in groups.values()]
     var, df = gp.pooled_variance(ys)
@@ -270,13 +275,7 @@ def _observations(camp, box: Box, det: Determinism):
 def _run_at(camp, box: Box, z: np.ndarray):
     """A finished run of the adaptive stages at coded point ``z`` (None when there is none)."""
     key = tuple(np.round(np.asarray(z, float), 9))
-    for stage in camp.stages:
-        if stage.name[3:] not in _KINDS:
-            continue
-        for run in stage.ok():
-            if tuple(np.round(box.to_coded([run.values[f] for f in box.names]), 9)) == key:
-                return run
-    return None
+    return next((run for zr, run in _coded_runs(camp, box) if zr == key), None)
 
 
 def _fit(camp, box: Box, fixed, det: Determinism) -> gp.Surrogate:

@@ -110,17 +110,17 @@ def specimen_overrides(sc, conds, replicates: int, cv: float, seed: int) -> list
 def twin_rows(results, conds, replicates: int, cv: float, seed: int):
     """Noisy replicate rows ``(condition, observable, replicate, value, unit)`` from real-run observables.
 
-    ``results[i]`` is condition ``i``'s run, or a list of ``replicates`` runs (one per specimen).
+    ``results[i]`` holds condition ``i``'s ``replicates`` runs (one per specimen, or one stem's run
+    repeated).
     """
     rng = np.random.default_rng(seed)
     units = {o.name: o.unit for o in BEND}
     rows = []
     names = [o.name for o in BEND if not o.sim_only]
-    per = [res if isinstance(res, list) else [res] * replicates for res in results]
-    drop = [r["observables"]["load_drop_fraction"] for res in per for r in res]
+    drop = [r["observables"]["load_drop_fraction"] for res in results for r in res]
     if all(d <= 0.0 or d >= 1.0 for d in drop):
         names.remove("load_drop_fraction")
-    for cond, res in zip(conds, per):
+    for cond, res in zip(conds, results):
         for name in names:
             for k in range(1, replicates + 1):
                 v = float(res[k - 1]["observables"][name])
@@ -190,13 +190,15 @@ def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicat
     click.echo(f"barleydem: synth {mode} from {sc.name}, effect {eff or 'none'}, {len(conds)} condition(s)"
                + (f", {replicates} specimens each (cv {specimen_cv:g})" if specimens else ""), err=True)
     flat = run_or_exit(lambda: pool.run([(s, "twin") for s in scs], "twin"))
-    results = [flat[i * replicates:(i + 1) * replicates] for i in range(len(conds))] if specimens else flat
+    # per condition, its replicates' runs: one per specimen, or the one stem's run for every replicate
+    results = ([flat[i * replicates:(i + 1) * replicates] for i in range(len(conds))] if specimens
+               else [[r] * replicates for r in flat])
     rows, names = twin_rows(results, conds, replicates, noise_cv, seed)
-    per = [res if isinstance(res, list) else [res] for res in results]
     truth = {"scenario": sc0.name, "set": parse_overrides(overrides), "effect": eff, "conditions": conds,
              "noise_cv": noise_cv, "replicates": replicates, "seed": seed, "specimen_cv": specimen_cv,
-             "runs": [[r["run_id"] for r in res] if specimens else res[0]["run_id"] for res in per],
-             "model_values": [{k: float(np.mean([r["observables"][k] for r in res])) for k in names} for res in per]}
+             "runs": [[r["run_id"] for r in res] if specimens else res[0]["run_id"] for res in results],
+             "model_values": [{k: float(np.mean([r["observables"][k] for r in res])) for k in names}
+                              for res in results]}
     if specimens:
         truth["specimens"] = specimens
     write_twin_csv(out, rows, ["barleydem synth twin data (the diagnosis reads no comment line)",

@@ -870,7 +870,8 @@ class Diagnosis(RecordMixin):
         return out
 
     def _interval(self, sur, base, res, e, sig0, sig_c=None):
-        """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs, each with its own slopes."""
+        """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs, each model
+        with its own slopes."""
         ci, hi = self.cal_idx, self.held_idx
         hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
         if not len(hi):

@@ -405,6 +405,7 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
     rng = rng or np.random.default_rng(0)
     sh = s_held if scale_held is None else np.asarray(scale_held, float)
     sa = sh if scale_held_after is None else np.asarray(scale_held_after, float)
+    held1 = sur_held_effect or sur_held
     vals = []
     for _ in range(n_boot):
         yc = y_cal + s_cal * rng.standard_normal(len(y_cal))
@@ -412,8 +413,7 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
         f0 = fit(sur_cal, yc, s_cal, prior_sd=prior_sd, u_bounds=u_bounds)
         f1 = fit(sur_cal_effect or sur_cal, yc, s_cal, effect=effect, m_bounds=m_bounds, prior_sd=prior_sd, u_bounds=u_bounds)
         g0 = gap(standardised(yh, sur_held.predict(f0.u), sh))
-        g1 = gap(standardised(yh, (sur_held_effect or sur_held).predict(f1.u, effect, f1.m if f1.m is not None else 1.0),
-                              sa))
+        g1 = gap(standardised(yh, held1.predict(f1.u, effect, f1.m if f1.m is not None else 1.0), sa))
         vals.append(shrinkage(g0, g1))
     vals = np.asarray(vals)
     vals = vals[np.isfinite(vals)]

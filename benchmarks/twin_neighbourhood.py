@@ -39,10 +39,9 @@ def neighbourhood(values: Sequence[float]) -> dict[str, float]:
     """Centre, neighbours' mean, centre's departure (%) and the two local log slopes from 5 runs."""
     v = np.log(np.asarray(values, float))
     h = math.log(STEP)
-    signs = SIGNS
     mean = float(np.exp(v[1:].mean()))
     return {"centre": float(values[0]), "mean": mean, "departure_percent": 100.0 * (values[0] / mean - 1.0),
-            "slope_0": float(signs[:, 0] @ v[1:] / (4 * h)), "slope_1": float(signs[:, 1] @ v[1:] / (4 * h))}
+            "slope_0": float(SIGNS[:, 0] @ v[1:] / (4 * h)), "slope_1": float(SIGNS[:, 1] @ v[1:] / (4 * h))}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -111,7 +111,9 @@ class ReposeParams:
         if min(self.stem_lengths_mm) <= self.sphere_diameter_mm:
             raise ScenarioError(source, f"{section}.stem_lengths_mm", "every length must exceed the sphere diameter")
         reach = (LENGTH_LEVELS - 1) / LENGTH_LEVELS  # the outer sub-lengths are L (1 +- reach s)
-        if min(min(ls) for ls in self.sub_lengths_mm()) <= self.sphere_diameter_mm:
+        subs = self.sub_lengths_mm()
+        shortest, longest = min(min(ls) for ls in subs), max(max(ls) for ls in subs)
+        if shortest <= self.sphere_diameter_mm:
             raise ScenarioError(source, f"{section}.length_spread",
                                 f"{self.length_spread:g} makes the shortest stem no longer than a sphere "
                                 f"({self.sphere_diameter_mm} mm); allowed: below "
@@ -123,10 +125,9 @@ class ReposeParams:
         if self.fill_orientation == "random" and max(self.stem_lengths_mm) >= across:
             raise ScenarioError(source, f"{section}.stem_lengths_mm",
                                 "the longest stem must fit across the tube for random-orientation filling")
-        if self.fill_orientation == "random" and max(max(ls) for ls in self.sub_lengths_mm()) >= across:
+        if self.fill_orientation == "random" and longest >= across:
             raise ScenarioError(source, f"{section}.length_spread",
-                                f"{self.length_spread:g} makes the longest stem "
-                                f"{max(max(ls) for ls in self.sub_lengths_mm()):.3g} mm; "
+                                f"{self.length_spread:g} makes the longest stem {longest:.3g} mm; "
                                 f"it must fit across the tube ({across:.3g} mm) for random-orientation filling; "
                                 f"allowed: below {(across / max(self.stem_lengths_mm) - 1) / reach:.3g}")
         if 2 * self.box_half_width_mm <= self.tube_diameter_mm + 4 * self.sphere_diameter_mm:
