@@ -5,7 +5,7 @@ JOBS ?=
 
 .PHONY: install test test-slow test-bench bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
         calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
-        bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twins diagnose-study
+        bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -79,6 +79,15 @@ diagnose-twin-tiny: ## real-engine twin on tiny-flexible: withhold a 1 mm sag, d
 	    --store campaigns/store --campaign campaigns/twin-tiny $(if $(JOBS),--jobs $(JOBS))
 	$(PYTHON) -c "import json, sys; d = json.load(open('campaigns/twin-tiny/gap.json')); print(d['verdict']); \
 	    print('runs', d['runs']['total'], 'wall s', d['wall_s']); sys.exit(0 if d['cause'] == 'initial_bow' else 1)"
+
+TINY_DIAG_RIGID = tests/data/scenarios/tiny-diagnose-rigid.toml
+diagnose-twin-tiny-rigid: ## real-engine twin on tiny-diagnose-rigid: withhold stem-stem cohesion 2e5 J/m3, diagnose it (~36 runs of ~30 s)
+	$(BARLEYDEM) synth rigid --scenario $(TINY_DIAG_RIGID) --effect cohesion=2e5 --replicates 3 \
+	    --store campaigns/store --out campaigns/twin-tiny-rigid/cohesion.csv $(if $(JOBS),--jobs $(JOBS))
+	$(BARLEYDEM) diagnose rigid --scenario $(TINY_DIAG_RIGID) --physical campaigns/twin-tiny-rigid/cohesion.csv \
+	    --candidates cohesion --store campaigns/store --campaign campaigns/twin-tiny-rigid $(if $(JOBS),--jobs $(JOBS))
+	$(PYTHON) -c "import json, sys; d = json.load(open('campaigns/twin-tiny-rigid/gap.json')); print(d['verdict']); \
+	    print('runs', d['runs']['total'], 'wall s', d['wall_s']); sys.exit(0 if d['cause'] == 'cohesion' else 1)"
 
 diagnose-twins:     ## the flexible twin study on diagnose-flexible (one twin per candidate + a null twin)
 	$(PYTHON) benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \

@@ -1,4 +1,7 @@
-"""``barleydem diagnose flexible``: where the sim-to-real gap lies, which effect causes it, how far it shrinks.
+"""``barleydem diagnose flexible|rigid``: where the sim-to-real gap lies, which effect causes it, how far it shrinks.
+
+flexible: the deterministic bend model (:mod:`barleydem.diagnose`); rigid: the random repose
+heap, every model value a mean over ``--seeds`` (:mod:`barleydem.diagnose_rigid`).
 
 Exit status: 0 diagnosis written (whatever its verdict); 1 runs failed or the engine is
 missing (rerun to resume: finished runs are kept in the store); 2 usage errors (bad
@@ -23,13 +26,17 @@ TESTS = {"flexible": "bend", "rigid": "repose"}
 @click.command("diagnose")
 @click.argument("mode", type=click.Choice(sorted(TESTS)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="Scenario (default: quick-flexible, the study's geometry).")
+              help="Scenario (default: quick-flexible / quick-rigid, the study's geometry).")
 @click.option("--physical", "physical", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Physical data CSV (see barleydem.physical; the study's: barleydem/data/study_physical.csv).")
 @click.option("--candidates", default="", metavar="a,b",
-              help="Candidate effects (default: all of the test: tool_friction, initial_bow, solid_core).")
+              help="Candidate effects (default: all of the test: flexible tool_friction, initial_bow, solid_core; "
+                   "rigid cohesion, curvature, length_spread).")
 @click.option("--calibrate", "calibrate", default="", metavar="p,q",
-              help="Calibrated parameters (names or factor ids; default: x7 normal stiffness, x9 normal strength).")
+              help="Calibrated parameters (names or factor ids; default flexible: x7 normal stiffness, x9 normal "
+                   "strength; rigid: x2 stem-stem friction).")
+@click.option("--seeds", "seeds", type=click.IntRange(2, 200), default=None,
+              help="rigid only: seeds per model point (default: the scenario's calibration.replicates).")
 @click.option("--calibrate-at", "calibrate_at", multiple=True, metavar="KEY=VALUE[,KEY=VALUE]",
               help="A calibration condition (repeatable; default: the scenario's own); the rest are held out.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
@@ -40,20 +47,20 @@ TESTS = {"flexible": "bend", "rigid": "repose"}
 @click.option("--bootstrap", "n_boot", type=click.IntRange(0, 100000), default=300, show_default=True,
               help="Bootstrap draws for the shrinkage interval.")
 @click.option("--json", "as_json", is_flag=True, help="Print gap.json.")
-def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, calibrate_at, campaign_dir, store, jobs,
-                 n_boot, as_json):
+def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, calibrate_at, campaign_dir, store,
+                 jobs, n_boot, as_json):
     """Diagnose the sim-to-real gap of the MODE model against physical data (resumable)."""
     from . import gap_report
     from .diagnose import Diagnosis, DiagnosisError
+    from .diagnose_rigid import RigidDiagnosis
 
     test = TESTS[mode]
-    if mode == "rigid":
-        raise click.UsageError("diagnose rigid is not built yet: it waits for the repose precision work "
-                               f"(its effects are registered: {', '.join(fx.for_test('repose'))})")
-    sc = load_scenario(test, scenario_name or "quick-flexible", ())
+    if seeds is not None and mode != "rigid":
+        raise click.UsageError("--seeds is for diagnose rigid: the bend model is deterministic")
+    sc = load_scenario(test, scenario_name or ("quick-rigid" if mode == "rigid" else "quick-flexible"), ())
     try:
         data = read_physical(physical, {"smooth_mm": sc.params.smooth_mm, "fit_lo": sc.params.fit_lo,
-                                        "fit_hi": sc.params.fit_hi})
+                                        "fit_hi": sc.params.fit_hi} if test == "bend" else None)
         names = [c.strip() for c in candidates.split(",") if c.strip()]
         for n in names:
             fx.get(n, test, "--candidates")
@@ -61,7 +68,12 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, calibrate
         cal = [c.strip() for c in calibrate.split(",") if c.strip()] or None
         root = campaign_dir or Path("campaigns") / f"diagnose-{sc.name}-{physical.stem}"
         pool = make_pool(store or Path("campaigns/store"), jobs)
-        diag = Diagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at, n_boot=n_boot)
+        if mode == "rigid":
+            diag = RigidDiagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at,
+                                  seeds=list(range(1, seeds + 1)) if seeds else None, n_boot=n_boot)
+        else:
+            diag = Diagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at,
+                             n_boot=n_boot)
     except (PhysicalDataError, ScenarioError, DiagnosisError) as exc:
         raise click.UsageError(str(exc)) from None
     click.echo(f"barleydem: diagnose {mode} with scenario {sc.name}, data {physical}, "

@@ -1,4 +1,4 @@
-"""``barleydem synth flexible``: twin "physical" data from real runs, with an effect withheld.
+"""``barleydem synth flexible|rigid``: twin "physical" data from real runs, with an effect withheld.
 
 The twin runs the scenario (optionally with ``--set`` overrides as the twin's true
 parameters and ``--effect NAME=VALUE`` switched on) at every ``--condition`` and writes
@@ -15,6 +15,13 @@ is another stem; with ``--specimen-cv S`` each one is its own run whose calibrat
 (the scenario's ``[factors]``: the stem material's bond stiffness and strength) are the truth's
 times ``exp(S * N(0, 1))``, drawn from a generator of its own (the noise draws are the same as
 without specimens).  It costs ``replicates x conditions`` runs instead of one per condition.
+
+Rigid (repose): a physical heap is a new pour, so each replicate at each condition is its own
+run with its own seed (:func:`twin_seed`: far from the diagnosis's seeds 1, 2, ..., so the twin's
+heaps are never the model's own), plus measurement noise at ``--noise-cv`` (default 0 for rigid:
+the photo's line fit is precise beside the heap-to-heap scatter).  A replicate whose column stands
+is reported and left out, as a physical test would be repeated.  Default conditions: the scenario's
+lift speed, then the physical test's 0.05 m/s (or 0.1 m/s when the scenario lifts at 0.05).
 
 The twin's truth is written into the CSV's comment lines (the reader skips them) so that a
 twin study can score a diagnosis.
@@ -38,10 +45,18 @@ from . import effects as fx
 from .cli_run import load_scenario
 from .engines import EngineNotFound
 from .gap_runs import RunFailed, RunPool
-from .observables import BEND, CONDITIONS
+from .observables import BEND, CONDITIONS, REPOSE
 from .scenario import ScenarioError, parse_overrides
 
-TESTS = {"flexible": "bend"}
+TESTS = {"flexible": "bend", "rigid": "repose"}
+OBS = {"bend": BEND, "repose": REPOSE}
+#: the twin's heap seeds start here (the diagnosis's seeds are 1, 2, ...)
+TWIN_SEED0 = 1_000_000
+
+
+def twin_seed(noise_seed: int, cond: int, replicate: int) -> int:
+    """Seed of a rigid twin's heap: one per noise seed, condition and replicate (1-based)."""
+    return TWIN_SEED0 + 10_000 * noise_seed + 100 * cond + replicate
 
 
 def make_pool(store, jobs: int | None) -> RunPool:
@@ -82,7 +97,11 @@ def parse_conditions(items, test: str) -> list[dict[str, float]]:
 
 
 def default_conditions(sc) -> list[dict[str, float]]:
-    """The scenario's span, then 0.75x and 1.15x of it where the stem is long enough."""
+    """Bend: the scenario's span, then 0.75x and 1.15x of it where the stem is long enough.
+    Repose: the scenario's lift speed, then the physical test's 0.05 m/s (0.1 if the scenario's is 0.05)."""
+    if sc.test == "repose":
+        v = float(sc.params.lift_speed_m_s)
+        return [{"lift_speed_m_s": v}, {"lift_speed_m_s": 0.1 if math.isclose(v, 0.05) else 0.05}]
     span = float(sc.params.span_mm)
     out = [{"span_mm": span}]
     for f in (0.75, 1.15):
@@ -107,34 +126,38 @@ def specimen_overrides(sc, conds, replicates: int, cv: float, seed: int) -> list
              for _ in range(replicates)] for _ in conds]
 
 
-def twin_rows(results, conds, replicates: int, cv: float, seed: int):
+def twin_rows(results, conds, replicates: int, cv: float, seed: int, test: str = "bend"):
     """Noisy replicate rows ``(condition, observable, replicate, value, unit)`` from real-run observables.
 
     ``results[i]`` holds condition ``i``'s ``replicates`` runs (one per specimen, or one stem's run
     repeated).
     """
     rng = np.random.default_rng(seed)
-    units = {o.name: o.unit for o in BEND}
+    units = {o.name: o.unit for o in OBS[test]}
     rows = []
-    names = [o.name for o in BEND if not o.sim_only]
-    drop = [r["observables"]["load_drop_fraction"] for res in results for r in res]
-    if all(d <= 0.0 or d >= 1.0 for d in drop):
-        names.remove("load_drop_fraction")
+    names = [o.name for o in OBS[test] if not o.sim_only]
+    if test == "bend":
+        drop = [r["observables"]["load_drop_fraction"] for res in results for r in res]
+        if all(d <= 0.0 or d >= 1.0 for d in drop):
+            names.remove("load_drop_fraction")
     for cond, res in zip(conds, results):
         for name in names:
             for k in range(1, replicates + 1):
                 v = float(res[k - 1]["observables"][name])
-                rows.append((cond, name, k, v * math.exp(cv * rng.standard_normal()), units[name]))
+                noisy = v * math.exp(cv * rng.standard_normal())
+                if math.isfinite(v):  # a standing repose column has no heap: that replicate is left out
+                    rows.append((cond, name, k, noisy, units[name]))
     return rows, names
 
 
-def write_twin_csv(path: Path, rows, header_comments) -> None:
+def write_twin_csv(path: Path, rows, header_comments, test: str = "bend") -> None:
     """Write the twin data (atomically) in the physical-data format."""
-    cols = ["test", "span_mm", "indenter_speed_m_s", "observable", "replicate", "value", "unit", "kind"]
+    keys = list(CONDITIONS[test])
+    cols = ["test"] + keys + ["observable", "replicate", "value", "unit", "kind"]
     lines = [f"# {c}" for c in header_comments] + [",".join(cols)]
     for cond, name, rep, val, unit in rows:
-        lines.append(",".join(["bend", _c(cond, "span_mm"), _c(cond, "indenter_speed_m_s"), name, str(rep),
-                               repr(float(val)), unit, "value"]))
+        lines.append(",".join([test] + [_c(cond, k) for k in keys] + [name, str(rep), repr(float(val)), unit,
+                                                                       "value"]))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -148,7 +171,8 @@ def _c(cond, key) -> str:
 
 @click.command("synth")
 @click.argument("mode", type=click.Choice(sorted(TESTS)))
-@click.option("--scenario", "scenario_name", metavar="NAME|FILE", help="Scenario (default: diagnose-flexible).")
+@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
+              help="Scenario (default: diagnose-flexible / quick-rigid).")
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
               help="The twin's true parameters (overrides of the scenario); repeatable.")
 @click.option("--effect", "effect_items", multiple=True, metavar="NAME=VALUE",
@@ -157,11 +181,12 @@ def _c(cond, key) -> str:
               help="One test condition (repeatable); the first is the calibration condition.")
 @click.option("--replicates", type=click.IntRange(1, 1000), default=5, show_default=True,
               help="Noisy replicates per observable and condition.")
-@click.option("--noise-cv", type=click.FloatRange(0.0, 0.5), default=0.03, show_default=True,
-              help="Relative measurement noise (sd / value), e.g. 0.03 for 3 %.")
+@click.option("--noise-cv", type=click.FloatRange(0.0, 0.5), default=None,
+              help="Relative measurement noise (sd / value), e.g. 0.03 for 3 % (default: 0.03 flexible, 0 rigid: "
+                   "each rigid replicate is its own heap).")
 @click.option("--specimen-cv", type=click.FloatRange(0.0, 0.2), default=0.0, show_default=True,
-              help="Specimen-to-specimen variation of the calibrated factors (sd of their log); >0 runs one "
-                   "stem per replicate and condition.")
+              help="flexible only: specimen-to-specimen variation of the calibrated factors (sd of their log); "
+                   ">0 runs one stem per replicate and condition.")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True,
               help="Seed of the noise (and of the specimens).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=Path("campaigns/store"),
@@ -171,9 +196,15 @@ def _c(cond, key) -> str:
               help="CSV file to write.")
 def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, specimen_cv, seed,
               store, jobs, out):
-    """Write twin "physical" data of the MODE (flexible) model, with an effect switched on or none."""
+    """Write twin "physical" data of the MODE model, with an effect switched on or none."""
     test = TESTS[mode]
-    sc0 = load_scenario(test, scenario_name or "diagnose-flexible", ())
+    if noise_cv is None:
+        noise_cv = 0.0 if test == "repose" else 0.03
+    if test == "repose" and specimen_cv > 0:
+        raise click.UsageError("--specimen-cv is for synth flexible: every rigid replicate is already its own heap")
+    if test == "repose" and replicates > 99:
+        raise click.UsageError(f"--replicates {replicates}: synth rigid allows at most 99 heaps per condition")
+    sc0 = load_scenario(test, scenario_name or ("quick-rigid" if test == "repose" else "diagnose-flexible"), ())
     try:
         sc = sc0.with_params(parse_overrides(overrides)) if overrides else sc0
         eff = fx.parse_assignments(effect_items, test)
@@ -189,20 +220,33 @@ def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicat
     pool = make_pool(store, jobs)
     click.echo(f"barleydem: synth {mode} from {sc.name}, effect {eff or 'none'}, {len(conds)} condition(s)"
                + (f", {replicates} specimens each (cv {specimen_cv:g})" if specimens else ""), err=True)
-    flat = run_or_exit(lambda: pool.run([(s, "twin") for s in scs], "twin"))
-    # per condition, its replicates' runs: one per specimen, or the one stem's run for every replicate
-    results = ([flat[i * replicates:(i + 1) * replicates] for i in range(len(conds))] if specimens
+    if test == "repose":
+        # a heap per replicate: its own pour (seed)
+        items = [(s, "twin", twin_seed(seed, i, k)) for i, s in enumerate(scs) for k in range(1, replicates + 1)]
+    else:
+        items = [(s, "twin") for s in scs]
+    flat = run_or_exit(lambda: pool.run(items, "twin"))
+    # per condition, its replicates' runs: one per specimen or heap, or the one stem's run for every replicate
+    per_rep = bool(specimens) or test == "repose"
+    results = ([flat[i * replicates:(i + 1) * replicates] for i in range(len(conds))] if per_rep
                else [[r] * replicates for r in flat])
-    rows, names = twin_rows(results, conds, replicates, noise_cv, seed)
+    rows, names = twin_rows(results, conds, replicates, noise_cv, seed, test)
+    standing = sum(1 for res in results for r in res if not r["observables"].get("collapsed", 1.0))
+    if standing:
+        click.echo(f"synth: {standing} of {len(flat)} twin heaps stood as columns; their replicates are left out",
+                   err=True)
     truth = {"scenario": sc0.name, "set": parse_overrides(overrides), "effect": eff, "conditions": conds,
              "noise_cv": noise_cv, "replicates": replicates, "seed": seed, "specimen_cv": specimen_cv,
-             "runs": [[r["run_id"] for r in res] if specimens else res[0]["run_id"] for res in results],
-             "model_values": [{k: float(np.mean([r["observables"][k] for r in res])) for k in names}
+             "runs": [[r["run_id"] for r in res] if per_rep else res[0]["run_id"] for res in results],
+             "model_values": [{k: float(np.nanmean([r["observables"][k] for r in res])) for k in names}
                               for res in results]}
+    if test == "repose":
+        truth["heap_seeds"] = [[twin_seed(seed, i, k) for k in range(1, replicates + 1)] for i in range(len(conds))]
+        truth["standing"] = standing
     if specimens:
         truth["specimens"] = specimens
     write_twin_csv(out, rows, ["barleydem synth twin data (the diagnosis reads no comment line)",
-                               "twin truth: " + json.dumps(truth, sort_keys=True)])
+                               "twin truth: " + json.dumps(truth, sort_keys=True)], test)
     log = pool.log.as_dict()
     click.echo(f"wrote {out}: {len(rows)} rows; runs {log['total']} ({log['fresh']} fresh, engine CPU "
                f"{log['engine_cpu_s_fresh']:.0f} s)", err=True)

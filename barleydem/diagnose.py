@@ -266,7 +266,7 @@ class Diagnosis(RecordMixin):
         self.test = sc.test
         if self.test != "bend":
             raise DiagnosisError(f"{sc.source}: the diagnosis is built for the bend test (flexible); "
-                                 f"the rigid one waits for the repose precision work")
+                                 f"the rigid one is barleydem.diagnose_rigid.RigidDiagnosis")
         if getattr(sc.params, "jitter_mm", 0.0) > 0:
             raise DiagnosisError(f"{sc.source}: params.jitter_mm > 0 makes runs seed-dependent; the diagnosis "
                                  f"assumes the deterministic model (jitter_mm = 0)")

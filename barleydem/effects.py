@@ -19,8 +19,7 @@ flexible (bend, LAMMPS BPM)
         the ring, :func:`barleydem.stem.make_stem`); baseline 0 (``hollow``).  Binary: its
         magnitude is not fitted, only switched.
 
-rigid (repose, LIGGGHTS) -- registered only; the rigid diagnosis waits for the repose
-precision work
+rigid (repose, LIGGGHTS) -- diagnosed by :mod:`barleydem.diagnose_rigid` (means over seeds)
     ``cohesion``  stem-stem cohesion energy density, J/m3 (``cohesion_ss_J_m3``,
                   LIGGGHTS ``cohesion sjkr``); baseline 0.
     ``curvature`` stems bent to an arc of this radius, mm (``curvature_radius_mm``);

@@ -146,7 +146,7 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
     fig_dir.mkdir(parents=True, exist_ok=True)
     _fig_discrepancy(rec, fig_dir / "discrepancy.png")
     _fig_candidates(rec, fig_dir / "candidates.png")
-    curves = _fig_curves(rec, fig_dir / "curves.png")
+    curves = _fig_curves(rec, fig_dir / "curves.png") if rec["test"] == "bend" else False
     L = [f"# Gap diagnosis: {rec['test']} ({rec['scenario']})", "",
          f"Physical data: `{rec['physical']}`. Calibrated: {', '.join(rec['calibrated_params'])} at "
          f"{'; '.join(_cond(c) for c in rec['calibration_conditions'])}; the other conditions are held out.", "",
@@ -179,10 +179,22 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
             L.append(f"- {c['effect']}: {c['shrinkage_note']}")
         if c.get("moves"):
             ch = c.get("change_at_probe", {})
-            L.append(f"- {c['effect']} at {c['probe']:g} moves (>1 sigma; change in %, the drop fraction absolute): "
+            how = (">1 sigma; change in %, the drop fraction absolute" if rec["test"] == "bend" else
+                   f">= {rec['thresholds'].get('fingerprint_z_min', 2):g} sds of its seed noise; change in %, "
+                   f"angles and fractions absolute")
+            L.append(f"- {c['effect']} at {c['probe']:g} moves ({how}): "
                      + ", ".join(f"{m} ({ch[m]:+.1f})" if m in ch else m for m in c["moves"]))
-    L += ["", "## Curves before and after", ""]
-    L.append("![curves](report/curves.png)" if curves else "(no model curves found in the run store)")
+    if rec["test"] == "bend":
+        L += ["", "## Curves before and after", ""]
+        L.append("![curves](report/curves.png)" if curves else "(no model curves found in the run store)")
+    if rec.get("variance"):
+        L += ["", "## Seed scatter against the physical scatter", "",
+              "| observable@condition | physical sd (n) | model seed sd (dof) | ratio | F test p | flagged |",
+              "|---|---|---|---|---|---|"]
+        for v in rec["variance"]:
+            L.append(f"| {v['label']} | {_fmt(v['physical_sd'])} ({v['physical_n']}) | {_fmt(v['model_seed_sd'])} "
+                     f"({v['model_dof']}) | {_fmt(v['ratio'], '.2f')} | {_fmt(v['p'], '.2g')} "
+                     f"| {'**yes**' if v['flagged'] else 'no'} |")
     L += ["", "## Notes", ""] + [f"- {n}" for n in rec["notes"]]
     r = rec["runs"]
     L += ["", f"Runs: {r['total']} ({r['fresh']} run now, {r['cached']} from the store), engine CPU of the fresh "

@@ -7,6 +7,10 @@ diagnosis and twin here uses one fixed seed (:data:`SEED`) through
 :func:`barleydem.runner.execute`: a run is identified by its parameters alone and is shared
 by every diagnosis on the same scenario (Jacobian, fingerprints, verification points).
 
+The repose model is not deterministic (the pour is random): its diagnosis (:mod:`barleydem.diagnose_rigid`)
+names each run's seed (``(scenario, purpose, seed)`` items), the same seeds at every point, so the
+runs of a seed share one prepared packing and every diagnosis on the scenario shares the runs.
+
 A failed run leaves ``FAILED.json``; like a campaign, a rerun reads it back instead of
 running the engine again (a crash is data), except when the engine was missing.
 """
@@ -23,7 +27,7 @@ from typing import Any, Callable, Sequence
 
 from . import runner
 from .engines import EngineError, EngineNotFound, get_engine
-from .observables import bend_from_run
+from .observables import bend_from_run, repose_from_run
 from .runspec import RunSpec
 from .templates import TemplateError
 from .virtual import get_test
@@ -58,7 +62,7 @@ class RunLog:
 
 
 class RunPool:
-    """Run scenarios (fixed seed) in ``store``, ``jobs`` at a time, and reduce them to observables.
+    """Run scenarios (a fixed seed, or each item's own) in ``store``, ``jobs`` at a time, and reduce them to observables.
 
     Parameters
     ----------
@@ -87,13 +91,13 @@ class RunPool:
             self._versions[key] = get_engine(test.engine, sc.machine.executable).version()
         return self._versions[key]
 
-    def run_dir(self, sc) -> Path:
-        """Folder of the run of ``sc`` (whether or not it exists)."""
-        spec = RunSpec.create(get_test(sc.test), sc.params, SEED, self._version(sc))
+    def run_dir(self, sc, seed: int = SEED) -> Path:
+        """Folder of the run of ``sc`` with ``seed`` (whether or not it exists)."""
+        spec = RunSpec.create(get_test(sc.test), sc.params, seed, self._version(sc))
         return runner.run_folder(self.store, spec)
 
-    def _one(self, sc, purpose: str) -> dict[str, Any]:
-        rdir = self.run_dir(sc)
+    def _one(self, sc, purpose: str, seed: int = SEED) -> dict[str, Any]:
+        rdir = self.run_dir(sc, seed)
         failed = rdir / "FAILED.json"
         if failed.is_file() and not (rdir / "result.json").is_file():
             try:
@@ -105,7 +109,7 @@ class RunPool:
                     self.log.failed += 1
                 raise RunFailed(f"{rdir}: failed before ({info.get('kind')}): {str(info.get('message', ''))[:300]}")
         try:
-            res = runner.execute(sc, SEED, self.store)
+            res = runner.execute(sc, seed, self.store)
         except EngineNotFound:
             raise
         except _RUN_ERRORS as exc:
@@ -124,13 +128,13 @@ class RunPool:
         # the folder in this store, not the path the run recorded: a store written from another
         # working directory (a relative --store) or moved since is read where it is now
         res = {**res, "run_dir": str(rdir)}
-        obs = bend_from_run(res, sc.params) if sc.test == "bend" else {}
-        return {"observables": obs, "run_id": res["run_id"], "run_dir": res["run_dir"],
+        obs = bend_from_run(res, sc.params) if sc.test == "bend" else repose_from_run(res)
+        return {"observables": obs, "run_id": res["run_id"], "run_dir": res["run_dir"], "seed": seed,
                 "engine_cpu_s": res.get("engine_cpu_s"), "cached": bool(res.get("cached"))}
 
     def run(self, items: Sequence[tuple[Any, str]], label: str = "runs", allow_fail: bool = False
             ) -> list[dict[str, Any]]:
-        """Run every ``(scenario, purpose)``; results in order.
+        """Run every ``(scenario, purpose)`` (or ``(scenario, purpose, seed)``); results in order.
 
         A failed run raises RunFailed after all finished, or with ``allow_fail`` comes back as
         ``{"failed": message}`` in its place.
@@ -140,7 +144,7 @@ class RunPool:
         done = 0
         t0 = time.monotonic()
         with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="barleydem-gap") as pool:
-            futs = {pool.submit(self._one, sc, purpose): i for i, (sc, purpose) in enumerate(items)}
+            futs = {pool.submit(self._one, *item): i for i, item in enumerate(items)}
             for fut in list(futs):
                 i = futs[fut]
                 try:

@@ -21,9 +21,12 @@ a quasi-static speed, checked by ``benchmarks/bend_speed_study.py``): a physical
 below the scenario's is run at the scenario's speed (:func:`model_conditions`), and the
 mapping is reported.
 
-The simulation is deterministic (bonded lattice without jitter: the seed changes
+The bend simulation is deterministic (bonded lattice without jitter: the seed changes
 nothing), so its variance is 0; the uncertainty of an observation is the physical
-replicate scatter (and the surrogate error where a surrogate is used).
+replicate scatter (and the surrogate error where a surrogate is used).  Repose (the
+lifting-cylinder heap, :data:`REPOSE`) is a random pour: each seed is another heap, so the
+rigid diagnosis averages seeds and its simulation variance is their scatter
+(:mod:`barleydem.diagnose_rigid`); its condition is the lift speed.
 
 Transforms: observables that scale multiplicatively with the bond parameters (loads,
 slopes, travel, energy) are compared in log space (their standardised discrepancy is a
@@ -69,7 +72,8 @@ BEND = (
     Observable("bonds_broken", "1", "bonds broken", log=False, sim_only=True, segment="post-peak"),
 )
 
-#: repose observables (the rigid diagnosis is not built yet; the physical-data reader knows them)
+#: repose observables: the physical test's photo angle and what else a heap shows (a run whose column
+#: stands, ``collapsed`` false, has no heap: :func:`repose_from_run` gives it no values)
 REPOSE = (
     Observable("angle_image_deg", "deg", "angle of repose from heap silhouettes (the physical photo method)",
                log=False),
@@ -77,6 +81,8 @@ REPOSE = (
     Observable("angle_hr_deg", "deg", "angle of repose from height / radius", log=False),
     Observable("height_mm", "mm", "heap height"),
     Observable("spread_radius_mm", "mm", "heap spread radius"),
+    Observable("outside_tube_fraction", "1", "fraction of the spheres outside the tube's radius after the run-out",
+               log=False),
 )
 
 OBSERVABLES: dict[str, dict[str, Observable]] = {
@@ -117,6 +123,19 @@ def bend_from_run(result: Mapping[str, Any], params) -> dict[str, float]:
     curve = pd.read_csv(Path(result["run_dir"]) / "load_curve.csv")
     out = bend_from_curve(curve["disp_mm"], curve["load_N"], params.smooth_mm, params.fit_lo, params.fit_hi)
     out["bonds_broken"] = float(result["bonds_broken"])
+    return out
+
+
+def repose_from_run(result: Mapping[str, Any]) -> dict[str, float]:
+    """The repose observables of a finished run, plus ``collapsed`` (1 or 0).
+
+    A standing column (``collapsed`` false) is an outcome, not a heap: its observables are NaN
+    (the diagnosis counts it and averages the heaps, as the calibration does).
+    """
+    collapsed = bool(result.get("collapsed", True))
+    out = {o.name: (float(result[o.name]) if collapsed and result.get(o.name) is not None else math.nan)
+           for o in REPOSE}
+    out["collapsed"] = 1.0 if collapsed else 0.0
     return out
 
 

@@ -136,8 +136,8 @@ def test_cli_errors_exit_2_with_the_file_row_and_column(tmp_path):
     r = CliRunner().invoke(main, ["diagnose", "flexible", "--scenario", "diagnose-flexible", "--physical", str(good),
                                   "--candidates", "tool_friction,glue", "--store", str(tmp_path / "s")])
     assert r.exit_code == 2 and "glue" in r.output and "known: initial_bow, solid_core, tool_friction" in r.output
-    r = CliRunner().invoke(main, ["diagnose", "rigid", "--physical", str(good)])
-    assert r.exit_code == 2 and "not built yet" in r.output
+    r = CliRunner().invoke(main, ["diagnose", "rigid", "--physical", str(good), "--store", str(tmp_path / "s")])
+    assert r.exit_code == 2 and "g.csv: no repose observations" in r.output
     r = CliRunner().invoke(main, ["diagnose", "flexible", "--scenario", "diagnose-flexible", "--physical", str(good),
                                   "--calibrate-at", "span_mm=50", "--store", str(tmp_path / "s")])
     assert r.exit_code == 2 and "no observations at that condition" in r.output
