@@ -256,6 +256,28 @@ def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
     return rows, conds
 
 
+def calibration_conditions(test: str, sc, conds: Sequence[Mapping[str, float]], rows: Sequence[Row],
+                           at: Sequence[Mapping[str, float]] | None) -> list[int]:
+    """Indices of the calibration conditions (``at``; default the scenario's own condition, else the
+    condition with most observations); DiagnosisError naming a condition the data do not have."""
+    out: list[int] = []
+    for one in at or []:
+        want, _ = model_conditions(test, sc, dict(one))
+        hit = [i for i, c in enumerate(conds)
+               if all(math.isclose(c.get(k, getattr(sc.params, k)), v) for k, v in want.items())]
+        if not hit:
+            raise DiagnosisError(f"--calibrate-at {_cond_label(dict(one))}: no observations at that condition; "
+                                 f"the data have {', '.join(_cond_label(c) for c in conds)}")
+        out += [i for i in hit if i not in out]
+    if out:
+        return out
+    for i, c in enumerate(conds):
+        if all(math.isclose(v, getattr(sc.params, k)) for k, v in c.items()):
+            return [i]
+    counts = [sum(r.cond == i for r in rows) for i in range(len(conds))]
+    return [int(np.argmax(counts))]
+
+
 class Diagnosis(RecordMixin):
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
@@ -273,9 +295,7 @@ class Diagnosis(RecordMixin):
         self.data = data
         self.pool = pool
         self.notes: list[str] = []
-        known = fx.for_test(self.test)
-        names = list(candidates) if candidates else list(known)
-        self.effects = [fx.get(n, self.test, "--candidates") for n in names]
+        self.effects = fx.candidates(self.test, candidates)
         self.params = list(calibrated or DEFAULT_CALIBRATED[self.test])
         by_factor = {f.id: f.param for f in sc.factors}
         self.params = [by_factor.get(p, p) for p in self.params]
@@ -290,24 +310,7 @@ class Diagnosis(RecordMixin):
 
     # ------------------------------------------------------------------ set-up
     def _calibration_conditions(self, at: Sequence[Mapping[str, float]] | None) -> list[int]:
-        """Indices of the calibration conditions (``at``; default the scenario's own condition)."""
-        out = []
-        for one in at or []:
-            want, _ = model_conditions(self.test, self.sc, dict(one))
-            hit = [i for i, c in enumerate(self.conds)
-                   if all(math.isclose(c.get(k, getattr(self.sc.params, k)), v) for k, v in want.items())]
-            if not hit:
-                raise DiagnosisError(f"--calibrate-at {_cond_label(dict(one))}: no observations at that condition; "
-                                     f"the data have {', '.join(_cond_label(c) for c in self.conds)}")
-            out += [i for i in hit if i not in out]
-        if out:
-            return out
-        # default: the condition of the scenario itself, else the one with most observations
-        for i, c in enumerate(self.conds):
-            if all(math.isclose(v, getattr(self.sc.params, k)) for k, v in c.items()):
-                return [i]
-        counts = [sum(r.cond == i for r in self.rows) for i in range(len(self.conds))]
-        return [int(np.argmax(counts))]
+        return calibration_conditions(self.test, self.sc, self.conds, self.rows, at)
 
     def _bounds(self):
         from .campaign import param_limits

@@ -52,10 +52,9 @@ from scipy import stats
 
 from . import effects as fx
 from . import gap
-from .diagnose import DiagnosisError, build_rows
-from .gap_record import cond_label
+from .diagnose import DiagnosisError, build_rows, calibration_conditions
+from .gap_record import cond_label, scope_limit_notes
 from .gap_runs import RunPool
-from .observables import model_conditions
 
 #: Jacobian step (log): friction_ss 0.63 -> 0.95, a change of the heap angle of several degrees,
 #: several times the standard error of a 4-seed mean
@@ -137,9 +136,7 @@ class RigidDiagnosis:
         self.data = data
         self.pool = pool
         self.notes: list[str] = []
-        known = fx.for_test(self.test)
-        names = list(candidates) if candidates else list(known)
-        self.effects = [fx.get(n, self.test, "--candidates") for n in names]
+        self.effects = fx.candidates(self.test, candidates)
         by_factor = {f.id: f.param for f in sc.factors}
         self.params = [by_factor.get(p, p) for p in (calibrated or DEFAULT_CALIBRATED)]
         for p in self.params:
@@ -166,19 +163,7 @@ class RigidDiagnosis:
         self.standing = 0
 
     def _calibration_conditions(self, at) -> list[int]:
-        out = []
-        for one in at or []:
-            want, _ = model_conditions(self.test, self.sc, dict(one))
-            hit = [i for i, c in enumerate(self.conds)
-                   if all(math.isclose(c.get(k, getattr(self.sc.params, k)), v) for k, v in want.items())]
-            if not hit:
-                raise DiagnosisError(f"--calibrate-at {cond_label(dict(one))}: no observations at that condition; "
-                                     f"the data have {', '.join(cond_label(c) for c in self.conds)}")
-            out += [i for i in hit if i not in out]
-        if out:
-            return out
-        counts = [sum(r.cond == i for r in self.rows) for i in range(len(self.conds))]
-        return [int(np.argmax(counts))]
+        return calibration_conditions(self.test, self.sc, self.conds, self.rows, at)
 
     def scenario_at(self, u, cond: int, effect: fx.Effect | None = None, m: float | None = None):
         ov: dict[str, Any] = {p: float(math.exp(v)) for p, v in zip(self.params, u)}
@@ -501,14 +486,10 @@ class RigidDiagnosis:
         for fl in self.failures:
             notes.append(f"a {fl['purpose']} run (seed {fl['seed']}) at {cond_label(fl['condition'])} failed: "
                          f"{fl['error'][-160:]}")
-        if not len(self.held_idx):
-            notes.append("no held-out condition: every observation is at the calibration condition, so the "
-                         "shrinkage of the gap cannot be measured")
-        if len(self.cal_idx) <= len(self.params):
-            notes.append(f"{len(self.cal_idx)} calibration observation(s) for {len(self.params)} calibrated "
-                         f"parameter(s): recalibration matches any change of them, so every candidate is absorbed "
-                         f"(not identifiable); other observables (height, spread, outside fraction) or conditions "
-                         f"would tell them apart")
+        notes += scope_limit_notes(len(self.held_idx), len(self.cal_idx), self.params,
+                                   "recalibration matches any change of them, so every candidate is absorbed (not "
+                                   "identifiable); other observables (height, spread, outside fraction) or conditions "
+                                   "would tell them apart")
         cause = winner["effect"] if winner else None
         verdict = self.verdict(cause, ranked, where)
         return {

@@ -133,6 +133,11 @@ def for_test(test: str) -> dict[str, Effect]:
     return {k: e for k, e in EFFECTS.items() if e.test == test}
 
 
+def candidates(test: str, names=None, source: str = "--candidates") -> list[Effect]:
+    """The named candidate effects of ``test`` (default: all of them), validated."""
+    return [get(n, test, source) for n in (list(names) if names else list(for_test(test)))]
+
+
 def get(name: str, test: str, source: str = "--effect") -> Effect:
     """The effect ``name`` of ``test``; ScenarioError listing the known ones otherwise."""
     known = for_test(test)

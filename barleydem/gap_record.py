@@ -16,6 +16,17 @@ def cond_label(c: Mapping[str, float]) -> str:
     return ",".join(f"{k}={v:g}" for k, v in sorted(c.items())) or "scenario"
 
 
+def scope_limit_notes(n_held: int, n_cal: int, params, consequence: str) -> list[str]:
+    """Notes on what the data's layout cannot test: no held-out condition, too few calibration rows."""
+    out = []
+    if not n_held:
+        out.append("no held-out condition: every observation is at the calibration condition, so the "
+                   "shrinkage of the gap cannot be measured")
+    if n_cal <= len(params):
+        out.append(f"{n_cal} calibration observation(s) for {len(params)} calibrated parameter(s): {consequence}")
+    return out
+
+
 class RecordMixin:
     """Builds the record from a finished diagnosis (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
 
@@ -78,13 +89,9 @@ class RecordMixin:
             notes.append(f"a {fl['purpose']} run at {cond_label(fl['condition'])} failed, so its observables there "
                          f"have no model value (a model that cannot run the test at these parameters): "
                          f"{fl['error'][-160:]}")
-        if not len(self.held_idx):
-            notes.append("no held-out condition: every observation is at the calibration condition, so the "
-                         "shrinkage of the gap cannot be measured")
-        if len(self.cal_idx) <= len(self.params):
-            notes.append(f"{len(self.cal_idx)} calibration observation(s) for {len(self.params)} calibrated "
-                         f"parameters: the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect "
-                         f"that moves only these observables is absorbed (not identifiable)")
+        notes += scope_limit_notes(len(self.held_idx), len(self.cal_idx), self.params,
+                                   f"the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect that "
+                                   f"moves only these observables is absorbed (not identifiable)")
         notes += self.scope_notes(ranked, z0)
         cause = winner["effect"] if winner else None
         undetermined = [c["effect"] for c in ranked if not c["identifiable"]]
