@@ -79,6 +79,13 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
     click.echo(f"barleydem: diagnose {mode} with scenario {sc.name}, data {physical}, "
                f"{len(diag.rows)} observations at {len(diag.conds)} condition(s), candidates "
                f"{', '.join(e.name for e in diag.effects)}; output {root}", err=True)
+    if mode == "rigid":
+        plan = diag.planned_runs()
+        cost = sc.machine.run_cost_s
+        click.echo(f"plan: {len(diag.seeds)} seeds a point; at most {plan['total']} runs ({plan['surrogate']} for the "
+                   f"surrogate, {plan['verification']} verifying the baseline and the candidates)"
+                   + (f", ~{plan['total'] * cost / 3600:.1f} CPU-h at machine.run_cost_s = {cost:g}" if cost > 0 else
+                      "") + "; finished runs are read from the store", err=True)
     try:
         rec = run_or_exit(diag.run)
     except DiagnosisError as exc:

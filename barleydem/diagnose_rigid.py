@@ -162,6 +162,15 @@ class RigidDiagnosis:
         self.failures: list[dict] = []
         self.standing = 0
 
+    def planned_runs(self) -> dict[str, int]:
+        """Runs the diagnosis makes at most: the surrogate, and a verification (calibration and held-out
+        conditions) of the baseline and of every candidate (fewer when a candidate is not resolved,
+        not identifiable or not promising; packings and verification corrections not counted)."""
+        per_point = len(self.conds) * len(self.seeds)
+        points = 1 + len(self.params) + sum(len(e.probe) for e in self.effects)
+        return {"surrogate": points * per_point, "verification": (1 + len(self.effects)) * per_point,
+                "total": (points + 1 + len(self.effects)) * per_point}
+
     def _calibration_conditions(self, at) -> list[int]:
         return calibration_conditions(self.test, self.sc, self.conds, self.rows, at)
 

@@ -96,6 +96,11 @@ def test_withheld_cohesion_is_named_recovered_and_shrinks_the_held_out_gap(sc, t
     angle = next(o for o in g["observables"] if o["label"] == "angle_image_deg@lift_speed_m_s=0.1")
     assert angle["sim_heaps"] == 6 and angle["sim_sd"] == pytest.approx(1.0, rel=0.5)
     assert g["seeds"] == [1, 2, 3, 4, 5, 6] and g["standing_runs"] == 0
+    # the plan's bound holds: 5 points x 2 lift speeds x 6 seeds for the surrogate, at most 4 verifications
+    plan = RigidDiagnosis(sc, read_physical(tmp_path / "twin.csv"), FakePool(tmp_path / "p"),
+                          seeds=list(range(1, 7))).planned_runs()
+    assert plan == {"surrogate": 60, "verification": 48, "total": 108}
+    assert g["runs"]["by_purpose"]["surrogate (anchor, slopes, fingerprints)"] == 60 and g["runs"]["total"] <= 108
 
 
 def test_null_twin_names_no_cause(sc, tmp_path):
