@@ -53,7 +53,7 @@ from .engines import EngineNotFound
 from .executors import LocalExecutor, attempt
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
 from .locks import CampaignLock, LockHeld
-from .records import RunRecord, StageResult
+from .records import STANDING, RunRecord, StageResult
 from .runspec import RunSpec
 from .scenario_toml import frozen_text
 from .virtual import get_test
@@ -416,6 +416,12 @@ class Campaign:
         return new
 
     def _raise_failures(self, stage: StageResult, new: Sequence[RunRecord]) -> None:
+        if new and not stage.ok() and all(r.status == STANDING for r in stage.records):
+            raise StageFailed(
+                f"every run of stage {stage.name} stood as a column in the lifted tube ({len(stage.records)} "
+                f"replicate(s); collapsed false: barleydem.responses.repose.classify_collapse), so there is no heap "
+                f"to measure: the scenario's stems do not form a heap (more stems, a different tube ratio or "
+                f"other contact values)", list(stage.records))
         if new and not stage.ok():
             kinds = collections.Counter(r.error_kind for r in new)
             first = next(r for r in new if r.status != "ok")
@@ -530,6 +536,8 @@ class Campaign:
             run.response = float(val)
         except (TypeError, ValueError):
             run.response = math.nan
+        if res.get("collapsed") is False:
+            run.status = STANDING
 
     def _on_failure(self, run: RunRecord, info: Mapping[str, Any]) -> bool:
         """Apply the policy to a failed attempt; True when a new seed is to be tried."""

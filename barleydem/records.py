@@ -12,6 +12,14 @@ from .box import Box
 __all__ = ["RunRecord", "StageResult"]
 
 
+#: a repose run whose column stood in the lifted tube (``collapsed`` false in its result,
+#: :func:`barleydem.responses.repose.classify_collapse`): an outcome, not an angle.  Its run is
+#: counted and kept, never retried (a new seed would select heaps) and never analysed: a design
+#: point's response is the mean over its collapsed runs, its collapse fraction a response of its
+#: own (:meth:`StageResult.collapse_fractions`), and every stage says how many runs stood.
+STANDING = "standing"
+
+
 @dataclass
 class RunRecord:
     """One replicate of one design point, after its last attempt."""
@@ -23,7 +31,7 @@ class RunRecord:
     seed: int
     run_id: str
     values: dict[str, float]            # factor id -> natural value of this run
-    status: str = "pending"             # ok | failed | dropped
+    status: str = "pending"             # ok | standing | failed | dropped (standing: STANDING)
     cached: bool = False
     response: float = math.nan
     responses: dict[str, Any] = field(default_factory=dict)
@@ -86,11 +94,25 @@ class StageResult:
         A dropped or failed replicate's last attempt is among its failed attempts, so it is
         counted once.
         """
-        return sum(len(r.failed_attempts) + (r.status == "ok") for r in self.records)
+        return sum(len(r.failed_attempts) + (r.status in ("ok", STANDING)) for r in self.records)
 
     def ok(self) -> list[RunRecord]:
-        """Records with a result."""
+        """Records with a result (a standing column's run is not one: :data:`STANDING`)."""
         return [r for r in self.records if r.status == "ok"]
+
+    def standing(self) -> list[RunRecord]:
+        """Records whose repose column stood (an outcome: counted, never analysed)."""
+        return [r for r in self.records if r.status == STANDING]
+
+    def collapse_fractions(self) -> list[float]:
+        """Per design point, the fraction of its runs with a result whose column collapsed into a heap."""
+        n_points = 1 + max((r.point for r in self.records), default=-1)
+        out = []
+        for p in range(n_points):
+            ok = sum(r.point == p and r.status == "ok" for r in self.records)
+            st = sum(r.point == p and r.status == STANDING for r in self.records)
+            out.append(ok / (ok + st) if ok + st else math.nan)
+        return out
 
     def long(self) -> tuple[np.ndarray, np.ndarray]:
         """(coded settings, response) of every finished replicate (one row per seed)."""
@@ -114,7 +136,12 @@ class StageResult:
 
     def summary(self) -> dict[str, Any]:
         """Run counts (JSON-ready)."""
-        return {"runs": self.n_runs, "points": int(len({r.point for r in self.records})),
-                "replicate_runs_ok": len(self.ok()), "engine_runs_this_invocation": self.n_engine_runs,
-                "cached": self.n_cached, "failed": self.n_failed, "dropped": self.n_dropped,
-                "wall_s": round(self.wall_s, 3)}
+        out = {"runs": self.n_runs, "points": int(len({r.point for r in self.records})),
+               "replicate_runs_ok": len(self.ok()), "engine_runs_this_invocation": self.n_engine_runs,
+               "cached": self.n_cached, "failed": self.n_failed, "dropped": self.n_dropped,
+               "wall_s": round(self.wall_s, 3)}
+        standing = self.standing()
+        if standing:  # repose columns that stood (absent when none did, as in every test but repose)
+            out["standing"] = len(standing)
+            out["collapse_fraction"] = [None if math.isnan(f) else round(f, 4) for f in self.collapse_fractions()]
+        return out

@@ -207,6 +207,13 @@ def _runs(r) -> list[str]:
     L += _table(["stage", "runs", "failed", "dropped", "cached (this invocation)", "wall s (this invocation)"],
                 [(k, v["runs"], v["failed"], v["dropped"], v["cached"], v["wall_s"])
                  for k, v in tot.stage_summaries.items()])
+    stood = {k: v for k, v in tot.stage_summaries.items() if v.get("standing")}
+    if stood:
+        L += ["", "Standing columns (a run whose column stood in the lifted tube is an outcome, not an angle: "
+              "counted here, left out of every fit; a point's angle is the mean over its collapsed runs): "
+              + "; ".join(f"{k} {v['standing']} of {v['runs']} runs (collapse fraction per point "
+                          + ", ".join("-" if f is None else f"{f:.2g}" for f in v["collapse_fraction"]) + ")"
+                          for k, v in stood.items()) + "."]
     L += ["", f"Total runs {sum(tot.run_counts.values())}; engine wall time over all runs "
           f"{_g(tot.engine_wall_s_total, '.1f')} s, engine CPU {_g(tot.engine_cpu_s_total, '.1f')} s; "
           f"this invocation {_g(tot.wall_s, '.1f')} s; runs in progress over all invocations "

@@ -13,6 +13,8 @@ the parameters with seeded noise (see ``fake_dem.py``), so the optimum is known.
 from __future__ import annotations
 
 import hashlib
+import os
+import random
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -93,7 +95,13 @@ class FakeTest(VirtualTest):
         path = Path(run_dir) / "fake_result.txt"
         if not path.is_file():
             raise ResultError(f"{run_dir}: no fake_result.txt")
-        return {"y": float(path.read_text()), "y_true": true_response(params)}
+        out = {"y": float(path.read_text()), "y_true": true_response(params)}
+        # $FAKE_STANDING=RATE: the run's "column stood" (a repose outcome, ``collapsed`` false) when a
+        # draw from its seed is below RATE; read here, not in fake_dem.py, so run ids stay the goldens'
+        rate = os.environ.get("FAKE_STANDING")
+        if rate:
+            out["collapsed"] = random.Random(int(seed) * 1_000_003 + 17).random() >= float(rate)
+        return out
 
 
 def install(monkeypatch=None) -> None:

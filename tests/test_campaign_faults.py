@@ -263,3 +263,51 @@ def test_a_missing_scenario_toml_is_recreated(counter, tmp_path):
     Campaign(tmp_path / "c", sc)           # the same process may reopen its folder
     assert (tmp_path / "c" / "scenario.toml").read_text() == text
     assert not list((tmp_path / "c").glob(".*.tmp"))
+
+
+# ------------------------------------------------------------------ standing columns (issue 10 item 3)
+def test_a_standing_column_is_an_outcome_counted_and_left_out_of_the_fit(counter, tmp_path, monkeypatch):
+    """A run whose column stood has no angle: the stage keeps and counts it, never retries it
+    (a new seed would select heaps), and fits the collapsed runs only.  Before, its angle went
+    into every fit like a heap's."""
+    monkeypatch.setenv("FAKE_STANDING", "0.25")
+    sc = scenario.load(str(FAKE))
+    camp = Campaign(tmp_path / "c", sc, jobs=2, policy="retry")
+    st = camp.run_stage(*pb(sc))
+    stood = st.standing()
+    assert 0 < len(stood) < len(st.records) and st.n_failed == 0
+    assert len(invocations(counter)) == len(st.records)          # no retry: one run per replicate
+    z, y = st.long()
+    assert len(y) == len(st.records) - len(stood) == len(pd.read_csv(tmp_path / "c" / "results.csv"))
+    assert set(y) == {r.response for r in st.ok()} and not ({r.response for r in stood} & set(y))
+    design = pd.read_csv(next((tmp_path / "c" / "designs").glob("*pb.csv")))
+    assert (design["status"] == "standing").sum() == len(stood)
+    s = st.summary()
+    assert s["standing"] == len(stood) and s["runs"] == len(st.records)
+    frac = st.collapse_fractions()
+    for p in range(len(frac)):
+        runs = [r for r in st.records if r.point == p]
+        assert frac[p] == pytest.approx(sum(r.status == "ok" for r in runs) / len(runs))
+    # resume: the same outcome from disk, no engine run
+    again = Campaign(tmp_path / "c", sc, jobs=2, policy="retry").run_stage(*pb(sc))
+    assert [r.status for r in again.records] == [r.status for r in st.records]
+    assert len(invocations(counter)) == len(st.records)
+
+
+def test_a_stage_where_every_column_stood_says_so(counter, tmp_path, monkeypatch):
+    monkeypatch.setenv("FAKE_STANDING", "1.0")
+    r = calibrate("--scenario", FAKE, "--campaign", tmp_path / "c", "--jobs", 2)
+    assert r.exit_code == 1 and "Traceback" not in r.output, r.output
+    assert "stood as a column in the lifted tube" in r.output and "no heap to measure" in r.output
+
+
+def test_the_report_counts_the_standing_columns(counter, tmp_path, monkeypatch):
+    monkeypatch.setenv("FAKE_STANDING", "0.1")
+    r = calibrate("--scenario", FAKE, "--campaign", tmp_path / "c", "--jobs", 2)
+    assert "Traceback" not in r.output, r.output
+    cal = json.loads((tmp_path / "c" / "calibration.json").read_text())
+    stood = {k: v["standing"] for k, v in cal["stage_summaries"].items() if v.get("standing")}
+    assert stood and sum(stood.values()) == sum((pd.read_csv(f)["status"] == "standing").sum()
+                                                for f in (tmp_path / "c" / "designs").glob("*.csv"))
+    report = (tmp_path / "c" / "report.md").read_text()
+    assert "Standing columns" in report and all(f"{k} {n} of" in report for k, n in stood.items())
