@@ -536,7 +536,7 @@ class Campaign:
             run.response = float(val)
         except (TypeError, ValueError):
             run.response = math.nan
-        if res.get("collapsed") is False:
+        if res.get("collapsed") is False and self.sc.calibration.standing_columns == "exclude":
             run.status = STANDING
 
     def _on_failure(self, run: RunRecord, info: Mapping[str, Any]) -> bool:

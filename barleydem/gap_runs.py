@@ -128,7 +128,8 @@ class RunPool:
         # the folder in this store, not the path the run recorded: a store written from another
         # working directory (a relative --store) or moved since is read where it is now
         res = {**res, "run_dir": str(rdir)}
-        obs = bend_from_run(res, sc.params) if sc.test == "bend" else repose_from_run(res)
+        obs = (bend_from_run(res, sc.params) if sc.test == "bend" else
+               repose_from_run(res, include_standing=sc.calibration.standing_columns == "include"))
         return {"observables": obs, "run_id": res["run_id"], "run_dir": res["run_dir"], "seed": seed,
                 "engine_cpu_s": res.get("engine_cpu_s"), "cached": bool(res.get("cached"))}
 

@@ -126,13 +126,15 @@ def bend_from_run(result: Mapping[str, Any], params) -> dict[str, float]:
     return out
 
 
-def repose_from_run(result: Mapping[str, Any]) -> dict[str, float]:
+def repose_from_run(result: Mapping[str, Any], include_standing: bool = False) -> dict[str, float]:
     """The repose observables of a finished run, plus ``collapsed`` (1 or 0).
 
     A standing column (``collapsed`` false) is an outcome, not a heap: its observables are NaN
-    (the diagnosis counts it and averages the heaps, as the calibration does).
+    (the diagnosis counts it and averages the heaps, as the calibration does), unless
+    ``include_standing`` (the scenario's ``calibration.standing_columns = "include"``), when its
+    values are taken as measured and it counts as a heap.
     """
-    collapsed = bool(result.get("collapsed", True))
+    collapsed = bool(result.get("collapsed", True)) or include_standing
     out = {o.name: (float(result[o.name]) if collapsed and result.get(o.name) is not None else math.nan)
            for o in REPOSE}
     out["collapsed"] = 1.0 if collapsed else 0.0

@@ -114,11 +114,15 @@ class Calibration:
     adaptive_p_stop: float = spec(0.5, 0.999, default=0.9,
                                   doc="adaptive: stop when the surrogate is this sure of a point inside the band")
     start_seed: int = spec(0, 2**31 - 1, default=0, doc="adaptive: seed of the start design")
+    standing_columns: str = spec(default="exclude", choices=("exclude", "include"),
+                                 doc="runs whose repose column stood (collapsed false): exclude = an outcome, counted "
+                                     "and left out of every fit; include = analysed like heaps (only for heaps below "
+                                     "the collapse rule's scale, such as a 12-stem layer that never leaves the tube)")
 
 
 #: calibration keys left out of hashes and records while at their default (see Calibration)
 NEW_KEYS = ("method", "tolerance_percent", "refine_max", "deterministic", "adaptive_factors", "adaptive_screen",
-            "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed")
+            "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed", "standing_columns")
 
 
 def calibration_dict(cal: Calibration) -> dict[str, Any]:

@@ -294,6 +294,18 @@ def test_a_standing_column_is_an_outcome_counted_and_left_out_of_the_fit(counter
     assert len(invocations(counter)) == len(st.records)
 
 
+def test_standing_columns_include_analyses_every_run(counter, tmp_path, monkeypatch):
+    """calibration.standing_columns = "include" (a heap below the collapse rule's scale): every run is a result."""
+    import dataclasses
+
+    monkeypatch.setenv("FAKE_STANDING", "0.25")
+    sc = scenario.load(str(FAKE))
+    sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, standing_columns="include"))
+    st = Campaign(tmp_path / "c", sc, jobs=2).run_stage(*pb(sc))
+    assert not st.standing() and len(st.ok()) == len(st.records)
+    assert any(r.responses.get("collapsed") is False for r in st.records)
+
+
 def test_a_stage_where_every_column_stood_says_so(counter, tmp_path, monkeypatch):
     monkeypatch.setenv("FAKE_STANDING", "1.0")
     r = calibrate("--scenario", FAKE, "--campaign", tmp_path / "c", "--jobs", 2)
