@@ -259,7 +259,7 @@ class RigidDiagnosis:
             effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe,
                                                           [np.where(np.isfinite(d), d, 0.0) for d in dys],
                                                           e.kind == "binary")
-            fp_var[e.name] = (got[k], [got[k + q] for q in range(len(e.probe))])
+            fp_var[e.name] = (anchor, [got[k + q] for q in range(len(e.probe))])
             k += len(e.probe)
         self._anchor, self._steps_pts, self._fp_pts = anchor, got[1:1 + len(self.params)], fp_var
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
@@ -363,11 +363,13 @@ class RigidDiagnosis:
         fp_sd = np.sqrt(s2 / np.maximum(anchor.n, 1) + s2 / np.maximum(pp.n, 1))
         with np.errstate(invalid="ignore", divide="ignore"):
             fz = np.where(fp_sd > 0, fp / fp_sd, np.nan)
-        resolved = bool(np.nanmax(np.abs(fz[ci])) >= FINGERPRINT_Z_MIN) if len(ci) else False
+        heaps = pp.n[ci] > 0  # a probe point whose runs all stood has no heap to compare there
+        resolved = bool(heaps.any() and np.nanmax(np.abs(fz[ci][heaps])) >= FINGERPRINT_Z_MIN)
         r = gap.identifiability_ratio(sur.J[ci], fp[ci], sig0[ci])
         out: dict[str, Any] = {
             "effect": e.name, "kind": e.kind, "param": e.param, "unit": e.unit, "baseline_value": em.m0,
-            "probe": probe, "r": r, "fingerprint_resolved": resolved,
+            "probe": probe, "r": r, "fingerprint_resolved": resolved, "probe_standing": pp.standing,
+            "probe_runs": int(len(self.seeds) * len(self.conds)),
             "fingerprint_z_noise": {self.rows[i].label: float(fz[i]) for i in range(len(self.rows))},
             "fingerprint_z": {self.rows[i].label: float(fp[i] / sig0[i]) for i in range(len(self.rows))},
             "change_at_probe": {row.label: float(100.0 * math.expm1(fp[i]) if row.log else fp[i])
@@ -376,10 +378,18 @@ class RigidDiagnosis:
             "identifiable": bool(np.isfinite(r) and r >= gap.R_MIN and resolved),
             "score": None, "delta_bic": None, "lr_p": None, "fitted_value": None, "gap_before": None,
             "gap_after": None, "shrinkage": None, "shrinkage_interval": None, "beats_baseline": False}
+        if not resolved and not heaps.any():
+            out["note"] = (f"not resolved: at the probe {probe:g} {e.unit} {pp.standing} of {out['probe_runs']} runs "
+                           f"stood as columns and none at the calibration condition formed a heap, so its fingerprint "
+                           f"on the heap cannot be measured (the effect holds this model's column up: a smaller "
+                           f"magnitude, or a scenario whose heaps collapse with it)")
+            return out
         if not resolved:
             out["note"] = (f"not resolved by {len(self.seeds)} seeds: {e.name} at {probe:g} {e.unit} moves no "
                            f"calibration observable by {FINGERPRINT_Z_MIN:g} sds of the seed noise of the means "
-                           f"(largest {np.nanmax(np.abs(fz[ci])):.1f}); more seeds (--seeds) or a larger probe")
+                           f"(largest {np.nanmax(np.abs(fz[ci][heaps])):.1f}"
+                           + (f"; {pp.standing} of {out['probe_runs']} probe runs stood" if pp.standing else "")
+                           + "); more seeds (--seeds) or a larger probe")
             return out
         if not out["identifiable"]:
             out["note"] = (f"not identifiable from these data: recalibrating {', '.join(self.params)} absorbs "

@@ -204,3 +204,23 @@ def test_synth_rigid_pours_a_heap_per_replicate_and_leaves_standing_ones_out(tmp
                and o.mean == pytest.approx((first + model(sc0.params, 1010002)["angle_image_deg"]) / 2) for o in obs)
     r = CliRunner().invoke(main, ["synth", "rigid", "--specimen-cv", "0.03", "--out", str(tmp_path / "x.csv")])
     assert r.exit_code == 2 and "--specimen-cv is for synth flexible" in r.output and not (tmp_path / "x.csv").exists()
+
+
+class CohesiveColumnPool(FakePool):
+    """The stand-in, with every cohesive column standing (as 48 stems with 1e5 J/m3 do on LIGGGHTS)."""
+
+    def _one(self, sc, purpose, seed=1):
+        out = super()._one(sc, purpose, seed)
+        if sc.params.cohesion_ss_J_m3 > 0:
+            out["observables"] = {**{k: math.nan for k in ALL}, "collapsed": 0.0}
+        return out
+
+
+def test_a_probe_whose_columns_stand_is_reported_as_such(sc, tmp_path):
+    data = read_physical(twin_csv(tmp_path / "t.csv", sc, {"cohesion_ss_J_m3": 1e5}))
+    d = RigidDiagnosis(sc, data, CohesiveColumnPool(tmp_path / "s", jobs=2), seeds=[1, 2, 3],
+                       calibrate_at=[{"lift_speed_m_s": 0.1}], n_boot=0)
+    g = d.run()
+    coh = next(c for c in g["candidates"] if c["effect"] == "cohesion")
+    assert not coh["fingerprint_resolved"] and coh["probe_standing"] == 6 == coh["probe_runs"]
+    assert "6 of 6 runs stood as columns" in coh["note"] and g["standing_runs"] == 6
