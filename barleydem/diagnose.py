@@ -606,12 +606,6 @@ class Diagnosis(RecordMixin):
         ci = self.cal_idx
         return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
 
-    def _param_cov(self, J_cal, s) -> np.ndarray:
-        """Covariance of the calibrated log-parameters: weighted least squares with the prior."""
-        J = J_cal / s[:, None]
-        A = J.T @ J + np.eye(J.shape[1]) / PRIOR_SD ** 2
-        return np.linalg.inv(A)
-
     def _m_bounds(self, e: fx.Effect) -> tuple[float, float]:
         if e.name == "initial_bow":
             q = 0.25 * float(self.sc.params.span_mm)
@@ -635,7 +629,7 @@ class Diagnosis(RecordMixin):
         var_sur = np.zeros(len(self.rows))
         var_sur[ci] = res["miss"] ** 2
         J = res.get("J_own", sur.J) if OWN_SLOPES else sur.J
-        cov = self._param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci])
+        cov = gap.param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci], PRIOR_SD)
         var_par = np.einsum("ij,jk,ik->i", J, cov, J)
         var_par[ci] = 0.0
         return {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,

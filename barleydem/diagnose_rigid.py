@@ -222,9 +222,11 @@ class RigidDiagnosis:
         """Pooled seed variance per row over every point so far, and its degrees of freedom."""
         return pooled_variance([p.runs for p in self.points])
 
-    def _mean_var(self, p: Point) -> np.ndarray:
+    def fit_sigma(self) -> np.ndarray:
+        """Noise of the calibration rows in a fit: physical mean's plus a mean over ``--seeds`` heaps."""
+        ci = self.cal_idx
         s2, _ = self.var_sim()
-        return np.where(p.n > 0, s2 / np.maximum(p.n, 1), np.nan)
+        return np.sqrt(self.var_obs[ci] + s2[ci] / len(self.seeds))
 
     # ------------------------------------------------------------------ surrogate
     def build_surrogate(self):
@@ -259,18 +261,17 @@ class RigidDiagnosis:
             effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe,
                                                           [np.where(np.isfinite(d), d, 0.0) for d in dys],
                                                           e.kind == "binary")
-            fp_var[e.name] = (anchor, [got[k + q] for q in range(len(e.probe))])
+            fp_var[e.name] = [got[k + q] for q in range(len(e.probe))]
             k += len(e.probe)
-        self._anchor, self._steps_pts, self._fp_pts = anchor, got[1:1 + len(self.params)], fp_var
+        self._anchor, self._probe_pts = anchor, fp_var
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
 
     # ------------------------------------------------------------------ one model
     def calibrate(self, sur, effect: fx.Effect | None, label: str) -> dict[str, Any]:
         ci = self.cal_idx
         name = effect.name if effect else None
-        s2, _ = self.var_sim()
         S = len(self.seeds)
-        s_fit = np.sqrt(self.var_obs[ci] + s2[ci] / S)
+        s_fit = self.fit_sigma()
         m_bounds = (effect.lo, effect.hi) if effect else None
         sc = sur.rows(ci)
         history, tried = [], []
@@ -310,16 +311,12 @@ class RigidDiagnosis:
         return {"u": np.asarray(u), "m": m, "f": f_all, "n": n_all, "chi2": chi2, "history": history,
                 "sur_cal": sc, "run_ids": pt.run_ids + (held.run_ids if held is not None else [])}
 
-    def _param_cov(self, J_cal, s) -> np.ndarray:
-        Jw = J_cal / s[:, None]
-        return np.linalg.inv(Jw.T @ Jw + np.eye(Jw.shape[1]) / PRIOR_SD ** 2)
-
     def sigmas(self, res, sur) -> dict[str, np.ndarray]:
         """sigma^2 components per row: physical mean, the model mean's seed noise, parameters."""
         ci = self.cal_idx
         s2, _ = self.var_sim()
         var_sim = np.where(res["n"] > 0, s2 / np.maximum(res["n"], 1), np.nan)
-        cov = self._param_cov(sur.J[ci], np.sqrt(self.var_obs[ci] + s2[ci] / len(self.seeds)))
+        cov = gap.param_cov(sur.J[ci], self.fit_sigma(), PRIOR_SD)
         var_par = np.einsum("ij,jk,ik->i", sur.J, cov, sur.J)
         var_par[ci] = 0.0
         return {"var_obs": self.var_obs, "var_sim": var_sim, "var_param": var_par}
@@ -358,7 +355,7 @@ class RigidDiagnosis:
         probe = e.probe[-1] if e.kind == "binary" else max(e.probe, key=lambda m: abs(m - em.m0))
         fp = em.fingerprint(probe)
         s2, _ = self.var_sim()
-        anchor, probes = self._fp_pts[e.name]
+        anchor, probes = self._anchor, self._probe_pts[e.name]
         pp = probes[list(e.probe).index(probe)]
         fp_sd = np.sqrt(s2 / np.maximum(anchor.n, 1) + s2 / np.maximum(pp.n, 1))
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -433,8 +430,7 @@ class RigidDiagnosis:
     def _predicted_delta_bic(self, sur, e: fx.Effect, k: int) -> float:
         """BIC of the candidate's surrogate fit minus the baseline's, on the calibration rows."""
         ci = self.cal_idx
-        s2, _ = self.var_sim()
-        s_fit = np.sqrt(self.var_obs[ci] + s2[ci] / len(self.seeds))
+        s_fit = self.fit_sigma()
         sc = sur.rows(ci)
         f0 = gap.fit(sc, self.y[ci], s_fit, prior_sd=PRIOR_SD, u_bounds=self.bounds)
         f1 = gap.fit(sc, self.y[ci], s_fit, effect=e.name, m_bounds=(e.lo, e.hi), prior_sd=PRIOR_SD,
@@ -445,7 +441,7 @@ class RigidDiagnosis:
         """Bootstrap of the shrinkage: physical and simulated means resampled, both models refitted."""
         ci = self.cal_idx
         s2, _ = self.var_sim()
-        s_cal = np.sqrt(self.var_obs[ci] + s2[ci] / len(self.seeds))
+        s_cal = self.fit_sigma()
         s_held = np.sqrt(self.var_obs[both] + np.where(np.isfinite(base["n"][both]), s2[both], 0.0)
                          / np.maximum(base["n"][both], 1))
         cal = sur.rows(ci)

@@ -97,6 +97,16 @@ def identifiability_ratio(J: np.ndarray, s: np.ndarray, sigma: np.ndarray | None
     return float(np.linalg.norm(resid) / ns)
 
 
+def param_cov(J_cal: np.ndarray, sigma: np.ndarray, prior_sd: float) -> np.ndarray:
+    """Covariance of calibrated log-parameters: weighted least squares with a Gaussian prior.
+
+    ``J_cal`` is the surrogate's Jacobian at the calibration rows, ``sigma`` their noise, and
+    ``prior_sd`` the prior's sd (log units) toward the scenario's values.
+    """
+    J = J_cal / sigma[:, None]
+    return np.linalg.inv(J.T @ J + np.eye(J.shape[1]) / prior_sd ** 2)
+
+
 def bic(chi2: float, k: int, n: int) -> float:
     """Schwarz's criterion for Gaussian errors of known variance, ``chi2 + k ln n``."""
     return float(chi2 + k * math.log(max(n, 1)))
