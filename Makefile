@@ -5,7 +5,8 @@ JOBS ?=
 
 .PHONY: install test test-slow test-bench bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
         calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
-        bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-study
+        bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
+        diagnose-study
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -95,6 +96,9 @@ diagnose-twin-tiny-rigid: ## real LIGGGHTS smoke of diagnose rigid: a 48-stem tw
 diagnose-twins:     ## the flexible twin study on diagnose-flexible (one twin per candidate + a null twin)
 	$(PYTHON) benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \
 	    --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs $(or $(JOBS),2)
+
+diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 1e5 J/m3, curvature 40 mm, null (~120 runs of ~5 CPU-min: ~11 CPU-hours; rerun to resume)
+	$(PYTHON) benchmarks/gap_twins.py --test rigid --scenario quick-rigid --out campaigns/twins-rigid --jobs $(or $(JOBS),2)
 
 diagnose-study:     ## the diagnosis on the study's published physical data (quick-flexible, 40 mm span)
 	$(BARLEYDEM) diagnose flexible --scenario quick-flexible --physical barleydem/data/study_physical.csv \

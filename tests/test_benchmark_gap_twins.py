@@ -31,3 +31,42 @@ def test_summary_gives_the_named_causes_gaps_and_the_confusion_table():
     assert [c.strip() for c in nl.strip("|").split("|")][5] == "-"
     header = next(x for x in lines if x.startswith("| twin |"))
     assert len(header.strip("|").split("|")) == len(cells)
+
+
+def test_rigid_twins_on_the_noisy_stand_in_name_cohesion_and_none(tmp_path, monkeypatch):
+    """``--test rigid`` drives synth rigid and diagnose rigid end to end (stand-in heap, no engine):
+    the cohesion twin is named with its magnitude, the null twin names none, and the record carries
+    the rigid-only fields."""
+    import json
+
+    from test_diagnose_rigid import FakePool
+
+    from barleydem import cli_diagnose, cli_synth
+
+    def pool(store, jobs):
+        return FakePool(store, jobs or 1)
+
+    monkeypatch.setattr(cli_synth, "make_pool", pool)
+    monkeypatch.setattr(cli_diagnose, "make_pool", pool)
+    out = tmp_path / "twins"
+    gap_twins.main_(["--test", "rigid", "--out", str(out), "--store", str(tmp_path / "store"), "--twins",
+                     "cohesion,null", "--candidates", "cohesion,length_spread", "--seeds", "6",
+                     "--replicates", "8", "--bootstrap", "40", "--jobs", "2"])
+    rows = {r["twin"]: r for r in json.loads((out / "twins-cv0-s1.json").read_text())}
+    assert rows["cohesion"]["cause"] == "cohesion" and rows["cohesion"]["correct"]
+    assert abs(rows["cohesion"]["magnitude_rel_error"]) < 0.25
+    assert rows["null"]["cause"] is None and rows["null"]["correct"]
+    assert rows["null"]["seeds"] == [1, 2, 3, 4, 5, 6] and rows["null"]["standing_runs"] == 0
+    table = gap_twins.summary(list(rows.values()))
+    assert "| cohesion | 100000.0 |" in table
+
+
+def test_rigid_twins_refuse_flexible_only_options(tmp_path):
+    import pytest
+
+    with pytest.raises(SystemExit, match="specimen-cv"):
+        gap_twins.main_(["--test", "rigid", "--out", str(tmp_path), "--specimen-cv", "0.03"])
+    with pytest.raises(SystemExit, match="--seeds is for --test rigid"):
+        gap_twins.main_(["--out", str(tmp_path), "--seeds", "3"])
+    with pytest.raises(SystemExit, match="the rigid twins are null, cohesion, curvature"):
+        gap_twins.main_(["--test", "rigid", "--out", str(tmp_path), "--twins", "solid_core"])
