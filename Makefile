@@ -12,7 +12,7 @@ install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test ex
 	PYTHON=$(PYTHON) bash scripts/install.sh
 
 test:               ## default test run (real engines on tiny cases; < 15 min)
-	$(PYTHON) -m pytest -q
+	$(PYTHON) -m pytest -q --durations=15
 
 test-slow:          ## long studies behind the `slow` marker
 	$(PYTHON) -m pytest -q -m slow
