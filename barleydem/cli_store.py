@@ -21,7 +21,10 @@ def store_cmd() -> None:
 @click.argument("store", type=click.Path(path_type=Path))
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="The archive to write (.tar.gz).")
-def pack_cmd(store: Path, out: Path) -> None:
+@click.option("--records-only", is_flag=True,
+              help="Leave the report outputs (load curves, heap side views) behind too: only what a resumed "
+                   "command reads, and linked files (reports drawn from it have no curves).")
+def pack_cmd(store: Path, out: Path, records_only: bool) -> None:
     """Pack the finished (and failed) runs of STORE into an archive.
 
     STORE is a folder of run folders: a campaign's runs/, the diagnosis store
@@ -32,7 +35,7 @@ def pack_cmd(store: Path, out: Path) -> None:
     from .store import StoreError, pack
 
     try:
-        s = pack(store, out)
+        s = pack(store, out, records_only=records_only)
     except StoreError as exc:
         raise StoreCliError(str(exc)) from None
     click.echo(f"{s.line('packed')} into {out} ({s.bytes / 1e6:.2f} MB)")

@@ -86,8 +86,13 @@ def _linked(store: Path, folders: list[Path]) -> dict[str, set[str]]:
     return out
 
 
-def pack(store: Path | str, out: Path | str) -> Summary:
-    """Write the finished and failed runs of ``store`` into the archive ``out`` (``.tar.gz``)."""
+def pack(store: Path | str, out: Path | str, records_only: bool = False) -> Summary:
+    """Write the finished and failed runs of ``store`` into the archive ``out`` (``.tar.gz``).
+
+    ``records_only`` leaves the report outputs (:data:`OUTPUTS`) behind too: the archive holds what
+    a resumed command reads and the files other runs link to, a few kB a run instead of ~50 kB for a
+    bend run's load curve (reports drawn from such a store have no curves or side views).
+    """
     store, out = Path(store), Path(out)
     if not store.is_dir():
         raise StoreError(f"{store}: no such run store (a folder of <test>-<run id> run folders)")
@@ -103,7 +108,8 @@ def pack(store: Path | str, out: Path | str) -> Summary:
                 records = [n for n in RECORDS if (d / n).is_file() and not (d / n).is_symlink()]
                 if not set(FINISHED) & set(records):
                     continue  # unfinished (or running): nothing a resumed command could read
-                names = records + [n for n in OUTPUTS if (d / n).is_file() and not (d / n).is_symlink()]
+                names = records + ([] if records_only else
+                                   [n for n in OUTPUTS if (d / n).is_file() and not (d / n).is_symlink()])
                 extra = sorted(linked.get(d.name, ()))
                 for n in extra:
                     if (d / n).stat().st_size > MAX_LINKED_BYTES:

@@ -83,6 +83,31 @@ def test_files_that_other_runs_link_to_are_packed(tmp_path):
         str((tmp_path / "b" / dep.name).resolve())
 
 
+def test_records_only_leaves_the_report_outputs_behind_but_keeps_linked_files(tmp_path):
+    store = tmp_path / "a"
+    pre, dep = store / "repose-00000000000000aa", store / "repose-00000000000000bb"
+    for d in (pre, dep):
+        d.mkdir(parents=True)
+        (d / "spec.json").write_text("{}")
+        (d / "result.json").write_text(json.dumps({"run_dir": str(d)}))
+        (d / "heap_side.png").write_bytes(b"png")
+    (pre / "packed.restart").write_bytes(b"\x00restart")
+    (dep / "packed.restart").symlink_to(Path("..") / pre.name / "packed.restart")
+    full = pack(store, tmp_path / "full.tar.gz")
+    lean = CliRunner().invoke(main, ["store", "pack", str(store), "--out", str(tmp_path / "lean.tar.gz"),
+                                     "--records-only"])
+    assert lean.exit_code == 0, lean.output
+    with tarfile.open(tmp_path / "full.tar.gz") as tar:
+        assert sum(n.endswith("heap_side.png") for n in tar.getnames()) == 2
+    with tarfile.open(tmp_path / "lean.tar.gz") as tar:
+        names = sorted(tar.getnames())
+    assert names == [f"{pre.name}/packed.restart", f"{pre.name}/result.json", f"{pre.name}/spec.json",
+                     f"{dep.name}/result.json", f"{dep.name}/spec.json"]
+    assert full.runs == 2 and "packed 2 run folders" in lean.output
+    u = unpack(tmp_path / "lean.tar.gz", tmp_path / "b")
+    assert u.runs == 2 and (tmp_path / "b" / pre.name / "packed.restart").read_bytes() == b"\x00restart"
+
+
 def _archive(path: Path, members: list[tuple[str, bytes | None]]) -> Path:
     with tarfile.open(path, "w:gz") as tar:
         for name, data in members:
