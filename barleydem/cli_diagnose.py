@@ -51,7 +51,8 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
                  jobs, n_boot, as_json):
     """Diagnose the sim-to-real gap of the MODE model against physical data (resumable)."""
     from . import gap_report
-    from .diagnose import Diagnosis, DiagnosisError
+    from .diagnose import Diagnosis
+    from .diagnose_rows import DiagnosisError
     from .diagnose_rigid import RigidDiagnosis
 
     test = TESTS[mode]

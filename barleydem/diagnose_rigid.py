@@ -52,7 +52,7 @@ from scipy import stats
 
 from . import effects as fx
 from . import gap
-from .diagnose import DiagnosisError, build_rows, calibration_conditions
+from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
 from .gap_record import cond_label, scope_limit_notes
 from .gap_runs import RunPool
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import test_diagnose_logic as base
 
-from barleydem import diagnose, gap, scenario
+from barleydem import diagnose, diagnose_resolution, gap, scenario
 from barleydem.diagnose import Diagnosis
 from barleydem.physical import read as read_physical
 
@@ -117,7 +117,7 @@ def test_a_failed_calibration_run_is_data_not_a_crash(sc, tmp_path):
 def test_best_verified_is_the_least_chi_square_run():
     y, s = np.array([1.0, 2.0]), np.array([0.1, 0.2])
     reals = [[1.3, 2.0], [1.05, 2.1], [0.5, 4.0]]       # chi2 9, 0.5, 125
-    assert diagnose.best_verified(reals, y, s) == 1
+    assert diagnose_resolution.best_verified(reals, y, s) == 1
 
 
 def sabotage_secant(monkeypatch):

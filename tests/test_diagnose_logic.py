@@ -204,7 +204,7 @@ def test_a_failed_held_out_run_is_data_not_a_crash(sc, tmp_path):
 
 
 def test_resolution_variance_by_hand():
-    from barleydem.diagnose import resolution_variance
+    from barleydem.diagnose_resolution import resolution_variance
 
     r = [np.array([0.02, 0.0, np.nan]), np.array([-0.04, 0.0, np.nan])]
     v = resolution_variance(r, 3)
@@ -302,7 +302,7 @@ def test_local_fit_by_hand():
     """The plane through a centre run and a centred 2x2 pattern at +-h: slopes from the pattern alone,
     the centre's jump b shared out as b / 5 in the mean, and the slopes' standard error from the
     scatter (RSS 0.8 b^2 on 2 degrees of freedom, over sum d^2 = 4 h^2)."""
-    from barleydem.diagnose import local_fit
+    from barleydem.diagnose_resolution import local_fit
 
     h, b = 0.02, 0.01
     steps = [h * np.array(s) for s in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
@@ -333,7 +333,7 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     carries b / 5, so one least-squares step leaves 1/5 of the parameter error, and the held-out rows
     (no jump) are predicted at the stepped point by the model's own slopes."""
     from barleydem import gap
-    from barleydem.diagnose import local_fit
+    from barleydem.diagnose_resolution import local_fit
 
     J = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, -1.0], [0.5, 1.5]])
     a = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
