@@ -173,6 +173,9 @@ def unpack(archive: Path | str, store: Path | str) -> Summary:
                         write_json_atomic(tmp / fname, _relocated(archive, name, data, dest))
                     else:
                         (tmp / fname).write_bytes(data)
+                    # the packed times: a campaign's active wall time is read from when spec.json
+                    # and result.json were written (Campaign.active_wall_s), on the machine that ran
+                    os.utime(tmp / fname, (m.mtime, m.mtime))
                 if dest.exists():  # an unfinished folder of the same run: replaced by the finished one
                     shutil.rmtree(dest)
                 os.replace(tmp, dest)

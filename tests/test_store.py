@@ -47,6 +47,21 @@ def test_a_store_packed_and_unpacked_elsewhere_runs_nothing_again(counter, tmp_p
                                                                                 if d.is_dir())
 
 
+def test_unpacked_runs_keep_the_times_they_were_written(counter, tmp_path):
+    """A campaign's active wall time is read from spec.json and result.json times: an unpacked
+    store must keep the machine's times, not the unpacking's (a campaign resumed elsewhere would
+    count its earlier sessions as zero)."""
+    _runs(tmp_path / "a")
+    for i, d in enumerate(sorted(p for p in (tmp_path / "a").iterdir() if p.is_dir())):
+        os.utime(d / "spec.json", (1_700_000_000 + 100 * i,) * 2)
+        os.utime(d / "result.json", (1_700_000_060 + 100 * i,) * 2)
+    pack(tmp_path / "a", tmp_path / "runs.tar.gz")
+    unpack(tmp_path / "runs.tar.gz", tmp_path / "b")
+    for d in (p for p in (tmp_path / "a").iterdir() if p.is_dir()):
+        for f in ("spec.json", "result.json"):
+            assert (tmp_path / "b" / d.name / f).stat().st_mtime == (d / f).stat().st_mtime, (d.name, f)
+
+
 def test_an_unfinished_run_is_left_out_and_an_unfinished_folder_is_replaced(counter, tmp_path):
     _runs(tmp_path / "a", seeds=(1,))
     (tmp_path / "a" / "fake-0123456789abcdef").mkdir()           # a run that never finished
