@@ -208,6 +208,11 @@ class Ledger:
             ev.response = None
         if ev.response is not None and not math.isfinite(ev.response):
             ev.response = None
+        if ev.kind == "run":
+            err = None if ev.response is None else 100.0 * (ev.response - self.s.target) / self.s.target
+            log.info("%s repeat %s: run %d of at most %d%s: %s", self.out.method, self.out.repeat, ev.index,
+                     self.s.budget, " (from the store)" if ev.cached else "",
+                     "no response" if err is None else f"{self.s.response} {ev.response:.4g} ({err:+.2f} %)")
         return res
 
     # ------------------------------------------------------------ black-box methods

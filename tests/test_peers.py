@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import logging
 import os
 import shutil
 import sys
@@ -287,3 +288,17 @@ def test_grainlearning_with_its_workarounds(tmp_path, counter):
     assert a == b and all(e.cached for e in outs[1].runs()[:6])
     inv = fake_engine.invocations(counter)
     assert len(inv) == len(set(inv)) == distinct_cpu(outs)[0]
+
+
+def test_every_budgeted_run_logs_a_progress_line(tmp_path, caplog):
+    """A benchmark of hours shows where it is: one line per budgeted run, with its error."""
+    fake_engine.install()
+    with caplog.at_level(logging.INFO, logger="peers"):
+        outs, _ = peers.run_benchmark(settings(tmp_path, 6), ["random"], repeats=1)
+    lines = [r.getMessage() for r in caplog.records if ": run " in r.getMessage()]
+    n = len(outs[0].runs())
+    assert n >= 1 and len(lines) == n
+    # two runs side by side finish in either order
+    assert sorted(int(x.split(": run ")[1].split()[0]) for x in lines) == list(range(1, n + 1))
+    assert all(x.startswith("random repeat 1: run ") and " of at most 6: y " in x and x.endswith(" %)")
+               for x in lines)
