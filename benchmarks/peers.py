@@ -72,12 +72,16 @@ def repeats_of(method, repeats: int, gl_repeats: int) -> int:
 
 
 def run_benchmark(settings: Settings, methods: Sequence[str], repeats: int = 5,
-                  gl_repeats: int = 2) -> tuple[list[Outcome], list[str]]:
+                  gl_repeats: int = 2, first_repeat: int = 1) -> tuple[list[Outcome], list[str]]:
     """Every repeat of every available method; the outcomes and the notes on skipped methods.
 
     Seeds: repeat ``k`` (1-based) of a stochastic method uses seed ``k``; a deterministic method
-    runs once, without a seed.
+    runs once, without a seed.  ``first_repeat`` > 1 runs a stochastic method's repeats from
+    that one on (a benchmark spread over machines or sessions: each part's table covers its
+    repeats) and a deterministic method not at all (its one run belongs to the first part).
     """
+    if first_repeat < 1:
+        raise ValueError(f"first_repeat {first_repeat}: repeats are numbered from 1")
     outcomes, notes = [], []
     for name in methods:
         if name not in METHODS:
@@ -87,7 +91,10 @@ def run_benchmark(settings: Settings, methods: Sequence[str], repeats: int = 5,
         if missing:
             notes.append(f"{name}: skipped: {', '.join(missing)} not importable here ({m.install_hint})")
             continue
-        for k in range(1, repeats_of(m, repeats, gl_repeats) + 1):
+        if not m.stochastic and first_repeat > 1:
+            notes.append(f"{name}: deterministic, run once by the part from repeat 1 (not this one, from {first_repeat})")
+            continue
+        for k in range(first_repeat if m.stochastic else 1, repeats_of(m, repeats, gl_repeats) + 1):
             seed = k if m.stochastic else None
             t0 = time.monotonic()
             o = run_repeat(settings, m, k, seed)
@@ -200,6 +207,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--tolerance", type=float, default=0.01, help="relative tolerance of a hit (0.01 = 1 %%)")
     ap.add_argument("--repeats", type=int, default=5, help="repeats of a stochastic method (seeds 1..N)")
     ap.add_argument("--gl-repeats", type=int, default=2, help="repeats of GrainLearning")
+    ap.add_argument("--first-repeat", type=int, default=1,
+                    help="run the stochastic methods' repeats from this one on (a part of a benchmark spread over "
+                         "machines or sessions; deterministic methods only in the part from 1)")
     ap.add_argument("--gl-samples", type=int, default=27, help="GrainLearning samples per iteration")
     ap.add_argument("--verify-runs", type=int, default=None,
                     help="new seeds at a peer's answer (default: the scenario's calibration.verify_runs)")
@@ -226,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         gl_samples=a.gl_samples)
     t0 = time.monotonic()
     outcomes, notes = run_benchmark(settings, [m.strip() for m in a.methods.split(",") if m.strip()],
-                                    a.repeats, a.gl_repeats)
+                                    a.repeats, a.gl_repeats, first_repeat=a.first_repeat)
     rows = summarise(outcomes, settings)
     write_outputs(a.out, rows, outcomes, settings, notes)
     for note in notes:

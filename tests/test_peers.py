@@ -302,3 +302,16 @@ def test_every_budgeted_run_logs_a_progress_line(tmp_path, caplog):
     assert sorted(int(x.split(": run ")[1].split()[0]) for x in lines) == list(range(1, n + 1))
     assert all(x.startswith("random repeat 1: run ") and " of at most 6: y " in x and x.endswith(" %)")
                for x in lines)
+
+
+def test_first_repeat_runs_the_later_repeats_only(tmp_path):
+    """A benchmark spread over sessions: the part from repeat 2 runs repeats 2.. with their own
+    seeds, the same as the whole benchmark's repeats 2..; a deterministic method is left to part 1."""
+    fake_engine.install()
+    whole, _ = peers.run_benchmark(settings(tmp_path / "a", 6), ["random"], repeats=3)
+    part, notes = peers.run_benchmark(settings(tmp_path / "b", 6), ["random", "study"], repeats=3, first_repeat=2)
+    assert [o.repeat for o in part] == [2, 3]
+    assert [[e.values for e in o.runs()] for o in part] == [[e.values for e in o.runs()] for o in whole[1:]]
+    assert notes == ["study: deterministic, run once by the part from repeat 1 (not this one, from 2)"]
+    with pytest.raises(ValueError, match="numbered from 1"):
+        peers.run_benchmark(settings(tmp_path / "c", 6), ["random"], first_repeat=0)
