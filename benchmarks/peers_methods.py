@@ -93,6 +93,9 @@ def run_grainlearning(led: Ledger, seed: int) -> None:
     It stops by its own rule (a sample's error below the tolerance, checked when an iteration
     ends) or at the budget.  It returns the most probable sample of its last finished
     iteration, and reports its posterior mean and coefficient of variation per parameter.
+    Its first iteration is GrainLearning's unscrambled Halton sequence, the same for every seed
+    (``seed`` is the Gaussian mixture's ``random_state``, used from the second iteration on): a
+    repeat that stops in its first iteration is the same run for run as every other.
     """
     s, box = led.s, led.box
     state: dict[str, Any] = {}
