@@ -34,10 +34,8 @@ raises :class:`StageFailed` whatever the policy (nothing is left to analyse).
 from __future__ import annotations
 
 import collections
-import json
 import logging
 import math
-import queue
 import threading
 import time
 import weakref
@@ -47,10 +45,10 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from . import runner
-from .campaign_files import (demote_nonfinite, design_frame, merge_results, read_json_object, read_results,
+from .campaign_batch import BatchMixin, _key
+from .campaign_files import (design_frame, merge_results, read_json_object, read_results,
                              record_policy, write_csv_atomic, write_text_atomic)
-from .engines import EngineNotFound
-from .executors import LocalExecutor, attempt
+from .executors import LocalExecutor
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
 from .locks import CampaignLock, LockHeld
 from .records import STANDING, RunRecord, StageResult
@@ -64,15 +62,6 @@ __all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "St
            "StageResult", "Campaign", "merged_length", "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
 
 POLICIES = ("retry", "drop", "abort")
-#: FAILED.json kinds that are not a property of the run and are tried again on resume
-RERUN_KINDS = frozenset({"engine_not_found", "worker_lost"})
-#: times a run is resubmitted after its worker was lost before that counts as a failed attempt
-MAX_LOST = 3
-
-
-def _key(run: RunRecord) -> int:
-    """The point index a run's seeds derive from (see :meth:`Campaign._seed_keys`)."""
-    return run.point if run.seed_key < 0 else run.seed_key
 
 
 def merged_length(spans: Sequence[tuple[float, float]]) -> float:
@@ -117,7 +106,7 @@ ProgressFn = Callable[[str, int, int, float | None, Mapping[str, int]], None]
 
 
 # ------------------------------------------------------------------ campaign
-class Campaign:
+class Campaign(BatchMixin):
     """The on-disk store of one calibration campaign.
 
     Parameters
@@ -245,39 +234,6 @@ class Campaign:
     def scenario_at(self, values: Mapping[str, float]):
         """The scenario with factor ids set to natural ``values``."""
         return self.sc.with_params(dict(values), source="campaign")
-
-    # -------------------------------------------------------------- one run
-    def _cached_failure(self, rdir: Path) -> dict | None:
-        """The FAILED.json of a run folder when it stands (is not to be run again)."""
-        failed = rdir / "FAILED.json"
-        if not failed.is_file() or (rdir / "result.json").is_file():
-            return None
-        try:
-            info = json.loads(failed.read_text())
-            if not isinstance(info, dict):
-                raise ValueError("not an object")
-        except (OSError, ValueError):
-            log.warning("%s is unreadable; the run is run again", failed)
-            return None
-        kind = info.get("kind")
-        if kind in RERUN_KINDS:
-            return None
-        if kind == "timeout" and float(info.get("timeout_s") or 0) < self.sc.machine.timeout_s:
-            log.info("%s timed out after %s s; machine.timeout_s is now %g s: run again with the same seed",
-                     rdir.name, info.get("timeout_s"), self.sc.machine.timeout_s)
-            return None
-        info["cached"] = True
-        return info
-
-    def _submit(self, run: RunRecord):
-        """Start one attempt of ``run``; None when its failure is on disk already."""
-        sc = self.scenario_at(run.values)
-        run_spec = RunSpec.create(self.test, sc.params, run.seed, self.engine_version())
-        run.run_id = run_spec.run_id
-        info = self._cached_failure(runner.run_folder(self.runs_dir, run_spec))
-        if info is not None:
-            return None, info
-        return self.executor.submit(attempt, self._execute, sc, run.seed, str(self.runs_dir.resolve())), None
 
     # -------------------------------------------------------------- a stage
     def run_stage(self, kind: str, points: Sequence[Mapping[str, float]], coded: np.ndarray | None = None,
@@ -438,121 +394,6 @@ class Campaign:
                 f"stage {stage.name}: {len(failed)} run(s) failed and the failure policy is 'abort': "
                 + "; ".join(f"point {r.point} seed {r.seed} ({r.run_id}): {r.error_kind}: {r.error[:200]}"
                             for r in failed[:5]), failed)
-
-    def _run_batch(self, stage: StageResult, records: Sequence[RunRecord], label: str) -> None:
-        total, done = len(records), 0
-        counts = {"cached": 0, "failed": 0, "retried": 0}
-        outcomes: queue.Queue = queue.Queue()
-        running = []
-
-        def start(run: RunRecord) -> None:
-            fut, info = self._submit(run)
-            if fut is None:
-                outcomes.put((run, None, info))
-                return
-            running.append(fut)
-            fut.add_done_callback(lambda f, run=run: outcomes.put((run, f, None)))
-
-        self.executor.open()
-        try:
-            for run in records:
-                start(run)
-            pending = total
-            while pending:
-                run, fut, info = outcomes.get()
-                pending -= 1
-                res, info = self._outcome(fut, info)
-                if res is not None:
-                    counts["cached"] += self._take_result(stage, run, res)
-                elif info.get("kind") == "worker_lost" and run.lost < MAX_LOST:
-                    # not the run's fault: the same seed again, whatever the policy
-                    run.lost += 1
-                    log.warning("run %s: its worker was lost (%s); submitted again", run.run_id, info.get("message"))
-                    pending += 1
-                    start(run)
-                    continue
-                else:
-                    counts["failed"] += 1
-                    if not info.get("cached"):
-                        stage.n_engine_runs += 1
-                    stage.n_failed += 1
-                    if self._on_failure(run, info):
-                        counts["retried"] += 1
-                        pending += 1
-                        start(run)
-                        continue
-                    if run.status == "dropped":
-                        stage.n_dropped += 1
-                done += 1
-                if self.progress is not None:
-                    self.progress(label, done, total, None, dict(counts))
-        except BaseException:
-            for f in running:
-                f.cancel()
-            raise
-        finally:
-            self.executor.close()
-
-    def _outcome(self, fut, info: dict | None) -> tuple[dict | None, dict | None]:
-        """(result, failure) of a finished attempt; raises what is not a run's failure."""
-        if fut is None:
-            return None, info
-        try:
-            res, info = fut.result()
-        except Exception as exc:
-            if not self.executor.lost(exc):
-                raise
-            return None, {"kind": "worker_lost", "message": f"{type(exc).__name__}: {exc}", "cached": False}
-        if res is not None:
-            bad = demote_nonfinite(res, self.sc.target.response if self.sc.target else None)
-            if bad is not None:
-                return None, bad
-        if info is not None:
-            if info.get("kind") == "engine_not_found":
-                raise EngineNotFound(info.get("message", "engine not found"))
-            info["cached"] = False
-        return res, info
-
-    def _take_result(self, stage: StageResult, run: RunRecord, res: Mapping[str, Any]) -> int:
-        """Accept a run's result into ``stage``; 1 when it came from disk."""
-        self._accept(run, res)
-        if run.cached:
-            stage.n_cached += 1
-            return 1
-        stage.n_engine_runs += 1
-        return 0
-
-    def _accept(self, run: RunRecord, res: Mapping[str, Any]) -> None:
-        resp = self.sc.target.response if self.sc.target else None
-        run.status = "ok"
-        run.cached = bool(res.get("cached", False))
-        run.run_id = str(res.get("run_id", run.run_id))
-        run.responses = {k: v for k, v in res.items()
-                         if isinstance(v, (int, float, str, bool)) and k not in ("run_dir",)}
-        run.wall_s = float(res.get("wall_s", 0.0) or 0.0)
-        run.engine_cpu_s = float(res.get("engine_cpu_s", 0.0) or 0.0)
-        val = res.get(resp) if resp else None
-        try:
-            run.response = float(val)
-        except (TypeError, ValueError):
-            run.response = math.nan
-        if res.get("collapsed") is False and self.sc.calibration.standing_columns == "exclude":
-            run.status = STANDING
-
-    def _on_failure(self, run: RunRecord, info: Mapping[str, Any]) -> bool:
-        """Apply the policy to a failed attempt; True when a new seed is to be tried."""
-        kind, msg = str(info.get("kind", "error")), str(info.get("message", ""))
-        run.failed_attempts.append({"attempt": run.attempt, "seed": run.seed, "run_id": run.run_id,
-                                    "kind": kind, "message": msg[:500]})
-        log.warning("run %s (stage %s point %d replicate %d seed %d) failed: %s: %s",
-                    run.run_id, run.stage, run.point, run.replicate, run.seed, kind, msg[:200])
-        run.error_kind, run.error = kind, msg
-        if self.policy == "retry" and run.attempt < self.max_retries:
-            run.attempt += 1
-            run.seed = derive_seed(run.stage, _key(run), run.replicate, run.attempt)
-            return True
-        run.status = "failed" if self.policy == "abort" else "dropped"
-        return False
 
     # -------------------------------------------------------------- files
     def _responses(self) -> list[str]:

@@ -114,7 +114,7 @@ def refine(camp, det, box: Box, fixed: dict[str, float], surface_for: Callable[[
     of : str
         Which verification this refines (for the record).
     """
-    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
+    cal, tgt = camp.sc.calibration, camp.sc.target
     tol, how = tolerance(tgt.value, first_stats, cal.tolerance_percent)
     miss = first_stats["mean"] - tgt.value
     if not math.isfinite(miss) or abs(miss) <= tol:   # no finished run has nothing to correct from

@@ -30,7 +30,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from barleydem import runner
-from barleydem.campaign import RERUN_KINDS, derive_seed, scenario_hash
+from barleydem.campaign import derive_seed, scenario_hash
+from barleydem.campaign_batch import RERUN_KINDS
 from barleydem.engines import EngineError, EngineNotFound
 from barleydem.runspec import RunSpec
 from barleydem.templates import TemplateError
