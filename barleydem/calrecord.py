@@ -3,7 +3,7 @@
 :func:`barleydem.calibrate.run_calibration` fills a :class:`CalibrationRecord` stage by
 stage; :meth:`CalibrationRecord.to_dict` is the content of ``calibration.json`` (written
 only by :meth:`CalibrationRecord.write`); :mod:`barleydem.report` reads the typed record.
-:func:`load_record` reads a finished campaign folder back into the same record (the
+:func:`barleydem.calrecord_load.load_record` reads a finished campaign folder back into the same record (the
 fits are refitted from the stage designs and the runs' ``result.json``), which is what
 ``barleydem report CAMPAIGN`` draws from.
 
@@ -11,20 +11,17 @@ Numbers that are not finite are written as ``null`` (and read back as NaN).
 """
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from . import surface
 from .box import Box
 
 __all__ = ["Screening", "PathPoint", "SteepestPath", "SurfaceStage", "Choice", "Verification", "RefineStep",
-           "Refinement", "Totals", "CalibrationRecord", "RecordError", "load_record", "num"]
+           "Refinement", "Totals", "CalibrationRecord", "RecordError", "num"]
 
 
 class RecordError(ValueError):
@@ -416,128 +413,3 @@ def _clean(o):
     if isinstance(o, np.ndarray):
         return _clean(o.tolist())
     return o
-
-
-# ------------------------------------------------------------------ reading a campaign back
-def load_record(root: Path | str) -> CalibrationRecord:
-    """The record of the finished calibration in campaign folder ``root``.
-
-    The stage fits are refitted from ``designs/NN_stage.csv`` and the runs' ``result.json``
-    (the same rows, so the same fits as when the campaign ran).
-
-    Raises
-    ------
-    RecordError
-        No ``calibration.json``, an unreadable one, a calibration still running, or a
-        stage's design or run results missing.
-    """
-    root = Path(root)
-    path = root / "calibration.json"
-    if not path.is_file():
-        raise RecordError(f"{root}: not a finished calibration campaign (no calibration.json)")
-    try:
-        d = _in_scenario_order(json.loads(path.read_text()), root)
-        record = CalibrationRecord(d["scenario"], d["target"], d["factors"], d["calibration_settings"],
-                                d["failure_policy"], d.get("contacts"), d["status"], d["message"],
-                                list(d["messages"]), list(d["significant"]), dict(d["fixed"]))
-    except (ValueError, KeyError, TypeError) as exc:
-        raise RecordError(f"{path}: not a calibration record ({exc!r})") from None
-    if record.status == "running":
-        raise RecordError(f"{path}: the calibration has not finished (status running)")
-    stages = d.get("stages", {})
-    alpha = float(record.settings["alpha"])
-    if "pb" in stages:
-        pb = stages["pb"]
-        box = Box(tuple(record.factors), [f["low"] for f in record.factors.values()],
-                  [f["high"] for f in record.factors.values()])
-        fit = _refit(root, record, pb["stage"], box, "linear") if "pb" in d.get("anova", {}) else None
-        record.screening = Screening.from_dict(pb, fit)
-    if "path" in stages:
-        record.path = SteepestPath.from_dict(stages["path"])
-    if "bbd" in stages:
-        record.surfaces = [_surface_from_dict(root, record, e, alpha) for e in stages["bbd"]]
-    if "chosen" in d and d.get("method") != "adaptive":
-        record.choice = Choice.from_dict(d)
-    if "verification" in d:
-        record.verification = {k: Verification.from_dict(v) for k, v in d["verification"].items()}
-    record.plan, record.uncertainty = d.get("plan"), d.get("uncertainty")
-    if record.plan:
-        record.replicates, record.deterministic = record.plan["replicates"], record.plan["deterministic"]
-    if "run_counts" in d:
-        record.totals = Totals.from_dict(d)
-    if "refinement" in d:
-        record.refinement = Refinement.from_dict(d["refinement"])
-    record.determinism = d.get("determinism")
-    if d.get("method") == "adaptive":
-        from .adaptive_record import AdaptiveStage
-
-        record.adaptive = AdaptiveStage.from_dict(d)
-    return record
-
-
-def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
-    """Put the dicts keyed by factor id (or contact parameter) back in the scenario's order.
-
-    ``calibration.json`` is written with sorted keys; the record keeps the scenario's
-    order (``scenario.json``), as the running calibration does.
-    """
-    try:
-        order = [f["id"] for f in json.loads((root / "scenario.json").read_text())["scenario"]["factors"]]
-    except (OSError, ValueError, KeyError, TypeError):
-        return d
-
-    def o(m):
-        return {k: m[k] for k in sorted(m, key=lambda k: order.index(k) if k in order else len(order))}
-
-    for key in ("factors", "fixed", "chosen", "rounded"):
-        if isinstance(d.get(key), dict):
-            d[key] = o(d[key])
-    stages = d.get("stages", {})
-    for key in ("effects", "p"):
-        if key in stages.get("pb", {}):
-            stages["pb"][key] = o(stages["pb"][key])
-    if "path" in stages:
-        stages["path"]["coef_coded"], stages["path"]["fixed"] = o(stages["path"]["coef_coded"]), o(stages["path"]["fixed"])
-    for e in stages.get("bbd", []):
-        e["box"] = o(e["box"])
-    if "range" in d.get("solution_set", {}):
-        d["solution_set"]["range"] = o(d["solution_set"]["range"])
-    if d.get("contacts"):
-        from .virtual import get_test
-
-        names = [f.name for f in fields(get_test(d["scenario"]["test"]).Params)]
-        d["contacts"]["set"] = {k: d["contacts"]["set"][k] for k in sorted(d["contacts"]["set"], key=names.index)}
-    return d
-
-
-def _surface_from_dict(root: Path, record: CalibrationRecord, e: dict[str, Any], alpha: float) -> SurfaceStage:
-    box = Box(tuple(e["box"]), [v[0] for v in e["box"].values()], [v[1] for v in e["box"].values()])
-    full = _refit(root, record, e["stage"], box, "quadratic")
-    vc = e.get("variance_check") or {}
-    robust = "hc3" if vc.get("equal_variance") is False else None   # as the campaign reduced it
-    s = SurfaceStage(e["stage"], e["design"], box, full, surface.reduce_model(full, alpha=alpha, robust=robust),
-                     e["runs"], e["centre_from_path_step"], e["extrapolated_neighbour"], e.get("lack_of_fit_note"),
-                     optimisation=e.get("optimisation"),
-                     extra={k: e[k] for k in ("variance_check", "selection") if k in e})
-    if s.optimisation and s.optimisation["status"] == "ok" and record.choice is not None:
-        s.point = box.to_coded([record.choice.chosen[f] for f in box.names])
-    return s
-
-
-def _refit(root: Path, record: CalibrationRecord, stage: str, box: Box, model: str):
-    """Fit ``model`` to a stage's finished runs, read from its design CSV and result.json files."""
-    design = root / "designs" / f"{stage}.csv"
-    if not design.is_file():
-        raise RecordError(f"{root}: the design of stage {stage} is missing ({design})")
-    df = pd.read_csv(design, dtype={"run_id": str})
-    ok = df[df["status"] == "ok"]
-    resp, test = record.target["response"], record.scenario["test"]
-    y = []
-    for run_id in ok["run_id"]:
-        res = root / "runs" / f"{test}-{run_id}" / "result.json"
-        try:
-            y.append(float(json.loads(res.read_text())[resp]))
-        except (OSError, ValueError, KeyError):
-            raise RecordError(f"{root}: run {run_id} of stage {stage} has no readable {resp} in {res}") from None
-    z = ok[[f"{f}_coded" for f in box.names]].to_numpy(dtype=float)
-    return surface.fit_coded(z, y, box.names, model=model, response=resp, box=box)

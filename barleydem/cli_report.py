@@ -5,7 +5,8 @@ from pathlib import Path
 
 import click
 
-from .calrecord import RecordError, load_record
+from .calrecord import RecordError
+from .calrecord_load import load_record
 
 
 class ReportError(click.ClickException):

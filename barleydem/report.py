@@ -8,7 +8,7 @@ The text states the plan (seeds per point and why), the multiplicity rule and po
 of the screening, the curvature and equal-variance checks, which p-values are after
 selection, the answer's interval, region and bootstrap, and the verification verdict.  Everything is read from the typed record
 (:class:`barleydem.calrecord.CalibrationRecord`): the one a calibration returns, or the
-one :func:`barleydem.calrecord.load_record` reads back from a finished campaign folder
+one :func:`barleydem.calrecord_load.load_record` reads back from a finished campaign folder
 (``barleydem report CAMPAIGN``).
 """
 from __future__ import annotations
