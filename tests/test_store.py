@@ -76,22 +76,30 @@ def test_an_unfinished_run_is_left_out_and_an_unfinished_folder_is_replaced(coun
     assert not [p for p in (tmp_path / "b").iterdir() if p.name.startswith(".unpack-")]
 
 
-def test_files_that_other_runs_link_to_are_packed(tmp_path):
-    store = tmp_path / "a"
-    pre, dep = store / "prep-00000000000000aa", store / "point-00000000000000bb"
+def _linked_store(store: Path, test: str, outputs=()) -> tuple[Path, Path]:
+    """A prepared run (its restart) and a run that links to it, both finished, with ``outputs``."""
+    pre, dep = store / f"{test}-00000000000000aa", store / f"{test}-00000000000000bb"
     for d in (pre, dep):
         d.mkdir(parents=True)
         (d / "spec.json").write_text("{}")
         (d / "result.json").write_text(json.dumps({"run_dir": str(d)}))
+        for name in outputs:
+            (d / name).write_bytes(b"output")
     (pre / "packed.restart").write_bytes(b"\x00restart")
-    (pre / "log.engine").write_text("a log stays behind")
     (dep / "packed.restart").symlink_to(Path("..") / pre.name / "packed.restart")
+    return pre, dep
+
+
+def test_files_that_other_runs_link_to_are_packed(tmp_path):
+    store = tmp_path / "a"
+    pre, dep = _linked_store(store, "prep")
+    (pre / "log.engine").write_text("a log stays behind")
     s = pack(store, tmp_path / "p.tar.gz")
     assert (s.runs, s.linked_files) == (2, 1)
     with tarfile.open(tmp_path / "p.tar.gz") as tar:
         names = sorted(tar.getnames())
-    assert names == [f"{dep.name}/result.json", f"{dep.name}/spec.json", f"{pre.name}/packed.restart",
-                     f"{pre.name}/result.json", f"{pre.name}/spec.json"]
+    assert names == sorted([f"{dep.name}/result.json", f"{dep.name}/spec.json", f"{pre.name}/packed.restart",
+                            f"{pre.name}/result.json", f"{pre.name}/spec.json"])
     unpack(tmp_path / "p.tar.gz", tmp_path / "b")
     assert (tmp_path / "b" / pre.name / "packed.restart").read_bytes() == b"\x00restart"
     assert json.loads((tmp_path / "b" / dep.name / "result.json").read_text())["run_dir"] == \
@@ -100,14 +108,7 @@ def test_files_that_other_runs_link_to_are_packed(tmp_path):
 
 def test_records_only_leaves_the_report_outputs_behind_but_keeps_linked_files(tmp_path):
     store = tmp_path / "a"
-    pre, dep = store / "repose-00000000000000aa", store / "repose-00000000000000bb"
-    for d in (pre, dep):
-        d.mkdir(parents=True)
-        (d / "spec.json").write_text("{}")
-        (d / "result.json").write_text(json.dumps({"run_dir": str(d)}))
-        (d / "heap_side.png").write_bytes(b"png")
-    (pre / "packed.restart").write_bytes(b"\x00restart")
-    (dep / "packed.restart").symlink_to(Path("..") / pre.name / "packed.restart")
+    pre, dep = _linked_store(store, "repose", outputs=("heap_side.png",))
     full = pack(store, tmp_path / "full.tar.gz")
     lean = CliRunner().invoke(main, ["store", "pack", str(store), "--out", str(tmp_path / "lean.tar.gz"),
                                      "--records-only"])
