@@ -254,16 +254,16 @@ class RigidDiagnosis(RigidRecordMixin):
         for j, h in enumerate(steps):
             J[:, j] = (got[1 + j].mean - y0) / h
         J = np.where(np.isfinite(J), J, 0.0)
-        effects, fp_var = {}, {}
+        effects, probe_pts = {}, {}
         k = 1 + len(self.params)
         for e in self.effects:
             dys = [got[k + q].mean - y0 for q in range(len(e.probe))]
             effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe,
                                                           [np.where(np.isfinite(d), d, 0.0) for d in dys],
                                                           e.kind == "binary")
-            fp_var[e.name] = [got[k + q] for q in range(len(e.probe))]
+            probe_pts[e.name] = [got[k + q] for q in range(len(e.probe))]
             k += len(e.probe)
-        self._anchor, self._probe_pts = anchor, fp_var
+        self._anchor, self._probe_pts = anchor, probe_pts
         return gap.Surrogate(y0, self.u0.copy(), J, effects)
 
     # ------------------------------------------------------------------ one model
