@@ -41,7 +41,8 @@ import numpy as np
 from . import gp
 from .adaptive_record import AdaptiveStage, AdaptiveStep
 from .box import Box
-from .calibrate import _begin, _fixed_values, _screening, _Stop, _totals
+from .calibrate import _begin, _screening, _totals
+from .calibrate_path import Stop as _Stop, fixed_values as _fixed_values
 from .calrecord import CalibrationRecord, Verification
 from .campaign import Campaign
 from .decide import verification_stats

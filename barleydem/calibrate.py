@@ -46,13 +46,14 @@ import numpy as np
 
 from . import design, inference, optimize, surface
 from .box import Box
-from .decide import (Reach, ScreenDecision, answer_uncertainty, box_reach, detectable_effect,  # noqa: F401
+from .decide import (answer_uncertainty, box_reach, detectable_effect,
                      lack_of_fit, physical_band, screen, steepest_path, verification_stats,
                      widen_flat)
 from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, topup
-from .calrecord import (CalibrationRecord, Choice, PathPoint, Screening, SteepestPath, SurfaceStage, Totals,
+from .calrecord import (CalibrationRecord, Choice, Screening, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
+from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
 from .determinism import Determinism
 from .refine import refine
 from .scenario import calibration_dict
@@ -85,16 +86,6 @@ def rsm_design(k: int, centers: int) -> tuple[np.ndarray, str]:
     if k == 2:
         return design.face_centred(2, centers), "3x3 face-centred (2 factors)"
     return np.vstack([[[-1.0], [1.0]], np.zeros((max(centers, 1), 1))]), "three-level (1 factor)"
-
-
-def _fixed_values(sc, sig: list[str]) -> dict[str, float]:
-    return {f.id: f.natural(0.0) for f in sc.factors if f.id not in sig}
-
-
-class _Stop(Exception):
-    def __init__(self, status: str, message: str) -> None:
-        super().__init__(message)
-        self.status, self.message = status, message
 
 
 # ------------------------------------------------------------------ the driver
@@ -137,7 +128,7 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     record, det, note = _begin(camp, contacts, notify)
     try:
         sig, fit, bpath = _screening(camp, record, note, det, confirm)
-        path_nat, path_resp = _path(camp, record, sig, fit, bpath, note)
+        path_nat, path_resp = run_path(camp, record, sig, fit, bpath, note)
         sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
         _uncertainty(record, sol, sc.target, sc.calibration.alpha)
         _verify(camp, record, sig, sol, note, det)
@@ -307,99 +298,8 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     record.screening.steps_needed = reach.steps_needed
     limits = [param_limits(sc, sc.factor(f).param) for f in d.significant]
     bpath = steepest_path(fit, d.significant, tgt.value, cal.path_step, cal.path_max_steps + 1, box, limits)
-    _check_path(record, reach, bpath, cal, tgt, note)
+    check_path(record, reach, bpath, cal, tgt, note)
     return d.significant, fit, bpath
-
-
-def _check_path(record: CalibrationRecord, reach: Reach, bpath, cal, tgt, note) -> None:
-    """Stop when the first-order model needs more than path_max_steps; say how far the path goes."""
-    if reach.inside:
-        return
-    above = tgt.value > reach.high
-    extreme = reach.high if above else reach.low
-    ratio = (f"; the target is {tgt.value / extreme:.3g} x the box's predicted "
-             f"{'maximum' if above else 'minimum'}") if extreme > 0 and tgt.value > 0 else ""
-    msg = (f"the screening box cannot reach the target: the first-order model predicts {tgt.response} "
-           f"{reach.low:.4g} .. {reach.high:.4g} over the box and the target {tgt.value:g} lies "
-           f"{'above the maximum' if above else 'below the minimum'}{ratio}")
-    if bpath.status == "max_steps" or (bpath.pass_index is not None and bpath.pass_index >= cal.path_max_steps):
-        raise _Stop("outside_box", f"{msg}. Along the steepest path (factors held at their allowed bounds) the "
-                                   f"first-order prediction does not reach it within path_max_steps = "
-                                   f"{cal.path_max_steps} steps of {cal.path_step:g} coded units: {bpath.statement}. "
-                                   f"Stopping after screening; no corner of the box is offered as an answer.")
-    note(f"{msg}; the steepest path is extended beyond the box ({bpath.statement})")
-
-
-# ------------------------------------------------------------------ steepest path
-def _path(camp: Campaign, record: CalibrationRecord, sig, fit, bpath, note):
-    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
-    box = sc.box.subset(sig)
-    b0 = fit.coef_coded["Intercept"]
-    coefs = [fit.coef_coded[f] for f in sig]
-    direction = design.path_direction(b0, tgt.value)
-    stage = camp.run_stage("path", [], None, sig, box.low, box.high, replicates=record.replicates)
-    record.path = SteepestPath(stage.name, "ascent" if direction > 0 else "descent", cal.path_step,
-                               dict(zip(sig, map(float, coefs))), _fixed_values(sc, sig))
-    record.path.bounded = {"status": bpath.status, "statement": bpath.statement, "held": bpath.held}
-    walk = bpath.points[:cal.path_max_steps]
-    means = _walk(camp, stage, record.path, box, walk, direction, bpath, note)
-    passed = len(means) - 1
-    note(f"path: the mean passed the target at step {passed + 1} ({means[passed]:.4g} vs {tgt.value:g})")
-    # The start (PB centre, first-order prediction) is a path point.  The next, unrun point of the
-    # bounded path is appended as "beyond the target" so that, when the passing point is the best, the
-    # +1 level is that next path step (the study's rule); likewise the step before the start.
-    lower, upper = _coded_limits(sc, box)
-    first = walk[0]
-    after = bpath.points[len(means)] if len(bpath.points) > len(means) else np.clip(
-        2 * walk[len(means) - 1] - (walk[len(means) - 2] if len(means) > 1 else 0.0), lower, upper)
-    path_nat = np.vstack([box.to_natural(np.clip(-first, lower, upper))[None, :], box.centre[None, :],
-                          np.array([[p.values[f] for f in sig] for p in record.path.points]),
-                          box.to_natural(after)[None, :]])
-    path_resp = np.array([-direction * math.inf, b0, *means, direction * math.inf])
-    return path_nat, path_resp
-
-
-def _coded_limits(sc, box: Box):
-    from .decide import coded_limits
-
-    return coded_limits(box, [param_limits(sc, sc.factor(f).param) for f in box.names])
-
-
-def _walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direction, bpath, note) -> list[float]:
-    """Run the path step by step until the replicate mean passes the target; the means."""
-    tgt = camp.sc.target
-    means: list[float] = []
-    left_box = False
-    for j, zc in enumerate(coded_path):
-        nat = box.point(zc)
-        if not left_box and np.any(np.abs(zc) > 1.0 + 1e-9):
-            left_box = True
-            note(f"the path leaves the screening box at step {j + 1}: the target lies outside the screened "
-                 f"ranges; the path is extended beyond the box")
-        held = bpath.held[j] if j < len(bpath.held) else []
-        if held and (j == 0 or held != bpath.held[j - 1]):
-            note(f"path step {j + 1}: {', '.join(held)} at the allowed bound, held there; the others go on")
-        camp.add_points(stage, [{**path.fixed, **nat}], np.array([zc]), label=f"{stage.name} step {j + 1}")
-        m, sd, n = stage.point_means()[j]
-        if n == 0:
-            raise _Stop("path_not_reached", f"every run of path step {j + 1} failed; the path cannot go on")
-        means.append(m)
-        path.points.append(PathPoint(j + 1, [float(v) for v in zc], nat, m, sd, n))
-        if design.first_pass_index(means, tgt.value, direction) is not None:
-            path.runs = stage.n_runs
-            return means
-    path.runs = stage.n_runs
-    best = f"; best so far {max(means) if direction > 0 else min(means):.4g}" if means else ""
-    if bpath.status == "unreachable" and len(bpath.points) <= len(coded_path):
-        raise _Stop("path_limit",
-                    f"the steepest path walked to the allowed bounds ({bpath.statement}) and the measured "
-                    f"{tgt.response} did not pass the target {tgt.value:g}{best}. The target cannot be reached "
-                    f"with physically allowed values of these factors along the path.")
-    raise _Stop("path_not_reached",
-                f"after {len(means)} steps (path_max_steps) the path's {tgt.response} "
-                f"{means[-1] if means else math.nan:.4g} has not passed the target {tgt.value:g}{best}; the box "
-                f"cannot reach it within the allowed steps. Raise calibration.path_max_steps or path_step "
-                f"(a new campaign).")
 
 
 # ------------------------------------------------------------------ response surfaces
