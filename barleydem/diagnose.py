@@ -73,6 +73,7 @@ import numpy as np
 from . import effects as fx
 from . import gap
 from .diagnose_candidate import CandidateMixin
+from .diagnose_local import LocalMixin
 from .diagnose_resolution import ResolutionMixin, best_verified, jumps, resolution_variance
 from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
 from .gap_record import RecordMixin
@@ -133,7 +134,7 @@ SLOPE_SE_MAX = 0.25
 DEFAULT_CALIBRATED = {"bend": ("normal_stiffness_N_m3", "normal_strength_Pa")}
 
 
-class Diagnosis(ResolutionMixin, CandidateMixin, RecordMixin):
+class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
     def __init__(self, sc, data: PhysicalData, pool: RunPool, candidates: Sequence[str] | None = None,
@@ -386,88 +387,10 @@ class Diagnosis(ResolutionMixin, CandidateMixin, RecordMixin):
         return {"fit": f, "f": f_all, "miss": miss, "history": history, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
 
-    def _relinearised(self, sc: gap.Surrogate, effect: fx.Effect | None, u, m, real, label: str) -> gap.Surrogate:
-        """The calibration surrogate with its slopes measured at ``(u, m)``, passing through the run there.
-
-        One forward step per parameter (:data:`STEP`, backward at an upper bound) and, for a
-        continuous effect, one magnitude step of :data:`RELIN_M_STEP` times its scale; a step
-        whose run failed keeps the old slope.  The effect's curvature ``b`` is kept, so its
-        linear coefficient is set from the measured slope at ``m``.
-        """
-        ci, name = self.cal_idx, (effect.name if effect else None)
-        u = np.asarray(u, float)
-        pts = []
-        for j in range(len(self.params)):
-            uj = u.copy()
-            uj[j] += STEP if u[j] + STEP <= self.bounds[1][j] else -STEP
-            pts.append((uj, m))
-        dm = 0.0
-        if effect is not None and effect.kind != "binary":
-            dm = RELIN_M_STEP * self._m_scale(effect)
-            dm = dm if m + dm <= self._m_bounds(effect)[1] else -dm
-            pts.append((u, m + dm))
-        nc = len(self.cal)
-        vals = self.evaluate([(uu, c, effect, mm, f"slopes {label}") for uu, mm in pts for c in self.cal],
-                             f"slopes {label}", allow_fail=True)
-        J = sc.J.copy()
-        effects = dict(sc.effects)
-        for k, (uu, mm) in enumerate(pts):
-            d = self._combine(vals[k * nc:(k + 1) * nc])[ci] - real
-            if k < len(self.params):
-                slope = d / (uu[k] - u[k])
-                J[:, k] = np.where(np.isfinite(slope), slope, J[:, k])
-            else:
-                e = sc.effects[name]
-                # forward difference of a quadratic: a + b (2 (m - m0) + dm)
-                a = d / dm - e.b * (2.0 * (m - e.m0) + dm)
-                effects[name] = gap.EffectModel(np.where(np.isfinite(a), a, e.a), e.b, e.m0, e.binary)
-        return gap.Surrogate(sc.y0, sc.u0, J, effects).reanchored(u, real, name, m)
-
-    def _m_scale(self, e: fx.Effect | None) -> float:
-        """Typical magnitude step of an effect (its widest probe), the metric of the secant update."""
-        if e is None or e.kind == "binary":
-            return 1.0
-        m0 = e.baseline(self.sc)
-        return max(abs(p - m0) for p in e.probe) or 1.0
-
-    def _nearest_build_point(self, sc0: gap.Surrogate, e: fx.Effect | None, u, m):
-        """The surrogate run nearest ``(u, m)`` (anchor, Jacobian or fingerprint probe) and its real values.
-
-        The surrogate passes exactly through each of these runs, so its values there are the
-        runs' own; a binary effect's only such run is its probe (switched on at the anchor).
-        """
-        name = e.name if e else None
-        if e is not None and e.kind == "binary":
-            return (self.u0.copy(), 1.0, sc0.predict(self.u0, name, 1.0))
-        m0 = e.baseline(self.sc) if e is not None else None
-        pts = [(self.u0.copy(), m0)]
-        for j in range(len(self.params)):
-            uj = self.u0.copy()
-            uj[j] += STEP
-            pts.append((uj, m0))
-        if e is not None:
-            pts += [(self.u0.copy(), float(p)) for p in e.probe]
-        ms = self._m_scale(e)
-
-        def dist(pt):
-            d = float(np.sum(((pt[0] - u) / STEP) ** 2))
-            return d + (((pt[1] - m) / ms) ** 2 if e is not None else 0.0)
-
-        ub, mb = min(pts, key=dist)
-        return (ub, mb, sc0.predict(ub, name, mb) if e is not None else sc0.predict(ub))
-
     def _chi2(self, f) -> float:
         """Chi-square of real-run values ``f`` at the calibration rows with the physical noise."""
         ci = self.cal_idx
         return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
-
-    def _m_bounds(self, e: fx.Effect) -> tuple[float, float]:
-        if e.name == "initial_bow":
-            q = 0.25 * float(self.sc.params.span_mm)
-            for c in self.conds:
-                q = min(q, 0.25 * float(c.get("span_mm", self.sc.params.span_mm)))
-            return max(e.lo, -q), min(e.hi, q)
-        return e.lo, e.hi
 
     def sigmas(self, res: Mapping[str, Any], sur: gap.Surrogate) -> dict[str, np.ndarray]:
         """Components of sigma^2 for every row (see the module docstring).
