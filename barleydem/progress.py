@@ -1,7 +1,8 @@
 """Progress display through tqdm: a bar on a terminal, plain lines when not (CI, logs).
 
 :class:`StageProgress` is the campaign's progress callback (runs done per stage, cached
-and failed counts, elapsed time and the remaining time tqdm estimates from the rate);
+and failed counts, elapsed time and the remaining time from the rate of the runs that ran: runs
+read back from the store take no time and do not count in that rate);
 :class:`RunStatus` shows the last marker an engine run printed into its log (``barleydem
 run``).  On a terminal each is a tqdm bar redrawn in place; elsewhere each update is one
 line with the same text, at most one per ``min_interval`` seconds (and always the last).
@@ -23,6 +24,24 @@ __all__ = ["StageProgress", "RunStatus", "is_terminal"]
 STAGE_FORMAT = "{desc} {n_fmt}/{total_fmt} runs done{postfix}, elapsed {elapsed}, ETA {remaining}"
 #: the bar form on a terminal
 STAGE_BAR = "{desc} {bar} {n_fmt}/{total_fmt} runs{postfix} [{elapsed}<{remaining}]"
+
+
+def fresh_rate(done: int, cached: int, elapsed: float) -> float:
+    """Runs per second of the runs that ran (``done - cached``); 0 (tqdm prints ``?``) before one has."""
+    fresh = done - cached
+    return fresh / elapsed if fresh > 0 and elapsed > 0 else 0.0
+
+
+class _StageBar(tqdm):
+    """A tqdm bar whose rate (and so its remaining time) leaves out the runs read back from the store."""
+
+    cached = 0
+
+    @property
+    def format_dict(self):
+        d = super().format_dict
+        d["rate"] = fresh_rate(self.n, self.cached, d["elapsed"])
+        return d
 
 
 def is_terminal(stream: TextIO) -> bool:
@@ -58,23 +77,24 @@ class StageProgress:
                  counts: Mapping[str, int] | None = None) -> None:
         extra = ", ".join(f"{v} {k}" for k, v in (counts or {}).items() if v)
         if self.tty:
-            self._bar(stage, done, total, extra)
+            self._bar(stage, done, total, extra, (counts or {}).get("cached", 0))
             return
         now = time.monotonic()
         start = self._start.setdefault(stage, now)
         if done < total and now - self._last < self.min_interval:
             return
         self._last = now
+        cached = (counts or {}).get("cached", 0)
         line = tqdm.format_meter(done, total, now - start, prefix=f"[{stage}]", postfix=extra or None,
-                                 bar_format=STAGE_FORMAT)
+                                 bar_format=STAGE_FORMAT, rate=fresh_rate(done, cached, now - start))
         click.echo(line, file=self.stream)
 
-    def _bar(self, stage: str, done: int, total: int, extra: str) -> None:
+    def _bar(self, stage: str, done: int, total: int, extra: str, cached: int) -> None:
         bar = self._bars.get(stage)
         if bar is None:
-            bar = self._bars[stage] = tqdm(total=total, desc=f"[{stage}]", file=self.stream, unit="run",
+            bar = self._bars[stage] = _StageBar(total=total, desc=f"[{stage}]", file=self.stream, unit="run",
                                            bar_format=STAGE_BAR, dynamic_ncols=True, leave=True)
-        bar.total = total
+        bar.total, bar.cached = total, cached
         bar.set_postfix_str(extra, refresh=False)
         bar.update(done - bar.n)
         if done >= total:

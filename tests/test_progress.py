@@ -74,3 +74,33 @@ def test_calibrate_prints_plain_progress_lines_in_a_log(counter, tmp_path):
     lines = [line for line in r.output.splitlines() if line.startswith("[01_pb]")]
     assert lines and lines[-1].startswith("[01_pb] 24/24 runs done, elapsed ") and "ETA" in lines[-1]
     assert "\r" not in r.output
+
+
+def test_eta_leaves_out_runs_read_back_from_the_store(monkeypatch):
+    """A resumed stage: 20 of 48 runs read back at once, then one run in 300 s.  The remaining 27
+    runs take ~27 x 300 s (2:15:00), not 27 x 300 / 21 s as a rate counting the cached runs says."""
+    import barleydem.progress as P
+
+    clock = [1000.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    out = io.StringIO()
+    p = StageProgress(out, min_interval=0.0)
+    p("01_pb", 20, 48, None, {"cached": 20})
+    clock[0] += 300.0
+    p("01_pb", 21, 48, None, {"cached": 20})
+    first, second = out.getvalue().splitlines()
+    assert first.endswith("ETA ?")                  # nothing has run yet: no rate to go by
+    assert second.rsplit("ETA ", 1)[1] in ("2:14:59", "2:15:00")
+
+
+def test_terminal_bar_eta_leaves_out_cached_runs():
+    from barleydem.progress import _StageBar
+
+    bar = _StageBar(total=48, file=io.StringIO())
+    bar.cached = 20
+    bar.update(20)
+    assert bar.format_dict["rate"] == 0.0           # tqdm shows "?" for the remaining time
+    bar.start_t -= 300.0
+    bar.update(1)
+    assert abs(bar.format_dict["rate"] - 1 / 300.0) < 1e-4
+    bar.close()
