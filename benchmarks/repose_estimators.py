@@ -18,7 +18,8 @@ seeds and estimator:
 
 Every run's row (scenario, template hash, commit, seed, set, point, all estimators,
 collapse, engine CPU per phase) is written to ``--csv`` (appended rows replace rows of the
-same run id).  Engine CPU per phase = the run's engine CPU split in proportion to the
+same run id).  A run folder without its dumps (unpacked from a records-only ``barleydem store
+pack``, so that a measurement goes on in another session) is read from its row in ``--csv``.  Engine CPU per phase = the run's engine CPU split in proportion to the
 LIGGGHTS loop times of its phases (benchmarks/repose_profile.py).
 
     python benchmarks/repose_estimators.py /work/runs/rigid/pairs --set A=1001-1004 --set B=2001-2012 \\
@@ -101,6 +102,25 @@ def analyse_run(run_dir: Path) -> dict:
         phases.update(_phase_cpu(pdir, pres["engine_cpu_s"]))
     row.update({f"cpu_{ph}_s": round(phases.get(ph, math.nan), 1) for ph in PHASES})
     return row
+
+
+def read_csv_rows(path: Path) -> dict[str, dict]:
+    """The rows of a CSV written by :func:`write_csv`, by run id, with the types :func:`analyse_run` gives."""
+    if not path.is_file():
+        return {}
+    out = {}
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            row: dict = dict(r)
+            row["seed"] = int(r["seed"])
+            row["collapsed"] = r["collapsed"] == "True"
+            for c in POINT_PARAMS:
+                row[c] = float(r[c]) if r.get(c) else _POINT_DEFAULTS[c]
+            for c in (*ESTIMATORS, "height_ratio", "outside_tube_fraction", "heap_height_mm", "packed_height_mm",
+                      "point_cpu_s", "packing_cpu_s", *(f"cpu_{ph}_s" for ph in PHASES)):
+                row[c] = float(r[c]) if r.get(c) not in (None, "") else math.nan
+            out[r["run_id"]] = row
+    return out
 
 
 def _sets(items: list[str]) -> dict[int, str]:
@@ -203,10 +223,20 @@ def main() -> int:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=Path(__file__).parent).stdout.strip()
     rows = []
+    known = read_csv_rows(a.csv) if a.csv else {}
     for root in a.roots:
         for d in sorted(root.glob("repose-*/result.json")):
             run_dir = d.parent
             if run_dir.name.startswith("repose-packing-"):
+                continue
+            if not (run_dir / "final.liggghts").is_file():
+                rid = json.loads(d.read_text())["run_id"]
+                if rid not in known:
+                    sys.exit(f"{run_dir}: no final dump (a records-only store?) and no row of run {rid} in "
+                             f"{a.csv or 'a --csv file (none given)'}: cannot analyse it")
+                row = dict(known[rid])               # its analysis's commit and scenario hash stay
+                row["set"] = sets.get(row["seed"], "-")
+                rows.append(row)
                 continue
             row = analyse_run(run_dir)
             row["set"] = sets.get(row["seed"], "-")

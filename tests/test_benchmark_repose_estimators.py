@@ -39,3 +39,47 @@ def test_the_table_prints_the_paired_difference_with_its_t_interval(capsys):
     # by hand: mean 1.4, sd 1.140, t(0.975, 4) = 2.776 -> half width 1.416
     half = 2.776445 * math.sqrt(sum((d - 1.4) ** 2 for d in diffs) / 4) / math.sqrt(5)
     assert f"+1.40 [{1.4 - half:+.2f}, {1.4 + half:+.2f}] (5)" in line
+
+
+def _csv_row(run_id, seed, x2, value):
+    r = {"run_id": run_id, "scenario": "paper-rigid-300", "template_hash": "t", "seed": seed, "packing": "shared",
+         "x2": x2, "dt": 0.25, "lift": 0.1, "collapsed": True, "height_ratio": 0.3, "outside_tube_fraction": 0.7,
+         "heap_height_mm": 25.0, "packed_height_mm": 90.0, "ended_by": "static", "point_cpu_s": 360.0,
+         "packing_id": f"p{seed}", "packing_cpu_s": 200.0, "set": "B", "scenario_hash": "h", "commit": "c0"}
+    r.update({k: value for k in est.ESTIMATORS})
+    r.update({f"cpu_{ph}_s": 10.0 for ph in est.PHASES})
+    return r
+
+
+def test_csv_rows_read_back_with_their_types(tmp_path):
+    rows_in = [_csv_row("a1", 2001, 0.5, 20.5), _csv_row("a2", 2001, 0.9, 24.25)]
+    est.write_csv(tmp_path / "runs.csv", rows_in)
+    back = est.read_csv_rows(tmp_path / "runs.csv")
+    assert set(back) == {"a1", "a2"}
+    assert back["a2"]["seed"] == 2001 and back["a2"]["collapsed"] is True
+    assert back["a2"]["x2"] == 0.9 and back["a2"]["angle_hr_deg"] == 24.25 and back["a1"]["point_cpu_s"] == 360.0
+
+
+def test_a_records_only_run_folder_is_read_from_its_csv_row(tmp_path, monkeypatch, capsys):
+    """A store unpacked from a records-only pack has result.json but no dumps: its row comes from the CSV,
+    and without a row the benchmark says which run it cannot analyse."""
+    import json
+
+    root = tmp_path / "store"
+    for rid in ("a1", "a2"):
+        (root / f"repose-{rid}").mkdir(parents=True)
+        (root / f"repose-{rid}" / "result.json").write_text(json.dumps({"run_id": rid}))
+    csv_path = tmp_path / "runs.csv"
+    est.write_csv(csv_path, [_csv_row("a1", 2001, 0.5, 20.0), _csv_row("a2", 2001, 0.9, 26.0)])
+    monkeypatch.setattr(sys, "argv", ["repose_estimators.py", str(root), "--set", "B=2001-2012", "--csv", str(csv_path)])
+    assert est.main() == 0
+    out = capsys.readouterr().out
+    assert "paper-rigid-300, set B:" in out and "2 runs on 1 seeds" in out
+    (root / "repose-a3").mkdir()
+    (root / "repose-a3" / "result.json").write_text(json.dumps({"run_id": "a3"}))
+    try:
+        est.main()
+    except SystemExit as exc:
+        assert "repose-a3" in str(exc) and "no final dump" in str(exc)
+    else:
+        raise AssertionError("a run with neither dumps nor a CSV row was not reported")
