@@ -2,8 +2,10 @@
 
 For every seed, every point of ``--points`` (values of one factor, the others at the
 scenario's baseline) is run; with ``packing = "shared"`` the points of a seed start from
-one packing, made by the first of them.  Runs go in seed order, ``--jobs`` at a time
-(public multisphere is serial: one core per run).  Finished runs are reused
+one packing, made by the first of them.  Runs go ``--jobs`` at a time (public multisphere
+is serial: one core per run) in blocks of ``--jobs`` seeds: the first point of each seed of a
+block, then the next points, so that the block's packings are made side by side and no run waits
+for the packing of a seed whose other point is running (:func:`job_order`).  Finished runs are reused
 (content-addressed run folders), so the command resumes where it stopped; re-analyse the
 folders with ``benchmarks/repose_estimators.py``.
 
@@ -24,6 +26,15 @@ from barleydem.runner import execute
 log = logging.getLogger("repose_pairs")
 
 
+def job_order(seeds: list[int], points: list[float], jobs: int) -> list[tuple[int, float]]:
+    """(seed, point) in blocks of ``jobs`` seeds, point by point within a block."""
+    out = []
+    for b in range(0, len(seeds), max(1, jobs)):
+        block = seeds[b:b + max(1, jobs)]
+        out += [(s, x) for x in points for s in block]
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="paper-rigid-300")
@@ -37,7 +48,7 @@ def main() -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     base = scenario.load(a.scenario).with_params(scenario.parse_overrides(tuple(a.set)))
     lo, hi = (int(v) for v in a.seeds.split("-"))
-    jobs = [(s, x) for s in range(lo, hi + 1) for x in a.points]
+    jobs = job_order(list(range(lo, hi + 1)), a.points, a.jobs)
 
     def one(job):
         s, x = job
