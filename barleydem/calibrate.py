@@ -49,7 +49,7 @@ from .box import Box
 from .decide import (answer_uncertainty, box_reach, detectable_effect,
                      lack_of_fit, physical_band, screen, steepest_path, verification_stats,
                      widen_flat)
-from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, topup
+from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
 from .calrecord import (CalibrationRecord, Choice, Screening, SurfaceStage, Totals,
                         Verification, num)
 from .campaign import Campaign, param_limits
@@ -284,13 +284,15 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     noise = "seed" if d.pure_error else "residual"
     if not d.significant:
         big = max(fids, key=lambda f: abs(d.effects[f]))
+        cost = [r.engine_cpu_s for r in stage.ok() if r.engine_cpu_s > 0]
+        need = seeds_needed(sc, d.seed_sd, float(np.median(cost)) if cost else math.nan)
         raise _Stop("no_significant_effect",
                     f"no factor has an effect that can be told from the seed-to-seed noise at alpha = "
                     f"{cal.alpha:g} ({d.method}): the largest effect is {big} = {d.effects[big]:+.4g} "
                     f"(p = {d.p[big]:.3g}, adjusted {d.p_adjusted.get(big, math.nan):.3g}), the effect found with "
                     f"power 0.8 is {d.threshold:.4g} and the {noise} sd is {d.seed_sd:.4g} ({len(y)} runs). No "
                     f"direction is taken; more seeds per point (calibration.max_replicates), a smaller "
-                    f"calibration.relevant_effect or wider factor ranges are needed.")
+                    f"calibration.relevant_effect or wider factor ranges are needed" + (f"; {need}." if need else "."))
     note(f"screening: significant at alpha = {cal.alpha:g} ({d.method}): {', '.join(d.significant)} "
          f"({noise} sd {d.seed_sd:.4g}, effect found with power 0.8: {d.threshold:.4g})")
     reach = box_reach(fit, d.significant, tgt.value, cal.path_step, box)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -108,6 +109,7 @@ def test_no_significant_effect_stops_and_says_so(counter, tmp_path):
     assert cal["status"] == "no_significant_effect" and cal["significant"] == []
     assert "seed sd" in cal["message"] and "effect found with power 0.8" in cal["message"]
     assert "No direction is taken" in cal["message"]
+    assert re.search(r"needs \d+ seeds per point for power 0.8: \d+ screening runs", cal["message"]), cal["message"]
     assert list(cal["run_counts"]) == ["01_pb"]
     assert "chosen" not in cal
     assert "no_significant_effect" in (camp / "report.md").read_text()

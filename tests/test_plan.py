@@ -103,3 +103,22 @@ def test_topup_plans_from_the_pooled_sd_bound_with_its_df():
     assert big == 10 and "capped by max_replicates = 10" in rule
     same, rule = plan_mod.topup(sc, math.nan, 0, 3)     # no df: the seeds run stand
     assert same == 3 and "no pooled seed sd" in rule
+
+
+def test_seeds_needed_for_the_relevant_effect_by_hand():
+    """A stop for want of a significant effect says what the relevant effect would cost.  By hand
+    (normal approximation): a two-level effect from N r rows has SE 2 sd / sqrt(N r); power 0.8 at
+    the per-test level alpha / k needs E / SE = z(1 - alpha / 2k) + z(0.8)."""
+    from scipy.stats import norm
+
+    sc = _sc(relevant_effect=2.0)
+    cal, k = sc.calibration, len(sc.factors)
+    text = plan_mod.seeds_needed(sc, 12.0, 220.0)
+    r = int(text.split(" needs ")[1].split(" seeds")[0])
+    z = norm.ppf(1 - cal.alpha / (2 * k)) + norm.ppf(0.8)
+    by_hand = (z * 2 * 12.0 / 2.0) ** 2 / cal.pb_runs
+    assert by_hand <= r <= 1.1 * by_hand + 2                       # the t test needs a little more
+    runs = r * (cal.pb_runs + max(cal.pb_centers, 1))
+    assert f"{runs} screening runs" in text and f"{runs * 220.0 / 3600:.3g} engine CPU-h" in text
+    assert "more than" in plan_mod.seeds_needed(sc, 1e4, 220.0)      # beyond the search: said so
+    assert plan_mod.seeds_needed(sc, 0.0, 220.0) == ""               # no sd: nothing to say
