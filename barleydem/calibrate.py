@@ -285,14 +285,20 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     if not d.significant:
         big = max(fids, key=lambda f: abs(d.effects[f]))
         cost = [r.engine_cpu_s for r in stage.ok() if r.engine_cpu_s > 0]
-        need = seeds_needed(sc, d.seed_sd, float(np.median(cost)) if cost else math.nan)
+        need, cost_text = seeds_needed(sc, d.seed_sd, float(np.median(cost)) if cost else math.nan)
+        if need is not None and need <= stage.replicates:
+            way = (f"{stage.replicates} seeds per point had power 0.8 at the relevant effect ({cost_text}), so no "
+                   f"factor moves {tgt.response} that much inside this box: wider factor ranges or other factors "
+                   "are needed.")
+        else:
+            way = ("more seeds per point (calibration.max_replicates), a smaller calibration.relevant_effect or "
+                   "wider factor ranges are needed" + (f"; {cost_text}." if cost_text else "."))
         raise _Stop("no_significant_effect",
                     f"no factor has an effect that can be told from the seed-to-seed noise at alpha = "
                     f"{cal.alpha:g} ({d.method}): the largest effect is {big} = {d.effects[big]:+.4g} "
                     f"(p = {d.p[big]:.3g}, adjusted {d.p_adjusted.get(big, math.nan):.3g}), the effect found with "
                     f"power 0.8 is {d.threshold:.4g} and the {noise} sd is {d.seed_sd:.4g} ({len(y)} runs). No "
-                    f"direction is taken; more seeds per point (calibration.max_replicates), a smaller "
-                    f"calibration.relevant_effect or wider factor ranges are needed" + (f"; {need}." if need else "."))
+                    f"direction is taken; " + way)
     note(f"screening: significant at alpha = {cal.alpha:g} ({d.method}): {', '.join(d.significant)} "
          f"({noise} sd {d.seed_sd:.4g}, effect found with power 0.8: {d.threshold:.4g})")
     reach = box_reach(fit, d.significant, tgt.value, cal.path_step, box)

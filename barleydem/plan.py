@@ -209,9 +209,10 @@ def topup(sc, pooled_sd: float, df: int, current: int) -> tuple[int, str]:
 SEEDS_NEEDED_MAX = 5000
 
 
-def seeds_needed(sc, sd: float, run_cost_s: float) -> str:
-    """What screening the relevant effect would take at seed sd ``sd``, in words: seeds per point for
-    power 0.8 (no cap), the screening's runs and their engine CPU-hours at ``run_cost_s`` a run.
+def seeds_needed(sc, sd: float, run_cost_s: float) -> tuple[int | None, str]:
+    """What screening the relevant effect would take at seed sd ``sd``: seeds per point for power
+    0.8 (no cap; None when more than :data:`SEEDS_NEEDED_MAX` or no sd) and, in words, with the
+    screening's runs and their engine CPU-hours at ``run_cost_s`` a run.
 
     For a campaign that stopped because no effect could be told from its noise: a user sees whether
     more seeds are the way out, or a less noisy response (or scenario) is.
@@ -219,17 +220,17 @@ def seeds_needed(sc, sd: float, run_cost_s: float) -> str:
     cal = sc.calibration
     effect, effect_from = relevant_effect_of(cal, sc.target)
     if not (math.isfinite(sd) and sd > 0 and effect > 0):
-        return ""
+        return None, ""
     rp = inference.replicates_for_power(effect, sd, cal.pb_runs, len(sc.factors), cal.alpha, POWER,
                                         cal.multiplicity, max_replicates=SEEDS_NEEDED_MAX)
     if rp.capped:
-        return (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs more than {SEEDS_NEEDED_MAX} seeds "
-                f"per point for power {POWER:g}")
+        return None, (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs more than {SEEDS_NEEDED_MAX} "
+                      f"seeds per point for power {POWER:g}")
     runs = rp.replicates * (cal.pb_runs + max(cal.pb_centers, 1))
     cost = (f", about {runs * run_cost_s / 3600.0:.3g} engine CPU-h at {run_cost_s:.3g} CPU-s a run"
             if math.isfinite(run_cost_s) and run_cost_s > 0 else "")
-    return (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs {rp.replicates} seeds per point for "
-            f"power {POWER:g}: {runs} screening runs{cost}")
+    return rp.replicates, (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs {rp.replicates} seeds per "
+                           f"point for power {POWER:g}: {runs} screening runs{cost}")
 
 
 def plan_campaign(sc, pilot_values: Sequence[float] = (), pilot_cpu_s: Sequence[float] = (),

@@ -109,10 +109,24 @@ def test_no_significant_effect_stops_and_says_so(counter, tmp_path):
     assert cal["status"] == "no_significant_effect" and cal["significant"] == []
     assert "seed sd" in cal["message"] and "effect found with power 0.8" in cal["message"]
     assert "No direction is taken" in cal["message"]
+    # the noise is small here (sd ~1 against the relevant effect 2): the seeds run had the power, so the
+    # way out is the box, not more seeds
     assert re.search(r"needs \d+ seeds per point for power 0.8: \d+ screening runs", cal["message"]), cal["message"]
+    assert "so no factor moves" in cal["message"] and "more seeds per point" not in cal["message"]
     assert list(cal["run_counts"]) == ["01_pb"]
     assert "chosen" not in cal
     assert "no_significant_effect" in (camp / "report.md").read_text()
+
+
+def test_no_significant_effect_under_large_noise_says_what_more_seeds_would_cost(counter, tmp_path):
+    sc = variant(tmp_path, "fake-flat", params="ca = 0.0\ncb = 0.0\ncc = 0.0\ncaa = 0.0\nnoise_sd = 8.0\n")
+    camp = tmp_path / "camp"
+    r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
+    assert r.exit_code == 3, r.output
+    msg = json.loads((camp / "calibration.json").read_text())["message"]
+    assert "more seeds per point (calibration.max_replicates)" in msg
+    need = int(re.search(r"needs (\d+) seeds per point for power 0.8", msg).group(1))
+    assert need > 4, msg                    # more than the scenario's seeds: that is why nothing was found
 
 
 def test_target_outside_the_box_stops_after_screening(counter, tmp_path):
