@@ -118,7 +118,7 @@ def test_seeds_needed_for_the_relevant_effect_by_hand():
     z = norm.ppf(1 - cal.alpha / (2 * k)) + norm.ppf(0.8)
     by_hand = (z * 2 * 12.0 / 2.0) ** 2 / cal.pb_runs
     assert by_hand <= r <= 1.1 * by_hand + 2                       # the t test needs a little more
-    runs = r * (cal.pb_runs + max(cal.pb_centers, 1))
+    runs = r * cal.pb_runs + max(cal.pb_centers, 1)                  # the pilot: the centre runs once
     assert f"{runs} screening runs" in text and f"{runs * 220.0 / 3600:.3g} engine CPU-h" in text
     assert "more than" in plan_mod.seeds_needed(sc, 1e4, 220.0)      # beyond the search: said so
     assert plan_mod.seeds_needed(sc, 0.0, 220.0) == ""               # no sd: nothing to say
