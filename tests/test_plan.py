@@ -113,12 +113,13 @@ def test_seeds_needed_for_the_relevant_effect_by_hand():
 
     sc = _sc(relevant_effect=2.0)
     cal, k = sc.calibration, len(sc.factors)
-    text = plan_mod.seeds_needed(sc, 12.0, 220.0)
-    r = int(text.split(" needs ")[1].split(" seeds")[0])
+    r, text = plan_mod.seeds_needed(sc, 12.0, 220.0)
+    assert f"needs {r} seeds per point for power 0.8" in text
     z = norm.ppf(1 - cal.alpha / (2 * k)) + norm.ppf(0.8)
     by_hand = (z * 2 * 12.0 / 2.0) ** 2 / cal.pb_runs
     assert by_hand <= r <= 1.1 * by_hand + 2                       # the t test needs a little more
     runs = r * cal.pb_runs + max(cal.pb_centers, 1)                  # the pilot: the centre runs once
     assert f"{runs} screening runs" in text and f"{runs * 220.0 / 3600:.3g} engine CPU-h" in text
-    assert "more than" in plan_mod.seeds_needed(sc, 1e4, 220.0)      # beyond the search: said so
-    assert plan_mod.seeds_needed(sc, 0.0, 220.0) == ""               # no sd: nothing to say
+    none, text = plan_mod.seeds_needed(sc, 1e4, 220.0)              # beyond the search: said so
+    assert none is None and "more than 5000 seeds" in text
+    assert plan_mod.seeds_needed(sc, 0.0, 220.0) == (None, "")      # no sd: nothing to say
