@@ -26,8 +26,11 @@ STAGE_FORMAT = "{desc} {n_fmt}/{total_fmt} runs done{postfix}, elapsed {elapsed}
 STAGE_BAR = "{desc} {bar} {n_fmt}/{total_fmt} runs{postfix} [{elapsed}<{remaining}]"
 
 
-def fresh_rate(done: int, cached: int, elapsed: float) -> float:
-    """Runs per second of the runs that ran (``done - cached``); 0 (tqdm prints ``?``) before one has."""
+def fresh_rate(done: int, cached: int, elapsed: float, total: int | None = None) -> float | None:
+    """Runs per second of the runs that ran (``done - cached``); 0 (tqdm prints ``?``) before one
+    has; None (tqdm's own average: nothing remains) once the stage is done."""
+    if total is not None and done >= total:
+        return None
     fresh = done - cached
     return fresh / elapsed if fresh > 0 and elapsed > 0 else 0.0
 
@@ -40,7 +43,7 @@ class _StageBar(tqdm):
     @property
     def format_dict(self):
         d = super().format_dict
-        d["rate"] = fresh_rate(self.n, self.cached, d["elapsed"])
+        d["rate"] = fresh_rate(self.n, self.cached, d["elapsed"], self.total)
         return d
 
 
@@ -86,14 +89,14 @@ class StageProgress:
         self._last = now
         cached = (counts or {}).get("cached", 0)
         line = tqdm.format_meter(done, total, now - start, prefix=f"[{stage}]", postfix=extra or None,
-                                 bar_format=STAGE_FORMAT, rate=fresh_rate(done, cached, now - start))
+                                 bar_format=STAGE_FORMAT, rate=fresh_rate(done, cached, now - start, total))
         click.echo(line, file=self.stream)
 
     def _bar(self, stage: str, done: int, total: int, extra: str, cached: int) -> None:
         bar = self._bars.get(stage)
         if bar is None:
             bar = self._bars[stage] = _StageBar(total=total, desc=f"[{stage}]", file=self.stream, unit="run",
-                                           bar_format=STAGE_BAR, dynamic_ncols=True, leave=True)
+                                                bar_format=STAGE_BAR, dynamic_ncols=True, leave=True)
         bar.total, bar.cached = total, cached
         bar.set_postfix_str(extra, refresh=False)
         bar.update(done - bar.n)

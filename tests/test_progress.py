@@ -88,9 +88,11 @@ def test_eta_leaves_out_runs_read_back_from_the_store(monkeypatch):
     p("01_pb", 20, 48, None, {"cached": 20})
     clock[0] += 300.0
     p("01_pb", 21, 48, None, {"cached": 20})
-    first, second = out.getvalue().splitlines()
+    p("01_pb", 48, 48, None, {"cached": 48})        # a stage read back whole: nothing remains
+    first, second, last = out.getvalue().splitlines()
     assert first.endswith("ETA ?")                  # nothing has run yet: no rate to go by
     assert second.rsplit("ETA ", 1)[1] in ("2:14:59", "2:15:00")
+    assert last.endswith("ETA 00:00")
 
 
 def test_terminal_bar_eta_leaves_out_cached_runs():
