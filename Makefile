@@ -39,7 +39,7 @@ merit-paper-300:    ## repose estimators' figure of merit: x2 0.5 vs 0.9 on shar
 	$(PYTHON) benchmarks/repose_pairs.py --scenario paper-rigid-300 --factor x2 --points 0.5 0.9 --seeds 2001-2012 --set packing=shared --out runs/merit --jobs $(or $(JOBS),1)
 	$(PYTHON) benchmarks/repose_estimators.py runs/merit --set B=2001-2012
 
-calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 seeds a point; pilot + screening ~4.5 CPU-h, the rest per the screening) on LIGGGHTS; rerun to resume
+calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 seeds a point; pilot + screening 3.2 CPU-h measured, the rest per the screening) on LIGGGHTS; rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario quick-rigid --campaign campaigns/quick-rigid $(if $(JOBS),--jobs $(JOBS))
 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume

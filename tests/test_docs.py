@@ -60,7 +60,7 @@ def test_readme_first_block_shows_the_main_job_on_its_default():
 
 
 def test_readme_costs_match_docs_measurements():
-    for number in ("57 min", "2898 s", "52 runs", "48 CPU-min", "2.7 min", "1.3 min", "313 CPU-s", "4.5 CPU-h", "5.3 CPU-min",
+    for number in ("57 min", "2898 s", "52 runs", "48 CPU-min", "2.7 min", "1.3 min", "217 s a run", "3.2 CPU-h", "2 h 9 min", "5.3 CPU-min",
                    "33.5", "5.9"):
         assert number in README, number
         assert number.replace("5.9", "5.89") in MEASUREMENTS or number in MEASUREMENTS, number
