@@ -227,7 +227,7 @@ def seeds_needed(sc, sd: float, run_cost_s: float) -> tuple[int | None, str]:
         return None, (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs more than {SEEDS_NEEDED_MAX} "
                       f"seeds per point for power {POWER:g}")
     runs = rp.replicates * cal.pb_runs + max(cal.pb_centers, 1)        # the centre runs are the pilot
-    cost = (f", about {runs * run_cost_s / 3600.0:.3g} engine CPU-h at {run_cost_s:.3g} CPU-s a run"
+    cost = (f", about {runs * run_cost_s / 3600.0:.3g} CPU-h of engine time at {run_cost_s:.3g} CPU-s a run"
             if math.isfinite(run_cost_s) and run_cost_s > 0 else "")
     return rp.replicates, (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs {rp.replicates} seeds per "
                            f"point for power {POWER:g}: {runs} screening runs{cost}")

@@ -12,7 +12,7 @@ carries no behaviour):
     ``stage_summaries.*.wall_s`` (timings); ``scenario.source`` is replaced by the
     scenario file's name (the file lives in a temporary folder); the plan's cost of a run
     measured by the pilot (``plan.run_cost_s``, ``plan.cpu_h``) and every "N CPU-s" /
-    "N CPU-h" in the messages become ``<cpu>`` (timings).
+    "N CPU-h" in the messages and the final message become ``<cpu>`` (timings).
 ``results.csv``
     dropped columns ``wall_s`` and ``engine_cpu_s`` (timings).
 ``report.md``
@@ -158,6 +158,8 @@ def normalise_calibration(text: str) -> str:
     if str(plan.get("cost_from", "")).startswith("the pilot"):
         plan["run_cost_s"] = plan["cpu_h"] = "<cpu>"
     cal["messages"] = [_cpu(m) for m in cal.get("messages", [])]
+    if "message" in cal:
+        cal["message"] = _cpu(cal["message"])
     return json.dumps(cal, indent=2, sort_keys=True) + "\n"
 
 

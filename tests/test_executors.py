@@ -75,7 +75,7 @@ def test_fake_campaign_through_dask_named_in_the_machine_section_gives_the_local
     for name in ("results.csv", "designs/01_pb.csv"):
         pd.testing.assert_frame_equal(table(tmp_path / "dask" / name), table(tmp_path / "local" / name))
     cal = [json.loads((tmp_path / c / "calibration.json").read_text()) for c in ("local", "dask")]
-    assert cal[0]["message"] == cal[1]["message"]
+    assert goldens._cpu(cal[0]["message"]) == goldens._cpu(cal[1]["message"])   # the runs' CPU differs
 
 
 def test_executor_usage_errors(counter, tmp_path, monkeypatch):

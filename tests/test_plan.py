@@ -119,7 +119,7 @@ def test_seeds_needed_for_the_relevant_effect_by_hand():
     by_hand = (z * 2 * 12.0 / 2.0) ** 2 / cal.pb_runs
     assert by_hand <= r <= 1.1 * by_hand + 2                       # the t test needs a little more
     runs = r * cal.pb_runs + max(cal.pb_centers, 1)                  # the pilot: the centre runs once
-    assert f"{runs} screening runs" in text and f"{runs * 220.0 / 3600:.3g} engine CPU-h" in text
+    assert f"{runs} screening runs" in text and f"{runs * 220.0 / 3600:.3g} CPU-h of engine time" in text
     none, text = plan_mod.seeds_needed(sc, 1e4, 220.0)              # beyond the search: said so
     assert none is None and "more than 5000 seeds" in text
     assert plan_mod.seeds_needed(sc, 0.0, 220.0) == (None, "")      # no sd: nothing to say
