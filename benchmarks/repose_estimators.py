@@ -15,6 +15,9 @@ seeds and estimator:
 * the correlation between the two points over the seeds they share a packing with
   (common random numbers help a difference only as far as this is positive), and the paired
   difference (high - low) over those seeds with its 95 % t interval.
+* within a packing (the packings as blocks, as the calibration's screening treats them): the
+  seed sd of one run about its packing's mean, ``sd(paired difference) / sqrt(2)``, and the x2
+  signal over it, ``mean paired difference / that sd``.
 
 Every run's row (scenario, template hash, commit, seed, set, point, all estimators,
 collapse, engine CPU per phase) is written to ``--csv`` (appended rows replace rows of the
@@ -147,7 +150,8 @@ def table(rows: list[dict], amortise: list[int], by: str = "x2") -> None:
     cost = {a: cpu_pt + cpu_pack / a for a in amortise}
     head = "  ".join(f"merit/{a}" for a in amortise)
     print(f"  {'estimator':24s} " + " ".join(f"{by + '=' + str(x):>16s}" for x in pts)
-          + f" {'pooled sd':>9s}  {head}  {'signal':>6s}  {'r(pair)':>7s}  {'paired diff (95 % CI)':>24s}")
+          + f" {'pooled sd':>9s}  {head}  {'signal':>6s}  {'r(pair)':>7s}  {'paired diff (95 % CI)':>24s}"
+          + f"  {'sd within':>9s}  {'signal within':>13s}")
     for key in ESTIMATORS:
         cells, ss, dof, means = [], 0.0, 0, []
         for x in pts:
@@ -163,13 +167,22 @@ def table(rows: list[dict], amortise: list[int], by: str = "x2") -> None:
         signal = (means[-1] - means[0]) / sd if len(pts) > 1 and sd > 0 else math.nan
         pairs = _pairs(rows, key, pts, by)
         r = float(np.corrcoef(pairs.T)[0, 1]) if len(pairs) > 2 else math.nan
-        diff = "-"
+        diff, sd_w, sig_w = "-", math.nan, math.nan
         if len(pairs) > 2:
             dd = pairs[:, 1] - pairs[:, 0]
             half = stats.t.ppf(0.975, len(dd) - 1) * dd.std(ddof=1) / math.sqrt(len(dd))
             diff = f"{dd.mean():+.2f} [{dd.mean() - half:+.2f}, {dd.mean() + half:+.2f}] ({len(dd)})"
+            sd_w, sig_w = within_packing(dd)
         print(f"  {key:24s} " + " ".join(f"{c:>16s}" for c in cells) + f" {sd:9.2f}  {merits}  {signal:6.2f}"
-              f"  {r:7.2f}  {diff:>24s}")
+              f"  {r:7.2f}  {diff:>24s}  {sd_w:9.2f}  {sig_w:13.2f}")
+
+
+def within_packing(dd: np.ndarray) -> tuple[float, float]:
+    """(sd of one run about its packing's mean, signal over it) from the paired differences ``dd``
+    (high - low) of the seeds whose two points share a packing: ``sd(dd) / sqrt(2)`` and
+    ``mean(dd) / that``."""
+    sd_w = float(np.std(dd, ddof=1) / math.sqrt(2)) if len(dd) > 1 else math.nan
+    return sd_w, (float(np.mean(dd)) / sd_w if sd_w > 0 else math.nan)
 
 
 def _pairs(rows: list[dict], key: str, pts: list, by: str) -> np.ndarray:

@@ -6,6 +6,9 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 spec = importlib.util.spec_from_file_location("bench_repose_estimators", ROOT / "benchmarks" / "repose_estimators.py")
@@ -83,3 +86,14 @@ def test_a_records_only_run_folder_is_read_from_its_csv_row(tmp_path, monkeypatc
         assert "repose-a3" in str(exc) and "no final dump" in str(exc)
     else:
         raise AssertionError("a run with neither dumps nor a CSV row was not reported")
+
+
+def test_within_packing_sd_and_signal_by_hand():
+    """Two points per packing: a packing's own level cancels in the difference.  Differences 1, 2,
+    0, 1, 3: sd 1.140 -> one run's sd about its packing's mean 1.140 / sqrt(2) = 0.806; signal 1.4 / 0.806."""
+    sd_w, sig = est.within_packing(np.array([1.0, 2.0, 0.0, 1.0, 3.0]))
+    assert sd_w == pytest.approx(math.sqrt(1.3) / math.sqrt(2), rel=1e-9)
+    assert sig == pytest.approx(1.4 / sd_w, rel=1e-9)
+    # packings 10 deg apart, the same +2 deg shift on each: no within-packing scatter left
+    pairs = np.array([[20.0, 22.0], [30.0, 32.0], [40.0, 42.0]])
+    assert est.within_packing(pairs[:, 1] - pairs[:, 0])[0] == pytest.approx(0.0, abs=1e-12)
