@@ -157,11 +157,13 @@ def _cap(cal) -> int:
     return cal.max_replicates or cal.replicates
 
 
-def _power_plan(sc, effect: float, sd: float):
-    """:func:`barleydem.inference.replicates_for_power` for the scenario's screening design and cap."""
+def _power_plan(sc, effect: float, sd: float, max_replicates: int | None = None):
+    """:func:`barleydem.inference.replicates_for_power` for the scenario's screening design and cap
+    (``max_replicates``, default the scenario's)."""
     cal = sc.calibration
+    cap = max(_cap(cal), 2) if max_replicates is None else max_replicates
     return inference.replicates_for_power(effect, sd, cal.pb_runs, len(sc.factors), cal.alpha, POWER,
-                                          cal.multiplicity, max_replicates=max(_cap(cal), 2))
+                                          cal.multiplicity, max_replicates=cap)
 
 
 def pooled_point_sd(point_means: Sequence[tuple[float, float, int]]) -> tuple[float, int]:
@@ -221,8 +223,7 @@ def seeds_needed(sc, sd: float, run_cost_s: float) -> tuple[int | None, str]:
     effect, effect_from = relevant_effect_of(cal, sc.target)
     if not (math.isfinite(sd) and sd > 0 and effect > 0):
         return None, ""
-    rp = inference.replicates_for_power(effect, sd, cal.pb_runs, len(sc.factors), cal.alpha, POWER,
-                                        cal.multiplicity, max_replicates=SEEDS_NEEDED_MAX)
+    rp = _power_plan(sc, effect, sd, max_replicates=SEEDS_NEEDED_MAX)
     if rp.capped:
         return None, (f"at this sd, an effect of {effect:.4g} ({effect_from}) needs more than {SEEDS_NEEDED_MAX} "
                       f"seeds per point for power {POWER:g}")

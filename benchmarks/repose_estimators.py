@@ -22,7 +22,8 @@ seeds and estimator:
 Every run's row (scenario, template hash, commit, seed, set, point, all estimators,
 collapse, engine CPU per phase) is written to ``--csv`` (appended rows replace rows of the
 same run id).  A run folder without its dumps (unpacked from a records-only ``barleydem store
-pack``, so that a measurement goes on in another session) is read from its row in ``--csv``.  Engine CPU per phase = the run's engine CPU split in proportion to the
+pack``, so that a measurement goes on in another session) is read from its row in ``--csv``.
+Engine CPU per phase = the run's engine CPU split in proportion to the
 LIGGGHTS loop times of its phases (benchmarks/repose_profile.py).
 
     python benchmarks/repose_estimators.py /work/runs/rigid/pairs --set A=1001-1004 --set B=2001-2012 \\
