@@ -18,6 +18,8 @@ seeds and estimator:
 * within a packing (the packings as blocks, as the calibration's screening treats them): the
   seed sd of one run about its packing's mean, ``sd(paired difference) / sqrt(2)``, and the x2
   signal over it, ``mean paired difference / that sd``.
+* ``r(fill)``: the correlation of the estimator with the packed column's height over the collapsed
+  runs (which property of a packing sets its heap: a looser fill stands taller in the tube).
 
 Every run's row (scenario, template hash, commit, seed, set, point, all estimators,
 collapse, engine CPU per phase) is written to ``--csv`` (appended rows replace rows of the
@@ -152,7 +154,7 @@ def table(rows: list[dict], amortise: list[int], by: str = "x2") -> None:
     head = "  ".join(f"merit/{a}" for a in amortise)
     print(f"  {'estimator':24s} " + " ".join(f"{by + '=' + str(x):>16s}" for x in pts)
           + f" {'pooled sd':>9s}  {head}  {'signal':>6s}  {'r(pair)':>7s}  {'paired diff (95 % CI)':>24s}"
-          + f"  {'sd within':>9s}  {'signal within':>13s}")
+          + f"  {'sd within':>9s}  {'signal within':>13s}  {'r(fill)':>7s}")
     for key in ESTIMATORS:
         cells, ss, dof, means = [], 0.0, 0, []
         for x in pts:
@@ -174,8 +176,20 @@ def table(rows: list[dict], amortise: list[int], by: str = "x2") -> None:
             half = stats.t.ppf(0.975, len(dd) - 1) * dd.std(ddof=1) / math.sqrt(len(dd))
             diff = f"{dd.mean():+.2f} [{dd.mean() - half:+.2f}, {dd.mean() + half:+.2f}] ({len(dd)})"
             sd_w, sig_w = within_packing(dd)
+        r_fill = fill_correlation(rows, key)
         print(f"  {key:24s} " + " ".join(f"{c:>16s}" for c in cells) + f" {sd:9.2f}  {merits}  {signal:6.2f}"
-              f"  {r:7.2f}  {diff:>24s}  {sd_w:9.2f}  {sig_w:13.2f}")
+              f"  {r:7.2f}  {diff:>24s}  {sd_w:9.2f}  {sig_w:13.2f}  {r_fill:7.2f}")
+
+
+def fill_correlation(rows: list[dict], key: str) -> float:
+    """Pearson r of ``key`` with ``packed_height_mm`` over the collapsed runs with both finite;
+    nan with fewer than 3 distinct packed heights (no line to correlate with)."""
+    xy = np.array([(float(r.get("packed_height_mm", math.nan)), float(r[key])) for r in rows if r["collapsed"]],
+                  float).reshape(-1, 2)
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    if len(np.unique(xy[:, 0])) < 3 or np.std(xy[:, 1]) == 0:
+        return math.nan
+    return float(np.corrcoef(xy.T)[0, 1])
 
 
 def within_packing(dd: np.ndarray) -> tuple[float, float]:

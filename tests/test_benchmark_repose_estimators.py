@@ -97,3 +97,18 @@ def test_within_packing_sd_and_signal_by_hand():
     # packings 10 deg apart, the same +2 deg shift on each: no within-packing scatter left
     pairs = np.array([[20.0, 22.0], [30.0, 32.0], [40.0, 42.0]])
     assert est.within_packing(pairs[:, 1] - pairs[:, 0])[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_fill_correlation_by_hand_and_undefined_on_too_few_packings():
+    r = rows([(20.0, 21.0), (25.0, 26.0), (30.0, 31.0)])
+    for x in r:                       # a looser (taller) packing gives a lower heap, exactly
+        x["packed_height_mm"] = 120.0 - x["angle_hr_deg"]
+    assert est.fill_correlation(r, "angle_hr_deg") == pytest.approx(-1.0)
+    # by hand on three packings: heights 90, 95, 100 against values 1, 3, 2 -> r = 0.5
+    r3 = rows([(1.0, 1.0), (3.0, 3.0), (2.0, 2.0)])
+    for x, h in zip(r3, (90, 90, 95, 95, 100, 100)):
+        x["packed_height_mm"] = float(h)
+    assert est.fill_correlation(r3, "angle_hr_deg") == pytest.approx(0.5)
+    for x in r3:
+        x["packed_height_mm"] = 90.0 + (x["seed"] == 100)
+    assert math.isnan(est.fill_correlation(r3, "angle_hr_deg"))
