@@ -40,12 +40,16 @@ def test_every_shipped_scenario_loads():
         assert scenario.load(name).name == name
 
 
-def test_paper_rigid_300_differs_from_paper_rigid_only_in_the_fill():
-    """The physical test's stem count, poured with full friction; everything else the study's."""
+def test_paper_rigid_300_differs_from_paper_rigid_only_in_the_fill_and_the_domain():
+    """The physical test's stem count, poured with full friction, in quick-rigid's wider domain (a
+    stem thrown out of a collapsing 300-stem column rolled past the study's 150 mm and LIGGGHTS
+    stopped on the lost atoms: seed 2007 at x2 = 0.9, docs/measurements.md); everything else the
+    study's."""
     a, b = scenario.load("paper-rigid"), scenario.load("paper-rigid-300")
     pa, pb = a.params.__dict__, b.params.__dict__
-    assert {k for k in pa if pa[k] != pb[k]} == {"n_stems", "fill_friction_factor"}
+    assert {k for k in pa if pa[k] != pb[k]} == {"n_stems", "fill_friction_factor", "box_half_width_mm"}
     assert (b.params.n_stems, b.params.fill_friction_factor) == (300, 1.0)
+    assert b.params.box_half_width_mm == scenario.load("quick-rigid").params.box_half_width_mm == 250.0
     assert a.factors == b.factors and a.target == b.target
 
 
