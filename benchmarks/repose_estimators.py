@@ -66,7 +66,12 @@ PHASES = ("fill", "settle", "resettle", "lift", "runout")
 
 
 def _phase_cpu(run_dir: Path, cpu: float) -> dict[str, float]:
-    prof = profile((run_dir / "log.engine").read_text(errors="replace"))
+    """The run's engine CPU split over its phases; empty when its log is gone (a packing unpacked
+    from a records-only store keeps its restart and result, not its log)."""
+    log = run_dir / "log.engine"
+    if not log.is_file():
+        return {}
+    prof = profile(log.read_text(errors="replace"))
     tot = prof["total"].get("loop_s", 0.0)
     return {ph: cpu * prof[ph]["loop_s"] / tot for ph in PHASES if ph in prof and tot > 0}
 

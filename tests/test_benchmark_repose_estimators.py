@@ -112,3 +112,9 @@ def test_fill_correlation_by_hand_and_undefined_on_too_few_packings():
     for x in r3:
         x["packed_height_mm"] = 90.0 + (x["seed"] == 100)
     assert math.isnan(est.fill_correlation(r3, "angle_hr_deg"))
+
+
+def test_phase_cpu_of_a_packing_without_its_log_is_empty(tmp_path):
+    """A packing unpacked from a records-only store has its restart and result but no log.engine:
+    its phases are unknown (nan in the row), not a crash of the whole analysis."""
+    assert est._phase_cpu(tmp_path, 250.0) == {}
