@@ -57,6 +57,8 @@ __all__ = ["run_adaptive", "choose_factors", "ROUND_CODED"]
 ROUND_CODED = 4
 #: a deterministic response's next run stays this far (coded) from every point run (same value)
 MIN_DISTANCE = 0.01
+#: a deterministic run counts as in the band within this fraction of it (a run on its edge is not taken for one inside)
+BAND_INSIDE = 0.9
 _KINDS = ("start", "surrogate", "verify_chosen", "refine")
 
 
@@ -244,7 +246,7 @@ def _landed(sur: gp.Surrogate, target: float, tol: float) -> gp.NextPoint | None
 
     The band is shrunk by a tenth so that a run on its edge is not taken for one inside.
     """
-    inside = np.flatnonzero(np.abs(sur.y - target) <= 0.9 * tol)
+    inside = np.flatnonzero(np.abs(sur.y - target) <= BAND_INSIDE * tol)
     if not inside.size:
         return None
     i = inside[np.argmin(np.linalg.norm(sur.z[inside], axis=1))]

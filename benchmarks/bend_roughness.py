@@ -37,10 +37,9 @@ import numpy as np
 from scipy import stats
 
 from barleydem import gp, scenario
+from barleydem.adaptive import BAND_INSIDE, MIN_DISTANCE, ROUND_CODED
 
-#: the adaptive loop's own settings (barleydem/adaptive.py): coded rounding, spacing, and
-#: the deterministic stop (a run within 0.9 of the band)
-ROUND, MIN_DISTANCE, INSIDE = 4, 0.01, 0.9
+#: runs in all per simulated design (the 3-point-start study's cap: start, steps, verification, refinements)
 MAX_RUNS = 14
 
 
@@ -123,30 +122,29 @@ class Emulator:
         self.g, self.rough = g, rough
 
     def __call__(self, z: np.ndarray) -> float:
-        z = np.round(np.asarray(z, float), ROUND)
+        z = np.round(np.asarray(z, float), ROUND_CODED)
         h = int(hashlib.sha256(z.tobytes()).hexdigest()[:8], 16)
         e = np.random.default_rng(h).standard_normal()
         return float(np.exp(self.g.predict(z[None])[0]) * (1.0 + self.rough * e))
 
 
-def first_hit(f, k: int, n0: int, design: int, target: float, tol: float) -> int | None:
+def first_hit(f, k: int, n0: int, design: int, target: float, tol: float, p_stop: float = 0.9) -> int | None:
     """The run (1-based) at which the adaptive loop (start of ``n0`` points from start design
-    ``design``, then surrogate steps) first lands within ``INSIDE * tol``; None within MAX_RUNS."""
-    zs = list(np.round(gp.start_design(k, n0, design), ROUND))
+    ``design``, then surrogate steps with the scenario's ``p_stop``) first lands within
+    ``BAND_INSIDE * tol``; None within MAX_RUNS."""
+    zs = list(np.round(gp.start_design(k, n0, design), ROUND_CODED))
     ys = [f(z) for z in zs]
-    step = 0
-    while len(ys) < MAX_RUNS:
-        for i, v in enumerate(ys):
-            if abs(v - target) <= INSIDE * tol:
-                return i + 1
-        step += 1
+    for step in range(1, MAX_RUNS + 1):
+        hit = next((i + 1 for i, v in enumerate(ys) if abs(v - target) <= BAND_INSIDE * tol), None)
+        if hit is not None or len(ys) >= MAX_RUNS:
+            return hit
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sur = gp.fit_surrogate(np.array(zs), np.array(ys), None, 0.0, seed=design)
-            nxt = gp.next_point(sur, target, tol, 0.9, seed=design + step, min_distance=MIN_DISTANCE)
-        zs.append(np.round(nxt.z, ROUND))
+            nxt = gp.next_point(sur, target, tol, p_stop, seed=design + step, min_distance=MIN_DISTANCE)
+        zs.append(np.round(nxt.z, ROUND_CODED))
         ys.append(f(zs[-1]))
-    return next((i + 1 for i, v in enumerate(ys) if abs(v - target) <= INSIDE * tol), None)
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         lo, hi = (int(v) for v in a.designs.split("-"))
         f = Emulator(g, rough)
         for n0 in (int(v) for v in a.simulate.split(",")):
-            hits = [first_hit(f, sc.box.k, n0, d, target, tol) for d in range(lo, hi + 1)]
+            hits = [first_hit(f, sc.box.k, n0, d, target, tol, sc.calibration.adaptive_p_stop)
+                    for d in range(lo, hi + 1)]
             arr = np.array([h or 99 for h in hits])
             print(f"  adaptive on the emulator, start of {n0}: first hit per design {arr.tolist()}; median "
                   f"{np.median(arr):g}, within 6 runs {np.mean(arr <= 6):.0%}, within 7 {np.mean(arr <= 7):.0%}",

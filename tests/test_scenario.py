@@ -42,9 +42,8 @@ def test_every_shipped_scenario_loads():
 
 def test_paper_rigid_300_differs_from_paper_rigid_only_in_the_fill_and_the_domain():
     """The physical test's stem count, poured with full friction, in quick-rigid's wider domain (a
-    stem thrown out of a collapsing 300-stem column rolled past the study's 150 mm and LIGGGHTS
-    stopped on the lost atoms: seed 2007 at x2 = 0.9, docs/measurements.md); everything else the
-    study's."""
+    stem thrown out of a collapsing 300-stem column can roll past the study's 150 mm, and LIGGGHTS
+    stops on the lost atoms: docs/measurements.md); everything else the study's."""
     a, b = scenario.load("paper-rigid"), scenario.load("paper-rigid-300")
     pa, pb = a.params.__dict__, b.params.__dict__
     assert {k for k in pa if pa[k] != pb[k]} == {"n_stems", "fill_friction_factor", "box_half_width_mm"}
