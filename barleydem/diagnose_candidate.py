@@ -81,6 +81,7 @@ class CandidateMixin:
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(za[both]),
                         "held_out_rows_compared": len(both), "gap_before_chi2": t["chi2"],
                         "gap_before_p": t["p"], "held_out_gap": bool(t["p"] <= gap.HELD_GAP_P)})
+            out.update(gap.remaining_gap(za[both], [self.rows[i].label for i in both]))
             if not out["held_out_gap"]:
                 out["shrinkage_note"] = (
                     f"no held-out gap to shrink: the baseline already predicts the {t['n']} held-out "

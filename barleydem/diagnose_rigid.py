@@ -420,6 +420,7 @@ class RigidDiagnosis(RigidRecordMixin):
                         "rms_z_before": gap.rms(z0[both]), "rms_z_after": gap.rms(z[both]),
                         "held_out_rows_compared": len(both), "gap_before_chi2": t["chi2"], "gap_before_p": t["p"],
                         "held_out_gap": bool(t["p"] <= gap.HELD_GAP_P)})
+            out.update(gap.remaining_gap(z[both], [self.rows[i].label for i in both]))
             if not out["held_out_gap"]:
                 out["shrinkage_note"] = (f"no held-out gap to shrink: the baseline already predicts the {t['n']} "
                                          f"held-out observations within their uncertainty (p = {t['p']:.2f})")

@@ -33,7 +33,9 @@ How far it shrinks
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import optimize, stats
@@ -155,6 +157,34 @@ def held_gap_test(z: np.ndarray) -> dict[str, float]:
         return {"chi2": math.nan, "n": 0, "p": math.nan}
     c = float(np.sum(z * z))
     return {"chi2": c, "n": int(len(z)), "p": float(stats.chi2.sf(c, len(z)))}
+
+
+def remaining_gap(z_after: np.ndarray, labels: Sequence[str], z_row: float = 2.0) -> dict[str, Any]:
+    """What is left of the held-out gap once the chosen effect is in: is it still beyond noise?
+
+    The same chi-square as :func:`held_gap_test`, on the candidate's held-out z: ``p`` above
+    :data:`HELD_GAP_P` means that what remains is what a model without discrepancy would show
+    at these uncertainties (with 5 rows and a gap before of 2, a model without discrepancy
+    leaves a gap of 0.6 or more, a shrinkage under 70 %, one time in four).  ``rows`` are the
+    held-out observations still beyond ``z_row`` sds.
+    """
+    z = np.asarray(z_after, float)
+    t = held_gap_test(z)
+    rows = [lab for lab, v in zip(labels, z) if np.isfinite(v) and abs(v) > z_row]
+    return {"gap_after_chi2": t["chi2"], "gap_after_p": t["p"],
+            "remaining_within_noise": bool(np.isfinite(t["p"]) and t["p"] > HELD_GAP_P),
+            "remaining_rows": rows}
+
+
+def remaining_words(c: Mapping[str, Any]) -> str:
+    """The verdict's words on what remains of the held-out gap (empty when not measured)."""
+    p = c.get("gap_after_p")
+    if p is None or not np.isfinite(p) or c.get("held_out_gap") is False:
+        return ""
+    rows = c.get("remaining_rows") or []
+    at = f", left at {', '.join(rows)}" if rows else ""
+    how = "within noise" if p > HELD_GAP_P else "beyond noise"
+    return f" (what remains is {how}: chi2 {c['gap_after_chi2']:.1f} on {c['held_out_rows_compared']}, p = {p:.2g}{at})"
 
 
 def shrinkage(before: float, after: float) -> float:

@@ -116,6 +116,8 @@ class RecordMixin:
             "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
             "shrinkage_interval_note": winner.get("shrinkage_interval_note") if winner else None,
             "held_out_gap": winner.get("held_out_gap") if winner else None,
+            "gap_after_p": winner.get("gap_after_p") if winner else None,
+            "remaining_within_noise": winner.get("remaining_within_noise") if winner else None,
             "shrinkage_note": winner.get("shrinkage_note") if winner else None,
             "verdict": self.verdict(cause, ranked, where),
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
@@ -148,7 +150,8 @@ class RecordMixin:
     def verdict(self, cause, ranked, where) -> str:
         if cause:
             c = next(c for c in ranked if c["effect"] == cause)
-            s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
+            s = ("" if c["shrinkage"] is None else
+                 f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %{gap.remaining_words(c)}")
             if c.get("held_out_gap") is False:
                 s = (f"; no held-out gap to shrink (the baseline predicts the held-out conditions within noise, "
                      f"p = {c['gap_before_p']:.2f}): the held-out data do not test it")

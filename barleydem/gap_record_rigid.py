@@ -86,6 +86,8 @@ class RigidRecordMixin:
             "shrinkage": winner["shrinkage"] if winner else None,
             "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
             "held_out_gap": winner.get("held_out_gap") if winner else None,
+            "gap_after_p": winner.get("gap_after_p") if winner else None,
+            "remaining_within_noise": winner.get("remaining_within_noise") if winner else None,
             "shrinkage_note": winner.get("shrinkage_note") if winner else None,
             "verdict": verdict,
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
@@ -99,7 +101,8 @@ class RigidRecordMixin:
     def verdict(self, cause, ranked, where) -> str:
         if cause:
             c = next(c for c in ranked if c["effect"] == cause)
-            s = "" if c["shrinkage"] is None else f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %"
+            s = ("" if c["shrinkage"] is None else
+                 f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %{gap.remaining_words(c)}")
             if c.get("held_out_gap") is False:
                 s = "; no held-out gap to shrink (the baseline predicts the held-out conditions within noise)"
             amb = (f"; the calibration data barely tell it from {', '.join(c['ambiguous_with'])}"

@@ -161,17 +161,20 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
     L += ["", f"Flagged (implausibility > {rec['thresholds']['implausibility']}): "
           f"{', '.join(rec['where']) or 'none'}; segments: {', '.join(rec['where_segments']) or 'none'}.", "",
           "## Which", "", "![candidates](report/candidates.png)", "",
-          "| rank | effect | identifiable (r) | fitted value | delta BIC | LR p | gap before | gap after | shrinkage [90 %] |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "| rank | effect | identifiable (r) | fitted value | delta BIC | LR p | gap before | gap after | p after | shrinkage [90 %] |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for c in rec["candidates"]:
         iv = c.get("shrinkage_interval")
         ivs = f" [{_fmt(iv[0], '.2f')}, {_fmt(iv[1], '.2f')}]" if iv else (" (no interval)" if c.get("shrinkage_interval_note") else "")
         L.append(f"| {c['rank']} | {c['effect']} | {'yes' if c['identifiable'] else 'no'} ({_fmt(c['r'], '.3f')}) "
                  f"| {_fmt(c['fitted_value'])} | {_fmt(c['delta_bic'], '.1f')} | {_fmt(c['lr_p'], '.2g')} "
-                 f"| {_fmt(c['gap_before'], '.2f')} | {_fmt(c['gap_after'], '.2f')} | {_fmt(c['shrinkage'], '.2f')}{ivs} |")
+                 f"| {_fmt(c['gap_before'], '.2f')} | {_fmt(c['gap_after'], '.2f')} | {_fmt(c.get('gap_after_p'), '.2g')} "
+                 f"| {_fmt(c['shrinkage'], '.2f')}{ivs} |")
     L.append("")
     L.append("gap = sqrt(max(mean z^2 - 1, 0)) over the held-out observations, the discrepancy beyond noise "
-             "(a model without discrepancy has mean z^2 = 1); the raw RMS z is in gap.json (rms_z_before/after).")
+             "(a model without discrepancy has mean z^2 = 1); the raw RMS z is in gap.json (rms_z_before/after). "
+             "p after: the chance that a model without discrepancy leaves a held-out chi-square this large "
+             "(above 0.05, what remains is within noise, and a shrinkage short of 1 is noise too).")
     for c in rec["candidates"]:
         if c.get("note"):
             L.append(f"- {c['effect']}: {c['note']}")

@@ -80,6 +80,12 @@ def test_withheld_bow_is_named_recovered_and_shrinks_the_held_out_gap(sc, tmp_pa
     assert g["fitted_value"] == pytest.approx(-2.5, rel=0.25)
     assert g["held_out_gap"] is True and g["shrinkage_note"] is None
     assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] < g["shrinkage"] <= g["shrinkage_interval"][1] + 1e-9
+    # what remains after the bow: the chi-square of the candidate's own held-out z, said in the verdict
+    won = next(c for c in g["candidates"] if c["effect"] == "initial_bow")
+    za = [z for z, o in zip(won["z"], g["observables"]) if not o["calibration"]]
+    assert won["gap_after_chi2"] == pytest.approx(sum(z * z for z in za))
+    assert g["gap_after_p"] == won["gap_after_p"] and g["remaining_within_noise"] == (won["gap_after_p"] > 0.05)
+    assert "what remains is" in g["verdict"] and f"on {len(za)}, p = " in g["verdict"]
     assert any(w.startswith("peak_load_N@") or w.startswith("disp_at_peak_mm@") for w in g["where"])
     solid = next(c for c in g["candidates"] if c["effect"] == "solid_core")
     assert not solid["identifiable"] and solid["r"] < 1e-6 and "not identifiable" in solid["note"]

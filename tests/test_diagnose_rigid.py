@@ -89,6 +89,9 @@ def test_withheld_cohesion_is_named_recovered_and_shrinks_the_held_out_gap(sc, t
     c = {x["effect"]: x for x in g["candidates"]}
     assert c["cohesion"]["held_out_gap"] and g["shrinkage"] >= 0.7
     assert g["shrinkage_interval"][0] <= g["shrinkage"] <= g["shrinkage_interval"][1] + 1e-12
+    za = [z for z, o in zip(c["cohesion"]["z"], g["observables"]) if not o["calibration"] and math.isfinite(z)]
+    assert c["cohesion"]["gap_after_chi2"] == pytest.approx(sum(z * z for z in za))
+    assert g["gap_after_p"] == c["cohesion"]["gap_after_p"] and "what remains is" in g["verdict"]
     # the stand-in's length spread does nothing: its fingerprint is noise, and the report says so
     assert not c["length_spread"]["fingerprint_resolved"] and not c["length_spread"]["identifiable"]
     assert "not resolved by 6 seeds" in c["length_spread"]["note"]

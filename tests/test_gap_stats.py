@@ -133,6 +133,36 @@ def test_held_gap_test_known_values_and_its_false_alarm_rate():
     assert hits > 0.99
 
 
+def test_remaining_gap_says_whether_what_is_left_is_noise():
+    labels = [f"o{i}@c" for i in range(5)]
+    # one row at 3.13: chi2 9.80 on 5, p = 0.081 (tables: chi2(5) upper 10 % point 9.24, 5 % point 11.07)
+    r = gap.remaining_gap(np.array([0.0, 0.0, 0.0, 0.0, 3.13]), labels)
+    assert r["gap_after_chi2"] == pytest.approx(9.7969) and r["gap_after_p"] == pytest.approx(0.0814, abs=5e-4)
+    assert r["remaining_within_noise"] and r["remaining_rows"] == ["o4@c"]
+    # every row 3 sds off: chi2 45, far beyond noise, every row left
+    r = gap.remaining_gap(np.full(5, -3.0), labels)
+    assert not r["remaining_within_noise"] and r["gap_after_p"] < 1e-7 and r["remaining_rows"] == labels
+    # a failed run (nan) is left out of both the test and the rows
+    r = gap.remaining_gap(np.array([np.nan, 2.5, 0.0, 0.0, 0.0]), labels)
+    assert r["remaining_rows"] == ["o1@c"] and r["gap_after_chi2"] == pytest.approx(6.25)
+    words = gap.remaining_words({**gap.remaining_gap(np.array([0.0, 0.0, 0.0, 0.0, 3.13]), labels),
+                                 "held_out_rows_compared": 5, "held_out_gap": True})
+    assert "within noise" in words and "chi2 9.8 on 5" in words and "p = 0.081" in words and "o4@c" in words
+    assert "beyond noise" in gap.remaining_words({**gap.remaining_gap(np.full(5, 3.0), labels),
+                                                  "held_out_rows_compared": 5, "held_out_gap": True})
+    # no held-out gap before: nothing to say about what remains
+    assert gap.remaining_words({**gap.remaining_gap(np.zeros(5), labels), "held_out_rows_compared": 5,
+                                "held_out_gap": False}) == ""
+    assert gap.remaining_words({}) == ""
+
+
+def test_a_model_without_discrepancy_falls_short_of_a_70_percent_shrinkage_one_time_in_four():
+    # the twin bar's own noise: before-gap 2 on 5 held-out rows, a candidate with no discrepancy left
+    rng = np.random.default_rng(11)
+    short = np.mean([gap.shrinkage(2.0, gap.gap(rng.standard_normal(5))) < 0.7 for _ in range(20000)])
+    assert short == pytest.approx(0.236, abs=0.01)  # P(chi2(5) > 5 (1 + 0.6^2)) = 0.236
+
+
 def test_bootstrap_interval_brackets_the_true_shrinkage():
     rng = np.random.default_rng(5)
     sur = _linear_world(rng, n=14)
