@@ -93,6 +93,11 @@ MAX_CORRECTIONS = 4
 RELINEARISE = True
 #: the magnitude step of those slopes, in units of the effect's widest probe offset
 RELIN_M_STEP = 0.5
+#: the trust region doubles (up to one Jacobian step) after a step that improved on the best
+#: verified run and reached the region's edge; without it the region only shrinks, and the bow
+#: twin on fresh noise (seed 2) crawled toward its optimum at a tenth of a step and ran out of
+#: corrections at chi2 73 on the calibration rows, where the truth's runs give 7
+TR_EXPAND = True
 #: the deterministic model's resolution: runs per condition at the anchor, each parameter moved by
 #: +-RESOLUTION_STEP (log) in a full two-level pattern; an observable's jump beyond the Jacobian's
 #: prediction there is how far the model itself resolves it (discrete bond breaks make the peak's
@@ -357,6 +362,16 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
                     if free_m:
                         length = max(length, abs(last_m - mb) / ms)
                     radius = 0.5 * min(radius, length)
+                elif TR_EXPAND and len(tried) > 1:
+                    # the last step improved on the best run before it and went as far as the trust
+                    # region let it: the region doubles (up to one Jacobian step), as a trust region
+                    # does after a step that the slopes predicted well enough to gain
+                    k0 = best_verified([t[2] for t in tried[:-1]], y, s)
+                    length = float(np.max(np.abs(np.asarray(ub) - np.asarray(tried[k0][0])))) / STEP
+                    if free_m:
+                        length = max(length, abs(mb - tried[k0][1]) / ms)
+                    if length >= 0.99 * radius:
+                        radius = min(1.0, 2.0 * radius)
                 if k not in relinearised:
                     sc = self._relinearised(sc, effect, ub, mb, rb, label)
                     relinearised.add(k)
