@@ -139,6 +139,22 @@ SLOPE_SE_MAX = 0.25
 DEFAULT_CALIBRATED = {"bend": ("normal_stiffness_N_m3", "normal_strength_Pa")}
 
 
+def next_trust_radius(radius: float, length: float, improved: bool, expand: bool = True) -> float:
+    """The verification's next trust radius (in Jacobian steps) after a step of ``length``.
+
+    A step that did not improve on the best verified run halves the radius, from the step's own
+    length where it was shorter (a radius halved from one the step did not fill would return the
+    same point).  A step that improved and reached the edge (``length >= 0.99 radius``) doubles
+    it, up to one step, when ``expand`` (:data:`TR_EXPAND`); a step that improved inside the
+    region leaves it as it was.
+    """
+    if not improved:
+        return 0.5 * min(radius, length)
+    if expand and length >= 0.99 * radius:
+        return min(1.0, 2.0 * radius)
+    return radius
+
+
 class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
@@ -354,24 +370,13 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
                 ub, mb, rb, _ = tried[k]
                 free_m = effect is not None and effect.kind != "binary"
                 ms = self._m_scale(effect)
-                if k != len(tried) - 1:
-                    # the last step did not improve: the next one is at most half as long (a radius
-                    # halved from one that the step did not fill would return the same point)
-                    last_u, last_m = np.asarray(tried[-1][0]), tried[-1][1]
-                    length = float(np.max(np.abs(last_u - ub))) / STEP
-                    if free_m:
-                        length = max(length, abs(last_m - mb) / ms)
-                    radius = 0.5 * min(radius, length)
-                elif TR_EXPAND and len(tried) > 1:
-                    # the last step improved on the best run before it and went as far as the trust
-                    # region let it: the region doubles (up to one Jacobian step), as a trust region
-                    # does after a step that the slopes predicted well enough to gain
-                    k0 = best_verified([t[2] for t in tried[:-1]], y, s)
-                    length = float(np.max(np.abs(np.asarray(ub) - np.asarray(tried[k0][0])))) / STEP
-                    if free_m:
-                        length = max(length, abs(mb - tried[k0][1]) / ms)
-                    if length >= 0.99 * radius:
-                        radius = min(1.0, 2.0 * radius)
+                # the last step's length, from the best run before it (if it improved) or to the best
+                improved = k == len(tried) - 1
+                k0 = best_verified([t[2] for t in tried[:-1]], y, s) if improved else len(tried) - 1
+                length = float(np.max(np.abs(np.asarray(tried[k0][0]) - np.asarray(ub)))) / STEP
+                if free_m:
+                    length = max(length, abs(tried[k0][1] - mb) / ms)
+                radius = next_trust_radius(radius, length, improved, TR_EXPAND)
                 if k not in relinearised:
                     sc = self._relinearised(sc, effect, ub, mb, rb, label)
                     relinearised.add(k)

@@ -166,3 +166,27 @@ def test_slopes_measured_anew_rescue_corrections_whose_secant_slopes_are_wrong(s
     pts = [tuple(np.round(h["u"], 12)) + (round(h["m"], 12),) for h in hist]
     assert len(set(pts)) == len(pts), hist
     assert c["fitted_value"] == pytest.approx(-2.5, rel=0.08)
+
+
+def test_trust_radius_halves_after_a_miss_and_doubles_after_a_gain_at_its_edge():
+    r = diagnose.next_trust_radius
+    assert r(1.0, 0.4, improved=False) == pytest.approx(0.2)  # halved from the shorter step
+    assert r(0.3, 0.8, improved=False) == pytest.approx(0.15)  # halved from the radius
+    assert r(0.2, 0.2, improved=True) == pytest.approx(0.4)  # a gain at the edge: doubled
+    assert r(0.6, 0.6, improved=True) == pytest.approx(1.0)  # never beyond one Jacobian step
+    assert r(0.2, 0.1, improved=True) == pytest.approx(0.2)  # a gain inside: unchanged
+    assert r(0.2, 0.2, improved=True, expand=False) == pytest.approx(0.2)  # the old rule: never grows
+
+
+def test_the_trust_region_grows_again_after_a_gain_at_its_edge(sc, tmp_path, monkeypatch):
+    # the sabotaged secant: the first correction overshoots (172 sigma), the radius halves to 0.5,
+    # the next step gains at that edge; with TR_EXPAND the region is one step again, without it
+    # it stays at half for every later correction (the bow twin on fresh noise crawled so)
+    sabotage_secant(monkeypatch)
+    radii = {}
+    for expand in (False, True):
+        monkeypatch.setattr(diagnose, "TR_EXPAND", expand)
+        c = bow_twin(sc, tmp_path / str(expand), monkeypatch)
+        radii[expand] = [h["trust_radius"] for h in c["verification"] if "trust_radius" in h]
+        assert c["fitted_value"] == pytest.approx(-2.5, rel=0.08)
+    assert radii[False] == [0.5, 0.5, 0.5] and radii[True] == [0.5, 1.0, 1.0], radii
