@@ -365,7 +365,8 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
             if SECANT and RELINEARISE and corrections > 1:
                 # the secant step missed as well: slopes measured at the best verified run so far,
                 # and a step from it bounded by a trust region that halves after a step that did
-                # not improve on that run
+                # not improve on that run and doubles after one that improved at its edge
+                # (next_trust_radius)
                 k = best_verified([t[2] for t in tried], y, s)
                 ub, mb, rb, _ = tried[k]
                 free_m = effect is not None and effect.kind != "binary"
