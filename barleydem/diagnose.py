@@ -94,9 +94,9 @@ RELINEARISE = True
 #: the magnitude step of those slopes, in units of the effect's widest probe offset
 RELIN_M_STEP = 0.5
 #: the trust region doubles (up to one Jacobian step) after a step that improved on the best
-#: verified run and reached the region's edge; without it the region only shrinks, and the bow
-#: twin on fresh noise (seed 2) crawled toward its optimum at a tenth of a step and ran out of
-#: corrections at chi2 73 on the calibration rows, where the truth's runs give 7
+#: verified run and reached the region's edge; without it the region only shrinks, and a
+#: verification that overshot once crawls toward its optimum at a fraction of a step until its
+#: corrections run out (the bow twin on fresh noise: docs/measurements.md)
 TR_EXPAND = True
 #: the deterministic model's resolution: runs per condition at the anchor, each parameter moved by
 #: +-RESOLUTION_STEP (log) in a full two-level pattern; an observable's jump beyond the Jacobian's

@@ -165,8 +165,8 @@ def remaining_gap(z_after: np.ndarray, labels: Sequence[str], z_row: float = 2.0
     The same chi-square as :func:`held_gap_test`, on the candidate's held-out z: ``p`` above
     :data:`HELD_GAP_P` means that what remains is what a model without discrepancy would show
     at these uncertainties (with 5 rows and a gap before of 2, a model without discrepancy
-    leaves a gap of 0.6 or more, a shrinkage under 70 %, one time in four).  ``rows`` are the
-    held-out observations still beyond ``z_row`` sds.
+    leaves a gap of 0.6 or more, a shrinkage under 70 %, one time in four).  ``remaining_rows``
+    are the held-out observations still beyond ``z_row`` sds.
     """
     z = np.asarray(z_after, float)
     t = held_gap_test(z)

@@ -9,6 +9,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from .gap import HELD_GAP_P
 from .runner import write_json_atomic
 
 
@@ -174,7 +175,7 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
     L.append("gap = sqrt(max(mean z^2 - 1, 0)) over the held-out observations, the discrepancy beyond noise "
              "(a model without discrepancy has mean z^2 = 1); the raw RMS z is in gap.json (rms_z_before/after). "
              "p after: the chance that a model without discrepancy leaves a held-out chi-square this large "
-             "(above 0.05, what remains is within noise, and a shrinkage short of 1 is noise too).")
+             f"(above {HELD_GAP_P:g}, what remains is within noise, and a shrinkage short of 1 is noise too).")
     for c in rec["candidates"]:
         if c.get("note"):
             L.append(f"- {c['effect']}: {c['note']}")
