@@ -19,6 +19,7 @@ def test_cone_angle_within_one_degree(angle, seed, centre, tmp_path):
     res = repose.analyse(heap, tube_radius=0.025, image_path=tmp_path / "side.png")
     assert abs(res["angle_deg"] - angle) < 1.0, res["angle_deg"]
     assert abs(res["angle_image_deg"] - angle) < 1.0, res["angle_image_deg"]
+    assert abs(res["angle_photo_deg"] - angle) < 1.5, res["angle_photo_deg"]
     # a perfect cone looks the same from every side
     assert res["angle_spread_deg"] < 1.0 and res["angle_image_spread_deg"] < 1.0
     assert res["angle_image_flanks_valid"] == 24
@@ -79,6 +80,17 @@ def test_lopsided_heap_spread_is_reported():
     lopsided = heap[~((heap["x"] > 0) & (heap["z"] > 0.02 - 0.3 * heap["x"]))]
     res = repose.analyse(lopsided)
     assert res["angle_spread_deg"] > 3.0 and res["angle_image_spread_deg"] > 3.0
+
+
+def test_photo_angle_is_the_right_hand_contour_of_one_side_view():
+    """The study's single photo: view 0's +x flank, so a mirrored heap shows its other flank."""
+    heap = cone_heap(30.0, seed=2)
+    lopsided = heap[~((heap["x"] > 0) & (heap["z"] > 0.02 - 0.3 * heap["x"]))]
+    res = repose.analyse(lopsided)
+    mirrored = repose.analyse(lopsided.assign(x=-lopsided["x"]))
+    assert res["angle_photo_deg"] == res["angle_image_flanks"][1]
+    assert mirrored["angle_photo_deg"] == pytest.approx(res["angle_image_flanks"][0], abs=0.5)
+    assert abs(res["angle_photo_deg"] - mirrored["angle_photo_deg"]) > 3.0
 
 
 def _column(height=0.06, n=4000, radius=0.024, seed=0):

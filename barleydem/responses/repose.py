@@ -27,6 +27,12 @@ Several estimators, all reported, because they answer different questions:
     median at each distance before a Theil-Sen line is fitted in the window (see
     :func:`profile_angles`, which also gives trimmed-mean, mean and per-flank variants).
 
+``angle_photo_deg`` (the study's measurement)
+    One side view (view 0 of the silhouettes, the heap seen along ``y``), its right-hand (``+x``)
+    contour, one line fitted between ``lo`` and ``hi`` of the silhouette height: what the physical
+    test and the study's simulation measured on a single photo.  One flank of one view, so it
+    scatters more than the 24-flank estimators that average it.
+
 ``angle_hr_deg`` = atan(h99.5 / r95) about the heap's centre of mass is a crude index
 kept for comparison with the prototypes.
 
@@ -352,7 +358,13 @@ def _write_image(img: np.ndarray, lines: dict, path: Path | str) -> None:
 
 
 def height_over_radius(x, y, z, rad) -> dict:
-    """``angle_hr_deg`` = atan(h99.5 / r95) about the centre of mass, with r95 and the offset."""
+    """``angle_photo_deg`` (the study's measurement)
+    One side view (view 0 of the silhouettes, the heap seen along ``y``), its right-hand (``+x``)
+    contour, one line fitted between ``lo`` and ``hi`` of the silhouette height: what the physical
+    test and the study's simulation measured on a single photo.  One flank of one view, so it
+    scatters more than the 24-flank estimators that average it.
+
+``angle_hr_deg`` = atan(h99.5 / r95) about the centre of mass, with r95 and the offset."""
     cxm, cym = x.mean(), y.mean()
     h995 = float(np.quantile(z + rad, 0.995))
     r95 = float(np.quantile(np.hypot(x - cxm, y - cym), 0.95))
@@ -413,6 +425,9 @@ def analyse(atoms: pd.DataFrame, tube_radius: float | None = None, packed_height
     views = side_views(x, y, z, rad, n_views)
     out.update(image_angle(x, y, z, rad, lo=lo, hi=hi, image_path=image_path, views=views))
     f = np.array(out["angle_image_flanks"], float)
+    # the study's own measurement: one side photo (view 0, looking along y), its right-hand contour
+    # (the +x flank), one line
+    out["angle_photo_deg"] = float(f[1])
     out["angle_image_median_deg"] = float(np.median(f[np.isfinite(f)])) if np.isfinite(f).any() else math.nan
     centre = (1e-3 * out["apex_x_mm"], 1e-3 * out["apex_y_mm"])
     if not all(map(math.isfinite, centre)):

@@ -58,6 +58,12 @@ class ReposeParams:
     friction_sw: float = spec(0.0, 2.0, default=0.6, doc="x5 static friction stem-steel")
     rolling_sw: float = spec(0.0, 1.0, default=0.2, doc="x6 rolling friction stem-steel")
     rolling_model: str = spec(default="epsd2", choices=("epsd2", "cdt"), doc="LIGGGHTS rolling friction model")
+    rolling_arm: str = spec(default="contact_radius", choices=("contact_radius", "centre_of_mass"),
+                            doc="lever arm of the rolling torque mu_r F_n arm: contact_radius = LIGGGHTS' own "
+                                "(the contact's effective sphere radius); centre_of_mass = the study's code (the "
+                                "distance from the contact point to the stem's centre of mass), given to LIGGGHTS "
+                                "as per-type-pair coefficients, one atom type per stem template, scaled by the "
+                                "template's mean contact arm (rolling_scales)")
     cohesion_ss_J_m3: float = spec(0.0, 1.0e7, default=0.0, unit="J/m3",
                                    doc="SJKR cohesion energy density stem-stem; 0 = off")
     dt_rayleigh_fraction: float = spec(0.01, 0.5, default=0.25, doc="time step as a fraction of the Rayleigh time")
@@ -180,6 +186,106 @@ def packing_params(p: ReposeParams) -> ReposeParams:
                                **{k: _DEFAULTS[k] for k in POINT_ONLY})
 
 
+#: atom type of the steel (plate and tube); the stems are type 1, and with per-template stem types
+#: (``rolling_arm = "centre_of_mass"``) types 1, 3, 4, ... in template order
+STEEL_TYPE = 2
+
+
+def stem_templates(p: ReposeParams) -> list[tuple[str, float]]:
+    """(template id, length in mm) of every multisphere stem template, in template order."""
+    subs = p.sub_lengths_mm()
+    m = len(subs[0])
+    return [(f"{i}" if m == 1 else f"{i}_{jl + 1}", float(length))
+            for i, lengths in enumerate(subs, 1) for jl, length in enumerate(lengths)]
+
+
+def stem_atom_types(p: ReposeParams) -> list[int]:
+    """The atom type of each stem template's spheres (see :data:`STEEL_TYPE`)."""
+    n = len(stem_templates(p))
+    if p.rolling_arm == "contact_radius":
+        return [1] * n
+    return [1] + list(range(STEEL_TYPE + 1, STEEL_TYPE + n))
+
+
+def n_atom_types(p: ReposeParams) -> int:
+    return max(*stem_atom_types(p), STEEL_TYPE)
+
+
+def contact_arm(centres: np.ndarray, radius: float) -> float:
+    """Mean lever arm of a side contact about a stem's centre of mass.
+
+    A contact on the side of sphere ``i`` lies ``radius`` from its centre, across the stem's
+    axis, so its distance from the centre of mass ``c`` is ``sqrt(|c_i - c|^2 + radius^2)``.
+    Averaged over the spheres: the arm of the total rolling torque when every sphere carries an
+    equal share of the normal load (a stem lying on the plate; the mean over random contacts).
+    """
+    c = np.asarray(centres, float)
+    d2 = ((c - c.mean(axis=0)) ** 2).sum(axis=1)
+    return float(np.sqrt(d2 + radius ** 2).mean())
+
+
+def rolling_scales(p: ReposeParams) -> dict[tuple[int, int], float]:
+    """Per atom-type pair ``(a, b)``, ``a <= b``: the factor on the rolling friction coefficient.
+
+    LIGGGHTS' rolling models (``epsd2``, ``cdt``) limit the rolling torque at
+    ``mu_r F_n R_eff``, with ``R_eff`` the contact's effective radius (``r/2`` between two
+    stem spheres, ``r`` at a wall).  The study's code uses the distance from the contact point to
+    the particle's centre of mass instead.  With ``rolling_arm = "centre_of_mass"`` each stem
+    template has its own atom type and the coefficient of a pair is scaled by
+    ``arm / R_eff``: the template's mean contact arm (:func:`contact_arm`) at a wall, and
+    the mean of the two templates' arms between stems (LIGGGHTS applies one torque, equal and
+    opposite, to both spheres of a contact, where the study's code gives each body its own arm).
+    The spring stiffness of ``epsd2`` (``k_t R_eff^2``) is not scaled, so the time step stays
+    stable; only the limit torque grows.
+    """
+    types = stem_atom_types(p)
+    nt = n_atom_types(p)
+    pairs = [(a, b) for a in range(1, nt + 1) for b in range(a, nt + 1)]
+    if p.rolling_arm == "contact_radius":
+        return {ab: 1.0 for ab in pairs}
+    mm = 1e-3
+    d, r = p.sphere_diameter_mm * mm, 0.5 * p.sphere_diameter_mm * mm
+    arms = {t: contact_arm(geometry.stem_centres(length * mm, d, p.sphere_spacing_mm * mm,
+                                                 p.curvature_radius_mm * mm), r)
+            for t, (_, length) in zip(types, stem_templates(p))}
+    out = {}
+    for a, b in pairs:
+        if a == b == STEEL_TYPE:
+            out[(a, b)] = 1.0
+        elif STEEL_TYPE in (a, b):
+            out[(a, b)] = arms[b if a == STEEL_TYPE else a] / r
+        else:
+            out[(a, b)] = 0.5 * (arms[a] + arms[b]) / (0.5 * r)
+    return out
+
+
+def _type_matrices(p: ReposeParams, friction: tuple[str, str]) -> dict[str, Any]:
+    """Template values for the per-type properties: the count of atom types and, per property, the
+    engine variable of each type (``peratomtype``) or type pair (``peratomtypepair``, row major).
+    ``friction`` names the stem-stem and stem-steel friction variables (the packing's are scaled)."""
+    nt = n_atom_types(p)
+
+    def pair(a: int, b: int, ss: str, sw: str) -> str:
+        return sw if STEEL_TYPE in (a, b) else ss
+
+    grid = [(a, b) for a in range(1, nt + 1) for b in range(1, nt + 1)]
+    return {
+        "ntypes": nt,
+        "youngs": ["p_youngs_steel" if t == STEEL_TYPE else "p_youngs_stem" for t in range(1, nt + 1)],
+        "poisson": ["p_poisson_steel" if t == STEEL_TYPE else "p_poisson_stem" for t in range(1, nt + 1)],
+        "m_restitution": [pair(a, b, "p_restitution_ss", "p_restitution_sw") for a, b in grid],
+        "m_friction": [pair(a, b, *friction) for a, b in grid],
+        "m_rolling": [f"p_roll_{min(a, b)}_{max(a, b)}" for a, b in grid],
+        "m_cohesion": [pair(a, b, "p_cohesion_ss", "p_cohesion_sw") for a, b in grid],
+    }
+
+
+def _rolling_values(p: ReposeParams, factor: float = 1.0) -> dict[str, float]:
+    """``roll_a_b``: the rolling friction coefficient of each type pair (x ``factor``)."""
+    return {f"roll_{a}_{b}": factor * (p.rolling_sw if STEEL_TYPE in (a, b) else p.rolling_ss) * k
+            for (a, b), k in rolling_scales(p).items()}
+
+
 def _common(p: ReposeParams) -> dict[str, float | int]:
     mm = 1e-3
     r = 0.5 * p.sphere_diameter_mm * mm
@@ -189,7 +295,7 @@ def _common(p: ReposeParams) -> dict[str, float | int]:
         "youngs_stem": 2.0 * p.shear_modulus_Pa * (1.0 + p.poisson_stem),
         "youngs_steel": p.youngs_steel_Pa, "poisson_stem": p.poisson_stem, "poisson_steel": p.poisson_steel,
         **{c: getattr(p, c) for c in CONTACT},
-        "cohesion_ss": p.cohesion_ss_J_m3, "dt": dt,
+        "cohesion_ss": p.cohesion_ss_J_m3, "cohesion_sw": 0.0, "dt": dt,
         # half-radius skin: fewer neighbour pairs, rebuilt when a sphere moved skin/2 (checked every step)
         "skin": 0.5 * r, "binsize": 3.0 * p.sphere_diameter_mm * mm,
         "check_steps": check_steps, "thermo_every": 10 * check_steps, "static_speed": p.static_speed_m_s,
@@ -233,6 +339,7 @@ class ReposePackingTest(VirtualTest):
             "settle_chunks": max(1, math.ceil(p.settle_max_s / p.check_every_s)),
             "rest_speed": p.rest_speed_m_s, "settle_fraction": p.settle_fraction,
             "fill_friction_factor": p.fill_friction_factor,
+            **_rolling_values(p, p.fill_friction_factor),
         })
         return d
 
@@ -252,6 +359,7 @@ class ReposePackingTest(VirtualTest):
         per_class = p.n_stems // k
         # one multisphere template per (class, sub-length); without a spread, one per class, named by it
         classes, templates, inserts = [], [], []
+        atom_types = iter(stem_atom_types(p))
         for i, lengths in enumerate(subs, 1):
             names = []
             counts = [per_class // (m * n_orient) + (1 if q < per_class % (m * n_orient) else 0)
@@ -275,11 +383,13 @@ class ReposePackingTest(VirtualTest):
                                     "rate": n / p.fill_time_s, "start": 1 + round(offset * der["insert_every"]),
                                     "random": p.fill_orientation == "random",
                                     "q0": math.cos(th / 2), "q3": math.sin(th / 2)})
-                templates.append({"id": tid, "type": (i - 1) * m + jl + 1, "file": fname, "nspheres": n_sph,
+                templates.append({"id": tid, "type": (i - 1) * m + jl + 1, "atom_type": next(atom_types),
+                                  "file": fname, "nspheres": n_sph,
                                   "seed_template": next(seeds), "seed_dist": next(seeds)})
             classes.append({"i": i, "fixes": names})
         values = {"echo": sorted(der.items()), "classes": classes, "templates": templates, "inserts": inserts,
-                  "rolling_model": p.rolling_model, "cohesion": p.cohesion_ss_J_m3 > 0}
+                  "rolling_model": p.rolling_model, "cohesion": p.cohesion_ss_J_m3 > 0,
+                  **_type_matrices(p, ("ff_ss", "ff_sw"))}
         (run_dir / "in.packing").write_text(render(PACKING_TEMPLATE, values))
         return "in.packing"
 
@@ -316,7 +426,7 @@ class ReposeTest(VirtualTest):
     engine = "liggghts"
     templates = (PACKING_TEMPLATE, TEMPLATE)
     Params = ReposeParams
-    RESPONSES = ("angle_deg", "angle_image_deg", "angle_spread_deg", "height_mm", "spread_radius_mm",
+    RESPONSES = ("angle_deg", "angle_image_deg", "angle_photo_deg", "angle_spread_deg", "height_mm", "spread_radius_mm",
                  "angle_hr_deg", *reducer.ROBUST_RESPONSES)
 
     def prerequisites(self, params: ReposeParams) -> tuple[Prerequisite, ...]:
@@ -336,6 +446,7 @@ class ReposeTest(VirtualTest):
             "static_fraction": p.static_fraction,
             "dwell_chunks": max(1, math.ceil(p.dwell_s / p.check_every_s)),
             "dump_steps": max(1, round(p.dump_every_s / d["dt"])) if p.dump_every_s > 0 else 0,
+            **_rolling_values(p),
         })
         return d
 
@@ -344,7 +455,8 @@ class ReposeTest(VirtualTest):
         run_dir = Path(run_dir)
         _stl_files(p, run_dir)
         values = {"echo": sorted(self.derived(p).items()), "rolling_model": p.rolling_model,
-                  "cohesion": p.cohesion_ss_J_m3 > 0, "trajectory": p.dump_every_s > 0}
+                  "cohesion": p.cohesion_ss_J_m3 > 0, "trajectory": p.dump_every_s > 0,
+                  **_type_matrices(p, ("p_friction_ss", "p_friction_sw"))}
         (run_dir / "in.repose").write_text(render(TEMPLATE, values))
         return "in.repose"
 
