@@ -59,10 +59,24 @@ def test_readme_first_block_shows_the_main_job_on_its_default():
     assert "quick-flexible" in line and "57 min" in line
 
 
+#: the guide pages the README links to (docs/measurements.md is the lab record, not a guide)
+GUIDES = {name: (ROOT / "docs" / name).read_text() for name in
+          ("model.md", "calibration.md", "statistics.md", "diagnosis.md", "peers.md", "scenarios.md", "architecture.md")}
+
+
+def test_readme_is_a_short_guide_whose_links_exist():
+    assert len(README.splitlines()) <= 150
+    for link in re.findall(r"\]\(((?:docs)/[^)#]+)", README):
+        assert (ROOT / link).exists(), link
+    for name in GUIDES:
+        assert f"docs/{name}" in README, name
+
+
 def test_readme_costs_match_docs_measurements():
+    guides = README + "".join(GUIDES.values())
     for number in ("57 min", "2898 s", "52 runs", "48 CPU-min", "2.7 min", "1.3 min", "217 s a run", "3.2 CPU-h", "2 h 9 min", "5.3 CPU-min",
                    "33.5", "5.9"):
-        assert number in README, number
+        assert number in guides, number
         assert number.replace("5.9", "5.89") in MEASUREMENTS or number in MEASUREMENTS, number
 
 
