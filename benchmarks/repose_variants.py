@@ -115,7 +115,7 @@ def read_rows(root: Path) -> list[dict]:
     """One row per finished repose run under ``root`` (records only)."""
     from barleydem import scenario
 
-    factors = {f.name: f.param for f in scenario.load("quick-rigid").factors}
+    factors = {f.id: f.param for f in scenario.load("quick-rigid").factors}
     packs = {}
     for res_path in root.glob("repose-packing-*/result.json"):
         res = json.loads(res_path.read_text())
@@ -171,10 +171,22 @@ def table(a) -> int:
     by_v: dict[str, list[dict]] = {}
     for r in rows:
         by_v.setdefault(r["variant"], []).append(r)
+    if a.packing_band > 0:
+        # the packing-selection variant: only the packings whose height lies within the band about
+        # the median packed height of the variant's packings (a selection, not a new run)
+        for v, rr in list(by_v.items()):
+            heights = {r["packing_id"]: r["packed_height_mm"] for r in rr}
+            med = float(np.median(list(heights.values())))
+            keep = {k for k, h in heights.items() if abs(h - med) <= a.packing_band}
+            by_v[f"{v}+packed{a.packing_band:g}mm"] = [r for r in rr if r["packing_id"] in keep]
     for v, rr in sorted(by_v.items()):
+        if not rr:
+            print(f"\n### {v}: no runs")
+            continue
         packs = {r["packing_id"]: r["packing_cpu_s"] for r in rr}
         heights = [r["packed_height_mm"] for r in rr if r["point"] == "cal"]
-        print(f"\n### {v}: {len(rr)} runs on {len(packs)} packings ({', '.join(f'{k}={x}' for k, x in VARIANTS[v].items()) or 'as the scenario'})")
+        over = VARIANTS[v.split("+")[0]]
+        print(f"\n### {v}: {len(rr)} runs on {len(packs)} packings ({', '.join(f'{k}={x}' for k, x in over.items()) or 'as the scenario'})")
         print(f"engine CPU per run {np.median([r['point_cpu_s'] for r in rr]):.0f} s median, packing "
               f"{np.nanmedian(list(packs.values())):.0f} s median; collapsed "
               + ", ".join(f"{pt} {sum(r['collapsed'] for r in rr if r['point'] == pt)}/{sum(r['point'] == pt for r in rr)}"
@@ -209,6 +221,8 @@ def main() -> int:
     t = sub.add_parser("table")
     t.add_argument("root", type=Path)
     t.add_argument("--csv", type=Path)
+    t.add_argument("--packing-band", type=float, default=3.0,
+                   help="also each variant on the packings within +- this many mm of its median packed height (0: off)")
     a = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     return run(a) if a.cmd == "run" else table(a)
