@@ -53,7 +53,10 @@ VARIANTS: dict[str, dict[str, object]] = {
     "com-g1-bow": {"shear_modulus_Pa": 1.0e6, "rolling_arm": "centre_of_mass", "curvature_radius_mm": 200.0},
     "com-cdt-g1": {"shear_modulus_Pa": 1.0e6, "rolling_arm": "centre_of_mass", "rolling_model": "cdt"},
 }
-ESTIMATORS = ("angle_photo_deg", "angle_image_deg", "angle_profile_deg", "angle_hr_deg", "angle_deg",
+#: from the 24 flanks of the 12 side views (left, right of each): the mean of each view's lower
+#: flank (the run-out side of a heap that fell one way) and the mean |left - right| (how lopsided)
+FLANK_DERIVED = ("angle_lower_flank_deg", "flank_asymmetry_deg")
+ESTIMATORS = ("angle_photo_deg", *FLANK_DERIVED, "angle_image_deg", "angle_profile_deg", "angle_hr_deg", "angle_deg",
               "heap_height_mm", "spread_radius_mm")
 
 
@@ -135,9 +138,20 @@ def read_rows(root: Path) -> list[dict]:
                "packing_id": pre.get("run_id", ""), "collapsed": bool(res.get("collapsed")),
                "packed_height_mm": res.get("packed_height_mm", math.nan),
                "point_cpu_s": res.get("engine_cpu_s", math.nan), "packing_cpu_s": pres.get("engine_cpu_s", math.nan)}
-        row.update({e: res.get(e, math.nan) for e in ESTIMATORS})
+        row.update({e: res.get(e, math.nan) for e in ESTIMATORS if e not in FLANK_DERIVED})
+        row.update(flank_summary(res.get("angle_image_flanks")))
         rows.append(row)
     return rows
+
+
+def flank_summary(flanks) -> dict[str, float]:
+    """:data:`FLANK_DERIVED` from a run's ``angle_image_flanks`` (NaN where a view lacks a flank)."""
+    f = np.array([math.nan if v is None else v for v in (flanks or [])], float).reshape(-1, 2)
+    ok = np.isfinite(f).all(axis=1)
+    if not ok.any():
+        return {k: math.nan for k in FLANK_DERIVED}
+    return {"angle_lower_flank_deg": float(f[ok].min(axis=1).mean()),
+            "flank_asymmetry_deg": float(np.abs(f[ok, 0] - f[ok, 1]).mean())}
 
 
 def within_between(rows: list[dict], key: str) -> tuple[float, float, int]:

@@ -47,3 +47,11 @@ def test_within_and_between_packing_sd_recover_the_scatter_that_made_the_heaps()
     # a standing column has no heap: left out
     rows[0]["collapsed"] = False
     assert rv.within_between(rows, "y")[2] == df - 1
+
+
+def test_flank_summary_reads_a_heap_that_fell_one_way():
+    # three views: the steep side is the left flank in each
+    out = rv.flank_summary([60.0, 20.0, 58.0, 22.0, None, 21.0])
+    assert out["angle_lower_flank_deg"] == pytest.approx(21.0)
+    assert out["flank_asymmetry_deg"] == pytest.approx(38.0)
+    assert np.isnan(rv.flank_summary([None, None])["flank_asymmetry_deg"])
