@@ -51,7 +51,7 @@ from .campaign_files import (design_frame, merge_results, read_json_object, read
 from .executors import LocalExecutor
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
 from .locks import CampaignLock, LockHeld
-from .records import STANDING, RunRecord, StageResult
+from .records import POLICIES, STANDING, RunRecord, StageResult
 from .runspec import RunSpec
 from .scenario_toml import frozen_text
 from .virtual import get_test
@@ -60,8 +60,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["POLICIES", "CampaignError", "CampaignLocked", "CampaignAborted", "StageFailed", "RunRecord",
            "StageResult", "Campaign", "merged_length", "scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
-
-POLICIES = ("retry", "drop", "abort")
 
 
 def merged_length(spans: Sequence[tuple[float, float]]) -> float:

@@ -15,11 +15,12 @@ import os
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Mapping, Sequence
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 from .records import StageResult
+
+if TYPE_CHECKING:  # pandas is imported where it is used: the runner (and the CLI) import this module
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +37,8 @@ _NOT_RESPONSES = {"cached", "seed", "run_id", "run_dir"}
 
 def design_frame(stage: StageResult, response: str) -> pd.DataFrame:
     """The stage's design: one row per (point, replicate), with status and response."""
+    import pandas as pd
+
     rows = []
     for run in stage.records:
         row = {"stage": stage.name, "point": run.point, "replicate": run.replicate, "attempt": run.attempt,
@@ -73,6 +76,8 @@ def column_order(columns: Sequence[str], factors: Sequence[str], responses: Sequ
 
 def read_results(path: Path) -> pd.DataFrame:
     """results.csv as a table; an absent, empty or header-only file is an empty table."""
+    import pandas as pd
+
     if not path.is_file() or path.stat().st_size == 0:
         return pd.DataFrame()
     try:
@@ -84,6 +89,8 @@ def read_results(path: Path) -> pd.DataFrame:
 def merge_results(old: pd.DataFrame, stage: StageResult, factors: Sequence[str],
                   responses: Sequence[str]) -> pd.DataFrame:
     """``old`` with the stage's rows replaced by its current ones, in the fixed column order."""
+    import pandas as pd
+
     new = pd.DataFrame(results_rows(stage))
     if not old.empty and "stage" in old.columns:
         old = old[old["stage"].astype(str) != stage.name]

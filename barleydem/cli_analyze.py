@@ -10,13 +10,14 @@ import json
 import logging
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
-import numpy as np
-import pandas as pd
 
-from . import surface
 from .box import Box
+
+if TYPE_CHECKING:  # pandas is imported where it is used, so that `barleydem --help` starts fast
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 
@@ -28,11 +29,6 @@ class AnalyzeError(click.ClickException):
     """A bad input table or option; exits with status 2 and no traceback."""
 
     exit_code = 2
-
-
-#: the fit presents itself (kept under these names for callers of the old functions)
-fit_to_dict = surface.SurfaceFit.to_dict
-format_anova = surface.SurfaceFit.table
 
 
 def _parse_levels(text: str | None, src: str) -> dict[str, tuple[float, float]]:
@@ -58,6 +54,9 @@ def _parse_levels(text: str | None, src: str) -> dict[str, tuple[float, float]]:
 
 
 def _numeric(df: pd.DataFrame, col: str, src: str) -> pd.Series:
+    import numpy as np
+    import pandas as pd
+
     s = pd.to_numeric(df[col], errors="coerce")
     bad = s.isna() | ~np.isfinite(s.to_numpy(dtype=float, na_value=np.nan))
     if bad.any():
@@ -93,6 +92,8 @@ def load_table(path: str, response: str, factors: str | None,
     AnalyzeError
         Missing / unreadable file, unknown or non-numeric column, bad levels.
     """
+    import pandas as pd
+
     src = str(path)
     p = Path(path)
     if not p.is_file():
@@ -170,6 +171,10 @@ def _alpha(ctx, param, value: float) -> float:
 
 def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
     """``linear`` for a two-level design (centre points allowed), else ``quadratic``."""
+    import numpy as np
+
+    from . import surface
+
     x = data[names].to_numpy(dtype=float)
     low = np.array([lev[n][0] if n in lev else x[:, j].min() for j, n in enumerate(names)])
     high = np.array([lev[n][1] if n in lev else x[:, j].max() for j, n in enumerate(names)])
@@ -205,6 +210,8 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
     (Type III); lack of fit and pure error appear when design points are
     replicated (e.g. centre points, or several seeds per point).
     """
+    from . import surface
+
     data, names, lev = load_table(file, response, factors, levels)
     if model == "auto":
         model = _auto_model(data, names, lev)

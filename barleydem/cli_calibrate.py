@@ -19,11 +19,10 @@ from pathlib import Path
 
 import click
 
-from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
 from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
-from .plan import BudgetExceeded
 from .progress import StageProgress
+from .records import POLICIES
 from .scenario import ScenarioError, load
 from .virtual import get_test
 
@@ -157,6 +156,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     from . import report
     from .adaptive import choose_factors, run_adaptive
     from .calibrate import run_calibration
+    from .campaign import Campaign, CampaignAborted, CampaignError, StageFailed
+    from .plan import BudgetExceeded
 
     test, default = TESTS[mode]
     try:

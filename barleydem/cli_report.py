@@ -5,9 +5,6 @@ from pathlib import Path
 
 import click
 
-from .calrecord import RecordError
-from .calrecord_load import load_record
-
 
 class ReportError(click.ClickException):
     """Not a finished campaign; exits with status 2."""
@@ -24,6 +21,8 @@ def report_cmd(campaign: Path) -> None:
     result.json; runs nothing.
     """
     from . import report
+    from .calrecord import RecordError
+    from .calrecord_load import load_record
 
     if not campaign.is_dir():
         raise ReportError(f"{campaign}: no such campaign folder")

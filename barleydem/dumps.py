@@ -9,9 +9,12 @@ import io
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # imported where it is used, so that the CLI starts without it
+    import pandas as pd
 
 
 class DumpError(ValueError):
@@ -62,6 +65,8 @@ def _parse_block(chunk: str, path: Path, count_item: str, rows_item: str
     ``count_item`` / ``rows_item`` are ``NUMBER OF ATOMS`` / ``ATOMS`` for ``dump custom``
     and ``NUMBER OF ENTRIES`` / ``ENTRIES`` for ``dump local``.
     """
+    import pandas as pd
+
     try:
         head, body = chunk.split(f"ITEM: {rows_item}", 1)
         h = head.split("\n")
@@ -111,6 +116,8 @@ def read_local(path: Path | str) -> pd.DataFrame:
     DumpError
         The file is missing or a block is malformed.
     """
+    import pandas as pd
+
     path = Path(path)
     try:
         text = path.read_text()
@@ -170,6 +177,8 @@ def read_markers(path: Path | str) -> dict:
 
 def read_columns(path: Path | str, names: list[str] | None = None) -> pd.DataFrame:
     """Read a whitespace table with ``#`` comment lines (``fix ave/time`` output)."""
+    import pandas as pd
+
     path = Path(path)
     try:
         return pd.read_csv(path, sep=r"\s+", comment="#", header=None, names=names, engine="c")

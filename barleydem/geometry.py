@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import meshio
 import numpy as np
 
 
@@ -41,6 +40,8 @@ def tube_mesh(radius: float, z0: float, z1: float, nseg: int = 72, nz: int = 1
 def write_tube_stl(path: Path | str, radius: float, z0: float, z1: float, nseg: int = 72,
                    nz: int = 1) -> None:
     """Write the tube as an ASCII STL (LIGGGHTS reads ASCII STL)."""
+    import meshio
+
     pts, tri = tube_mesh(radius, z0, z1, nseg, nz)
     meshio.write_points_cells(str(path), pts, [("triangle", tri)], file_format="stl", binary=False)
 

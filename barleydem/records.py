@@ -19,6 +19,10 @@ __all__ = ["RunRecord", "StageResult"]
 #: own (:meth:`StageResult.collapse_fractions`), and every stage says how many runs stood.
 STANDING = "standing"
 
+#: what a campaign does with a failed run: retry it with a new seed, drop it from the analysis, or
+#: abort the stage (here, beside the records, so the CLI's option reads it without the campaign's imports)
+POLICIES = ("retry", "drop", "abort")
+
 
 @dataclass
 class RunRecord:

@@ -36,11 +36,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import optimize, sparse
-from scipy.sparse import linalg as splinalg
-from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:  # imported where it is used, so that the CLI starts without it
+    from scipy import sparse
 
 
 class StemError(ValueError):
@@ -133,6 +134,8 @@ def make_stem(length: float, outer_diameter: float, d: float, section: str = "ho
         Impossible geometry (sphere wider than the stem, stem shorter than a ring pitch,
         or a lattice that leaves spheres unbonded).
     """
+    from scipy.spatial import cKDTree
+
     if section not in ("hollow", "solid"):
         raise StemError(f"section must be 'hollow' or 'solid', got {section!r}")
     rc = 0.5 * outer_diameter - 0.5 * d
@@ -188,6 +191,8 @@ def bow_curvature(bow: float, span: float) -> float:
     Solves ``bow = (1 - cos(k span / 2)) / k`` (positive k: upward bow, centre of curvature
     below); small bows give ``k ~ 8 bow / span^2``.
     """
+    from scipy import optimize
+
     if bow == 0.0:
         return 0.0
     if span <= 0 or abs(bow) > 0.25 * span:
@@ -271,6 +276,8 @@ def bond_stiffness_matrix(vec: np.ndarray, kr: float, ks: float, kb: float, kt: 
 
 def assemble(stem: Stem, kr: float, ks: float, kb: float, kt: float) -> sparse.csr_matrix:
     """Global stiffness matrix (6 DOFs per sphere) of the bond lattice."""
+    from scipy import sparse
+
     pos = stem.positions
     rows, cols, vals = [], [], []
     for a, b in stem.bonds:
@@ -320,6 +327,8 @@ def pure_bending(stem: Stem, kr: float, ks: float, kb: float, kt: float, kappa: 
     -------
     (EI, u, mid) : float, (6 n,) displacement/rotation vector, bool mask of the middle-half bonds
     """
+    from scipy.sparse import linalg as splinalg
+
     K = assemble(stem, kr, ks, kb, kt)
     pos = stem.positions
     x, z = pos[:, 0], pos[:, 2] - np.average(pos[:, 2])

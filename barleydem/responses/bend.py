@@ -34,8 +34,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pandas as pd
-from scipy.integrate import trapezoid
 
 def smooth(x_mm: np.ndarray, y: np.ndarray, window_mm: float) -> np.ndarray:
     """Centred moving average of ``y`` over a travel window ``window_mm`` (shrinking at the ends).
@@ -52,6 +50,8 @@ def smooth(x_mm: np.ndarray, y: np.ndarray, window_mm: float) -> np.ndarray:
     half = int(round(0.5 * window_mm / step)) if step > 0 else 0
     if half < 1:
         return y.copy()
+    import pandas as pd  # here, not at the top: the CLI imports this module and starts without pandas
+
     return pd.Series(y).rolling(2 * half + 1, center=True, min_periods=1).mean().to_numpy()
 
 
@@ -84,6 +84,8 @@ def analyse(disp_mm: np.ndarray, load_N: np.ndarray, deflection_mm: np.ndarray |
         ``raw_peak_load_N``, ``quasi_static_error`` (nan without support reactions),
         ``fit_window_mm`` (travel range of the stiffness fit).
     """
+    from scipy.integrate import trapezoid
+
     x = np.asarray(disp_mm, dtype=float)
     y = np.asarray(load_N, dtype=float)
     if len(x) != len(y) or len(x) < 3:

@@ -40,12 +40,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
-import cv2
 import numpy as np
-import pandas as pd
-from scipy import optimize, stats
+
+if TYPE_CHECKING:  # imported where it is used, so that the CLI starts without it
+    import pandas as pd
 
 FIT_LO = 0.2
 FIT_HI = 0.8
@@ -94,6 +94,8 @@ def height_map(x: np.ndarray, y: np.ndarray, z: np.ndarray, rad: np.ndarray, cel
 def cone_fit(H: np.ndarray, gx: np.ndarray, gy: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI,
              n_sectors: int = 8) -> dict:
     """Fit a free-apex cone to the height map cells within the window; see module doc."""
+    from scipy import optimize
+
     X, Y = np.meshgrid(gx, gy, indexing="ij")
     filled = H > 0
     if filled.sum() < 10:
@@ -144,6 +146,9 @@ def silhouette(u: np.ndarray, z: np.ndarray, rad: np.ndarray, px: float = 2e-4, 
 
     Returns the image and the coordinate ``u`` of column 0.
     """
+    import cv2
+    from scipy import stats
+
     u0 = u.min() - 3 * rad.max()
     nu = int((u.max() + 3 * rad.max() - u0) / px) + 2
     nz = int((z.max() + 3 * rad.max()) / px) + 2
@@ -168,6 +173,8 @@ def silhouette(u: np.ndarray, z: np.ndarray, rad: np.ndarray, px: float = 2e-4, 
 
 def _fit_flank(u: np.ndarray, zt: np.ndarray, top: float, lo: float, hi: float) -> tuple[float, float] | None:
     """Robust line z = a + b u through one flank of a profile, window on the fitted line."""
+    from scipy import optimize
+
     sel = (zt >= lo * top) & (zt <= hi * top)
     line = None
     for _ in range(4):
@@ -197,6 +204,9 @@ def flank_angles(img: np.ndarray, lo: float = FIT_LO, hi: float = FIT_HI) -> tup
     Returns (left angle, right angle, fit lines for drawing) in degrees; NaN where a flank
     has too few contour columns.
     """
+    import cv2
+    import pandas as pd
+
     contours, _ = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return math.nan, math.nan, {}
@@ -287,6 +297,8 @@ def _theil_sen_window(s: np.ndarray, h: np.ndarray, lo: float, hi: float, max_po
     fitted line (the regressor), whose intercept ``a`` is the apex height, so a stem standing
     up at the apex does not set the window.  Returns ``(a, b)`` or None (too few points).
     """
+    from scipy import stats
+
     ok = np.isfinite(h)
     if ok.sum() < 5:
         return None
@@ -328,6 +340,8 @@ def profile_angles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12,
     mean and by the mean instead.  ``angle_image_ts_deg``: a Theil-Sen line per half-profile,
     then the median over the flanks.
     """
+    from scipy import stats
+
     P = half_profiles(x, y, z, rad, centre, n_views, px, opening, views)
     s = np.arange(P.shape[1]) * px
     out = {}
@@ -343,6 +357,8 @@ def profile_angles(x, y, z, rad, centre: tuple[float, float], n_views: int = 12,
 
 
 def _write_image(img: np.ndarray, lines: dict, path: Path | str) -> None:
+    import cv2
+
     pic = cv2.cvtColor(255 - img, cv2.COLOR_GRAY2BGR)
     for (a, b), u0, u1 in lines.values():
         p0 = (int(round(u0)), int(round(a + b * u0)))

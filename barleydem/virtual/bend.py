@@ -72,10 +72,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 from .. import stem as stemgen
 from ..dumps import DumpError, read_columns, read_local, read_markers
@@ -84,6 +83,9 @@ from ..responses import bend as reducer
 from ..fields import ScenarioError, spec
 from ..templates import render
 from .base import ResultError, VirtualTest, check_echo
+
+if TYPE_CHECKING:  # imported where it is used, so that the CLI starts without it
+    import pandas as pd
 
 TEMPLATE = "bend.lammps"
 SHEAR_OFF = 1.0e12  # factor on the shear limits that removes them from LAMMPS's sum
@@ -296,6 +298,8 @@ class BendTest(VirtualTest):
 
     # ------------------------------------------------------------------ results
     def read(self, run_dir: Path, params: BendParams, seed: int) -> dict[str, Any]:
+        import pandas as pd
+
         run_dir = Path(run_dir)
         p = params
         stem = self.build_stem(p, seed)
@@ -436,6 +440,8 @@ def tool_heights(stem: stemgen.Stem, xs: float) -> tuple[float, float]:
 
 def read_broken(path: Path, dt: float, curve: pd.DataFrame) -> pd.DataFrame:
     """Broken bonds from the ``dump local`` file: step, time, indenter travel, atom ids, position."""
+    import pandas as pd
+
     try:
         entries = read_local(path)
     except DumpError:
