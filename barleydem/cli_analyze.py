@@ -6,7 +6,6 @@ The output is the fit's own presentation: :meth:`barleydem.surface.SurfaceFit.to
 from __future__ import annotations
 
 import csv
-import json
 import logging
 import math
 from pathlib import Path
@@ -15,6 +14,7 @@ from typing import TYPE_CHECKING
 import click
 
 from .box import Box
+from .jsonout import dumps_strict
 
 if TYPE_CHECKING:  # pandas is imported where it is used, so that `barleydem --help` starts fast
     import pandas as pd
@@ -224,7 +224,7 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
         raise AnalyzeError(f"{file}: cannot fit the {model} model of {response!r} on "
                            f"{', '.join(names)}: {exc}") from None
     if as_json:
-        click.echo(json.dumps(fit.to_dict(), indent=2))
+        click.echo(dumps_strict(fit.to_dict(), indent=2))
     else:
         click.echo(f"{file}: factors {', '.join(names)}; coding "
                    + ", ".join(f"{n} {lo:g}:{hi:g}" for n, lo, hi in zip(names, fit.low, fit.high)))

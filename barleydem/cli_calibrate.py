@@ -21,6 +21,7 @@ import click
 
 from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
+from .jsonout import dumps_strict
 from .progress import StageProgress
 from .records import POLICIES
 from .scenario import ScenarioError, load
@@ -138,8 +139,9 @@ def _with_method(sc, method, factor_ids, choose_factors):
               help="Dask scheduler address tcp://HOST:PORT or scheduler file (default: [machine] scheduler).")
 @click.option("--yes", "confirm", is_flag=True,
               help="Go on when the plan's engine CPU-hours exceed the scenario's machine.budget_cpu_h.")
+@click.option("--json", "as_json", is_flag=True, help="Print calibration.json's record (strict JSON) instead of the message.")
 def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids,
-                  executor, scheduler, confirm):
+                  executor, scheduler, confirm, as_json):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
@@ -217,7 +219,10 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     finally:
         getattr(ex, "shutdown", lambda: None)()
     rpath = report.write_report(record, root)
-    click.echo(record.message)
+    if as_json:
+        click.echo(dumps_strict(record.to_dict(), indent=2))
+    else:
+        click.echo(record.message)
     rc = record.run_counts
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
                f"wall time {record.totals.wall_s:.1f} s (runs in progress over all invocations "

@@ -16,6 +16,7 @@ import click
 from . import effects as fx
 from .cli_run import load_scenario
 from .cli_synth import make_pool, parse_conditions, run_or_exit
+from .jsonout import dumps_strict
 from .physical import PhysicalDataError
 from .physical import read as read_physical
 from .scenario import ScenarioError
@@ -94,7 +95,7 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
     path = gap_report.write_gap(rec, root)
     rpath = gap_report.write_report(rec, root)
     if as_json:
-        click.echo(path.read_text())
+        click.echo(dumps_strict(rec, indent=2, sort_keys=True))
     else:
         click.echo(rec["verdict"])
     r = rec["runs"]

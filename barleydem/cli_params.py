@@ -8,14 +8,13 @@ cannot drift from what a scenario file accepts.
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import typing
 from typing import Any
 
 import click
 
 from .cli_calibrate import TESTS as CALIBRATE_TESTS
+from .jsonout import dumps_strict, plain
 from .scenario import Calibration, Machine, ScenarioError, Target, load
 from .virtual import get_test
 
@@ -29,14 +28,6 @@ def _type_name(kind: Any) -> str:
     if getattr(kind, "__origin__", None) is tuple:
         return f"list of {kind.__args__[0].__name__}"
     return getattr(kind, "__name__", str(kind))
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, tuple):
-        return [_plain(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def _allowed(meta: dict[str, Any], kind: Any) -> str:
@@ -84,8 +75,8 @@ def field_rows(cls: type, obj: Any = None) -> list[dict[str, Any]]:
             "choices": list(meta["choices"]) if meta.get("choices") else None,
             "length": list(meta["length"]) if meta.get("length") else None,
             "allowed": _allowed(meta, kind), "required": required,
-            "default": None if required else _plain(f.default),
-            "value": None if obj is None else _plain(getattr(obj, f.name)),
+            "default": None if required else plain(f.default),
+            "value": None if obj is None else plain(getattr(obj, f.name)),
             "doc": meta.get("doc") or "",
         })
     return rows
@@ -175,6 +166,6 @@ def params_cmd(scenario_name, test_name, as_json):
     else:
         listings = [describe(t) for t in ([test_name] if test_name else TEST_NAMES)]
     if as_json:
-        click.echo(json.dumps({"tests": listings}, indent=1))
+        click.echo(dumps_strict({"tests": listings}, indent=1))
     else:
         click.echo("\n\n".join(format_listing(d) for d in listings))

@@ -1,13 +1,13 @@
 """``barleydem run TEST``: one simulation in its own run folder."""
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import click
 
 from .engines import EngineError
+from .jsonout import dumps_strict
 from .progress import RunStatus
 from .scenario import ScenarioError, load, parse_overrides
 from .templates import TemplateError
@@ -61,7 +61,7 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
         if status is not None:
             status.close()
     if as_json:
-        click.echo(json.dumps(res, sort_keys=True, default=str))
+        click.echo(dumps_strict(res, sort_keys=True, default=str))
     else:
         for k in sorted(res):
             if not isinstance(res[k], list):

@@ -1,9 +1,12 @@
 """``barleydem store pack|unpack``: carry finished runs to another machine (see :mod:`barleydem.store`)."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import click
+
+from .jsonout import dumps_strict
 
 
 class StoreCliError(click.ClickException):
@@ -24,7 +27,8 @@ def store_cmd() -> None:
 @click.option("--records-only", is_flag=True,
               help="Leave the report outputs (load curves, heap side views) behind too: only what a resumed "
                    "command reads, and linked files (reports drawn from it have no curves).")
-def pack_cmd(store: Path, out: Path, records_only: bool) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print what was packed as JSON.")
+def pack_cmd(store: Path, out: Path, records_only: bool, as_json: bool) -> None:
     """Pack the finished (and failed) runs of STORE into an archive.
 
     STORE is a folder of run folders: a campaign's runs/, the diagnosis store
@@ -38,13 +42,17 @@ def pack_cmd(store: Path, out: Path, records_only: bool) -> None:
         s = pack(store, out, records_only=records_only)
     except StoreError as exc:
         raise StoreCliError(str(exc)) from None
-    click.echo(f"{s.line('packed')} into {out} ({s.bytes / 1e6:.2f} MB)")
+    if as_json:
+        click.echo(dumps_strict({"archive": out, "store": store, **dataclasses.asdict(s)}, indent=1))
+    else:
+        click.echo(f"{s.line('packed')} into {out} ({s.bytes / 1e6:.2f} MB)")
 
 
 @store_cmd.command("unpack")
 @click.argument("archive", type=click.Path(dir_okay=False, path_type=Path))
 @click.argument("store", type=click.Path(path_type=Path))
-def unpack_cmd(archive: Path, store: Path) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print what was unpacked as JSON.")
+def unpack_cmd(archive: Path, store: Path, as_json: bool) -> None:
     """Unpack ARCHIVE (from `barleydem store pack`) into the run folder STORE.
 
     Runs STORE already holds are kept as they are; each run folder is written whole or not
@@ -57,4 +65,7 @@ def unpack_cmd(archive: Path, store: Path) -> None:
         s = unpack(archive, store)
     except StoreError as exc:
         raise StoreCliError(str(exc)) from None
-    click.echo(f"{s.line('unpacked')} into {store}")
+    if as_json:
+        click.echo(dumps_strict({"archive": archive, "store": store, **dataclasses.asdict(s)}, indent=1))
+    else:
+        click.echo(f"{s.line('unpacked')} into {store}")

@@ -45,6 +45,7 @@ from . import effects as fx
 from .cli_run import load_scenario
 from .engines import EngineNotFound
 from .gap_runs import RunFailed, RunPool
+from .jsonout import dumps_strict
 from .observables import BEND, CONDITIONS, REPOSE
 from .scenario import ScenarioError, parse_overrides
 
@@ -194,8 +195,9 @@ def _c(cond, key) -> str:
 @click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="CSV file to write.")
+@click.option("--json", "as_json", is_flag=True, help="Print what was written (file, rows, runs, the twin's truth) as JSON.")
 def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, specimen_cv, seed,
-              store, jobs, out):
+              store, jobs, out, as_json):
     """Write twin "physical" data of the MODE model, with an effect switched on or none."""
     test = TESTS[mode]
     if noise_cv is None:
@@ -250,3 +252,6 @@ def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicat
     log = pool.log.as_dict()
     click.echo(f"wrote {out}: {len(rows)} rows; runs {log['total']} ({log['fresh']} fresh, engine CPU "
                f"{log['engine_cpu_s_fresh']:.0f} s)", err=True)
+    if as_json:
+        click.echo(dumps_strict({"out": out, "rows": len(rows), "observables": names, "runs": log, "truth": truth},
+                                indent=1, sort_keys=True))
