@@ -3,10 +3,13 @@ PYTHON ?= python3
 BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
-.PHONY: install test test-slow test-bench bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
+.PHONY: help install test test-slow test-bench bench bench-startup calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
         calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
         diagnose-study
+
+help:               ## this list: every target and what it does
+	@awk 'BEGIN {FS = ":[^#]*## "} /^[a-z0-9-]+:[^=]*## / {printf "  %-26s %s\n", $$1, $$2}' $(firstword $(MAKEFILE_LIST))
 
 install:            ## install LIGGGHTS, LAMMPS (BPM) and barleydem with test extras
 	PYTHON=$(PYTHON) bash scripts/install.sh
@@ -22,6 +25,9 @@ test-bench:         ## tests of optional benchmark peers (needs pip install -e '
 
 bench:              ## pipeline overhead vs bare engine, side by side
 	$(PYTHON) benchmarks/overhead_repose.py
+
+bench-startup:      ## start-up of `barleydem --help`, each command's --help and `params`, beside `python -c pass`
+	$(PYTHON) benchmarks/cli_startup.py --all
 
 peers-flexible:     ## barleydem vs random search, CMA-ES, GrainLearning on quick-flexible (~750 runs, ~11 CPU-hours; needs .[bench]); rerun to resume
 	$(PYTHON) benchmarks/peers.py --scenario quick-flexible --out runs/peers-quick-flexible --budget 80 --repeats 5 --gl-repeats 2 --jobs 2

@@ -32,9 +32,13 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
 
 
 def load_command(name: str) -> click.Command:
-    """The click command ``name`` (imports its module)."""
+    """The click command ``name`` (imports its module), taking ``-h`` as well as ``--help``."""
     module, attr, _ = COMMANDS[name]
-    return getattr(importlib.import_module(f"{__package__}.{module}"), attr)
+    cmd = getattr(importlib.import_module(f"{__package__}.{module}"), attr)
+    # set before the command first parses: click fixes its help option then
+    for c in [cmd, *getattr(cmd, "commands", {}).values()]:
+        c.context_settings = {**CONTEXT, **c.context_settings}
+    return cmd
 
 
 class LazyGroup(click.Group):
@@ -46,11 +50,7 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
-        cmd = load_command(name)
-        # every sub-command (and sub-sub-command) takes -h too
-        for c in [cmd, *getattr(cmd, "commands", {}).values()]:
-            c.context_settings = {**CONTEXT, **c.context_settings}
-        return cmd
+        return load_command(name)
 
     def resolve_command(self, ctx: click.Context, args: list[str]):
         name = args[0] if args else ""

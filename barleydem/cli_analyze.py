@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import click
 
 from .box import Box
+from .fields import did_you_mean
 from .jsonout import dumps_strict
 
 if TYPE_CHECKING:  # pandas is imported where it is used, so that `barleydem --help` starts fast
@@ -108,13 +109,13 @@ def load_table(path: str, response: str, factors: str | None,
         raise AnalyzeError(f"{src}: no data rows (only a header: {', '.join(raw.columns)})")
     if response not in raw.columns:
         raise AnalyzeError(f"{src}: response column {response!r} not found; columns are "
-                           f"{', '.join(raw.columns)}")
+                           f"{', '.join(raw.columns)}{did_you_mean(response, raw.columns)}")
     if factors:
         names = [f.strip() for f in factors.split(",") if f.strip()]
         missing = [f for f in names if f not in raw.columns]
         if missing:
             raise AnalyzeError(f"{src}: factor column(s) {', '.join(map(repr, missing))} not "
-                               f"found; columns are {', '.join(raw.columns)}")
+                               f"found; columns are {', '.join(raw.columns)}{did_you_mean(missing[0], raw.columns)}")
         if response in names:
             raise AnalyzeError(f"{src}: column {response!r} is the response and cannot be a factor")
         if len(set(names)) != len(names):
@@ -209,6 +210,9 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
     by the columns: A, A*B, A^2.  Each term's SS is adjusted for all others
     (Type III); lack of fit and pure error appear when design points are
     replicated (e.g. centre points, or several seeds per point).
+
+    \b
+    barleydem analyze tests/data/doe/bbd3_5centres.csv -r angle --reduced     # a Box-Behnken table
     """
     from . import surface
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import click
 
+from .cli_names import mode_choice
 from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .jsonout import dumps_strict
@@ -110,7 +111,7 @@ def _with_method(sc, method, factor_ids, choose_factors):
 
 
 @click.command("calibrate")
-@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.argument("mode", type=mode_choice(sorted(TESTS)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario name or TOML file (default: quick-rigid / quick-flexible; the paper "
                    "scenarios are paper-rigid-300, the study's set-up with the physical 300 stems, and "
@@ -118,7 +119,7 @@ def _with_method(sc, method, factor_ids, choose_factors):
                    "List a scenario's parameters with `barleydem params --scenario NAME`.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Campaign folder (default: campaigns/<scenario name>); rerun to resume.")
-@click.option("--jobs", type=click.IntRange(1, 1024), default=None,
+@click.option("-j", "--jobs", type=click.IntRange(1, 1024), default=None,
               help="Engine runs side by side (default: number of cores).")
 @click.option("--contacts", "contacts_dir", type=click.Path(file_okay=False, path_type=Path),
               help="flexible only: take the stem-steel contacts from this finished rigid campaign.")

@@ -14,6 +14,8 @@ from pathlib import Path
 import click
 
 from . import effects as fx
+from .cli_names import TEST_OF_MODE as TESTS
+from .cli_names import mode_choice
 from .cli_run import load_scenario
 from .cli_synth import make_pool, parse_conditions, run_or_exit
 from .jsonout import dumps_strict
@@ -21,11 +23,10 @@ from .physical import PhysicalDataError
 from .physical import read as read_physical
 from .scenario import ScenarioError
 
-TESTS = {"flexible": "bend", "rigid": "repose"}
 
 
 @click.command("diagnose")
-@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.argument("mode", type=mode_choice(sorted(TESTS)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario (default: quick-flexible / quick-rigid, the study's geometry).")
 @click.option("--physical", "physical", type=click.Path(dir_okay=False, path_type=Path), required=True,
@@ -44,13 +45,18 @@ TESTS = {"flexible": "bend", "rigid": "repose"}
               help="Output folder for gap.json and report.md (default: campaigns/diagnose-<scenario>-<data>).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Run store (default: campaigns/store, shared by every diagnosis and twin).")
-@click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
+@click.option("-j", "--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
 @click.option("--bootstrap", "n_boot", type=click.IntRange(0, 100000), default=300, show_default=True,
               help="Bootstrap draws for the shrinkage interval.")
 @click.option("--json", "as_json", is_flag=True, help="Print gap.json.")
 def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, calibrate_at, campaign_dir, store,
                  jobs, n_boot, as_json):
-    """Diagnose the sim-to-real gap of the MODE model against physical data (resumable)."""
+    """Diagnose the sim-to-real gap of the MODE model against physical data (resumable).
+
+    \b
+    barleydem diagnose flexible --physical barleydem/data/study_physical.csv   # the study's bend data
+    barleydem diagnose flexible --physical twins/bow.csv --json               # a twin from `synth`
+    """
     from . import gap_report
     from .diagnose import Diagnosis
     from .diagnose_rows import DiagnosisError

@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from .cli_calibrate import TESTS as CALIBRATE_TESTS
+from .cli_names import test_choice
 from .jsonout import dumps_strict, plain
 from .scenario import Calibration, Machine, ScenarioError, Target, load
 from .virtual import get_test
@@ -145,7 +146,7 @@ def format_listing(d: dict[str, Any]) -> str:
 @click.command("params")
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="List this scenario's values and factors beside the defaults.")
-@click.option("--test", "test_name", type=click.Choice(TEST_NAMES),
+@click.option("--test", "test_name", type=test_choice(TEST_NAMES),
               help="List this virtual test's parameters (default: every test, or the scenario's).")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: {\"tests\": [...]}.")
 def params_cmd(scenario_name, test_name, as_json):
@@ -153,6 +154,10 @@ def params_cmd(scenario_name, test_name, as_json):
 
     Generated from the field specs that validate scenario files, so what is listed here
     is exactly what a scenario's tables accept.
+
+    \b
+    barleydem params --scenario quick-flexible      # its values beside the defaults, and its factors
+    barleydem params --test rigid --json            # the repose test's parameters as JSON
     """
     sc = None
     if scenario_name:

@@ -22,6 +22,9 @@ def report_cmd(campaign: Path, as_json: bool) -> None:
 
     Reads calibration.json and refits every stage from designs/*.csv and the runs'
     result.json; runs nothing.
+
+    \b
+    barleydem report campaigns/quick-flexible          # rewrites campaigns/quick-flexible/report.md
     """
     from . import report
     from .calrecord import RecordError

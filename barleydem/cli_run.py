@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from .cli_names import test_choice
 from .engines import EngineError
 from .jsonout import dumps_strict
 from .progress import RunStatus
@@ -28,7 +29,7 @@ def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
 
 
 @click.command("run")
-@click.argument("test", type=click.Choice(sorted(DEFAULT_SCENARIO)))
+@click.argument("test", type=test_choice(sorted(DEFAULT_SCENARIO)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario name in scenarios/ or a TOML file (default: quick-rigid / quick-flexible).")
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
@@ -40,7 +41,12 @@ def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
 @click.option("--force", is_flag=True, help="Run again even if this exact run has finished before.")
 @click.option("--json", "as_json", is_flag=True, help="Print the responses as one JSON object.")
 def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
-    """Run one TEST (repose | bend) simulation and print its responses."""
+    """Run one TEST simulation, bend (flexible) or repose (rigid), and print its responses.
+
+    \b
+    barleydem run bend --scenario quick-flexible --set x9=1.2e8   # one bend run, x9 = 120 MPa (~1 CPU-min)
+    barleydem run rigid --seed 2 --json                           # one quick-rigid heap, responses as JSON
+    """
     from .runner import execute
 
     sc = load_scenario(test, scenario_name, overrides)

@@ -17,7 +17,12 @@ class StoreCliError(click.ClickException):
 
 @click.group("store")
 def store_cmd() -> None:
-    """Carry finished runs between machines: a rerun of the same command elsewhere resumes from them."""
+    """Carry finished runs between machines: a rerun of the same command elsewhere resumes from them.
+
+    \b
+    barleydem store pack campaigns/store --out store.tar.gz      # here
+    barleydem store unpack store.tar.gz campaigns/store          # there; then rerun the command
+    """
 
 
 @store_cmd.command("pack")
@@ -35,6 +40,9 @@ def pack_cmd(store: Path, out: Path, records_only: bool, as_json: bool) -> None:
     (campaigns/store) or a benchmark's output folder.  Packed per run: spec.json, result.json
     or FAILED.json, the small outputs the reports draw, and the files other runs link to (a
     shared repose packing's restart); dumps and logs stay behind.
+
+    \b
+    barleydem store pack campaigns/quick-flexible/runs --out quick-flexible-runs.tar.gz
     """
     from .store import StoreError, pack
 
@@ -58,6 +66,9 @@ def unpack_cmd(archive: Path, store: Path, as_json: bool) -> None:
     Runs STORE already holds are kept as they are; each run folder is written whole or not
     at all.  Then rerun the campaign, diagnosis or benchmark with the same store: it reads
     the unpacked runs back and runs only what is missing.
+
+    \b
+    barleydem store unpack quick-flexible-runs.tar.gz campaigns/quick-flexible/runs
     """
     from .store import StoreError, unpack
 

@@ -42,14 +42,15 @@ import click
 import numpy as np
 
 from . import effects as fx
+from .cli_names import TEST_OF_MODE as TESTS
+from .cli_names import mode_choice
 from .cli_run import load_scenario
 from .engines import EngineNotFound
 from .gap_runs import RunFailed, RunPool
 from .jsonout import dumps_strict
 from .observables import BEND, CONDITIONS, REPOSE
-from .scenario import ScenarioError, parse_overrides
+from .scenario import ScenarioError, did_you_mean, parse_overrides
 
-TESTS = {"flexible": "bend", "rigid": "repose"}
 OBS = {"bend": BEND, "repose": REPOSE}
 #: the twin's heap seeds start here (the diagnosis's seeds are 1, 2, ...)
 TWIN_SEED0 = 1_000_000
@@ -88,7 +89,7 @@ def parse_conditions(items, test: str) -> list[dict[str, float]]:
             k, v = (s.strip() for s in part.split("=", 1))
             if k not in CONDITIONS[test]:
                 raise ScenarioError("--condition", k, f"not a condition of the {test} test; "
-                                    f"allowed: {', '.join(CONDITIONS[test])}")
+                                    f"allowed: {', '.join(CONDITIONS[test])}{did_you_mean(k, CONDITIONS[test])}")
             try:
                 cond[k] = float(v)
             except ValueError:
@@ -171,7 +172,7 @@ def _c(cond, key) -> str:
 
 
 @click.command("synth")
-@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.argument("mode", type=mode_choice(sorted(TESTS)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario (default: diagnose-flexible / quick-rigid).")
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
@@ -192,13 +193,17 @@ def _c(cond, key) -> str:
               help="Seed of the noise (and of the specimens).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=Path("campaigns/store"),
               show_default=True, help="Run store shared with `diagnose` (finished runs are reused).")
-@click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
+@click.option("-j", "--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="CSV file to write.")
 @click.option("--json", "as_json", is_flag=True, help="Print what was written (file, rows, runs, the twin's truth) as JSON.")
 def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, specimen_cv, seed,
               store, jobs, out, as_json):
-    """Write twin "physical" data of the MODE model, with an effect switched on or none."""
+    """Write twin "physical" data of the MODE model, with an effect switched on or none.
+
+    \b
+    barleydem synth flexible --effect initial_bow=-1 --out twins/bow.csv   # a 1 mm sag withheld
+    """
     test = TESTS[mode]
     if noise_cv is None:
         noise_cv = 0.0 if test == "repose" else 0.03

@@ -42,7 +42,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .scenario import ScenarioError
+from .scenario import ScenarioError, did_you_mean
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,8 @@ def get(name: str, test: str, source: str = "--effect") -> Effect:
         return known[name]
     if name in LATER:
         raise ScenarioError(source, name, f"not available yet: {LATER[name]}")
-    raise ScenarioError(source, name, f"unknown effect for the {test} test; known: {', '.join(sorted(known))}")
+    raise ScenarioError(source, name, f"unknown effect for the {test} test; known: {', '.join(sorted(known))}"
+                                      f"{did_you_mean(name, [*known, *LATER])}")
 
 
 def parse_assignments(items, test: str, source: str = "--effect") -> dict[str, float]:

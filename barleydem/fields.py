@@ -9,12 +9,23 @@ scenario loader can both import it without a cycle.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import typing
 from dataclasses import field, fields
 from typing import Any, Mapping
 
-__all__ = ["ScenarioError", "spec", "check_value", "build", "describe_range"]
+__all__ = ["ScenarioError", "spec", "check_value", "build", "describe_range", "did_you_mean"]
+
+
+def did_you_mean(word: object, choices) -> str:
+    """``"; did you mean 'x'?"`` for the one of ``choices`` closest to ``word`` (difflib), or ``""``.
+
+    Case is ignored in the comparison; nothing is suggested when no choice is close.
+    """
+    by_lower = {str(c).lower(): str(c) for c in choices}
+    close = difflib.get_close_matches(str(word).lower(), list(by_lower), n=1, cutoff=0.6)
+    return f"; did you mean {by_lower[close[0]]!r}?" if close else ""
 
 
 class ScenarioError(ValueError):
@@ -122,7 +133,7 @@ def build(cls: type, table: Mapping[str, Any], source: str, section: str) -> Any
     for key in table:
         if key not in known:
             raise ScenarioError(source, f"{section}.{key}",
-                                f"unknown key; allowed keys are: {', '.join(sorted(known))}")
+                                f"unknown key; allowed keys are: {', '.join(sorted(known))}{did_you_mean(key, known)}")
     values = {}
     for name, f in known.items():
         if name in table:

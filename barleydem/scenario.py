@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .box import Box
-from .fields import ScenarioError, build, check_value, spec  # noqa: F401 - re-exported for older callers
+from .fields import ScenarioError, build, check_value, did_you_mean, spec  # noqa: F401 - re-exported for older callers
 from .paths import SCENARIO_DIR
 
 
@@ -196,7 +196,8 @@ class Scenario:
             set_by[name] = key
             if name not in known:
                 allowed = ", ".join(sorted(known) + sorted(by_factor))
-                raise ScenarioError(source, key, f"unknown parameter; allowed names are: {allowed}")
+                raise ScenarioError(source, key, f"unknown parameter; allowed names are: {allowed}"
+                                                 f"{did_you_mean(key, [*known, *by_factor])}")
             label = key if key == name else f"{key} ({name})"
             table[name] = check_value(type(self.params), name, value, source, label)
         params = build(type(self.params), table, source, "params")
@@ -223,7 +224,8 @@ def resolve(name_or_path: str) -> Path:
         return p
     cand = SCENARIO_DIR / f"{name_or_path}.toml"
     if not cand.is_file():
-        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {_known_names()}")
+        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {_known_names()}"
+                                                      f"{did_you_mean(name_or_path, _known_names().split(', '))}")
     return cand
 
 
@@ -261,7 +263,8 @@ def _base_path(base: Any, path: Path) -> Path:
         return cand
     cand = SCENARIO_DIR / f"{base}.toml"
     if not cand.is_file():
-        raise ScenarioError(source, "scenario.base", f"no such scenario {base!r}; known names: {_known_names()}")
+        raise ScenarioError(source, "scenario.base", f"no such scenario {base!r}; known names: {_known_names()}"
+                                                     f"{did_you_mean(base, _known_names().split(', '))}")
     return cand
 
 
@@ -378,13 +381,15 @@ def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
 
     for key in data:
         if key not in _SECTIONS:
-            raise ScenarioError(source, key, f"unknown section; allowed sections are: {', '.join(_SECTIONS)}")
+            raise ScenarioError(source, key, f"unknown section; allowed sections are: {', '.join(_SECTIONS)}"
+                                             f"{did_you_mean(key, _SECTIONS)}")
     head = data.get("scenario")
     if not isinstance(head, Mapping):
         raise ScenarioError(source, "scenario", "missing [scenario] table with name and test")
     for key in head:
         if key not in _HEAD_KEYS:
-            raise ScenarioError(source, f"scenario.{key}", f"unknown key; allowed keys are: {', '.join(_HEAD_KEYS)}")
+            raise ScenarioError(source, f"scenario.{key}", f"unknown key; allowed keys are: {', '.join(_HEAD_KEYS)}"
+                                                           f"{did_you_mean(key, _HEAD_KEYS)}")
         if key == "base":
             raise ScenarioError(source, "scenario.base", "a base is merged by scenario.load(); "
                                                          "from_dict() takes an already resolved table")
@@ -440,7 +445,8 @@ def _factors(ftable: Any, test, source: str) -> list[Factor]:
             raise ScenarioError(source, key, "expected a table with param, low, high")
         for k in t:
             if k not in ("param", "low", "high", "label"):
-                raise ScenarioError(source, f"{key}.{k}", "unknown key; allowed keys are: high, label, low, param")
+                raise ScenarioError(source, f"{key}.{k}", "unknown key; allowed keys are: high, label, low, param"
+                                                          + did_you_mean(k, ("high", "label", "low", "param")))
         pname = t.get("param")
         if not isinstance(pname, str) or pname not in param_names:
             raise ScenarioError(source, f"{key}.param", f"{pname!r} is not a parameter of the {test.name} test; "
