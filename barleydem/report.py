@@ -33,24 +33,69 @@ __all__ = ["write_report", "pareto_chart", "contour_plots", "verification_plot",
 
 
 def pareto_chart(record, path: Path) -> Path | None:
-    """Bar chart of |effect| per factor (significant ones dark) with the threshold line."""
+    """Bar chart of |effect| per factor (significant ones dark, labelled with their parameters) and its limits.
+
+    The limits are drawn as Design-Expert draws them, in the effects' units: the t limit
+    ``t(1 - alpha/2, df) se`` and the Bonferroni limit ``t(1 - alpha/(2 k), df) se`` of the first-order
+    fit's effect (``se`` twice its coefficient's standard error, ``k`` effects), beside the effect the
+    screening finds with power 0.8.
+    """
     pb = record.screening
     if pb is None:
         return None
     eff = {k: v for k, v in pb.effects.items() if math.isfinite(v)}
     order = sorted(eff, key=lambda k: abs(eff[k]))
-    fig, ax = plt.subplots(figsize=(6, 0.45 * len(order) + 1.5))
+    param = {f: (record.factors.get(f) or {}).get("param", "") for f in order}
+    labels = [f"{f} {param[f]}" if param[f] and param[f] != f else f for f in order]
+    unit = _unit(record)
+    fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(order) + 1.8))
     colours = ["#1f4e79" if k in pb.significant else "#9db4cc" for k in order]
-    ax.barh(order, [abs(eff[k]) for k in order], color=colours)
+    ax.barh(labels, [abs(eff[k]) for k in order], color=colours)
     for i, k in enumerate(order):
         ax.text(abs(eff[k]), i, f" {eff[k]:+.3g}", va="center", fontsize=8)
-    thr = pb.threshold
-    if math.isfinite(thr):
-        ax.axvline(thr, color="#c00000", ls="--", label=f"noise threshold {thr:.3g} (alpha {pb.alpha:g})")
-        ax.legend(loc="lower right", fontsize=8)
-    ax.set_xlabel(f"|effect| on {record.target['response']} (error sd {_g(pb.seed_sd, '.3g')})")
+    limits = _pareto_limits(pb, order, unit)
+    for value, label, style in limits:
+        ax.axvline(value, color="#c00000", ls=style, label=label)
+    ax.set_xlim(0, 1.18 * max([abs(v) for v in eff.values()] + [v for v, _, _ in limits] + [1e-300]))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right", fontsize=7)
+    ax.set_xlabel(f"|effect| on {record.target['response']}" + (f" ({unit})" if unit else "")
+                  + f"; pure-error sd {_g(pb.seed_sd, '.3g')}")
     ax.set_title("Plackett-Burman screening")
     return _save(fig, path)
+
+
+def _unit(record) -> str:
+    """The target response's unit (from the observables' table), or ''."""
+    from .observables import OBSERVABLES
+
+    obs = OBSERVABLES.get(record.scenario.get("test"), {}).get(record.target["response"])
+    return "" if obs is None or obs.unit == "1" else obs.unit
+
+
+def _pareto_limits(pb, factors, unit: str) -> list[tuple[float, str, str]]:
+    """(value, legend label, line style) of the Pareto chart's limits that can be drawn."""
+    from scipy import stats
+
+    u = f" {unit}" if unit else ""
+    out = []
+    if math.isfinite(pb.threshold):
+        out.append((pb.threshold, f"effect found with power 0.8: {pb.threshold:.3g}{u}", ":"))
+    res = getattr(pb.fit, "result", None)
+    terms = list(getattr(pb.fit, "terms", ()))
+    df = float(getattr(res, "df_resid", 0) or 0)
+    if res is None or df <= 0 or not terms:
+        return out
+    se = [2.0 * float(np.asarray(res.bse)[1 + terms.index(f)]) for f in factors if f in terms]
+    if not se or not all(math.isfinite(v) for v in se):
+        return out
+    se_eff = float(np.mean(se))   # equal for an orthogonal two-level design
+    k = len(terms)
+    t_lim = float(stats.t.ppf(1 - pb.alpha / 2, df)) * se_eff
+    bonf = float(stats.t.ppf(1 - pb.alpha / (2 * k), df)) * se_eff
+    out.append((t_lim, f"t limit (alpha {pb.alpha:g}, {df:g} df): {t_lim:.3g}{u}", "--"))
+    out.append((bonf, f"Bonferroni limit ({k} effects): {bonf:.3g}{u}", "-."))
+    return out
 
 
 def _save(fig, path: Path) -> Path:
