@@ -51,7 +51,7 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
 
     sc = load_scenario(test, scenario_name, overrides)
     click.echo(f"barleydem: {test} with scenario {sc.name}, seed {seed}", err=True)
-    status = None if as_json else RunStatus()
+    status = RunStatus()   # on stderr: stdout keeps only the result (one JSON object with --json)
     try:
         res = execute(sc, seed, out, force=force, progress=status)
     except EngineError as exc:
@@ -64,8 +64,7 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
         click.echo(f"error: {out}: {exc.strerror or exc}", err=True)
         sys.exit(1)
     finally:
-        if status is not None:
-            status.close()
+        status.close()
     if as_json:
         click.echo(dumps_strict(res, sort_keys=True, default=str))
     else:

@@ -61,6 +61,7 @@ def test_run_json_writes_null_for_a_missing_number(monkeypatch, tmp_path):
     from barleydem import runner
 
     def execute(sc, seed, out, force=False, progress=None):
+        assert progress is not None   # progress goes on, on stderr
         return {"angle_image_deg": 33.1, "sim_time_s": math.nan, "lift_end_s": math.inf, "run_dir": tmp_path,
                 "seed": seed}
 
