@@ -6,17 +6,19 @@ The output is the fit's own presentation: :meth:`barleydem.surface.SurfaceFit.to
 from __future__ import annotations
 
 import csv
-import json
 import logging
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
-import numpy as np
-import pandas as pd
 
-from . import surface
 from .box import Box
+from .fields import did_you_mean
+from .jsonout import dumps_strict
+
+if TYPE_CHECKING:  # pandas is imported where it is used, so that `barleydem --help` starts fast
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 
@@ -28,11 +30,6 @@ class AnalyzeError(click.ClickException):
     """A bad input table or option; exits with status 2 and no traceback."""
 
     exit_code = 2
-
-
-#: the fit presents itself (kept under these names for callers of the old functions)
-fit_to_dict = surface.SurfaceFit.to_dict
-format_anova = surface.SurfaceFit.table
 
 
 def _parse_levels(text: str | None, src: str) -> dict[str, tuple[float, float]]:
@@ -58,6 +55,9 @@ def _parse_levels(text: str | None, src: str) -> dict[str, tuple[float, float]]:
 
 
 def _numeric(df: pd.DataFrame, col: str, src: str) -> pd.Series:
+    import numpy as np
+    import pandas as pd
+
     s = pd.to_numeric(df[col], errors="coerce")
     bad = s.isna() | ~np.isfinite(s.to_numpy(dtype=float, na_value=np.nan))
     if bad.any():
@@ -93,6 +93,8 @@ def load_table(path: str, response: str, factors: str | None,
     AnalyzeError
         Missing / unreadable file, unknown or non-numeric column, bad levels.
     """
+    import pandas as pd
+
     src = str(path)
     p = Path(path)
     if not p.is_file():
@@ -107,13 +109,13 @@ def load_table(path: str, response: str, factors: str | None,
         raise AnalyzeError(f"{src}: no data rows (only a header: {', '.join(raw.columns)})")
     if response not in raw.columns:
         raise AnalyzeError(f"{src}: response column {response!r} not found; columns are "
-                           f"{', '.join(raw.columns)}")
+                           f"{', '.join(raw.columns)}{did_you_mean(response, raw.columns)}")
     if factors:
         names = [f.strip() for f in factors.split(",") if f.strip()]
         missing = [f for f in names if f not in raw.columns]
         if missing:
             raise AnalyzeError(f"{src}: factor column(s) {', '.join(map(repr, missing))} not "
-                               f"found; columns are {', '.join(raw.columns)}")
+                               f"found; columns are {', '.join(raw.columns)}{did_you_mean(missing[0], raw.columns)}")
         if response in names:
             raise AnalyzeError(f"{src}: column {response!r} is the response and cannot be a factor")
         if len(set(names)) != len(names):
@@ -170,6 +172,10 @@ def _alpha(ctx, param, value: float) -> float:
 
 def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
     """``linear`` for a two-level design (centre points allowed), else ``quadratic``."""
+    import numpy as np
+
+    from . import surface
+
     x = data[names].to_numpy(dtype=float)
     low = np.array([lev[n][0] if n in lev else x[:, j].min() for j, n in enumerate(names)])
     high = np.array([lev[n][1] if n in lev else x[:, j].max() for j, n in enumerate(names)])
@@ -204,7 +210,12 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
     by the columns: A, A*B, A^2.  Each term's SS is adjusted for all others
     (Type III); lack of fit and pure error appear when design points are
     replicated (e.g. centre points, or several seeds per point).
+
+    \b
+    barleydem analyze tests/data/doe/bbd3_5centres.csv -r angle --reduced     # a Box-Behnken table
     """
+    from . import surface
+
     data, names, lev = load_table(file, response, factors, levels)
     if model == "auto":
         model = _auto_model(data, names, lev)
@@ -217,7 +228,7 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
         raise AnalyzeError(f"{file}: cannot fit the {model} model of {response!r} on "
                            f"{', '.join(names)}: {exc}") from None
     if as_json:
-        click.echo(json.dumps(fit.to_dict(), indent=2))
+        click.echo(dumps_strict(fit.to_dict(), indent=2))
     else:
         click.echo(f"{file}: factors {', '.join(names)}; coding "
                    + ", ".join(f"{n} {lo:g}:{hi:g}" for n, lo, hi in zip(names, fit.low, fit.high)))

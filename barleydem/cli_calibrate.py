@@ -19,11 +19,12 @@ from pathlib import Path
 
 import click
 
-from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
+from .cli_names import mode_choice
 from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
-from .plan import BudgetExceeded
+from .jsonout import dumps_strict
 from .progress import StageProgress
+from .records import POLICIES
 from .scenario import ScenarioError, load
 from .virtual import get_test
 
@@ -110,7 +111,7 @@ def _with_method(sc, method, factor_ids, choose_factors):
 
 
 @click.command("calibrate")
-@click.argument("mode", type=click.Choice(sorted(TESTS)))
+@click.argument("mode", type=mode_choice(sorted(TESTS)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario name or TOML file (default: quick-rigid / quick-flexible; the paper "
                    "scenarios are paper-rigid-300, the study's set-up with the physical 300 stems, and "
@@ -118,7 +119,7 @@ def _with_method(sc, method, factor_ids, choose_factors):
                    "List a scenario's parameters with `barleydem params --scenario NAME`.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Campaign folder (default: campaigns/<scenario name>); rerun to resume.")
-@click.option("--jobs", type=click.IntRange(1, 1024), default=None,
+@click.option("-j", "--jobs", type=click.IntRange(1, 1024), default=None,
               help="Engine runs side by side (default: number of cores).")
 @click.option("--contacts", "contacts_dir", type=click.Path(file_okay=False, path_type=Path),
               help="flexible only: take the stem-steel contacts from this finished rigid campaign.")
@@ -139,8 +140,9 @@ def _with_method(sc, method, factor_ids, choose_factors):
               help="Dask scheduler address tcp://HOST:PORT or scheduler file (default: [machine] scheduler).")
 @click.option("--yes", "confirm", is_flag=True,
               help="Go on when the plan's engine CPU-hours exceed the scenario's machine.budget_cpu_h.")
+@click.option("--json", "as_json", is_flag=True, help="Print calibration.json's record (strict JSON) instead of the message.")
 def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids,
-                  executor, scheduler, confirm):
+                  executor, scheduler, confirm, as_json):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
@@ -157,6 +159,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     from . import report
     from .adaptive import choose_factors, run_adaptive
     from .calibrate import run_calibration
+    from .campaign import Campaign, CampaignAborted, CampaignError, StageFailed
+    from .plan import BudgetExceeded
 
     test, default = TESTS[mode]
     try:
@@ -216,7 +220,10 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     finally:
         getattr(ex, "shutdown", lambda: None)()
     rpath = report.write_report(record, root)
-    click.echo(record.message)
+    if as_json:
+        click.echo(dumps_strict(record.to_dict(), indent=2))
+    else:
+        click.echo(record.message)
     rc = record.run_counts
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
                f"wall time {record.totals.wall_s:.1f} s (runs in progress over all invocations "

@@ -8,14 +8,14 @@ cannot drift from what a scenario file accepts.
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import typing
 from typing import Any
 
 import click
 
 from .cli_calibrate import TESTS as CALIBRATE_TESTS
+from .cli_names import test_choice
+from .jsonout import dumps_strict, plain
 from .scenario import Calibration, Machine, ScenarioError, Target, load
 from .virtual import get_test
 
@@ -29,14 +29,6 @@ def _type_name(kind: Any) -> str:
     if getattr(kind, "__origin__", None) is tuple:
         return f"list of {kind.__args__[0].__name__}"
     return getattr(kind, "__name__", str(kind))
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, tuple):
-        return [_plain(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def _allowed(meta: dict[str, Any], kind: Any) -> str:
@@ -84,8 +76,8 @@ def field_rows(cls: type, obj: Any = None) -> list[dict[str, Any]]:
             "choices": list(meta["choices"]) if meta.get("choices") else None,
             "length": list(meta["length"]) if meta.get("length") else None,
             "allowed": _allowed(meta, kind), "required": required,
-            "default": None if required else _plain(f.default),
-            "value": None if obj is None else _plain(getattr(obj, f.name)),
+            "default": None if required else plain(f.default),
+            "value": None if obj is None else plain(getattr(obj, f.name)),
             "doc": meta.get("doc") or "",
         })
     return rows
@@ -154,7 +146,7 @@ def format_listing(d: dict[str, Any]) -> str:
 @click.command("params")
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="List this scenario's values and factors beside the defaults.")
-@click.option("--test", "test_name", type=click.Choice(TEST_NAMES),
+@click.option("--test", "test_name", type=test_choice(TEST_NAMES),
               help="List this virtual test's parameters (default: every test, or the scenario's).")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: {\"tests\": [...]}.")
 def params_cmd(scenario_name, test_name, as_json):
@@ -162,6 +154,10 @@ def params_cmd(scenario_name, test_name, as_json):
 
     Generated from the field specs that validate scenario files, so what is listed here
     is exactly what a scenario's tables accept.
+
+    \b
+    barleydem params --scenario quick-flexible      # its values beside the defaults, and its factors
+    barleydem params --test rigid --json            # the repose test's parameters as JSON
     """
     sc = None
     if scenario_name:
@@ -175,6 +171,6 @@ def params_cmd(scenario_name, test_name, as_json):
     else:
         listings = [describe(t) for t in ([test_name] if test_name else TEST_NAMES)]
     if as_json:
-        click.echo(json.dumps({"tests": listings}, indent=1))
+        click.echo(dumps_strict({"tests": listings}, indent=1))
     else:
         click.echo("\n\n".join(format_listing(d) for d in listings))

@@ -5,8 +5,7 @@ from pathlib import Path
 
 import click
 
-from .calrecord import RecordError
-from .calrecord_load import load_record
+from .jsonout import dumps_strict
 
 
 class ReportError(click.ClickException):
@@ -17,13 +16,19 @@ class ReportError(click.ClickException):
 
 @click.command("report")
 @click.argument("campaign", type=click.Path(file_okay=False, path_type=Path))
-def report_cmd(campaign: Path) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print {\"report\": path, \"figures\": [paths]} as JSON.")
+def report_cmd(campaign: Path, as_json: bool) -> None:
     """Rewrite CAMPAIGN/report.md (and report/*.png) from the campaign's files.
 
     Reads calibration.json and refits every stage from designs/*.csv and the runs'
     result.json; runs nothing.
+
+    \b
+    barleydem report campaigns/quick-flexible          # rewrites campaigns/quick-flexible/report.md
     """
     from . import report
+    from .calrecord import RecordError
+    from .calrecord_load import load_record
 
     if not campaign.is_dir():
         raise ReportError(f"{campaign}: no such campaign folder")
@@ -31,4 +36,8 @@ def report_cmd(campaign: Path) -> None:
         record = load_record(campaign)
     except RecordError as exc:
         raise ReportError(str(exc)) from None
-    click.echo(str(report.write_report(record, campaign)))
+    path = report.write_report(record, campaign)
+    if as_json:
+        click.echo(dumps_strict({"report": path, "figures": sorted((campaign / "report").glob("*.png"))}, indent=1))
+    else:
+        click.echo(str(path))

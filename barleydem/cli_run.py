@@ -1,13 +1,14 @@
 """``barleydem run TEST``: one simulation in its own run folder."""
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import click
 
+from .cli_names import test_choice
 from .engines import EngineError
+from .jsonout import dumps_strict
 from .progress import RunStatus
 from .scenario import ScenarioError, load, parse_overrides
 from .templates import TemplateError
@@ -28,7 +29,7 @@ def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
 
 
 @click.command("run")
-@click.argument("test", type=click.Choice(sorted(DEFAULT_SCENARIO)))
+@click.argument("test", type=test_choice(sorted(DEFAULT_SCENARIO)))
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario name in scenarios/ or a TOML file (default: quick-rigid / quick-flexible).")
 @click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
@@ -40,12 +41,17 @@ def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
 @click.option("--force", is_flag=True, help="Run again even if this exact run has finished before.")
 @click.option("--json", "as_json", is_flag=True, help="Print the responses as one JSON object.")
 def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
-    """Run one TEST (repose | bend) simulation and print its responses."""
+    """Run one TEST simulation, bend (flexible) or repose (rigid), and print its responses.
+
+    \b
+    barleydem run bend --scenario quick-flexible --set x9=1.2e8   # one bend run, x9 = 120 MPa (~1 CPU-min)
+    barleydem run rigid --seed 2 --json                           # one quick-rigid heap, responses as JSON
+    """
     from .runner import execute
 
     sc = load_scenario(test, scenario_name, overrides)
     click.echo(f"barleydem: {test} with scenario {sc.name}, seed {seed}", err=True)
-    status = None if as_json else RunStatus()
+    status = RunStatus()   # on stderr: stdout keeps only the result (one JSON object with --json)
     try:
         res = execute(sc, seed, out, force=force, progress=status)
     except EngineError as exc:
@@ -58,10 +64,9 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
         click.echo(f"error: {out}: {exc.strerror or exc}", err=True)
         sys.exit(1)
     finally:
-        if status is not None:
-            status.close()
+        status.close()
     if as_json:
-        click.echo(json.dumps(res, sort_keys=True, default=str))
+        click.echo(dumps_strict(res, sort_keys=True, default=str))
     else:
         for k in sorted(res):
             if not isinstance(res[k], list):
