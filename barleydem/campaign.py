@@ -47,7 +47,8 @@ import numpy as np
 from . import runner
 from .campaign_batch import BatchMixin, _key
 from .campaign_files import (design_frame, merge_results, read_json_object, read_results,
-                             record_policy, write_csv_atomic, write_text_atomic)
+                             record_policy, retire_stale, write_csv_atomic, write_text_atomic)
+from .campaign_hashes import ResultChanged, ResultHashes
 from .executors import LocalExecutor
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
 from .locks import CampaignLock, LockHeld
@@ -162,6 +163,12 @@ class Campaign(BatchMixin):
         self.policy_history: list[dict[str, Any]] = []
         self._disk_lock = CampaignLock(self.root / ".lock")
         self._freeze()
+        try:
+            self.hashes = ResultHashes(self.root)
+            self.hashes.verify_store(self.runs_dir, self.test.name)
+        except (ValueError, ResultChanged) as exc:
+            self.close()
+            raise CampaignError(str(exc)) from None
 
     # -------------------------------------------------------------- set-up
     def _freeze(self) -> None:
@@ -363,6 +370,8 @@ class Campaign(BatchMixin):
         t0 = time.monotonic()
         try:
             self._run_batch(stage, new, label or stage.name)
+        except ResultChanged as exc:
+            raise CampaignError(str(exc)) from None
         finally:
             stage.wall_s += time.monotonic() - t0
             self._write_design(stage)
@@ -410,6 +419,16 @@ class Campaign(BatchMixin):
         with self._lock:
             df = merge_results(read_results(path), stage, [f.id for f in self.sc.factors], self._responses())
             write_csv_atomic(df, path)
+            self.hashes.save()
+
+    def retire_stale(self) -> list[Path]:
+        """Move what an earlier invocation wrote for stages this one did not reach or named otherwise
+        (design CSVs, their rows of results.csv) to ``superseded/<time>/``; the files moved.
+
+        Called when a calibration ends: the campaign folder then holds the path of its record only.
+        """
+        with self._lock:
+            return retire_stale(self.root, [s.name for s in self.stages])
 
     def active_wall_s(self) -> float:
         """Wall time during which at least one of the campaign's finished runs was running, over

@@ -32,6 +32,25 @@ def _key(run: RunRecord) -> int:
     return run.point if run.seed_key < 0 else run.seed_key
 
 
+def _check_failure(info: Any) -> None:
+    """ValueError when a parsed FAILED.json is not the record the runner writes (an object whose
+    ``kind`` and ``message`` are text and whose times are numbers)."""
+    if not isinstance(info, dict):
+        raise ValueError("not a JSON object")
+    for key in ("kind", "message"):
+        if not isinstance(info.get(key, ""), str):
+            raise ValueError(f"key {key!r} is {info[key]!r}, not text")
+    for key in ("timeout_s", "wall_s"):
+        v = info.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise ValueError(f"key {key!r} is {v!r}, not a number")
+
+
+def _number(v: Any) -> float:
+    """A record's number, 0.0 where it has none (a result's timings are checked by the runner)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else 0.0
+
+
 class BatchMixin:
     """Runs batches for :class:`~barleydem.campaign.Campaign` (its attributes: ``sc``, ``test``,
     ``executor``, ``runs_dir``, ``policy``, ``max_retries``, ``progress``, ``_execute``)."""
@@ -43,10 +62,9 @@ class BatchMixin:
             return None
         try:
             info = json.loads(failed.read_text())
-            if not isinstance(info, dict):
-                raise ValueError("not an object")
-        except (OSError, ValueError):
-            log.warning("%s is unreadable; the run is run again", failed)
+            _check_failure(info)
+        except (OSError, ValueError) as exc:
+            log.warning("%s is unreadable (%s); the run is run again with its seed", failed, exc)
             return None
         kind = info.get("kind")
         if kind in RERUN_KINDS:
@@ -90,7 +108,7 @@ class BatchMixin:
             while pending:
                 run, fut, info = outcomes.get()
                 pending -= 1
-                res, info = self._outcome(fut, info)
+                res, info = self._outcome(run, fut, info)
                 if res is not None:
                     counts["cached"] += self._take_result(stage, run, res)
                 elif info.get("kind") == "worker_lost" and run.lost < MAX_LOST:
@@ -122,7 +140,7 @@ class BatchMixin:
         finally:
             self.executor.close()
 
-    def _outcome(self, fut, info: dict | None) -> tuple[dict | None, dict | None]:
+    def _outcome(self, run: RunRecord, fut, info: dict | None) -> tuple[dict | None, dict | None]:
         """(result, failure) of a finished attempt; raises what is not a run's failure."""
         if fut is None:
             return None, info
@@ -133,7 +151,8 @@ class BatchMixin:
                 raise
             return None, {"kind": "worker_lost", "message": f"{type(exc).__name__}: {exc}", "cached": False}
         if res is not None:
-            bad = demote_nonfinite(res, self.sc.target.response if self.sc.target else None)
+            bad = demote_nonfinite(res, self.sc.target.response if self.sc.target else None,
+                                   self.runs_dir / f"{self.test.name}-{run.run_id}")
             if bad is not None:
                 return None, bad
         if info is not None:
@@ -143,7 +162,15 @@ class BatchMixin:
         return res, info
 
     def _take_result(self, stage: StageResult, run: RunRecord, res: Mapping[str, Any]) -> int:
-        """Accept a run's result into ``stage``; 1 when it came from disk."""
+        """Accept a run's result into ``stage``; 1 when it came from disk.
+
+        Raises
+        ------
+        ResultChanged
+            A result read from disk differs from the one the campaign read first.
+        """
+        self.hashes.check(run.run_id, res, self.runs_dir / f"{self.test.name}-{run.run_id}",
+                          cached=bool(res.get("cached")))
         self._accept(run, res)
         if run.cached:
             stage.n_cached += 1
@@ -155,11 +182,10 @@ class BatchMixin:
         resp = self.sc.target.response if self.sc.target else None
         run.status = "ok"
         run.cached = bool(res.get("cached", False))
-        run.run_id = str(res.get("run_id", run.run_id))
         run.responses = {k: v for k, v in res.items()
                          if isinstance(v, (int, float, str, bool)) and k not in ("run_dir",)}
-        run.wall_s = float(res.get("wall_s", 0.0) or 0.0)
-        run.engine_cpu_s = float(res.get("engine_cpu_s", 0.0) or 0.0)
+        run.wall_s = _number(res.get("wall_s"))
+        run.engine_cpu_s = _number(res.get("engine_cpu_s"))
         val = res.get(resp) if resp else None
         try:
             run.response = float(val)

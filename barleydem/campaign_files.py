@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["RESULT_KEYS", "RUN_FACTS", "design_frame", "results_rows", "read_results", "merge_results",
            "write_csv_atomic", "write_text_atomic", "write_json_atomic", "record_policy", "demote_nonfinite",
-           "read_json_object"]
+           "read_json_object", "retire_stale", "umask_mode"]
 
 #: the first columns of results.csv and of every design CSV
 RESULT_KEYS = ("stage", "point", "replicate", "attempt", "seed", "run_id")
@@ -72,12 +72,34 @@ def column_order(columns: Sequence[str], factors: Sequence[str], responses: Sequ
 
 
 def read_results(path: Path) -> pd.DataFrame:
-    """results.csv as a table; an absent, empty or header-only file is an empty table."""
+    """results.csv as a table; an absent, empty or header-only file is an empty table.
+
+    A damaged file (bytes that are not text, a row cut short, bookkeeping columns that are missing
+    or not integers) is an empty table too, with a warning naming it: the table is a view of the
+    run folders, and every stage the campaign replays writes its rows again from them.
+    """
     if not path.is_file() or path.stat().st_size == 0:
         return pd.DataFrame()
     try:
-        return pd.read_csv(path, dtype={"run_id": str})
+        df = pd.read_csv(path, dtype={"run_id": str}, encoding="utf-8", on_bad_lines="error")
+        if not df.empty:
+            missing = [c for c in RESULT_KEYS if c not in df.columns]
+            if missing:
+                raise ValueError(f"no column {missing[0]!r}")
+            for c in ("point", "replicate", "attempt", "seed"):
+                col = pd.to_numeric(df[c], errors="raise")
+                if not (col == col.round()).all():
+                    raise ValueError(f"column {c!r} holds a value that is not an integer")
+                df[c] = col.astype("int64")
+            if not df["run_id"].astype(str).str.fullmatch(r"[0-9a-f]{16}").all():
+                raise ValueError("column 'run_id' holds a value that is not a run id")
+            df["stage"] = df["stage"].astype(str)
+        return df
     except pd.errors.EmptyDataError:
+        return pd.DataFrame()
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        log.warning("%s is damaged (%s: %s); it is rebuilt from the run folders as the stages are replayed",
+                    path, type(exc).__name__, exc)
         return pd.DataFrame()
 
 
@@ -96,11 +118,36 @@ def merge_results(old: pd.DataFrame, stage: StageResult, factors: Sequence[str],
     return df
 
 
+def current_umask() -> int:
+    """The process's umask (read from /proc where there is one: setting it to read it races with threads)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def umask_mode(fd_or_path, directory: bool = False) -> None:
+    """Give a file made by ``tempfile`` (mode 0600, or 0700 for a folder) the mode an ordinary
+    ``open`` would (0666 / 0777 less the umask), so a group sharing the store can read it."""
+    mode = (0o777 if directory else 0o666) & ~current_umask()
+    if isinstance(fd_or_path, int):
+        os.fchmod(fd_or_path, mode)
+    else:
+        os.chmod(fd_or_path, mode)
+
+
 def atomic_write(path: Path, write) -> None:
     """Call ``write(fh)`` on a temporary file beside ``path``, then rename it over ``path`` (never half-written)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        umask_mode(fd)
         with os.fdopen(fd, "w") as fh:
             write(fh)
             fh.flush()
@@ -148,11 +195,12 @@ def record_policy(root: Path, policy: str, max_retries: int) -> list[dict[str, A
     return history
 
 
-def demote_nonfinite(res: Mapping[str, Any], response: str | None) -> dict[str, Any] | None:
+def demote_nonfinite(res: Mapping[str, Any], response: str | None, rdir: Path | None = None) -> dict[str, Any] | None:
     """The failure record of a result without a finite target ``response`` (None if it has one).
 
     The runner refuses such results; a run folder of an older version may hold one: its
-    result.json is moved to result.nonfinite.json and a FAILED.json written.
+    result.json in ``rdir`` (the folder the caller read it from, never a path named inside the
+    record) is moved to result.nonfinite.json and a FAILED.json written.
     """
     if response is None:
         return None
@@ -163,11 +211,33 @@ def demote_nonfinite(res: Mapping[str, Any], response: str | None) -> dict[str, 
         pass
     info = {"kind": "nonfinite_response", "message": f"response {response!r} is {res.get(response)!r}",
             "run_id": res.get("run_id"), "seed": res.get("seed")}
-    rdir = Path(str(res.get("run_dir", "")))
-    if res.get("run_dir") and (rdir / "result.json").is_file():
+    if rdir is not None and (rdir / "result.json").is_file():
         (rdir / "result.json").replace(rdir / "result.nonfinite.json")
         write_json_atomic(info, rdir / "FAILED.json")
     return {**info, "cached": bool(res.get("cached"))}
+
+
+def retire_stale(root: Path, stages: Sequence[str]) -> list[Path]:
+    """Move the design CSVs of stages not in ``stages``, and their rows of results.csv, to
+    ``<root>/superseded/<time>/`` (the rows as ``results.csv`` there); the files written there."""
+    root = Path(root)
+    keep = set(stages)
+    stale = sorted(p for p in (root / "designs").glob("*.csv") if p.stem not in keep)
+    results = read_results(root / "results.csv")
+    old_rows = results[~results["stage"].isin(keep)] if not results.empty else results
+    if not stale and old_rows.empty:
+        return []
+    dest = root / "superseded" / time.strftime("%Y%m%d-%H%M%S")
+    (dest / "designs").mkdir(parents=True, exist_ok=True)
+    moved = []
+    if not old_rows.empty:
+        write_csv_atomic(old_rows, dest / "results.csv")
+        write_csv_atomic(results[results["stage"].isin(keep)], root / "results.csv")
+        moved.append(dest / "results.csv")
+    for p in stale:
+        p.replace(dest / "designs" / p.name)
+        moved.append(dest / "designs" / p.name)
+    return moved
 
 
 def read_json_object(path: Path, what: str) -> dict:

@@ -199,6 +199,9 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
             else:
                 record = run_calibration(camp, contacts=contacts, notify=notify, confirm=confirm)
             record.write(root / "calibration.json")
+            for moved in camp.retire_stale():
+                notify(f"{moved.relative_to(root)}: an earlier invocation's, for a stage this path no longer has; "
+                       f"moved there")
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
     except BudgetExceeded as exc:

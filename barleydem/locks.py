@@ -23,7 +23,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Iterator
 
-__all__ = ["LockHeld", "CampaignLock", "run_lock"]
+__all__ = ["LockHeld", "CampaignLock", "run_lock", "try_run_lock"]
 
 #: a lock file that cannot be parsed is taken as being written for this long, then as stale
 _UNREADABLE_GRACE_S = 5.0
@@ -170,5 +170,27 @@ def run_lock(run_dir: Path | str) -> Iterator[None]:
             if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
                 raise
         yield
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def try_run_lock(run_dir: Path | str) -> Iterator[bool]:
+    """Take a run folder's ``flock`` if it is free: yields True when held, False when another holds it.
+
+    For what must not wait on a run in progress (``store unpack`` leaves such a folder alone).
+    Where the file system does not support locks it yields True (as :func:`run_lock` runs unlocked).
+    """
+    fd = os.open(Path(run_dir) / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        except OSError as exc:
+            if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
+                raise
+        yield True
     finally:
         os.close(fd)

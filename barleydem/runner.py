@@ -68,23 +68,48 @@ def run_folder(root: Path, run_spec: RunSpec) -> Path:
     return Path(root) / f"{run_spec.test}-{run_spec.run_id}"
 
 
+#: keys of a result.json the runner writes as numbers (a record with another type there is damaged)
+_NUMBER_KEYS = ("wall_s", "engine_cpu_s")
+
+
+def _check_record(done: Any, run_spec: RunSpec) -> None:
+    """ValueError when a parsed result.json is not the record of ``run_spec`` the runner writes."""
+    if not isinstance(done, dict):
+        raise ValueError("result.json is not a JSON object")
+    if done.get("run_id") != run_spec.run_id:
+        raise ValueError(f"result.json names run {done.get('run_id')!r}, not this folder's {run_spec.run_id}")
+    for key in _NUMBER_KEYS:
+        if key in done and (isinstance(done[key], bool) or not isinstance(done[key], (int, float))):
+            raise ValueError(f"result.json key {key!r} is {done[key]!r}, not a number")
+    if "seed" in done and (isinstance(done["seed"], bool) or not isinstance(done["seed"], int)):
+        raise ValueError(f"result.json key 'seed' is {done['seed']!r}, not an integer")
+
+
 def load_result(run_dir: Path, run_spec: RunSpec) -> dict | None:
-    """The stored result of a finished run, or None; checks ``spec.json`` matches."""
+    """The stored result of a finished run, or None.
+
+    A result that cannot be read (damaged bytes, cut short), that is not the record the runner
+    writes (wrong types, another run's id), or whose folder's ``spec.json`` is damaged or does not
+    match the run's spec, is moved aside (``result.json.unreadable-<time>``) with a warning, and
+    the run is run again with the same seed.  ``run_dir`` in the returned result is the folder it
+    was read from (never a path read from the record).
+    """
     res = run_dir / "result.json"
     if not res.is_file():
         return None
     try:
-        stored = json.loads((run_dir / "spec.json").read_text())
         done = json.loads(res.read_text())
-        if not isinstance(done, dict):
-            raise ValueError("result.json is not a JSON object")
-    except (OSError, ValueError) as exc:   # damaged (disk full, copied half): run it again
+        _check_record(done, run_spec)
+        stored = json.loads((run_dir / "spec.json").read_text())
+        if stored != json.loads(run_spec.canonical()):
+            raise ValueError("spec.json does not match this run's spec (the folder's name is its hash)")
+    except (OSError, ValueError) as exc:   # damaged (disk full, copied half, edited): run it again
         aside = res.with_name(f"result.json.unreadable-{int(time.time())}")
-        log.warning("%s: unreadable result (%s); moved to %s, the run is run again", run_dir, exc, aside.name)
+        log.warning("%s: unreadable result (%s); moved to %s, the run is run again with its seed",
+                    run_dir, exc, aside.name)
         res.replace(aside)
         return None
-    if stored != json.loads(run_spec.canonical()):
-        raise ResultError(f"{run_dir}: spec.json does not match this run's spec (folder reused?)")
+    done["run_dir"] = str(run_dir)
     return done
 
 

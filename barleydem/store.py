@@ -20,15 +20,22 @@ already holds is kept as it is (its run id names the same run) and counted as sk
 """
 from __future__ import annotations
 
+import contextlib
+import errno
+import gzip
 import json
 import os
 import re
 import shutil
 import tarfile
 import tempfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Mapping
 
+from .campaign_files import umask_mode
+from .locks import try_run_lock
 from .runner import write_json_atomic
 
 #: a finished run folder holds one of these (a failed run is data too)
@@ -42,6 +49,10 @@ RUN_FOLDER = re.compile(r"[a-z][a-z0-9-]*-[0-9a-f]{16}")
 _FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: a linked file larger than this is refused on packing (a restart of a 300-stem packing is 2.4 MB)
 MAX_LINKED_BYTES = 64 * 2 ** 20
+#: a record (spec.json, result.json, FAILED.json) larger than this is refused on unpacking (they are kB)
+MAX_RECORD_BYTES = 2 ** 20
+#: all members of one archive together, unpacked (a few MB a campaign; far more is a hostile archive)
+MAX_UNPACK_BYTES = 8 * 2 ** 30
 
 
 class StoreError(Exception):
@@ -56,6 +67,7 @@ class Summary:
     failed: int = 0
     linked_files: int = 0
     skipped: list[str] = field(default_factory=list)
+    in_use: list[str] = field(default_factory=list)
     bytes: int = 0
 
     def line(self, verb: str) -> str:
@@ -64,6 +76,9 @@ class Summary:
             out += f", {self.linked_files} linked files (prepared specimens)"
         if self.skipped:
             out += f"; {len(self.skipped)} already in the store, kept as they were"
+        if self.in_use:
+            out += (f"; {len(self.in_use)} being run now, left alone (unpack again once the run is done "
+                    f"if its result is wanted from the archive)")
         return out
 
 
@@ -99,28 +114,22 @@ def pack(store: Path | str, out: Path | str, records_only: bool = False) -> Summ
     folders = _run_folders(store)
     linked = _linked(store, folders)
     summary = Summary()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    os.close(fd)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+        umask_mode(fd)
+        os.close(fd)
+    except OSError as exc:
+        raise StoreError(f"{out}: cannot write the archive there: {exc.strerror or exc}") from None
     try:
         with tarfile.open(tmp, "w:gz") as tar:
             for d in folders:
-                records = [n for n in RECORDS if (d / n).is_file() and not (d / n).is_symlink()]
-                if not set(FINISHED) & set(records):
-                    continue  # unfinished (or running): nothing a resumed command could read
-                names = records + ([] if records_only else
-                                   [n for n in OUTPUTS if (d / n).is_file() and not (d / n).is_symlink()])
-                extra = sorted(linked.get(d.name, ()))
-                for n in extra:
-                    if (d / n).stat().st_size > MAX_LINKED_BYTES:
-                        raise StoreError(f"{d / n}: a linked file of {(d / n).stat().st_size} bytes, more than "
-                                         f"{MAX_LINKED_BYTES} (not a prepared specimen of barleydem's tests?)")
-                for n in dict.fromkeys(names + extra):
-                    tar.add(d / n, arcname=f"{d.name}/{n}", recursive=False)
-                summary.runs += 1
-                summary.failed += "result.json" not in records
-                summary.linked_files += len(extra)
+                _pack_folder(tar, d, linked.get(d.name, ()), records_only, summary)
         os.replace(tmp, out)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise StoreError(f"{out}: cannot write the archive: {exc.strerror or exc} "
+                         f"({getattr(exc, 'filename', '') or out}); nothing was written") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -128,16 +137,56 @@ def pack(store: Path | str, out: Path | str, records_only: bool = False) -> Summ
     return summary
 
 
+def _pack_folder(tar: tarfile.TarFile, d: Path, linked, records_only: bool, summary: Summary) -> None:
+    """Add one finished run folder to ``tar``, whole: its files are opened first, so a file replaced or
+    removed meanwhile by a runner (a rerun starting) leaves the folder out instead of half in."""
+    records = [n for n in RECORDS if (d / n).is_file() and not (d / n).is_symlink()]
+    if not set(FINISHED) & set(records):
+        return  # unfinished (or running): nothing a resumed command could read
+    names = records + ([] if records_only else
+                       [n for n in OUTPUTS if (d / n).is_file() and not (d / n).is_symlink()])
+    extra = sorted(linked)
+    with contextlib.ExitStack() as stack:
+        handles = {}
+        for n in dict.fromkeys(names + extra):
+            try:
+                handles[n] = stack.enter_context(open(d / n, "rb"))
+            except FileNotFoundError:
+                return  # changed while packing: a rerun started in it, so it is not finished now
+        if not set(FINISHED) & set(handles):
+            return
+        for n in extra:
+            size = os.fstat(handles[n].fileno()).st_size
+            if size > MAX_LINKED_BYTES:
+                raise StoreError(f"{d / n}: a linked file of {size} bytes, more than "
+                                 f"{MAX_LINKED_BYTES} (not a prepared specimen of barleydem's tests?)")
+        for n, fh in handles.items():
+            tar.addfile(tar.gettarinfo(arcname=f"{d.name}/{n}", fileobj=fh), fh)
+    summary.runs += 1
+    summary.failed += "result.json" not in handles
+    summary.linked_files += len(extra)
+
+
 def _members(archive: Path, tar: tarfile.TarFile) -> dict[str, dict[str, tarfile.TarInfo]]:
-    """The archive's run folders and their files, every member checked."""
+    """The archive's run folders and their files, every member checked (names, types, sizes)."""
     folders: dict[str, dict[str, tarfile.TarInfo]] = {}
-    for m in tar.getmembers():
+    total = 0
+    for m in tar:  # streamed: each header read as it comes, no member held in memory
         parts = m.name.split("/")
         if m.isdir() and len(parts) == 1 and RUN_FOLDER.fullmatch(parts[0]):
             continue
         if not m.isfile() or len(parts) != 2 or not RUN_FOLDER.fullmatch(parts[0]) or not _FILE.fullmatch(parts[1]):
             raise StoreError(f"{archive}: member {m.name!r} is not a run folder's regular file "
                              f"(<test>-<16 hex digits>/<file name>); nothing was unpacked")
+        limit = MAX_RECORD_BYTES if parts[1] in RECORDS else MAX_LINKED_BYTES
+        if m.size > limit:
+            raise StoreError(f"{archive}: member {m.name} would be {m.size} bytes, more than the {limit} a "
+                             f"{'record' if limit == MAX_RECORD_BYTES else 'file'} of a run folder may be; "
+                             f"nothing was unpacked")
+        total += m.size
+        if total > MAX_UNPACK_BYTES:
+            raise StoreError(f"{archive}: the members would be more than {MAX_UNPACK_BYTES} bytes in all; "
+                             f"nothing was unpacked (split the store into several archives)")
         folders.setdefault(parts[0], {})[parts[1]] = m
     for name, files in folders.items():
         if "spec.json" not in files or not (set(FINISHED) & set(files)):
@@ -146,46 +195,127 @@ def _members(archive: Path, tar: tarfile.TarFile) -> dict[str, dict[str, tarfile
     return folders
 
 
+#: errors of reading a damaged archive (a truncated gzip stream ends in EOFError, a flipped byte in
+#: a tar, gzip or zlib error)
+_READ_ERRORS = (tarfile.TarError, EOFError, zlib.error, gzip.BadGzipFile)
+
+
 def unpack(archive: Path | str, store: Path | str) -> Summary:
-    """Put the run folders of ``archive`` into ``store`` (created if needed); existing runs are kept."""
+    """Put the run folders of ``archive`` into ``store`` (created if needed); existing runs are kept.
+
+    A run folder of the store that holds a result (or a failure) is kept as it is; one whose run is
+    in progress (its ``.lock`` held by a runner, :func:`barleydem.locks.run_lock`) is left alone and
+    counted as in use; an unfinished folder no one works in gets the archive's files, written under
+    its lock, ``result.json`` last.  Concurrent unpacks of one archive write each folder once.
+
+    Raises
+    ------
+    StoreError
+        A missing, damaged or hostile archive, a store that is not a folder, a run folder of the
+        store that is a link or a file, or a file that cannot be written; the message names it.
+    """
     archive, store = Path(archive), Path(store)
     if not archive.is_file():
         raise StoreError(f"{archive}: no such archive")
     try:
-        tar = tarfile.open(archive, "r:gz")
-    except (tarfile.TarError, OSError) as exc:
-        raise StoreError(f"{archive}: not a .tar.gz archive of a run store ({exc})") from None
+        with tarfile.open(archive, "r:gz") as tar:
+            folders = _members(archive, tar)
+    except _READ_ERRORS as exc:
+        raise StoreError(f"{archive}: not a .tar.gz archive of a run store, or a damaged one "
+                         f"({type(exc).__name__}: {exc}); nothing was unpacked") from None
+    except OSError as exc:
+        raise StoreError(f"{archive}: cannot be read ({exc.strerror or exc})") from None
+    _check_store(store, folders)
     summary = Summary()
-    with tar:
-        folders = _members(archive, tar)
-        store.mkdir(parents=True, exist_ok=True)
-        for name, files in sorted(folders.items()):
-            dest = store / name
-            if dest.exists() and any((dest / n).is_file() for n in FINISHED):
-                summary.skipped.append(name)
-                continue
-            tmp = Path(tempfile.mkdtemp(prefix=f".unpack-{name}.", dir=store))
+    try:
+        with tarfile.open(archive, "r:gz") as tar:
+            wanted = {m.name: m for files in folders.values() for m in files.values()}
+            staged: dict[str, Path] = {}
             try:
-                for fname, m in files.items():
-                    fh = tar.extractfile(m)
-                    data = fh.read() if fh is not None else b""
-                    if fname == "result.json":
-                        write_json_atomic(tmp / fname, _relocated(archive, name, data, dest))
+                for m in tar:  # one pass in archive order: each member copied to its staging folder
+                    if m.name not in wanted:
+                        continue
+                    name, fname = m.name.split("/")
+                    if name not in staged:
+                        staged[name] = Path(tempfile.mkdtemp(prefix=f".unpack-{name}.", dir=store))
+                        umask_mode(staged[name], directory=True)
+                    _copy_member(archive, tar, m, staged[name] / fname)
+                for name, files in sorted(folders.items()):
+                    outcome = _place(archive, name, staged[name], store / name, files)
+                    if outcome == "skipped":
+                        summary.skipped.append(name)
+                    elif outcome == "in_use":
+                        summary.in_use.append(name)
                     else:
-                        (tmp / fname).write_bytes(data)
-                    # the packed times: a campaign's active wall time is read from when spec.json
-                    # and result.json were written (Campaign.active_wall_s), on the machine that ran
-                    os.utime(tmp / fname, (m.mtime, m.mtime))
-                if dest.exists():  # an unfinished folder of the same run: replaced by the finished one
-                    shutil.rmtree(dest)
-                os.replace(tmp, dest)
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
-            summary.runs += 1
-            summary.failed += "result.json" not in files
-            summary.linked_files += len(set(files) - set(RECORDS) - set(OUTPUTS))
+                        summary.runs += 1
+                        summary.failed += "result.json" not in files
+                        summary.linked_files += len(set(files) - set(RECORDS) - set(OUTPUTS))
+            finally:
+                for tmp in staged.values():
+                    shutil.rmtree(tmp, ignore_errors=True)
+    except _READ_ERRORS as exc:
+        raise StoreError(f"{archive}: damaged while unpacking ({type(exc).__name__}: {exc}); the run folders "
+                         f"written before it are whole ({summary.runs}), nothing else was written") from None
+    except OSError as exc:
+        raise StoreError(f"{store}: cannot write the unpacked run folders: {exc.strerror or exc} "
+                         f"({getattr(exc, 'filename', '') or store}); {summary.runs} run folders were written "
+                         f"whole before it, nothing half-written") from None
     return summary
+
+
+def _check_store(store: Path, folders: Mapping[str, Any]) -> None:
+    """Refuse a store that is not a folder, or whose run folders are links or files (nothing written yet)."""
+    if store.is_symlink() and not store.is_dir() or store.exists() and not store.is_dir():
+        raise StoreError(f"{store}: is a file, not a run store (a folder of <test>-<run id> run folders)")
+    try:
+        store.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StoreError(f"{store}: cannot make the run store folder: {exc.strerror or exc}") from None
+    for name in folders:
+        dest = store / name
+        if dest.is_symlink() or dest.exists() and not dest.is_dir():
+            raise StoreError(f"{dest}: is a {'link' if dest.is_symlink() else 'file'}, not a run folder; "
+                             f"nothing was unpacked (move it away first)")
+
+
+def _copy_member(archive: Path, tar: tarfile.TarFile, m: tarfile.TarInfo, path: Path) -> None:
+    """Copy one member to ``path`` in chunks, with its packed time."""
+    src = tar.extractfile(m)
+    with open(path, "wb") as fh:
+        if src is not None:
+            shutil.copyfileobj(src, fh, 1 << 20)
+    # the packed times: a campaign's active wall time is read from when spec.json and
+    # result.json were written (Campaign.active_wall_s), on the machine that ran
+    os.utime(path, (m.mtime, m.mtime))
+
+
+def _place(archive: Path, name: str, staged: Path, dest: Path, files: Mapping[str, tarfile.TarInfo]) -> str:
+    """Move a staged run folder into the store: ``unpacked``, ``skipped`` (finished there) or ``in_use``."""
+    res = staged / "result.json"
+    if res.is_file():
+        mtime = res.stat().st_mtime
+        write_json_atomic(res, _relocated(archive, name, res.read_bytes(), dest))
+        os.utime(res, (mtime, mtime))
+    if not dest.exists():
+        try:
+            os.rename(staged, dest)   # whole or not at all; fails when the folder appeared meanwhile
+            return "unpacked"
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+    if dest.is_symlink() or not dest.is_dir():
+        raise StoreError(f"{dest}: is not a run folder (a link or a file appeared there while unpacking)")
+    with try_run_lock(dest) as held:
+        if not held:
+            return "in_use"
+        if any((dest / n).is_file() for n in FINISHED):
+            return "skipped"
+        # an unfinished folder of the same run (interrupted, nobody working in it): the archive's
+        # files go in one by one through renames, the record that makes it finished last
+        order = sorted(files, key=lambda n: n in FINISHED)
+        for fname in order:
+            os.replace(staged / fname, dest / fname)
+    return "unpacked"
 
 
 def _relocated(archive: Path, name: str, data: bytes, dest: Path) -> dict:
