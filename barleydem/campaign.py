@@ -203,7 +203,8 @@ class Campaign(BatchMixin):
         """scenario.json and scenario.toml (either recreated if missing; both made before writing)."""
         header = (f"# frozen copy of {self.sc.source}\n# campaign scenario hash {self.hash}\n"
                   f"# scenario.json holds the effective scenario (after any --contacts overrides)\n")
-        toml_text = header + frozen_text(self.sc)  # a file with a base is frozen fully resolved
+        body = frozen_text(self.sc)  # a file with a base is frozen fully resolved
+        toml_text = header + body
         ident = {"name": self.sc.name, "hash": self.hash, "source": self.sc.source,
                  "scenario": scenario_dict(self.sc)}
         self.runs_dir.mkdir(exist_ok=True)
@@ -212,8 +213,17 @@ class Campaign(BatchMixin):
             runner.write_json_atomic(sj, ident)
         else:
             log.info("resuming campaign %s (scenario %s, hash %s)", self.root, self.sc.name, self.hash)
-        if not (self.root / "scenario.toml").is_file():
-            write_text_atomic(toml_text, self.root / "scenario.toml")
+        frozen = self.root / "scenario.toml"
+        try:
+            have = frozen.read_text()   # the header names the source as it was given the first time
+            ok = have.endswith(body) and f"# campaign scenario hash {self.hash}\n" in have
+        except (OSError, UnicodeDecodeError):
+            ok = False
+        if not ok:
+            if frozen.exists():
+                log.warning("%s is not the frozen copy of this campaign's scenario (damaged or edited); "
+                            "written again", frozen)
+            write_text_atomic(toml_text, frozen)
 
     def failure_policy(self) -> dict[str, Any]:
         """The policy for the record: policy, max_retries, and the history when it changed."""

@@ -179,9 +179,12 @@ def record_policy(root: Path, policy: str, max_retries: int) -> list[dict[str, A
     history: list = []
     if path.is_file():
         try:
-            history = list(json.loads(path.read_text()).get("history", []))
-        except (OSError, ValueError, AttributeError, TypeError):
-            log.warning("%s is unreadable; the policy history starts again", path)
+            history = json.loads(path.read_text()).get("history", [])
+            if not isinstance(history, list) or not all(isinstance(h, dict) for h in history):
+                raise TypeError("its history is not a list of objects")
+        except (OSError, ValueError, AttributeError, TypeError) as exc:
+            log.warning("%s is unreadable (%s); the policy history starts again", path, exc)
+            history = []
     now = {"policy": policy, "max_retries": max_retries}
     if history and {k: history[-1].get(k) for k in now} == now:
         return history

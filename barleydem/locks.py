@@ -175,22 +175,32 @@ def run_lock(run_dir: Path | str) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def try_run_lock(run_dir: Path | str) -> Iterator[bool]:
-    """Take a run folder's ``flock`` if it is free: yields True when held, False when another holds it.
+def try_run_lock(run_dir: Path | str, wait_s: float = 0.0) -> Iterator[bool]:
+    """Take a run folder's ``flock`` if it is free within ``wait_s``: yields True when held, False
+    when another still holds it.
 
-    For what must not wait on a run in progress (``store unpack`` leaves such a folder alone).
-    Where the file system does not support locks it yields True (as :func:`run_lock` runs unlocked).
+    For what must not wait on a run in progress (``store unpack`` leaves such a folder alone, and
+    waits ``wait_s`` only for another unpack, which holds it for milliseconds).  Where the file
+    system does not support locks it yields True (as :func:`run_lock` runs unlocked).
     """
     fd = os.open(Path(run_dir) / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            yield False
-            return
-        except OSError as exc:
-            if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
-                raise
-        yield True
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if time.monotonic() < deadline:
+                    time.sleep(0.02)
+                    continue
+                held = False
+            except OSError as exc:
+                if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
+                    raise
+                held = True
+            else:
+                held = True
+            break
+        yield held
     finally:
         os.close(fd)

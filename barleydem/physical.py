@@ -18,7 +18,8 @@ Columns
     ``observable`` (required) one of the test's observables (:mod:`barleydem.observables`).
     ``replicate``             replicate label (specimen); must be unique per observation.
     ``value`` (required)      a finite number, or for ``kind = curve`` a CSV path (relative
-                              to the data file) with columns ``disp_mm`` and ``load_N``.
+                              to the data file, inside its folder; a regular file of at most
+                              :data:`MAX_FILE_BYTES`) with columns ``disp_mm`` and ``load_N``.
     ``unit``                  optional; when given it must be the observable's unit
                               (``%`` for ``cv_percent``).
     ``kind``                  ``value`` (default: one replicate's result), ``curve`` (a raw
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import csv
 import math
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -46,6 +48,8 @@ from .observables import CONDITIONS, OBSERVABLES, bend_from_curve
 
 REQUIRED = ("test", "observable", "value")
 KINDS = ("value", "curve", "mean", "sd", "cv_percent", "n")
+#: a data or curve file larger than this is refused (a curve of 100 000 samples is ~3 MB)
+MAX_FILE_BYTES = 32 * 2 ** 20
 SUMMARY = ("mean", "sd", "cv_percent", "n")
 CURVE_OBSERVABLE = "load_displacement"
 
@@ -133,8 +137,37 @@ def _number(text: str, path, row: int, col: str) -> float:
     return v
 
 
+def _regular(path: Path, limit: int) -> str | None:
+    """Why ``path`` cannot be read as a data file (not a regular file, too large), or None."""
+    try:
+        st = path.stat()
+    except OSError as exc:
+        return f"cannot read: {exc.strerror or exc}"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if st.st_size > limit:
+        return f"{st.st_size} bytes, more than the {limit} a data file may have"
+    return None
+
+
+def _confined(path: Path, line: int, rel: str) -> Path:
+    """A curve file named in ``path``: inside the data file's folder, a regular file, not too large."""
+    folder = path.parent.resolve()
+    cpath = (path.parent / rel).resolve()
+    if Path(rel).is_absolute() or not cpath.is_relative_to(folder):
+        raise PhysicalDataError(path, line, "value", f"curve file {rel!r} is outside the data file's folder "
+                                f"{folder}; give a path relative to it, inside it")
+    why = _regular(cpath, MAX_FILE_BYTES)
+    if why:
+        raise PhysicalDataError(path, line, "value", f"curve file {cpath}: {why}")
+    return cpath
+
+
 def _rows(path: Path):
     """(line number, header) and then (line number, dict) of every data line."""
+    why = _regular(path, MAX_FILE_BYTES)
+    if why:
+        raise PhysicalDataError(path, None, None, why)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -274,9 +307,9 @@ def _curve(path: Path, line: int, rel: str, reducer: Mapping[str, float]) -> dic
 
     if not rel:
         raise PhysicalDataError(path, line, "value", "a curve row needs the curve file's path")
-    cpath = (path.parent / rel) if not Path(rel).is_absolute() else Path(rel)
+    cpath = _confined(path, line, rel)
     try:
-        df = pd.read_csv(cpath, comment="#")
+        df = pd.read_csv(cpath, comment="#", encoding="utf-8")
     except (OSError, ValueError) as exc:
         raise PhysicalDataError(path, line, "value", f"curve file {cpath}: {exc}") from None
     for col in ("disp_mm", "load_N"):

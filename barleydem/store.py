@@ -51,6 +51,9 @@ _FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 MAX_LINKED_BYTES = 64 * 2 ** 20
 #: a record (spec.json, result.json, FAILED.json) larger than this is refused on unpacking (they are kB)
 MAX_RECORD_BYTES = 2 ** 20
+#: how long an unpack waits for a run folder's lock held by another unpack (which writes a few
+#: files under it); a runner holds it for its whole run: then the folder is left alone
+UNPACK_WAIT_S = 5.0
 #: all members of one archive together, unpacked (a few MB a campaign; far more is a hostile archive)
 MAX_UNPACK_BYTES = 8 * 2 ** 30
 
@@ -305,7 +308,7 @@ def _place(archive: Path, name: str, staged: Path, dest: Path, files: Mapping[st
                 raise
     if dest.is_symlink() or not dest.is_dir():
         raise StoreError(f"{dest}: is not a run folder (a link or a file appeared there while unpacking)")
-    with try_run_lock(dest) as held:
+    with try_run_lock(dest, wait_s=UNPACK_WAIT_S) as held:
         if not held:
             return "in_use"
         if any((dest / n).is_file() for n in FINISHED):

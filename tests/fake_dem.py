@@ -12,6 +12,7 @@ uniform draw is below ``fail_rate``.  Each invocation appends its run folder nam
 file named by ``$FAKE_DEM_COUNTER`` (the tests count engine invocations with it).
 Faults without a parameter (so run ids stay those of the golden campaigns):
 ``$FAKE_DEM_BROKEN`` set makes every run fail at once (a broken installation);
+``$FAKE_DEM_SLEEP=S`` makes every run last S seconds more (runs in flight for the concurrency tests);
 ``$FAKE_DEM_NONFINITE=RATE`` writes ``inf`` or ``nan`` as the response when a third seeded
 draw is below RATE (the first two draws, and so every other result, are unchanged).
 Standard library only, so a run costs one Python start-up.
@@ -38,6 +39,8 @@ if os.environ.get("FAKE_DEM_BROKEN"):
     sys.exit(1)
 if p.get("sleep_s", 0) > 0:
     time.sleep(p["sleep_s"])
+if os.environ.get("FAKE_DEM_SLEEP"):
+    time.sleep(float(os.environ["FAKE_DEM_SLEEP"]))
 # noise_set 0 draws from the run seed alone; another set shifts the stream (independent draws)
 rng = random.Random(int(p["seed"]) + int(p.get("noise_set", 0)) * 2**32)
 fail_draw = rng.random()
