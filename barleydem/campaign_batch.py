@@ -135,7 +135,10 @@ class BatchMixin:
                     self.progress(label, done, total, None, dict(counts))
         except BaseException:
             for f in running:
-                f.cancel()
+                try:
+                    f.cancel()
+                except Exception as exc:  # a Dask scheduler gone: its tasks are gone with it
+                    log.debug("cancelling %s: %s", f, exc)
             raise
         finally:
             self.executor.close()

@@ -12,7 +12,9 @@ and pass its address: ``barleydem calibrate rigid --executor dask --scheduler tc
 """
 from __future__ import annotations
 
+import json
 import logging
+import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
@@ -131,15 +133,17 @@ class DaskExecutor:
             if not scheduler:
                 raise ExecutorError("the dask executor needs a scheduler: --scheduler ADDRESS "
                                     "(or [machine] scheduler = \"tcp://HOST:PORT\")")
+            address = _scheduler_address(scheduler, timeout_s) if scheduler.endswith(".json") else scheduler
             try:
-                if scheduler.endswith(".json"):
-                    client = distributed.Client(scheduler_file=scheduler, timeout=timeout_s)
-                else:
-                    client = distributed.Client(scheduler, timeout=timeout_s)
+                client = distributed.Client(address, timeout=timeout_s)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ExecutorError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
         self.client = client
         self.scheduler = scheduler or str(getattr(client.scheduler, "address", ""))
+        if self._own and logging.getLogger().getEffectiveLevel() > logging.INFO:
+            # a connection that drops is reported by the campaign; distributed's own log of it carries
+            # tracebacks of its internals (shown with barleydem -v)
+            _quiet_distributed(logging.ERROR)
 
     @property
     def jobs(self) -> int:
@@ -160,14 +164,47 @@ class DaskExecutor:
         """Nothing to start: the cluster runs already."""
 
     def submit(self, fn: Callable, *args: Any):
-        """Submit ``fn(*args)`` as one task (never merged with another: ``pure=False``)."""
-        return self.client.submit(fn, *args, pure=False)
+        """Submit ``fn(*args)`` as one task (never merged with another: ``pure=False``).
+
+        Raises
+        ------
+        ExecutorError
+            The scheduler is gone (killed, its job ended): rerun to resume.
+        """
+        try:
+            return self.client.submit(fn, *args, pure=False)
+        except Exception as exc:
+            raise self._gone(exc) from None
+
+    def _gone(self, exc: BaseException) -> ExecutorError:
+        # from here on distributed only logs its reconnection attempts (with tracebacks); the
+        # campaign reports the loss itself
+        _quiet_distributed(logging.CRITICAL)
+        return ExecutorError(f"the Dask scheduler {self.scheduler} is gone ({type(exc).__name__}: {exc}); finished "
+                             f"runs are kept: start a scheduler and rerun the same command to resume")
+
+    def _scheduler_lost(self, exc: BaseException) -> bool:
+        return (self.client.status in ("closing", "closed", "failed") or "scheduler-connection-lost" in str(exc)
+                or isinstance(exc, self._distributed.client.ClosedClientError))
 
     def lost(self, exc: BaseException) -> bool:
-        """True when a task ended because its worker died or the task was cancelled."""
+        """True when a task ended because its worker died or the task was cancelled.
+
+        Raises
+        ------
+        ExecutorError
+            The scheduler itself is gone (no resubmission can help), or the task failed outside
+            its run (e.g. a worker with other software: barleydem's run errors come back as data).
+        """
         d = self._distributed
+        if self._scheduler_lost(exc):
+            raise self._gone(exc)
         lost = (d.KilledWorker, d.comm.CommClosedError)
-        return isinstance(exc, lost) or type(exc).__name__ in ("CancelledError", "FutureCancelledError")
+        if isinstance(exc, lost) or type(exc).__name__ in ("CancelledError", "FutureCancelledError"):
+            return True
+        raise ExecutorError(f"a Dask task failed outside its run ({type(exc).__name__}: {exc}); do the workers run "
+                            f"the same barleydem and Python packages as this process? (distributed's "
+                            f"Client.get_versions(check=True) compares them)")
 
     def close(self) -> None:
         """Nothing to stop between batches (the client lives as long as the executor)."""
@@ -175,11 +212,48 @@ class DaskExecutor:
     def shutdown(self) -> None:
         """Close the client if this executor opened it."""
         if self._own:
-            self.client.close()
+            try:
+                self.client.close(timeout=5)
+            except Exception as exc:  # the scheduler gone: nothing left to close
+                log.debug("closing the Dask client: %s", exc)
 
     def describe(self) -> str:
         """One line for the CLI."""
         return f"Dask scheduler {self.scheduler} ({self.jobs} worker threads)"
+
+
+def _quiet_distributed(level: int) -> None:
+    """Raise the level of distributed's loggers (each has its own, from dask's logging config)."""
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name == "distributed" or name.startswith("distributed."):
+            logger = logging.getLogger(name)
+            logger.setLevel(max(level, logger.level))
+
+
+def _scheduler_address(path: str, timeout_s: float) -> str:
+    """The address in a scheduler file (``dask scheduler --scheduler-file``), waiting up to
+    ``timeout_s`` for the file to appear (a scheduler starting in a batch job writes it).
+
+    Raises
+    ------
+    ExecutorError
+        No file within ``timeout_s``, or a file that is not a scheduler file.
+    """
+    file = Path(path)
+    deadline = time.monotonic() + timeout_s
+    while not file.is_file():
+        if time.monotonic() >= deadline:
+            raise ExecutorError(f"{file}: no Dask scheduler file appeared within {timeout_s:g} s (is the scheduler "
+                                f"started with --scheduler-file {file}?)")
+        time.sleep(0.2)
+    try:
+        info = json.loads(file.read_text())
+    except (OSError, ValueError) as exc:
+        raise ExecutorError(f"{file}: not a Dask scheduler file (JSON with the scheduler's address): {exc}") from None
+    address = info.get("address") if isinstance(info, dict) else None
+    if not isinstance(address, str) or "://" not in address:
+        raise ExecutorError(f"{file}: not a Dask scheduler file (no \"address\": \"tcp://HOST:PORT\" in it)")
+    return address
 
 
 def make_executor(kind: str, jobs: int = 1, scheduler: str = ""):
