@@ -191,6 +191,9 @@ class Campaign(BatchMixin):
             self._disk_lock.acquire()
         except LockHeld as exc:
             raise CampaignLocked(str(exc)) from None
+        except OSError as exc:
+            raise CampaignError(f"{exc.filename or self._disk_lock.path}: cannot take the campaign lock: "
+                                f"{exc.strerror or exc}") from None
         self._finalizer = weakref.finalize(self, self._disk_lock.release)
         try:
             self._write_identity(sj, old)

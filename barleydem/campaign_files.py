@@ -148,7 +148,9 @@ def atomic_write(path: Path, write) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         umask_mode(fd)
-        with os.fdopen(fd, "w") as fh:
+        # a character UTF-8 cannot hold (a file name's undecodable byte, kept by Python as a
+        # surrogate) is written as its escape, so the file stays readable text
+        with os.fdopen(fd, "w", encoding="utf-8", errors="backslashreplace") as fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())

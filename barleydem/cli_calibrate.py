@@ -216,6 +216,10 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
             click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
                        err=True)
         sys.exit(1)
+    except OSError as exc:  # a full disk, a quota, a folder made read-only while running
+        click.echo(f"error: {exc.filename or root}: {exc.strerror or exc}; finished runs are kept: once it is "
+                   f"fixed, rerun the same command to resume", err=True)
+        sys.exit(1)
     finally:
         getattr(ex, "shutdown", lambda: None)()
     rpath = report.write_report(record, root)

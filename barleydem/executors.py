@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 from . import engines
 from .engines import EngineError, EngineNotFound
+from .runner import DISK_ERRORS
 from .templates import TemplateError
 from .virtual.base import ResultError
 
@@ -58,6 +59,10 @@ def attempt(execute: Callable, scenario, seed: int, root: str) -> tuple[dict | N
     try:
         return execute(scenario, seed, Path(root)), None
     except EngineNotFound as exc:
+        return None, failure_info(exc)
+    except OSError as exc:
+        if exc.errno in DISK_ERRORS:  # the file system's, not the run's: stops the campaign
+            raise
         return None, failure_info(exc)
     except RUN_ERRORS as exc:
         return None, failure_info(exc)

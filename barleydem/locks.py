@@ -94,9 +94,14 @@ class CampaignLock:
         ------
         LockHeld
             A live process (or one on another host) holds it.
+        OSError
+            The lock file cannot be made (a folder in its place, a read-only folder).
         """
         me = {"pid": os.getpid(), "host": socket.gethostname(), "token": self.token,
               "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+        if self.path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "a folder where the campaign's lock file belongs (barleydem "
+                                    "never makes one); remove it", str(self.path))
         for _ in range(50):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)

@@ -179,7 +179,8 @@ def write_report(record, root: Path | str) -> Path:
 
     lines += sections(record, figs)
     out = root / "report.md"
-    out.write_text("\n".join(lines) + "\n")
+    # a file name's undecodable byte (a surrogate in Python) is written as its escape: the report stays text
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8", errors="backslashreplace")
     return out
 
 

@@ -10,6 +10,7 @@ executors handed the same run run it once.  An unreadable ``result.json`` (or
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import logging
 import math
@@ -44,6 +45,11 @@ class NonFiniteResponse(ResultError):
     """The scenario's target response of a run is NaN or infinite."""
 
     kind = "nonfinite_response"
+
+
+#: errors of the file system, not of a run: a full disk, a quota, a read-only mount (a run that
+#: met one is not recorded as failed; the campaign stops and a rerun resumes)
+DISK_ERRORS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS})
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -197,6 +203,15 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
         return _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress)
 
 
+def _record_failure(exc: Exception, scenario, seed: int, run_spec: RunSpec, run_dir: Path, t0: float) -> None:
+    """Write the run's FAILED.json (the error, kind, seed, times)."""
+    failure = exc.to_dict() if isinstance(exc, EngineError) else {
+        "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}
+    failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0,
+                    "timeout_s": scenario.machine.timeout_s})
+    write_json_atomic(run_dir / "FAILED.json", failure)
+
+
 def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress) -> dict[str, Any]:
     if not force:
         done = load_result(run_dir, run_spec)
@@ -214,12 +229,13 @@ def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
         responses = read_outputs(test, run_dir, scenario.params, seed)
         check_response(scenario, responses, run_dir, test)
-    except (EngineError, ResultError, OSError, ValueError) as exc:
-        failure = exc.to_dict() if isinstance(exc, EngineError) else {
-            "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}
-        failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0,
-                        "timeout_s": scenario.machine.timeout_s})
-        write_json_atomic(run_dir / "FAILED.json", failure)
+    except OSError as exc:
+        if exc.errno in DISK_ERRORS:     # not the run's fault: nothing recorded, the campaign stops
+            raise
+        _record_failure(exc, scenario, seed, run_spec, run_dir, t0)
+        raise
+    except (EngineError, ResultError, ValueError) as exc:
+        _record_failure(exc, scenario, seed, run_spec, run_dir, t0)
         raise
     result = dict(responses)
     result.update({"run_id": run_spec.run_id, "run_dir": str(run_dir), "seed": seed, "test": test.name,

@@ -3,9 +3,11 @@ and generated inputs (hypothesis) that must end in a result or a clear error, ne
 exception."""
 from __future__ import annotations
 
+import errno
 import io
 import json
 import os
+import shutil
 import tarfile
 from pathlib import Path
 
@@ -15,6 +17,7 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import goldens
 from barleydem import physical
 from barleydem.cli import main
 from barleydem.store import StoreError, pack, unpack
@@ -220,3 +223,43 @@ def test_generated_archives_unpack_whole_or_give_a_store_error(tmp_path_factory,
         assert (d / "spec.json").is_file() and ((d / "result.json").is_file() or (d / "FAILED.json").is_file())
     assert sorted(p.name for p in (tmp / "store").iterdir()) == ["runs"]
     assert s.runs == len(list(store.iterdir()))
+
+
+def test_a_lock_that_is_a_folder_and_a_scenario_under_a_non_utf8_name_are_handled(counter, tmp_path):
+    far = goldens.fake_variant(tmp_path, "fake-far", target=500.0)
+    (tmp_path / "c" / ".lock").mkdir(parents=True)
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(far), "--campaign", str(tmp_path / "c")])
+    assert r.exit_code == 2 and ".lock: cannot take the campaign lock" in r.output, r.output
+    odd = Path(os.fsdecode(bytes(tmp_path / "sc") + b"\xff.toml"))
+    shutil.copy(far, odd)
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(odd), "--campaign", str(tmp_path / "d")])
+    assert r.exit_code == 3 and r.exception is None or isinstance(r.exception, SystemExit), r.output
+    assert "\\udcff" in (tmp_path / "d" / "scenario.toml").read_text()
+
+
+def test_a_full_disk_while_calibrating_stops_with_a_message_and_resumes_right(counter, tmp_path, monkeypatch):
+    from barleydem import campaign_files, runner
+
+    far = goldens.fake_variant(tmp_path, "fake-far", target=500.0)
+    calls = {"n": 0}
+    real = campaign_files.atomic_write
+
+    def filling(path, write):
+        calls["n"] += 1
+        if calls["n"] > 40:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, write)
+
+    monkeypatch.setattr(campaign_files, "atomic_write", filling)
+    monkeypatch.setattr(runner, "atomic_write", filling)
+    args = ["calibrate", "rigid", "--scenario", str(far), "--jobs", "2", "--campaign"]
+    r = CliRunner().invoke(main, [*args, str(tmp_path / "c")])
+    assert r.exit_code == 1 and "No space left on device" in r.output and "rerun the same command" in r.output, \
+        r.output
+    assert isinstance(r.exception, SystemExit) and not list((tmp_path / "c").glob("runs/*/FAILED.json"))
+    monkeypatch.setattr(campaign_files, "atomic_write", real)
+    monkeypatch.setattr(runner, "atomic_write", real)
+    assert CliRunner().invoke(main, [*args, str(tmp_path / "c")]).exit_code == 3
+    assert CliRunner().invoke(main, [*args, str(tmp_path / "ref")]).exit_code == 3
+    got, want = (pd.read_csv(tmp_path / d / "results.csv").drop(columns=["wall_s", "engine_cpu_s"]) for d in ("c", "ref"))
+    pd.testing.assert_frame_equal(got, want)
