@@ -10,6 +10,10 @@ Layout::
       results.csv          one row per replicate with a result, all stages (a stage's rows
                            replaced whole when it is written again; header even when empty)
       policy.json          the failure policies this folder was run with, when they changed
+      result_hashes.json   the content hash of each result when first read (barleydem.campaign_hashes):
+                           an edited result.json is refused later, naming it
+      superseded/<time>/   design CSVs and results.csv rows of stages an earlier invocation ran
+                           and this path no longer has (moved there when a calibration ends)
       .lock                the process working here (pid, host); a dead one's is taken over
       calibration.json     written by :mod:`barleydem.calibrate`
       report.md, report/   written by :mod:`barleydem.report`
@@ -20,7 +24,10 @@ run (``result.json``) is returned from disk, a failed one (``FAILED.json``) coun
 failed again without rerunning (a crash is data), except when the engine was not found,
 a worker was lost, or the run timed out under a shorter ``machine.timeout_s`` than now
 (then the same seed runs again).  A run whose target response is not finite is a failed
-run (``FAILED.json`` kind ``nonfinite_response``).
+run (``FAILED.json`` kind ``nonfinite_response``).  Damaged bookkeeping is rebuilt where it can
+be: a ``result.json`` or ``FAILED.json`` that cannot be read or holds wrong types is run again
+with its seed, a damaged ``results.csv`` is written again from the stages as they replay; what
+cannot be rebuilt (``scenario.json``, ``result_hashes.json``) stops the campaign naming the file.
 
 Where the runs go: :mod:`barleydem.executors` (a local pool, or a Dask cluster); the
 campaign collects the outcomes the same way from either.

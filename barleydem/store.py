@@ -13,10 +13,16 @@ packing's ``packed.restart``, from which new design points of that seed start). 
 stay behind: a re-analysis that needs them (e.g. ``benchmarks/repose_estimators.py``) needs the
 original folders.
 
-Unpacking checks every member (a regular file named ``<test>-<16 hex>/<allowed name>``; no
-links, no paths outside the store), writes each run folder beside the store and renames it into
-place, so an interrupted unpack leaves no half-written run folder; a run folder the store
-already holds is kept as it is (its run id names the same run) and counted as skipped.
+Unpacking checks every member (a regular file named ``<test>-<16 hex>/<allowed name>``, of at
+most :data:`MAX_RECORD_BYTES` for a record and :data:`MAX_LINKED_BYTES` for another file; no links,
+no paths outside the store) before it writes anything, streams each member to a staging folder
+beside the store and renames the folder into place, so an interrupted unpack leaves no
+half-written run folder.  A run folder the store already holds with a result (or a failure) is
+kept as it is (its run id names the same run) and counted as skipped; one whose run is in
+progress (its ``.lock`` held by a runner) is left alone and counted as in use; an unfinished one
+nobody works in gets the archive's files under its lock, the finishing record last.  Unpacks
+beside a running campaign, or beside each other, are safe.  A run folder of the store that is a
+link or a file is refused.
 """
 from __future__ import annotations
 

@@ -20,13 +20,13 @@ import pytest
 from click.testing import CliRunner
 
 import fake_engine
+import goldens
 from barleydem.cli import main
 from barleydem.locks import run_lock
 from barleydem.store import pack, unpack
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
-FAKE = TESTS / "data" / "scenarios" / "fake-plane.toml"
 TIMINGS = ["wall_s", "engine_cpu_s"]
 
 
@@ -92,12 +92,15 @@ def _tables(camp: Path) -> tuple[pd.DataFrame, dict]:
 
 @pytest.fixture(scope="module")
 def undisturbed(tmp_path_factory):
-    """The fake-plane campaign run alone, and three archives of a third of its runs each."""
+    """fake-quick (fake-plane with one seed per point: ~45 runs through all five stages) run alone,
+    and three archives of a third of its runs each."""
     fake_engine.install()
     folder = tmp_path_factory.mktemp("undisturbed")
-    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(FAKE), "--campaign", str(folder / "camp"),
+    sc = goldens.fake_variant(folder, "fake-quick", calibration="replicates = 1\n")
+    r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(sc), "--campaign", str(folder / "camp"),
                                   "--jobs", "2"])
     assert r.exit_code == 0, r.output
+    assert len(json.loads((folder / "camp" / "calibration.json").read_text())["run_counts"]) >= 4
     runs = sorted(p for p in (folder / "camp" / "runs").iterdir() if p.is_dir())
     archives = []
     for k in range(3):
@@ -107,7 +110,7 @@ def undisturbed(tmp_path_factory):
             shutil.copytree(d, part / d.name, symlinks=True)
         archives.append(folder / f"part{k}.tar.gz")
         pack(part, archives[-1])
-    return folder / "camp", archives
+    return sc, folder / "camp", archives
 
 
 def _finished(runs: Path) -> tuple[set[str], set[str]]:
@@ -116,11 +119,11 @@ def _finished(runs: Path) -> tuple[set[str], set[str]]:
 
 
 def test_a_campaign_beside_20_unpacks_packs_and_reads_of_its_store_loses_nothing(undisturbed, tmp_path):
-    ref, archives = undisturbed
+    sc, ref, archives = undisturbed
     camp = tmp_path / "camp"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "FAKE_DEM_SLEEP": "0.15"}
     env.pop("FAKE_DEM_COUNTER", None)
-    cmd = [sys.executable, str(TESTS / "fake_cli.py"), "calibrate", "rigid", "--scenario", str(FAKE),
+    cmd = [sys.executable, str(TESTS / "fake_cli.py"), "calibrate", "rigid", "--scenario", str(sc),
            "--campaign", str(camp), "--jobs", "2"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     rng = random.Random(20261222)
@@ -130,8 +133,10 @@ def test_a_campaign_beside_20_unpacks_packs_and_reads_of_its_store_loses_nothing
         deadline = time.monotonic() + 60
         while not (camp / "runs").is_dir() and time.monotonic() < deadline:
             time.sleep(0.05)
+        during = 0
         for i, op in enumerate(ops):
-            time.sleep(rng.uniform(0.0, 0.6))
+            time.sleep(rng.uniform(0.0, 0.4))
+            during += proc.poll() is None
             if op == "unpack":
                 unpack(rng.choice(archives), camp / "runs")
             elif op == "pack":
@@ -148,6 +153,7 @@ def test_a_campaign_beside_20_unpacks_packs_and_reads_of_its_store_loses_nothing
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err[-3000:]
+    assert during >= 10, f"only {during} of the 20 operations met the campaign running"
     assert "Traceback" not in err
     done, failed = _finished(camp / "runs")
     ref_done, _ = _finished(ref / "runs")
