@@ -111,7 +111,7 @@ def test_a_truncated_or_corrupt_archive_is_a_clear_error(tmp_path, spoil, words)
     (tmp_path / "a.tar.gz").write_bytes(spoil(_good()))
     r = CliRunner().invoke(main, ["store", "unpack", str(tmp_path / "a.tar.gz"), str(tmp_path / "s")])
     assert r.exit_code == 2 and words in r.output and "a.tar.gz" in r.output, r.output
-    assert "Aborted" not in r.output and r.exception is None or isinstance(r.exception, SystemExit)
+    assert "Aborted" not in r.output and isinstance(r.exception, SystemExit)
     assert not (tmp_path / "s").exists() or not any((tmp_path / "s").iterdir())
 
 
@@ -233,7 +233,7 @@ def test_a_lock_that_is_a_folder_and_a_scenario_under_a_non_utf8_name_are_handle
     odd = Path(os.fsdecode(bytes(tmp_path / "sc") + b"\xff.toml"))
     shutil.copy(far, odd)
     r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(odd), "--campaign", str(tmp_path / "d")])
-    assert r.exit_code == 3 and r.exception is None or isinstance(r.exception, SystemExit), r.output
+    assert r.exit_code == 3 and isinstance(r.exception, SystemExit), r.output
     assert "\\udcff" in (tmp_path / "d" / "scenario.toml").read_text()
 
 
@@ -261,5 +261,6 @@ def test_a_full_disk_while_calibrating_stops_with_a_message_and_resumes_right(co
     monkeypatch.setattr(runner, "atomic_write", real)
     assert CliRunner().invoke(main, [*args, str(tmp_path / "c")]).exit_code == 3
     assert CliRunner().invoke(main, [*args, str(tmp_path / "ref")]).exit_code == 3
-    got, want = (pd.read_csv(tmp_path / d / "results.csv").drop(columns=["wall_s", "engine_cpu_s"]) for d in ("c", "ref"))
+    got, want = (pd.read_csv(tmp_path / d / "results.csv").drop(columns=["wall_s", "engine_cpu_s"])
+                 for d in ("c", "ref"))
     pd.testing.assert_frame_equal(got, want)
