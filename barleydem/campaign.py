@@ -10,6 +10,10 @@ Layout::
       results.csv          one row per replicate with a result, all stages (a stage's rows
                            replaced whole when it is written again; header even when empty)
       policy.json          the failure policies this folder was run with, when they changed
+      result_hashes.json   the content hash of each result when first read (barleydem.campaign_hashes):
+                           an edited result.json is refused later, naming it
+      superseded/<time>/   design CSVs and results.csv rows of stages an earlier invocation ran
+                           and this path no longer has (moved there when a calibration ends)
       .lock                the process working here (pid, host); a dead one's is taken over
       calibration.json     written by :mod:`barleydem.calibrate`
       report.md, report/   written by :mod:`barleydem.report`
@@ -20,7 +24,10 @@ run (``result.json``) is returned from disk, a failed one (``FAILED.json``) coun
 failed again without rerunning (a crash is data), except when the engine was not found,
 a worker was lost, or the run timed out under a shorter ``machine.timeout_s`` than now
 (then the same seed runs again).  A run whose target response is not finite is a failed
-run (``FAILED.json`` kind ``nonfinite_response``).
+run (``FAILED.json`` kind ``nonfinite_response``).  Damaged bookkeeping is rebuilt where it can
+be: a ``result.json`` or ``FAILED.json`` that cannot be read or holds wrong types is run again
+with its seed, a damaged ``results.csv`` is written again from the stages as they replay; what
+cannot be rebuilt (``scenario.json``, ``result_hashes.json``) stops the campaign naming the file.
 
 Where the runs go: :mod:`barleydem.executors` (a local pool, or a Dask cluster); the
 campaign collects the outcomes the same way from either.
@@ -47,7 +54,8 @@ import numpy as np
 from . import runner
 from .campaign_batch import BatchMixin, _key
 from .campaign_files import (design_frame, merge_results, read_json_object, read_results,
-                             record_policy, write_csv_atomic, write_text_atomic)
+                             record_policy, retire_stale, write_csv_atomic, write_text_atomic)
+from .campaign_hashes import ResultChanged, ResultHashes
 from .executors import LocalExecutor
 from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
 from .locks import CampaignLock, LockHeld
@@ -160,6 +168,12 @@ class Campaign(BatchMixin):
         self.policy_history: list[dict[str, Any]] = []
         self._disk_lock = CampaignLock(self.root / ".lock")
         self._freeze()
+        try:
+            self.hashes = ResultHashes(self.root)
+            self.hashes.verify_store(self.runs_dir, self.test.name)
+        except (ValueError, ResultChanged) as exc:
+            self.close()
+            raise CampaignError(str(exc)) from None
 
     # -------------------------------------------------------------- set-up
     def _freeze(self) -> None:
@@ -182,6 +196,9 @@ class Campaign(BatchMixin):
             self._disk_lock.acquire()
         except LockHeld as exc:
             raise CampaignLocked(str(exc)) from None
+        except OSError as exc:
+            raise CampaignError(f"{exc.filename or self._disk_lock.path}: cannot take the campaign lock: "
+                                f"{exc.strerror or exc}") from None
         self._finalizer = weakref.finalize(self, self._disk_lock.release)
         try:
             self._write_identity(sj, old)
@@ -194,7 +211,8 @@ class Campaign(BatchMixin):
         """scenario.json and scenario.toml (either recreated if missing; both made before writing)."""
         header = (f"# frozen copy of {self.sc.source}\n# campaign scenario hash {self.hash}\n"
                   f"# scenario.json holds the effective scenario (after any --contacts overrides)\n")
-        toml_text = header + frozen_text(self.sc)  # a file with a base is frozen fully resolved
+        body = frozen_text(self.sc)  # a file with a base is frozen fully resolved
+        toml_text = header + body
         ident = {"name": self.sc.name, "hash": self.hash, "source": self.sc.source,
                  "scenario": scenario_dict(self.sc)}
         self.runs_dir.mkdir(exist_ok=True)
@@ -203,8 +221,17 @@ class Campaign(BatchMixin):
             runner.write_json_atomic(sj, ident)
         else:
             log.info("resuming campaign %s (scenario %s, hash %s)", self.root, self.sc.name, self.hash)
-        if not (self.root / "scenario.toml").is_file():
-            write_text_atomic(toml_text, self.root / "scenario.toml")
+        frozen = self.root / "scenario.toml"
+        try:
+            have = frozen.read_text()   # the header names the source as it was given the first time
+            ok = have.endswith(body) and f"# campaign scenario hash {self.hash}\n" in have
+        except (OSError, UnicodeDecodeError):
+            ok = False
+        if not ok:
+            if frozen.exists():
+                log.warning("%s is not the frozen copy of this campaign's scenario (damaged or edited); "
+                            "written again", frozen)
+            write_text_atomic(toml_text, frozen)
 
     def failure_policy(self) -> dict[str, Any]:
         """The policy for the record: policy, max_retries, and the history when it changed."""
@@ -361,6 +388,8 @@ class Campaign(BatchMixin):
         t0 = time.monotonic()
         try:
             self._run_batch(stage, new, label or stage.name)
+        except ResultChanged as exc:
+            raise CampaignError(str(exc)) from None
         finally:
             stage.wall_s += time.monotonic() - t0
             self._write_design(stage)
@@ -408,6 +437,16 @@ class Campaign(BatchMixin):
         with self._lock:
             df = merge_results(read_results(path), stage, [f.id for f in self.sc.factors], self._responses())
             write_csv_atomic(df, path)
+            self.hashes.save()
+
+    def retire_stale(self) -> list[Path]:
+        """Move what an earlier invocation wrote for stages this one did not reach or named otherwise
+        (design CSVs, their rows of results.csv) to ``superseded/<time>/``; the files moved.
+
+        Called when a calibration ends: the campaign folder then holds the path of its record only.
+        """
+        with self._lock:
+            return retire_stale(self.root, [s.name for s in self.stages])
 
     def active_wall_s(self) -> float:
         """Wall time during which at least one of the campaign's finished runs was running, over

@@ -203,6 +203,9 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
             else:
                 record = run_calibration(camp, contacts=contacts, notify=notify, confirm=confirm)
             record.write(root / "calibration.json")
+            for moved in camp.retire_stale():
+                notify(f"{moved.relative_to(root)}: an earlier invocation's, for a stage this path no longer has; "
+                       f"moved there")
     except CampaignError as exc:
         raise click.UsageError(str(exc)) from None
     except BudgetExceeded as exc:
@@ -216,6 +219,10 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
         if not isinstance(exc, StageFailed):
             click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
                        err=True)
+        sys.exit(1)
+    except OSError as exc:  # a full disk, a quota, a folder made read-only while running
+        click.echo(f"error: {exc.filename or root}: {exc.strerror or exc}; finished runs are kept: once it is "
+                   f"fixed, rerun the same command to resume", err=True)
         sys.exit(1)
     finally:
         getattr(ex, "shutdown", lambda: None)()

@@ -23,7 +23,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Iterator
 
-__all__ = ["LockHeld", "CampaignLock", "run_lock"]
+__all__ = ["LockHeld", "CampaignLock", "run_lock", "try_run_lock"]
 
 #: a lock file that cannot be parsed is taken as being written for this long, then as stale
 _UNREADABLE_GRACE_S = 5.0
@@ -94,9 +94,14 @@ class CampaignLock:
         ------
         LockHeld
             A live process (or one on another host) holds it.
+        OSError
+            The lock file cannot be made (a folder in its place, a read-only folder).
         """
         me = {"pid": os.getpid(), "host": socket.gethostname(), "token": self.token,
               "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+        if self.path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "a folder where the campaign's lock file belongs (barleydem "
+                                    "never makes one); remove it", str(self.path))
         for _ in range(50):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -170,5 +175,37 @@ def run_lock(run_dir: Path | str) -> Iterator[None]:
             if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
                 raise
         yield
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def try_run_lock(run_dir: Path | str, wait_s: float = 0.0) -> Iterator[bool]:
+    """Take a run folder's ``flock`` if it is free within ``wait_s``: yields True when held, False
+    when another still holds it.
+
+    For what must not wait on a run in progress (``store unpack`` leaves such a folder alone, and
+    waits ``wait_s`` only for another unpack, which holds it for milliseconds).  Where the file
+    system does not support locks it yields True (as :func:`run_lock` runs unlocked).
+    """
+    fd = os.open(Path(run_dir) / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if time.monotonic() < deadline:
+                    time.sleep(0.02)
+                    continue
+                held = False
+            except OSError as exc:
+                if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
+                    raise
+                held = True
+            else:
+                held = True
+            break
+        yield held
     finally:
         os.close(fd)

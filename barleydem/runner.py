@@ -10,6 +10,7 @@ executors handed the same run run it once.  An unreadable ``result.json`` (or
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import logging
 import math
@@ -46,6 +47,11 @@ class NonFiniteResponse(ResultError):
     kind = "nonfinite_response"
 
 
+#: errors of the file system, not of a run: a full disk, a quota, a read-only mount (a run that
+#: met one is not recorded as failed; the campaign stops and a rerun resumes)
+DISK_ERRORS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS})
+
+
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON to ``path`` via a temporary file and a rename (never half-written)."""
     def write(fh) -> None:
@@ -68,23 +74,48 @@ def run_folder(root: Path, run_spec: RunSpec) -> Path:
     return Path(root) / f"{run_spec.test}-{run_spec.run_id}"
 
 
+#: keys of a result.json the runner writes as numbers (a record with another type there is damaged)
+_NUMBER_KEYS = ("wall_s", "engine_cpu_s")
+
+
+def _check_record(done: Any, run_spec: RunSpec) -> None:
+    """ValueError when a parsed result.json is not the record of ``run_spec`` the runner writes."""
+    if not isinstance(done, dict):
+        raise ValueError("result.json is not a JSON object")
+    if done.get("run_id") != run_spec.run_id:
+        raise ValueError(f"result.json names run {done.get('run_id')!r}, not this folder's {run_spec.run_id}")
+    for key in _NUMBER_KEYS:
+        if key in done and (isinstance(done[key], bool) or not isinstance(done[key], (int, float))):
+            raise ValueError(f"result.json key {key!r} is {done[key]!r}, not a number")
+    if "seed" in done and (isinstance(done["seed"], bool) or not isinstance(done["seed"], int)):
+        raise ValueError(f"result.json key 'seed' is {done['seed']!r}, not an integer")
+
+
 def load_result(run_dir: Path, run_spec: RunSpec) -> dict | None:
-    """The stored result of a finished run, or None; checks ``spec.json`` matches."""
+    """The stored result of a finished run, or None.
+
+    A result that cannot be read (damaged bytes, cut short), that is not the record the runner
+    writes (wrong types, another run's id), or whose folder's ``spec.json`` is damaged or does not
+    match the run's spec, is moved aside (``result.json.unreadable-<time>``) with a warning, and
+    the run is run again with the same seed.  ``run_dir`` in the returned result is the folder it
+    was read from (never a path read from the record).
+    """
     res = run_dir / "result.json"
     if not res.is_file():
         return None
     try:
-        stored = json.loads((run_dir / "spec.json").read_text())
         done = json.loads(res.read_text())
-        if not isinstance(done, dict):
-            raise ValueError("result.json is not a JSON object")
-    except (OSError, ValueError) as exc:   # damaged (disk full, copied half): run it again
+        _check_record(done, run_spec)
+        stored = json.loads((run_dir / "spec.json").read_text())
+        if stored != json.loads(run_spec.canonical()):
+            raise ValueError("spec.json does not match this run's spec (the folder's name is its hash)")
+    except (OSError, ValueError) as exc:   # damaged (disk full, copied half, edited): run it again
         aside = res.with_name(f"result.json.unreadable-{int(time.time())}")
-        log.warning("%s: unreadable result (%s); moved to %s, the run is run again", run_dir, exc, aside.name)
+        log.warning("%s: unreadable result (%s); moved to %s, the run is run again with its seed",
+                    run_dir, exc, aside.name)
         res.replace(aside)
         return None
-    if stored != json.loads(run_spec.canonical()):
-        raise ResultError(f"{run_dir}: spec.json does not match this run's spec (folder reused?)")
+    done["run_dir"] = str(run_dir)
     return done
 
 
@@ -172,6 +203,15 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
         return _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress)
 
 
+def _record_failure(exc: Exception, scenario, seed: int, run_spec: RunSpec, run_dir: Path, t0: float) -> None:
+    """Write the run's FAILED.json (the error, kind, seed, times)."""
+    failure = exc.to_dict() if isinstance(exc, EngineError) else {
+        "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}
+    failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0,
+                    "timeout_s": scenario.machine.timeout_s})
+    write_json_atomic(run_dir / "FAILED.json", failure)
+
+
 def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress) -> dict[str, Any]:
     if not force:
         done = load_result(run_dir, run_spec)
@@ -189,12 +229,13 @@ def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force
         er = engine.run(run_dir, input_name, scenario.machine.timeout_s, progress=progress)
         responses = read_outputs(test, run_dir, scenario.params, seed)
         check_response(scenario, responses, run_dir, test)
-    except (EngineError, ResultError, OSError, ValueError) as exc:
-        failure = exc.to_dict() if isinstance(exc, EngineError) else {
-            "kind": getattr(exc, "kind", type(exc).__name__), "message": str(exc), "run_dir": str(run_dir)}
-        failure.update({"run_id": run_spec.run_id, "seed": seed, "wall_s": time.monotonic() - t0,
-                        "timeout_s": scenario.machine.timeout_s})
-        write_json_atomic(run_dir / "FAILED.json", failure)
+    except OSError as exc:
+        if exc.errno in DISK_ERRORS:     # not the run's fault: nothing recorded, the campaign stops
+            raise
+        _record_failure(exc, scenario, seed, run_spec, run_dir, t0)
+        raise
+    except (EngineError, ResultError, ValueError) as exc:
+        _record_failure(exc, scenario, seed, run_spec, run_dir, t0)
         raise
     result = dict(responses)
     result.update({"run_id": run_spec.run_id, "run_dir": str(run_dir), "seed": seed, "test": test.name,
