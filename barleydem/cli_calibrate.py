@@ -98,9 +98,15 @@ def _with_method(sc, method, factor_ids, choose_factors):
     if method is not None:
         cal = dataclasses.replace(cal, method=method)
     if factor_ids is not None:
-        if cal.method != "adaptive":
-            raise click.UsageError("--factors is for --method adaptive (the study's screening picks its factors)")
-        cal = dataclasses.replace(cal, adaptive_factors=factor_ids)
+        if cal.method not in ("adaptive", "emulator"):
+            raise click.UsageError("--factors is for --method adaptive or emulator (the study's screening picks "
+                                   "its factors)")
+        if cal.method == "emulator":
+            cal = dataclasses.replace(cal, emulator_factors=factor_ids)
+        else:
+            cal = dataclasses.replace(cal, adaptive_factors=factor_ids)
+    if cal.method == "emulator":
+        return dataclasses.replace(sc, calibration=cal)
     sc = dataclasses.replace(sc, calibration=cal)
     try:
         choose_factors(sc, None)
@@ -126,12 +132,19 @@ def _with_method(sc, method, factor_ids, choose_factors):
               help="Failed runs: retry with a new seed, drop from the analysis, or abort.")
 @click.option("--max-retries", type=click.IntRange(0, 20), default=2, show_default=True,
               help="New seeds tried per failed replicate under --on-failure retry.")
-@click.option("--method", type=click.Choice(["study", "adaptive"]), default=None,
+@click.option("--method", type=click.Choice(["study", "adaptive", "emulator"]), default=None,
               help="study: the published sequence (PB, path, BBD, verify); adaptive: a space-filling start and "
-                   "a Gaussian-process surrogate, then verify (default: the scenario's calibration.method, study).")
+                   "a Gaussian-process surrogate, then verify; emulator (rigid): single heaps in packing blocks, an "
+                   "emulator per response over every heap and history matching in waves, then verify "
+                   "(default: the scenario's calibration.method, study; the emulator method is not the default "
+                   "until it is measured to answer on the real model).")
 @click.option("--factors", "factor_ids", metavar="IDS",
-              help="adaptive only: comma-separated factor ids to vary (default: every factor, or the screening's "
-                   "with calibration.adaptive_screen = true).")
+              help="adaptive / emulator: comma-separated factor ids to vary (adaptive default: every factor, or "
+                   "the screening's with calibration.adaptive_screen = true; emulator default: x2, x3, x5).")
+@click.option("--all-factors", is_flag=True, help="emulator: vary every factor of the scenario (default x2, x3, x5).")
+@click.option("--physical", "physical_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="emulator: physical data file (barleydem.physical format) whose repose observables are "
+                   "targets beside the scenario's [target] (e.g. angle_hr_deg, height_mm, spread_radius_mm).")
 @click.option("--executor", type=click.Choice(EXECUTORS), default=None,
               help="Where the runs go: local threads, or a Dask cluster (default: the scenario's "
                    "[machine] executor, else local). See docs/cluster.md for SLURM / PBS.")
@@ -140,7 +153,7 @@ def _with_method(sc, method, factor_ids, choose_factors):
 @click.option("--yes", "confirm", is_flag=True,
               help="Go on when the plan's engine CPU-hours exceed the scenario's machine.budget_cpu_h.")
 def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy, max_retries, method, factor_ids,
-                  executor, scheduler, confirm):
+                  all_factors, physical_file, executor, scheduler, confirm):
     """Calibrate the rigid (repose) or flexible (bend) model: PB -> path -> BBD -> optimise -> verify.
 
     Writes calibration.json and report.md into the campaign folder.  Rerunning the same
@@ -169,6 +182,16 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     if sc.target is None or not sc.factors:
         raise click.UsageError(f"{sc.source}: a calibration needs [target] and [factors.*]")
     sc = _with_method(sc, method, factor_ids, choose_factors)
+    if sc.calibration.method == "emulator":
+        from .cli_emulator import run_emulator_cli
+
+        if mode != "rigid":
+            raise click.UsageError("--method emulator is for `calibrate rigid` (heaps on shared packings)")
+        run_emulator_cli(sc, campaign_dir, _executor(sc, executor, scheduler, jobs or os.cpu_count() or 1),
+                         policy, max_retries, all_factors, physical_file, confirm)
+        return
+    if all_factors or physical_file:
+        raise click.UsageError("--all-factors and --physical are for --method emulator")
     contacts = None
     if contacts_dir is not None:
         if mode != "flexible":

@@ -96,8 +96,9 @@ class Calibration:
     # Keys added with refinement and the adaptive method (issue 12).  A campaign's hash and record
     # leave them out while they are at their default (NEW_KEYS), so folders started before they
     # existed still resume, and records of campaigns that do not use them stay as they were.
-    method: str = spec(default="study", choices=("study", "adaptive"),
-                       doc="calibration method: the study's sequence, or the adaptive Gaussian-process one")
+    method: str = spec(default="study", choices=("study", "adaptive", "emulator"),
+                       doc="calibration method: the study's sequence, the adaptive Gaussian-process one, or "
+                           "history matching on an emulator over every heap (rigid)")
     tolerance_percent: float = spec(0.0, 50.0, default=1.0,
                                     doc="verification miss (percent of the target) that triggers refinement; "
                                         "a noisy response also allows its mean's t standard errors")
@@ -118,11 +119,25 @@ class Calibration:
                                  doc="runs whose repose column stood (collapsed false): exclude = an outcome, counted "
                                      "and left out of every fit; include = analysed like heaps (only for heaps below "
                                      "the collapse rule's scale, such as a 12-stem layer that never leaves the tube)")
+    emulator_factors: str = spec(default="", doc="emulator: comma-separated factor ids (empty: x2, x3, x5 where the "
+                                                 "scenario has them, else every factor)")
+    emulator_packings: int = spec(2, 200, default=12, doc="emulator: packings of the first wave (one block each)")
+    emulator_per_packing: int = spec(1, 64, default=4, doc="emulator: design points run on each packing")
+    emulator_waves: int = spec(1, 10, default=3, doc="emulator: waves in all (each after the first adds runs inside "
+                                                     "the region not ruled out)")
+    emulator_wave_packings: int = spec(1, 200, default=4, doc="emulator: packings of each later wave")
+    emulator_cutoff: float = spec(1.0, 10.0, default=3.0, doc="emulator: implausibility below which a point is not "
+                                                              "ruled out")
+    emulator_discrepancy_percent: float = spec(0.0, 100.0, default=5.0,
+                                               doc="emulator: model-discrepancy sd, percent of each target (what "
+                                                   "the model may miss the physical test by at its best)")
 
 
 #: calibration keys left out of hashes and records while at their default (see Calibration)
 NEW_KEYS = ("method", "tolerance_percent", "refine_max", "deterministic", "adaptive_factors", "adaptive_screen",
-            "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed", "standing_columns")
+            "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed", "standing_columns",
+            "emulator_factors", "emulator_packings", "emulator_per_packing", "emulator_waves", "emulator_wave_packings",
+            "emulator_cutoff", "emulator_discrepancy_percent")
 
 
 def calibration_dict(cal: Calibration) -> dict[str, Any]:
