@@ -63,6 +63,8 @@ def check_record(rec: Mapping[str, Any], expect: set[str], min_runs: int = 1,
         problems.append(f"only {total} runs in total, expected at least {min_runs}")
     if status == "calibrated":
         problems += _check_calibrated(rec, counts)
+    if rec.get("method") == "emulator":
+        problems += check_emulator(rec)
     if exit_code is not None:
         want = EXIT_BY_STATUS.get(status, EXIT_STOPPED)
         if exit_code != want:
@@ -79,7 +81,8 @@ def _check_calibrated(rec: Mapping[str, Any], counts: Mapping[str, Any]) -> list
     ver = rec.get("verification")
     if not isinstance(ver, Mapping):
         return problems + ["status calibrated, but the record has no verification"]
-    for key in ("chosen", "rounded"):
+    # the emulator method verifies its one point (the region's nearest the box centre)
+    for key in ("chosen",) if rec.get("method") == "emulator" else ("chosen", "rounded"):
         v = ver.get(key)
         if not isinstance(v, Mapping):
             problems.append(f"status calibrated, but no verification at the {key} point")
@@ -89,6 +92,29 @@ def _check_calibrated(rec: Mapping[str, Any], counts: Mapping[str, Any]) -> list
             problems.append(f"verification at the {key} point has {n!r} runs")
         if not isinstance(mean, (int, float)) or not math.isfinite(mean):
             problems.append(f"verification at the {key} point has no finite mean ({mean!r})")
+    return problems
+
+
+def check_emulator(rec: Mapping[str, Any]) -> list[str]:
+    """Problems of an emulator record: no wave, no emulator, a region without its closest approach, a
+    calibrated region without ranges, an empty region claimed with points left (or the reverse)."""
+    problems = []
+    waves, region, ems = rec.get("waves"), rec.get("region"), rec.get("emulators")
+    if not isinstance(waves, list) or not waves:
+        return ["the emulator record has no wave"]
+    if not isinstance(ems, Mapping) or not ems:
+        problems.append("the emulator record has no fitted emulator")
+    if not isinstance(region, Mapping) or not isinstance(region.get("closest"), Mapping):
+        return problems + ["the emulator record has no region with its closest approach"]
+    frac = region.get("fraction")
+    if rec.get("status") == "calibrated" and not (isinstance(frac, (int, float)) and frac > 0 and region.get("ranges")):
+        problems.append(f"status calibrated, but the region is empty or has no ranges (fraction {frac!r})")
+    if rec.get("status") == "empty_region" and frac != 0:
+        problems.append(f"status empty_region, but {frac!r} of the box is not ruled out")
+    heaps = rec.get("heaps")
+    if not isinstance(heaps, list) or len(heaps) != rec.get("runs_total"):
+        problems.append(f"the record lists {len(heaps) if isinstance(heaps, list) else heaps!r} heaps for "
+                        f"{rec.get('runs_total')!r} runs")
     return problems
 
 
