@@ -4,7 +4,7 @@ BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
 .PHONY: install test test-slow test-bench bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
-        calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
+        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
         diagnose-study
 
@@ -56,11 +56,18 @@ TINY_FLEXIBLE = tests/data/scenarios/tiny-calibrate-flexible.toml
 
 calibrate-tiny: calibrate-tiny-rigid calibrate-tiny-flexible ## both tiny real-engine calibrations
 
-calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, 20+ short runs (4 pilot + 16 PB); stops (no significant effect) or calibrates
+calibrate-tiny-rigid: ## real LIGGGHTS, the emulator method: 12 stems, 2 factors, 26 short runs on 10 packings (2 waves + verification); a region and a verified point, or an empty region
 	rm -rf campaigns/tiny-calibrate-rigid
-	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
+	$(BARLEYDEM) calibrate rigid --method emulator --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
+	    --min-runs 16 --expect calibrated --expect empty_region
+
+calibrate-tiny-rigid-study: ## real LIGGGHTS, the study's sequence on the same scenario: 20+ short runs (4 pilot + 16 PB); stops (no significant effect) or calibrates
+	rm -rf campaigns/tiny-calibrate-rigid-study
+	$(BARLEYDEM) calibrate rigid --method study --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid-study \
+	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
+	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid-study --exit-code $$rc --engine liggghts \
 	    --min-runs 16 --expect no_significant_effect --expect calibrated --blocks
 
 calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~24 runs of a few seconds; must calibrate

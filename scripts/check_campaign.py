@@ -111,10 +111,11 @@ def check_emulator(rec: Mapping[str, Any]) -> list[str]:
         problems.append(f"status calibrated, but the region is empty or has no ranges (fraction {frac!r})")
     if rec.get("status") == "empty_region" and frac != 0:
         problems.append(f"status empty_region, but {frac!r} of the box is not ruled out")
-    heaps = rec.get("heaps")
-    if not isinstance(heaps, list) or len(heaps) != rec.get("runs_total"):
+    heaps, total = rec.get("heaps"), rec.get("runs_total")
+    # a retried run is one heap after two attempts: at most as many heaps as runs
+    if not isinstance(heaps, list) or not heaps or (isinstance(total, int) and len(heaps) > total):
         problems.append(f"the record lists {len(heaps) if isinstance(heaps, list) else heaps!r} heaps for "
-                        f"{rec.get('runs_total')!r} runs")
+                        f"{total!r} runs")
     return problems
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -39,6 +40,8 @@ def variant(folder: Path, name: str, replace: dict[str, str] = {}, calibration: 
     for old, new in replace.items():
         assert old in text, old
         text = text.replace(old, new)
+    for line in calibration.splitlines():     # a key given here replaces the file's own
+        text = re.sub(rf"(?m)^{line.split('=')[0].strip()} = .*\n", "", text)
     text = text.replace("[calibration]\n", "[calibration]\n" + calibration)
     path = folder / f"{name}.toml"
     path.write_text(text)
