@@ -52,13 +52,14 @@ calibrate-rigid-paper: ## the rigid calibration on the paper scenario paper-rigi
 # whole sequence and then checks its outcome (scripts/check_campaign.py): the status must be one
 # of those its scenario file explains, and the record must be consistent.
 TINY_RIGID = tests/data/scenarios/tiny-calibrate-rigid.toml
+TINY_RIGID_EMULATOR = tests/data/scenarios/tiny-calibrate-rigid-emulator.toml
 TINY_FLEXIBLE = tests/data/scenarios/tiny-calibrate-flexible.toml
 
 calibrate-tiny: calibrate-tiny-rigid calibrate-tiny-flexible ## both tiny real-engine calibrations
 
 calibrate-tiny-rigid: ## real LIGGGHTS, the emulator method: 12 stems, 2 factors, 26 short runs on 10 packings (2 waves + verification); a region and a verified point, or an empty region
 	rm -rf campaigns/tiny-calibrate-rigid
-	$(BARLEYDEM) calibrate rigid --method emulator --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
+	$(BARLEYDEM) calibrate rigid --method emulator --scenario $(TINY_RIGID_EMULATOR) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
 	    --min-runs 16 --expect calibrated --expect empty_region
