@@ -198,7 +198,7 @@ def test_several_responses_give_a_region_holding_the_truth(heap_counter, tmp_pat
     i2 = history.combine(history.implausibility(
         {r: emulator.Emulator.from_dict(d) for r, d in rec["emulators"].items()}, tg, np.array(wave2), 2.0))
     assert len(wave2) == 12 and np.mean(i2 < 4.0) > 0.8
-    assert (camp / "report.md").is_file() and (camp / "report" / "region.png").is_file()
+    assert all((camp / "report" / f).is_file() for f in ("region.png", "heaps.png", "emulator.png"))
     assert "leave-one-packing-out" in (camp / "report.md").read_text()
 
 

@@ -194,13 +194,14 @@ def leave_one_packing_out(response: str, heaps: Heaps, use_height: bool) -> dict
     """Refit without each packing in turn and predict its heaps.
 
     Returns ``rmse`` (of the held-out heaps), ``coverage`` (fraction inside their 95 % heap
-    interval: estimate + packing + within variance), ``n`` held-out heaps and ``folds``; empty
+    interval: estimate + packing + within variance), ``n`` held-out heaps, ``folds`` and the
+    held-out heaps' ``observed`` and ``predicted`` values; empty
     values (None) when fewer than four packings allow no refit.
     """
     from scipy import stats
 
     labels = list(dict.fromkeys(heaps.packing))
-    resid, inside = [], []
+    resid, inside, observed, predicted = [], [], [], []
     if len(labels) >= 4:
         for lab in labels:
             out = np.array([p == lab for p in heaps.packing])
@@ -215,10 +216,12 @@ def leave_one_packing_out(response: str, heaps: Heaps, use_height: bool) -> dict
             q = stats.t.ppf(0.5 + LEVEL / 2, max(em.df, 1))
             resid += list(r)
             inside += list(np.abs(r) <= q * sd)
+            observed += [float(v) for v in heaps.y[out]]
+            predicted += [float(v) for v in pred]
     if not resid:
         return {"rmse": None, "coverage": None, "n": 0, "folds": 0}
     return {"rmse": float(np.sqrt(np.mean(np.square(resid)))), "coverage": float(np.mean(inside)),
-            "n": len(resid), "folds": len(labels)}
+            "n": len(resid), "folds": len(labels), "observed": observed, "predicted": predicted}
 
 
 def choose_fit(response: str, heaps: Heaps, check: bool = True) -> Emulator:

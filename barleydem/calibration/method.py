@@ -161,6 +161,11 @@ def run_emulator(camp: Campaign, contacts: dict[str, Any] | None = None, notify:
     from ..calibrate import _totals
 
     rec.heaps = _heap_table(camp, box, tg)
+    rec.estimator_spread = _estimator_spread(camp, box)
+    if rec.estimator_spread.get("sd_of_means") is not None:
+        note(f"the angle estimators' means over the design heaps ({', '.join(f'{k} {v:.3g}' for k, v in rec.estimator_spread['means'].items())}) "
+             f"spread by sd {rec.estimator_spread['sd_of_means']:.3g} deg: a target whose estimator is not the one the "
+             f"physical test used should state at least that as its model discrepancy")
     rec.totals = _totals(camp, t_start).to_dict()
     rec.region_obj = region
     return rec
@@ -304,6 +309,22 @@ def _heaps(camp, box, response: str) -> emulator.Heaps:
         h.append(run.responses.get(PACKED_HEIGHT))
     height = np.asarray(h, float) if h and all(_finite(v) for v in h) else None
     return emulator.Heaps(np.asarray(z, float).reshape(-1, box.k), np.asarray(y, float), pk, height)
+
+
+#: the repose angle estimators compared for the model-discrepancy note
+ANGLE_ESTIMATORS = ("angle_image_deg", "angle_profile_deg", "angle_hr_deg", "angle_deg")
+
+
+def _estimator_spread(camp, box) -> dict[str, Any]:
+    """Means of the angle estimators over the design heaps and their sd (empty for a test without them)."""
+    means = {}
+    for name in ANGLE_ESTIMATORS:
+        v = [float(run.responses[name]) for _, run in _emulator_runs(camp, box) if _finite(run.responses.get(name))]
+        if v:
+            means[name] = float(np.mean(v))
+    if len(means) < 2:
+        return {}
+    return {"means": means, "sd_of_means": float(np.std(list(means.values()), ddof=1))}
 
 
 def _heap_table(camp, box, tg: list[Target]) -> list[dict[str, Any]]:

@@ -60,6 +60,7 @@ class EmulatorRecord:
     predicted: dict[str, Any] = field(default_factory=dict)
     verification: dict[str, Any] = field(default_factory=dict)
     heaps: list[dict[str, Any]] = field(default_factory=list)
+    estimator_spread: dict[str, Any] = field(default_factory=dict)
     messages: list[str] = field(default_factory=list)
     totals: dict[str, Any] = field(default_factory=dict)
     region_obj: Any = None                               # the last history.Region (figures; not in the JSON)
@@ -124,8 +125,8 @@ def _region_figure(rec: EmulatorRecord, out: Path) -> Path | None:
         grid = np.full((bins, bins), np.nan)
         for x, y, v in zip(ia, ib, reg.i):
             grid[y, x] = v if np.isnan(grid[y, x]) else min(grid[y, x], v)
-        im = ax.imshow(np.minimum(grid, 2 * reg.cutoff), origin="lower", extent=(-1, 1, -1, 1), cmap="viridis_r",
-                       aspect="auto")
+        im = ax.imshow(grid, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis_r", aspect="auto",
+                       vmin=0.0, vmax=2 * reg.cutoff)
         ax.contour(np.linspace(-1, 1, bins), np.linspace(-1, 1, bins), grid, levels=[reg.cutoff], colors="w")
         if len(design):
             ax.plot(design[:, a], design[:, b], "k.", ms=3, label="heaps")
@@ -173,12 +174,40 @@ def _heaps_figure(rec: EmulatorRecord, out: Path) -> Path | None:
     return path
 
 
+def _emulator_figure(rec: EmulatorRecord, out: Path) -> Path | None:
+    """Each target's held-out heaps (leave one packing out) against the emulator's prediction."""
+    checks = {r: e.get("check") or {} for r, e in rec.emulators.items()}
+    checks = {r: c for r, c in checks.items() if c.get("observed")}
+    if not checks:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(checks), figsize=(4.2 * len(checks), 3.8), squeeze=False)
+    for ax, (r, c) in zip(axes[0], checks.items()):
+        obs, pred = np.asarray(c["observed"]), np.asarray(c["predicted"])
+        ax.plot(pred, obs, "k.")
+        lim = [min(obs.min(), pred.min()), max(obs.max(), pred.max())]
+        ax.plot(lim, lim, "C0-", lw=0.8)
+        ax.set_xlabel(f"{r}, predicted without its packing")
+        ax.set_ylabel(f"{r}, heap")
+        ax.set_title(f"RMSE {c['rmse']:.3g}, {100 * c['coverage']:.0f} % in 95 % interval", fontsize=9)
+    fig.tight_layout()
+    path = out / "emulator.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def write_report(rec: EmulatorRecord, root: Path) -> Path:
     """``report.md`` and the figures in ``root`` (``report/``); the report's path."""
     root = Path(root)
     out = root / "report"
     out.mkdir(parents=True, exist_ok=True)
-    figs = [p for p in (_region_figure(rec, out), _heaps_figure(rec, out)) if p is not None]
+    figs = [p for p in (_region_figure(rec, out), _heaps_figure(rec, out), _emulator_figure(rec, out))
+            if p is not None]
     lines = [f"# Calibration (emulator): {rec.scenario['name']}", "", f"**{rec.status}**: {rec.message}", "",
              "## Targets", "", "| response | value | sd | n | from |", "|---|---|---|---|---|"]
     lines += [f"| {t['response']} | {t['value']:.4g} | {t['sd']:.3g} | {t['n']} | {t['source']} |" for t in rec.targets]
