@@ -19,10 +19,9 @@ from pathlib import Path
 
 import click
 
-from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
-from .engines import EngineNotFound
+from .campaign import POLICIES, Campaign
+from .cli_guard import EXIT_STOPPED, campaign_guard
 from .executors import EXECUTORS, ExecutorError, make_executor
-from .plan import BudgetExceeded
 from .progress import StageProgress
 from .scenario import ScenarioError, load
 from .virtual import get_test
@@ -33,7 +32,6 @@ log = logging.getLogger(__name__)
 TESTS: dict[str, tuple[str, str]] = {"rigid": ("repose", "quick-rigid"), "flexible": ("bend", "quick-flexible")}
 #: rigid-calibration parameters that carry over to the bend test as stem-steel contacts
 CONTACT_PARAMS = ("restitution_sw", "friction_sw", "rolling_sw")
-EXIT_STOPPED = 3
 
 
 def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
@@ -213,7 +211,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     ex = _executor(sc, executor, scheduler, jobs or os.cpu_count() or 1)
     click.echo(f"barleydem: calibrate {mode} ({sc.calibration.method}) with scenario {sc.name} in {root} "
                f"({ex.describe()}, on failure: {policy})", err=True)
-    try:
+    with campaign_guard(ex, "the screening design"):
         with Campaign(root, sc, policy=policy, max_retries=max_retries, progress=StageProgress(),
                       executor=ex) as camp:
             notify = lambda m: click.echo(f"note: {m}", err=True)  # noqa: E731
@@ -222,22 +220,6 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
             else:
                 record = run_calibration(camp, contacts=contacts, notify=notify, confirm=confirm)
             record.write(root / "calibration.json")
-    except CampaignError as exc:
-        raise click.UsageError(str(exc)) from None
-    except BudgetExceeded as exc:
-        click.echo(f"stopped before the screening design: {exc}", err=True)
-        sys.exit(EXIT_STOPPED)
-    except (EngineNotFound, ExecutorError) as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(1)
-    except CampaignAborted as exc:
-        click.echo(f"error: {exc}", err=True)
-        if not isinstance(exc, StageFailed):
-            click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
-                       err=True)
-        sys.exit(1)
-    finally:
-        getattr(ex, "shutdown", lambda: None)()
     rpath = report.write_report(record, root)
     click.echo(record.message)
     rc = record.run_counts

@@ -13,13 +13,9 @@ from pathlib import Path
 
 import click
 
-from .campaign import Campaign, CampaignAborted, CampaignError, StageFailed
-from .engines import EngineNotFound
-from .executors import ExecutorError
-from .plan import BudgetExceeded
+from .campaign import Campaign
+from .cli_guard import EXIT_STOPPED, campaign_guard
 from .progress import StageProgress
-
-EXIT_STOPPED = 3
 
 
 def physical_targets(path: Path, sc) -> list:
@@ -68,28 +64,12 @@ def run_emulator_cli(sc, campaign_dir: Path | None, ex, policy: str, max_retries
     root = campaign_dir or Path("campaigns") / f"{sc.name}-emulator"
     click.echo(f"barleydem: calibrate rigid (emulator) with scenario {sc.name} in {root} ({ex.describe()}, on "
                f"failure: {policy})", err=True)
-    try:
+    with campaign_guard(ex, "the design"):
         with Campaign(root, sc, policy=policy, max_retries=max_retries, progress=StageProgress(),
                       executor=ex) as camp:
             rec = run_emulator(camp, notify=lambda m: click.echo(f"note: {m}", err=True), confirm=confirm,
                                targets=extra)
             rec.write(root / "calibration.json")
-    except CampaignError as exc:
-        raise click.UsageError(str(exc)) from None
-    except BudgetExceeded as exc:
-        click.echo(f"stopped before the design: {exc}", err=True)
-        sys.exit(EXIT_STOPPED)
-    except (EngineNotFound, ExecutorError) as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(1)
-    except CampaignAborted as exc:
-        click.echo(f"error: {exc}", err=True)
-        if not isinstance(exc, StageFailed):
-            click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
-                       err=True)
-        sys.exit(1)
-    finally:
-        getattr(ex, "shutdown", lambda: None)()
     rpath = write_report(rec, root)
     click.echo(rec.message)
     rc = rec.run_counts

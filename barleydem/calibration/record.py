@@ -95,16 +95,28 @@ class EmulatorRecord:
 
 
 # ------------------------------------------------------------------ report
-def _region_figure(rec: EmulatorRecord, out: Path) -> Path | None:
-    reg = rec.region_obj
-    names = [f for f, v in rec.factors.items() if v["varied"]]
-    if reg is None or len(names) < 1:
-        return None
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    _pyplot().close(fig)
+    return path
+
+
+def _region_figure(rec: EmulatorRecord, out: Path) -> Path | None:
+    reg = rec.region_obj
+    names = [f for f, v in rec.factors.items() if v["varied"]]
+    if reg is None or len(names) < 1:
+        return None
+    plt = _pyplot()
     k = len(names)
     pairs = [(a, b) for a in range(k) for b in range(a + 1, k)] or [(0, 0)]
     cols = min(3, len(pairs))
@@ -138,19 +150,11 @@ def _region_figure(rec: EmulatorRecord, out: Path) -> Path | None:
     for ax in axes.ravel()[len(pairs):]:
         ax.axis("off")
     fig.suptitle(f"non-implausible region (white line: I = {reg.cutoff:g})")
-    fig.tight_layout()
-    path = out / "region.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "region.png")
 
 
 def _heaps_figure(rec: EmulatorRecord, out: Path) -> Path | None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     tg = rec.targets
     fig, axes = plt.subplots(1, len(tg), figsize=(4.5 * len(tg), 3.5), squeeze=False)
     for ax, t in zip(axes[0], tg):
@@ -167,11 +171,7 @@ def _heaps_figure(rec: EmulatorRecord, out: Path) -> Path | None:
         ax.set_xlabel("heap (run order)")
         ax.set_ylabel(r)
     axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "heaps.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "heaps.png")
 
 
 def _emulator_figure(rec: EmulatorRecord, out: Path) -> Path | None:
@@ -180,11 +180,7 @@ def _emulator_figure(rec: EmulatorRecord, out: Path) -> Path | None:
     checks = {r: c for r, c in checks.items() if c.get("observed")}
     if not checks:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, axes = plt.subplots(1, len(checks), figsize=(4.2 * len(checks), 3.8), squeeze=False)
     for ax, (r, c) in zip(axes[0], checks.items()):
         obs, pred = np.asarray(c["observed"]), np.asarray(c["predicted"])
@@ -194,11 +190,7 @@ def _emulator_figure(rec: EmulatorRecord, out: Path) -> Path | None:
         ax.set_xlabel(f"{r}, predicted without its packing")
         ax.set_ylabel(f"{r}, heap")
         ax.set_title(f"RMSE {c['rmse']:.3g}, {100 * c['coverage']:.0f} % in 95 % interval", fontsize=9)
-    fig.tight_layout()
-    path = out / "emulator.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "emulator.png")
 
 
 def write_report(rec: EmulatorRecord, root: Path) -> Path:

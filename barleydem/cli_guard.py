@@ -1,0 +1,42 @@
+"""What ``calibrate`` does when a campaign stops: one translation of the campaign's errors to exit statuses.
+
+Used by both ``calibrate`` methods (:mod:`barleydem.cli_calibrate`, :mod:`barleydem.cli_emulator`):
+a campaign folder that cannot be used is a usage error (2); a plan over budget stops (3); a missing
+engine, an unreachable scheduler or failed runs are errors (1), with the resume hint where it helps.
+"""
+from __future__ import annotations
+
+import contextlib
+import sys
+
+import click
+
+from .campaign import CampaignAborted, CampaignError, StageFailed
+from .engines import EngineNotFound
+from .executors import ExecutorError
+from .plan import BudgetExceeded
+
+EXIT_STOPPED = 3
+
+
+@contextlib.contextmanager
+def campaign_guard(ex, before: str):
+    """Run the body; exit as the module docstring says.  ``before`` names what a budget stop precedes."""
+    try:
+        yield
+    except CampaignError as exc:
+        raise click.UsageError(str(exc)) from None
+    except BudgetExceeded as exc:
+        click.echo(f"stopped before {before}: {exc}", err=True)
+        sys.exit(EXIT_STOPPED)
+    except (EngineNotFound, ExecutorError) as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    except CampaignAborted as exc:
+        click.echo(f"error: {exc}", err=True)
+        if not isinstance(exc, StageFailed):
+            click.echo("rerun the same command to resume (finished runs are kept); failed runs keep FAILED.json",
+                       err=True)
+        sys.exit(1)
+    finally:
+        getattr(ex, "shutdown", lambda: None)()
