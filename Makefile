@@ -4,7 +4,7 @@ BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
 .PHONY: install test test-slow test-bench bench calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
-        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
+        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
         diagnose-study
 
@@ -44,6 +44,12 @@ calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 
 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
 	$(BARLEYDEM) calibrate flexible --scenario quick-flexible --campaign campaigns/quick-flexible $(if $(JOBS),--jobs $(JOBS))
+
+calibrate-rigid-paper-emulator: ## the emulator method on paper-rigid-300 (x2, x3, x5; up to 85 runs on 25 packings); rerun to resume
+	$(BARLEYDEM) calibrate rigid --method emulator --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300-emulator $(if $(JOBS),--jobs $(JOBS))
+
+rigid-twins:        ## the emulator method on 3 twin targets of quick-rigid (truths drawn by seed, scored at the end; ~90 runs a twin); rerun to resume
+	$(PYTHON) benchmarks/rigid_twins.py --scenario quick-rigid --out runs/rigid-twins --twins 3 --jobs $(or $(JOBS),2)
 
 calibrate-rigid-paper: ## the rigid calibration on the paper scenario paper-rigid-300 (days on 2 cores); rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300 $(if $(JOBS),--jobs $(JOBS))
