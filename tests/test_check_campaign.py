@@ -128,3 +128,25 @@ def test_blocks_are_required_when_asked(calibrated):
     assert "not usable" in check_campaign.check_blocks(ok)[0]
     r = script(calibrated, "--expect", "calibrated", "--blocks")
     assert r.returncode == 1 and "block term" in r.stdout + r.stderr
+
+
+def _emulator_record(status="calibrated", fraction=0.4, ranges=True):
+    rec = {"method": "emulator", "status": status, "message": "m", "run_counts": {"01_emulator": 4, "02_verify_chosen": 2},
+           "runs_total": 6, "waves": [{"wave": 1}], "emulators": {"y": {}},
+           "region": {"fraction": fraction, "closest": {"implausibility": 0.5}},
+           "heaps": [{}] * 6, "chosen": {"x2": 0.6}, "verification": {"chosen": {"n": 2, "mean": 15.0}}}
+    if ranges:
+        rec["region"]["ranges"] = {"x2": [0.5, 0.7]}
+    return rec
+
+
+def test_emulator_record_needs_its_region_and_one_verification():
+    assert check_campaign.check_record(_emulator_record(), {"calibrated"}, 6, 0) == []
+    bad = check_campaign.check_record(_emulator_record(ranges=False), {"calibrated"}, 6, 0)
+    assert any("region is empty or has no ranges" in p for p in bad)
+    empty = _emulator_record("empty_region", fraction=0.2, ranges=False)
+    del empty["verification"], empty["chosen"]
+    assert any("but 0.2 of the box" in p for p in check_campaign.check_record(empty, {"empty_region"}, 1, 3))
+    nowave = _emulator_record()
+    nowave["waves"] = []
+    assert check_campaign.check_record(nowave, {"calibrated"}, 6, 0) == ["the emulator record has no wave"]
