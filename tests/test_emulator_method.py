@@ -155,6 +155,13 @@ def test_implausibility_by_hand():
     assert i[0, 0] == pytest.approx(3 / np.sqrt(2.0))
 
 
+def test_in_bands_keeps_points_whose_means_lie_in_every_band():
+    ems = {"a": _Flat(20.5, 1.0), "b": _Flat(9.0, 1.0)}
+    z = np.zeros((2, 1))
+    assert list(history.in_bands(ems, [history.Target("a", 20.0, 1.0, 5)], z)) == [True, True]
+    assert not history.in_bands(ems, [history.Target("a", 20.0, 1.0, 5), history.Target("b", 10.0, 0.5, 5)], z).any()
+
+
 def test_combined_implausibility_is_the_largest_for_two_and_the_second_largest_for_three():
     assert history.combine(np.array([[1.0, 4.0]]))[0] == 4.0
     assert history.combine(np.array([[1.0, 5.0, 2.0]]))[0] == 2.0
@@ -166,6 +173,7 @@ def test_region_answer_and_closest_approach():
     reg = history.Region(z, i_r, history.combine(i_r), 3.0, ["a", "b"])
     assert list(reg.inside) == [False, True, True, False]
     assert reg.nearest_centre()[0] == 0.5                   # inside and nearest 0
+    assert reg.nearest_centre(np.array([True, False, True, True]))[0] == -0.9
     assert reg.closest()["ruled_out_by"] == "a" and reg.closest()["coded"] == [-0.9]
     empty = history.Region(z, i_r + 10, history.combine(i_r + 10), 3.0, ["a", "b"])
     assert empty.empty and empty.closest()["ruled_out_by"] == "a"

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["Target", "candidates", "implausibility", "combine", "Region", "match"]
+__all__ = ["Target", "candidates", "implausibility", "combine", "Region", "match", "in_bands"]
 
 
 @dataclass(frozen=True)
@@ -89,9 +89,11 @@ class Region:
     def empty(self) -> bool:
         return not bool(self.inside.any())
 
-    def nearest_centre(self) -> np.ndarray:
-        """The point of the region nearest the box centre (coded)."""
-        zin = self.z[self.inside]
+    def nearest_centre(self, among: np.ndarray | None = None) -> np.ndarray:
+        """The point of the region nearest the box centre (coded); with ``among`` (a mask over the
+        candidates), of the region's points that ``among`` keeps."""
+        keep = self.inside if among is None else self.inside & among
+        zin = self.z[keep]
         return zin[int(np.argmin(np.linalg.norm(zin, axis=1)))]
 
     def closest(self) -> dict[str, Any]:
@@ -125,6 +127,14 @@ def match(emulators: Mapping[str, Any], targets: Sequence[Target], z: np.ndarray
     """The region of ``z`` that the targets do not rule out."""
     i_r = implausibility(emulators, targets, z, discrepancy_percent)
     return Region(np.asarray(z, float), i_r, combine(i_r), float(cutoff), [t.response for t in targets])
+
+
+def in_bands(emulators: Mapping[str, Any], targets: Sequence[Target], z: np.ndarray) -> np.ndarray:
+    """Points where every emulator's mean lies inside its target's band (value +- sd of the repeats)."""
+    ok = np.ones(len(z), bool)
+    for t in targets:
+        ok &= np.abs(emulators[t.response].mean(z) - t.value) <= t.sd
+    return ok
 
 
 def implausibility_at(emulators: Mapping[str, Any], targets: Sequence[Target], z, discrepancy_percent: float) -> float:

@@ -12,7 +12,8 @@ Sequence (settings ``calibration.emulator_*``; statistics in :mod:`.emulator` an
    per target response on every heap so far, the implausibility over the box and the region left;
    the next wave's runs lie inside it.  An empty region stops the campaign (``empty_region``, exit 3)
    with the closest approach and the response that rules it out.
-4. **Answer**: the region's range per factor, its point nearest the box centre, the emulators'
+4. **Answer**: the region's range per factor, its point nearest the box centre among those where
+   every emulator's mean lies in its target's band (else among all its points), the emulators'
    prediction there with its interval, and ``verify_runs`` heaps at it (new packings) judged by the
    equivalence test against each physical band (:func:`equivalence`).
 
@@ -244,8 +245,17 @@ def _waves(camp, rec: EmulatorRecord, box, fixed, tg: list[Target], note, confir
 
 def _answer(camp, rec: EmulatorRecord, box, fixed, tg: list[Target], region: history.Region, note) -> None:
     cal = camp.sc.calibration
-    z = np.round(region.nearest_centre(), design.ROUND_CODED)
     ems = {r: emulator.Emulator.from_dict(d) for r, d in rec.emulators.items()}
+    # the heaps are verified against the band: take a point the emulators expect inside every band
+    banded = history.in_bands(ems, tg, region.z)
+    if np.any(banded & region.inside):
+        z = region.nearest_centre(banded)
+        rec.chosen_rule = "the region's point nearest the box centre where every emulator's mean lies in its band"
+    else:
+        z = region.nearest_centre()
+        rec.chosen_rule = ("the region's point nearest the box centre (no point of the region has every emulator's "
+                           "mean in its band)")
+    z = np.round(z, design.ROUND_CODED)
     rec.chosen_coded = [float(v) for v in z]
     rec.chosen = box.point(z)
     for t in tg:
@@ -256,7 +266,7 @@ def _answer(camp, rec: EmulatorRecord, box, fixed, tg: list[Target], region: his
         i_t = history.implausibility(ems, [t], z[None, :], cal.emulator_discrepancy_percent)[0, 0]
         rec.predicted[t.response] = {"mean": m, "interval": [float(lo[0]), float(hi[0])], "level": emulator.LEVEL,
                                      "heap_sd": hv, "implausibility": float(i_t)}
-    note(f"answer: {_fmt(rec.chosen)} (the region's point nearest the box centre); predicted "
+    note(f"answer: {_fmt(rec.chosen)} ({rec.chosen_rule}); predicted "
          + "; ".join(f"{r} {p['mean']:.4g} [{p['interval'][0]:.4g}, {p['interval'][1]:.4g}]"
                      for r, p in rec.predicted.items()))
     stage = camp.run_stage("verify_chosen", [{**fixed, **rec.chosen}], z[None, :], box.names, box.low, box.high,

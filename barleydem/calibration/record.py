@@ -57,6 +57,7 @@ class EmulatorRecord:
     region: dict[str, Any] = field(default_factory=dict)
     chosen: dict[str, float] = field(default_factory=dict)
     chosen_coded: list[float] = field(default_factory=list)
+    chosen_rule: str = ""
     predicted: dict[str, Any] = field(default_factory=dict)
     verification: dict[str, Any] = field(default_factory=dict)
     heaps: list[dict[str, Any]] = field(default_factory=list)
@@ -216,7 +217,8 @@ def write_report(rec: EmulatorRecord, root: Path) -> Path:
                   "|---|---|---|---|"]
         lines += [f"| {f} | {a:.4g} | {b:.4g} | {rec.chosen.get(f, float('nan')):.4g} |"
                   for f, (a, b) in rec.region["ranges"].items()]
-        lines += ["", "| response | predicted | 95 % interval | verification mean | verdict |", "|---|---|---|---|---|"]
+        lines += ["", f"Verified point: {rec.chosen_rule}.", "",
+                  "| response | predicted | 95 % interval | verification mean | verdict |", "|---|---|---|---|---|"]
         per = rec.verification.get("chosen", {}).get("per_response", {})
         for r, p in rec.predicted.items():
             v = per.get(r, {})
