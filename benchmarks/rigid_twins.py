@@ -53,8 +53,11 @@ def _read_truth(path: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def physical_heaps(folder: Path, sc, truth_path: Path, repeats: int, responses, jobs: int) -> Path:
-    """Run the truth's heaps and write ``physical.csv`` (mean, sd, n per response); its path."""
+def physical_heaps(folder: Path, sc, truth_path: Path, repeats: int, responses, jobs: int, twin: int) -> Path:
+    """Run the truth's heaps and write ``physical.csv`` (mean, sd, n per response); its path.
+
+    The stage is named after the twin, so that each twin's physical heaps start from packings of their own
+    (a stage's seeds derive from its name)."""
     from barleydem.calibrate_path import fixed_values
     from barleydem.campaign import Campaign
     from barleydem.executors import LocalExecutor
@@ -62,7 +65,7 @@ def physical_heaps(folder: Path, sc, truth_path: Path, repeats: int, responses, 
     t = _read_truth(truth_path)
     point = {**fixed_values(sc, t["factors"]), **t["natural"]}
     with Campaign(folder / "truth", sc, policy="retry", executor=LocalExecutor(jobs)) as camp:
-        stage = camp.run_stage("physical", [point], None, replicates=repeats)
+        stage = camp.run_stage(f"physical_twin{twin}", [point], None, replicates=repeats)
         rows = ["# the model's own heaps at a twin truth (benchmarks/rigid_twins.py)",
                 "test,lift_speed_m_s,observable,replicate,value,unit,kind"]
         for r in responses:
@@ -142,7 +145,7 @@ def main(argv=None) -> int:
         folder.mkdir(exist_ok=True)
         draw_truth(folder / "twin.json", sc, args.seed + i, args.inner)
         print(f"twin {i}: physical heaps ({args.repeats})")
-        physical = physical_heaps(folder, sc, folder / "twin.json", args.repeats, args.responses, args.jobs)
+        physical = physical_heaps(folder, sc, folder / "twin.json", args.repeats, args.responses, args.jobs, i)
         print(f"twin {i}: calibration")
         rec = calibrate(folder, sc, physical, args.jobs)
         scores[f"twin-{i}"] = score(rec, _read_truth(folder / "twin.json"))   # the truth is read here only

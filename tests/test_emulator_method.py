@@ -210,6 +210,19 @@ def test_several_responses_give_a_region_holding_the_truth(heap_counter, tmp_pat
     assert "leave-one-packing-out" in (camp / "report.md").read_text()
 
 
+def test_a_physical_target_is_judged_against_its_own_band_not_the_scenarios():
+    from barleydem.calibration.method import equivalence, targets_from
+    from barleydem.scenario import load
+
+    fake_heap.install()
+    sc = load(str(HEAP))
+    own = targets_from(sc)[0]
+    assert equivalence([22.7, 22.8], own, sc)["band"] == pytest.approx([22.7 * 0.985, 22.7 * 1.015])
+    phys = history.Target("angle_image_deg", 20.0, 1.0, 5, "phys.csv rows [2]")
+    assert targets_from(sc, [phys])[0] is phys
+    assert equivalence([20.1, 19.9], phys, sc)["band"] == pytest.approx([19.0, 21.0])
+
+
 def test_target_out_of_reach_is_an_empty_region_with_exit_3(heap_counter, tmp_path):
     sc = variant(tmp_path, "heap-far", {"value = 22.7": "value = 40.0"})
     camp = tmp_path / "c"

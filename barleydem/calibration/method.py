@@ -42,8 +42,10 @@ __all__ = ["run_emulator", "choose_factors", "targets_from", "equivalence", "STU
 
 #: the study's significant factors (its Plackett-Burman screening): the default box
 STUDY_BOX = ("x2", "x3", "x5")
-#: responses the emulator may match (what a repose heap, or its stand-in, reports)
+#: the packed column's height, the emulator's per-packing covariate
 PACKED_HEIGHT = "packed_height_mm"
+#: the source of the target taken from the scenario's [target] (its equivalence test uses that target as it is)
+_SCENARIO_TARGET = "{} [target]"
 
 
 def choose_factors(sc, factors: str | None = None, all_factors: bool = False) -> list[str]:
@@ -86,7 +88,7 @@ def targets_from(sc, extra: Sequence[Target] = ()) -> list[Target]:
     if tg is not None:
         sd = float(np.std(tg.values, ddof=1)) if len(tg.values) > 1 else abs(tg.value) * tg.cv_percent / 100.0
         out[tg.response] = Target(tg.response, float(tg.value), sd, int(len(tg.values) or tg.repeats),
-                                  f"{sc.source} [target]")
+                                  _SCENARIO_TARGET.format(sc.source))
     for t in extra:
         out[t.response] = t
     known = get_test(sc.test).RESPONSES
@@ -110,7 +112,7 @@ def equivalence(values: Sequence[float], target: Target, sc) -> dict[str, Any]:
     from ..scenario import Target as ScenarioTarget
 
     tg = sc.target
-    if tg is None or tg.response != target.response:
+    if tg is None or target.source != _SCENARIO_TARGET.format(sc.source):     # a target from physical data
         cv = 100.0 * target.sd / abs(target.value) if target.value else 0.0
         tg = ScenarioTarget(target.response, target.value, min(cv, 100.0), max(target.n, 1))
     return verification_stats(list(values), tg)
