@@ -127,7 +127,8 @@ def test_one_heap_per_packing_falls_back_to_least_squares():
 
 
 def test_emulator_round_trips_through_its_record():
-    em = emulator.choose_fit("y", _synthetic(4))
+    em = emulator.fit("y", _synthetic(4), use_height=True)
+    assert em.uses_height
     back = emulator.Emulator.from_dict(json.loads(json.dumps(em.to_dict())))
     z = np.array([[0.3, -0.7], [1, 1]])
     assert np.allclose(back.mean(z), em.mean(z)) and np.allclose(back.var_mean(z), em.var_mean(z))
