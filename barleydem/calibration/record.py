@@ -19,24 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from ..gap_report import _clean as strict, _pyplot, _save
+
 __all__ = ["EmulatorRecord", "strict", "write_report"]
-
-
-def strict(o: Any) -> Any:
-    """``o`` with every non-finite float as None and numpy scalars as Python numbers."""
-    if isinstance(o, dict):
-        return {str(k): strict(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [strict(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return strict(o.tolist())
-    if isinstance(o, (np.bool_, bool)):
-        return bool(o)
-    if isinstance(o, (np.integer, int)):
-        return int(o)
-    if isinstance(o, (np.floating, float)):
-        return float(o) if math.isfinite(float(o)) else None
-    return o
 
 
 @dataclass
@@ -96,22 +81,6 @@ class EmulatorRecord:
 
 
 # ------------------------------------------------------------------ report
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    _pyplot().close(fig)
-    return path
-
-
 def _region_figure(rec: EmulatorRecord, out: Path) -> Path | None:
     reg = rec.region_obj
     names = [f for f, v in rec.factors.items() if v["varied"]]
@@ -151,7 +120,8 @@ def _region_figure(rec: EmulatorRecord, out: Path) -> Path | None:
     for ax in axes.ravel()[len(pairs):]:
         ax.axis("off")
     fig.suptitle(f"non-implausible region (white line: I = {reg.cutoff:g})")
-    return _save(fig, out / "region.png")
+    _save(fig, out / "region.png")
+    return out / "region.png"
 
 
 def _heaps_figure(rec: EmulatorRecord, out: Path) -> Path | None:
@@ -172,7 +142,8 @@ def _heaps_figure(rec: EmulatorRecord, out: Path) -> Path | None:
         ax.set_xlabel("heap (run order)")
         ax.set_ylabel(r)
     axes[0][0].legend(fontsize=7)
-    return _save(fig, out / "heaps.png")
+    _save(fig, out / "heaps.png")
+    return out / "heaps.png"
 
 
 def _emulator_figure(rec: EmulatorRecord, out: Path) -> Path | None:
@@ -191,7 +162,8 @@ def _emulator_figure(rec: EmulatorRecord, out: Path) -> Path | None:
         ax.set_xlabel(f"{r}, predicted without its packing")
         ax.set_ylabel(f"{r}, heap")
         ax.set_title(f"RMSE {c['rmse']:.3g}, {100 * c['coverage']:.0f} % in 95 % interval", fontsize=9)
-    return _save(fig, out / "emulator.png")
+    _save(fig, out / "emulator.png")
+    return out / "emulator.png"
 
 
 def write_report(rec: EmulatorRecord, root: Path) -> Path:
