@@ -164,6 +164,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     \b
     barleydem calibrate flexible                            # quick-flexible, ~50 runs of ~1 CPU-min
     barleydem calibrate rigid --scenario paper-rigid-300    # the paper scenario (days on 2 cores)
+    barleydem calibrate rigid --method emulator             # history matching over every heap
+                                                            # (exit 3: no parameter set is left)
     """
     from . import report
     from .adaptive import choose_factors, run_adaptive
