@@ -4,7 +4,7 @@ BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
 .PHONY: help install test test-slow test-bench bench bench-startup calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
-        calibrate-tiny-rigid calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
+        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
         diagnose-study
 
@@ -51,6 +51,12 @@ calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
 	$(BARLEYDEM) calibrate flexible --scenario quick-flexible --campaign campaigns/quick-flexible $(if $(JOBS),--jobs $(JOBS))
 
+calibrate-rigid-paper-emulator: ## the emulator method on paper-rigid-300 (x2, x3, x5; up to 85 runs on 25 packings); rerun to resume
+	$(BARLEYDEM) calibrate rigid --method emulator --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300-emulator $(if $(JOBS),--jobs $(JOBS))
+
+rigid-twins:        ## the emulator method on 3 twin targets of quick-rigid (truths drawn by seed, scored at the end; ~90 runs a twin); rerun to resume
+	$(PYTHON) benchmarks/rigid_twins.py --scenario quick-rigid --out runs/rigid-twins --twins 3 --jobs $(or $(JOBS),2)
+
 calibrate-rigid-paper: ## the rigid calibration on the paper scenario paper-rigid-300 (days on 2 cores); rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300 $(if $(JOBS),--jobs $(JOBS))
 
@@ -58,15 +64,23 @@ calibrate-rigid-paper: ## the rigid calibration on the paper scenario paper-rigi
 # whole sequence and then checks its outcome (scripts/check_campaign.py): the status must be one
 # of those its scenario file explains, and the record must be consistent.
 TINY_RIGID = tests/data/scenarios/tiny-calibrate-rigid.toml
+TINY_RIGID_EMULATOR = tests/data/scenarios/tiny-calibrate-rigid-emulator.toml
 TINY_FLEXIBLE = tests/data/scenarios/tiny-calibrate-flexible.toml
 
 calibrate-tiny: calibrate-tiny-rigid calibrate-tiny-flexible ## both tiny real-engine calibrations
 
-calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, 20+ short runs (4 pilot + 16 PB); stops (no significant effect) or calibrates
+calibrate-tiny-rigid: ## real LIGGGHTS, the emulator method: 12 stems, 2 factors, 26 short runs on 10 packings (2 waves + verification); a region and a verified point, or an empty region
 	rm -rf campaigns/tiny-calibrate-rigid
-	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
+	$(BARLEYDEM) calibrate rigid --method emulator --scenario $(TINY_RIGID_EMULATOR) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
+	    --min-runs 16 --expect calibrated --expect empty_region
+
+calibrate-tiny-rigid-study: ## real LIGGGHTS, the study's sequence on the same scenario: 20+ short runs (4 pilot + 16 PB); stops (no significant effect) or calibrates
+	rm -rf campaigns/tiny-calibrate-rigid-study
+	$(BARLEYDEM) calibrate rigid --method study --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid-study \
+	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
+	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid-study --exit-code $$rc --engine liggghts \
 	    --min-runs 16 --expect no_significant_effect --expect calibrated --blocks
 
 calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~24 runs of a few seconds; must calibrate
