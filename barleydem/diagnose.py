@@ -7,20 +7,20 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    the pooled CV of the other observations (stated in ``notes``).  Compared in the
    observables' transformed space (:mod:`barleydem.observables`: log for scale-like ones).
 2. **Surrogate, shared.**  One anchor run per condition at the scenario's parameters, one
-   run per calibrated parameter per condition (forward step :data:`STEP` in log space)
+   run per calibrated parameter per condition (forward step ``opts.step`` in log space)
    for the Jacobian, and one run per probe magnitude of every candidate per condition for
-   its fingerprint (:class:`barleydem.gap.EffectModel`), and :data:`RESOLUTION_RUNS` runs per
+   its fingerprint (:class:`barleydem.gap.EffectModel`), and ``opts.resolution_runs`` runs per
    condition a 2 % step from the anchor for the model's resolution.  These depend on the scenario
    and the conditions only, not on the data, so every diagnosis on the same scenario
    shares them through the run store (:mod:`barleydem.gap_runs`).
 3. **Calibration and verification.**  The baseline is fitted to the observations at the
    calibration condition on the surrogate (:func:`barleydem.gap.fit`, with a Gaussian prior
-   of sd :data:`PRIOR_SD` in log units toward the scenario's values, which decides only what
+   of sd ``opts.prior_sd`` in log units toward the scenario's values, which decides only what
    the data leave undetermined); a real run at the fitted point checks it, and while the
-   surrogate misses a calibration observable by more than :data:`MISS_TOL` sigma the
+   surrogate misses a calibration observable by more than ``opts.miss_tol`` sigma the
    surrogate's slopes (parameters and the effect's magnitude) get Broyden's secant update
    from the previous real run, the surrogate is re-anchored at the real run and refitted (at
-   most :data:`MAX_CORRECTIONS` times; re-anchoring alone, with the probes' slopes, stalls
+   most ``opts.max_corrections`` times; re-anchoring alone, with the probes' slopes, stalls
    where the fingerprint at the fitted point differs from that at the anchor).  A failed
    verification run is data: the step is halved toward the last point that ran.  When the
    corrections run out, the result is the verified run nearest the calibration data
@@ -31,7 +31,7 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    with its point moved by the least-squares step that mean asks for (:meth:`Diagnosis.local_mean_step`).
 4. **Where.**  ``z`` and the implausibility of every observation; ``sigma^2`` =
    physical variance of the mean + simulation variance (for the deterministic model its
-   resolution: :data:`RESOLUTION_RUNS` runs per condition at the anchor with the calibrated
+   resolution: ``opts.resolution_runs`` runs per condition at the anchor with the calibrated
    parameters moved by 2 %, whose jumps beyond the Jacobian's prediction are
    :func:`resolution_variance`; the fits and the model comparison weigh by physical noise and
    this resolution together, while each judged model, the baseline and a candidate that beats
@@ -75,6 +75,7 @@ from . import gap
 from .diagnose_candidate import CandidateMixin
 from .diagnose_local import LocalMixin
 from .diagnose_resolution import ResolutionMixin, best_verified, jumps, resolution_variance
+from .diagnosis.options import DEFAULTS, FlexOptions
 from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
 from .gap_record import RecordMixin
 from .gap_runs import RunPool
@@ -82,57 +83,6 @@ from .physical import PhysicalData
 
 log = logging.getLogger(__name__)
 
-STEP = math.log(1.25)
-PRIOR_SD = 1.0
-MISS_TOL = 0.5
-MAX_CORRECTIONS = 4
-#: after a secant correction that still misses, measure the slopes anew at the best verified run
-#: (one step per parameter and magnitude) and bound the next step by a trust region: the secant
-#: update learns one direction per run, and the bow's fingerprint changes with the parameters in
-#: all of them (the bow twin's verifications missed by 2-7 sigma after three secant steps)
-RELINEARISE = True
-#: the magnitude step of those slopes, in units of the effect's widest probe offset
-RELIN_M_STEP = 0.5
-#: the trust region doubles (up to one Jacobian step) after a step that improved on the best
-#: verified run and reached the region's edge; without it the region only shrinks, and a
-#: verification that overshot once crawls toward its optimum at a fraction of a step until its
-#: corrections run out (the bow twin on fresh noise: docs/measurements.md)
-TR_EXPAND = True
-#: the deterministic model's resolution: runs per condition at the anchor, each parameter moved by
-#: +-RESOLUTION_STEP (log) in a full two-level pattern; an observable's jump beyond the Jacobian's
-#: prediction there is how far the model itself resolves it (discrete bond breaks make the peak's
-#: travel and energy jumpy at parameter changes of 2 %, while the elastic slopes follow J)
-RESOLUTION_RUNS = 4
-RESOLUTION_STEP = math.log(1.02)
-#: halvings of a step toward the last point that ran when a verification run fails
-MAX_BACKTRACKS = 2
-#: Broyden's secant update of the slopes in the corrections (False: the old re-anchoring with the
-#: probes' slopes, a chord method; kept switchable for the comparison in the tests)
-SECANT = True
-#: every model (the baseline, a candidate that beats it) judged with its own resolution, measured
-#: at its own calibrated point (:meth:`Diagnosis.own_resolution`, RESOLUTION_RUNS runs per
-#: condition); False: the anchor's resolution for every model (kept switchable for the tests)
-OWN_RESOLUTION = True
-#: a judged model's values are the local mean of its verified run and its own resolution runs,
-#: and its point takes one more weighted least-squares step on that mean, predicted by the slopes
-#: (:meth:`Diagnosis.local_mean_step`; no further run).  The verification keeps the run nearest
-#: the data, and on a jumpy response that run's jumps lean toward the data (on the twins the
-#: friction magnitude on fresh noise went from -24 % to -0.7 % of the truth, the solid twin's x9
-#: from -2.2 % to -1.7 %; docs/measurements.md).  The resolution runs' pattern is centred on the
-#: point, so their mean needs no slopes to first order.  False: the verified run's values
-RESOLUTION_MEAN = True
-#: a judged model's parameter covariance, its propagation to every row and its local-mean step use
-#: its own local slopes where they are measured well: the least-squares plane through its verified
-#: run and its resolution runs (their two-level pattern at +-2 %), row by row where its slopes'
-#: standard errors are at most :data:`SLOPE_SE_MAX`; elsewhere the anchor's.  The anchor's slopes
-#: are the hollow stem's at the scenario's parameters; the solid stem's 30 mm peak, travel and
-#: energy move 0.3-0.6 % per % of x9 where the anchor's move 0.7-1.8 %, so the anchor's slopes
-#: pinned x9 by the 30 mm rows and understated the held-out uncertainty that x9 carries.  A
-#: plane through three runs (two failed), or through runs whose jumps swamp a 2 % step (the bow
-#: twin's 30 mm peak: slope 4.3 +- 1.4), says nothing, so those rows keep the anchor's.
-OWN_SLOPES = True
-#: the largest standard error (log change per log change) of a trusted own slope
-SLOPE_SE_MAX = 0.25
 #: calibrated parameters by default (bend): x7 sets the elastic slope, x9 the strength; they
 #: act on near-orthogonal parts of the curve (x10 duplicates x9 in LAMMPS's summed breaking
 #: criterion, x11 mixes both), so two parameters are determined by a curve's observables.
@@ -145,7 +95,7 @@ def next_trust_radius(radius: float, length: float, improved: bool, expand: bool
     A step that did not improve on the best verified run halves the radius, from the step's own
     length where it was shorter (a radius halved from one the step did not fill would return the
     same point).  A step that improved and reached the edge (``length >= 0.99 radius``) doubles
-    it, up to one step, when ``expand`` (:data:`TR_EXPAND`); a step that improved inside the
+    it, up to one step, when ``expand`` (``opts.tr_expand``); a step that improved inside the
     region leaves it as it was.
     """
     if not improved:
@@ -158,9 +108,12 @@ def next_trust_radius(radius: float, length: float, improved: bool, expand: bool
 class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
+    opts: FlexOptions = DEFAULTS
+
     def __init__(self, sc, data: PhysicalData, pool: RunPool, candidates: Sequence[str] | None = None,
                  calibrated: Sequence[str] | None = None, calibrate_at: Sequence[Mapping[str, float]] | None = None,
-                 n_boot: int = 300) -> None:
+                 n_boot: int = 300, opts: FlexOptions = DEFAULTS) -> None:
+        self.opts = opts
         self.sc = sc
         self.test = sc.test
         if self.test != "bend":
@@ -253,7 +206,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
             pts.append((self.u0, c, None, None, "anchor"))
             for j in range(p):
                 u = self.u0.copy()
-                u[j] += STEP
+                u[j] += self.opts.step
                 pts.append((u, c, None, None, "jacobian"))
             for e in self.effects:
                 for m in e.probe:
@@ -266,7 +219,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         J = np.zeros((len(self.rows), p))
         effects = {}
         for j in range(p):
-            J[:, j] = (self._combine([vals[c * per + 1 + j] for c in range(C)]) - y0) / STEP
+            J[:, j] = (self._combine([vals[c * per + 1 + j] for c in range(C)]) - y0) / self.opts.step
         k = 1 + p
         for e in self.effects:
             dys = []
@@ -286,15 +239,15 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
 
     def _resolution_steps(self) -> list[np.ndarray]:
         p = len(self.params)
-        return [RESOLUTION_STEP * np.array([(-1.0) ** ((q >> j) & 1) for j in range(p)])
-                for q in range(RESOLUTION_RUNS)]
+        return [self.opts.resolution_step * np.array([(-1.0) ** ((q >> j) & 1) for j in range(p)])
+                for q in range(self.opts.resolution_runs)]
 
     # ------------------------------------------------------------------ one model
     def calibrate(self, sur: gap.Surrogate, effect: fx.Effect | None, label: str,
                   start: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Fit on the calibration rows, verify with real runs (secant corrections), run the held-out conditions.
 
-        Every verification run that the surrogate missed by more than :data:`MISS_TOL` sigma
+        Every verification run that the surrogate missed by more than ``opts.miss_tol`` sigma
         updates the surrogate's parameter and magnitude slopes by Broyden's secant update from
         the previous real run (the first time: the nearest surrogate run, where the surrogate is
         exact), re-anchors it at the run and refits.  A candidate (``start``: the baseline's
@@ -303,8 +256,8 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         so the first miss goes mostly into the effect's slope, where the probes' fingerprint
         (measured at the scenario's parameters) is least trustworthy.  A verification run that fails (e.g. spheres
         through a tool) is data: the step is halved toward the last point that ran (at most
-        :data:`MAX_BACKTRACKS` times), and if none runs, the last point that ran is the result.
-        When :data:`MAX_CORRECTIONS` is used up, the result is the verified run nearest the
+        ``opts.max_backtracks`` times), and if none runs, the last point that ran is the result.
+        When ``opts.max_corrections`` is used up, the result is the verified run nearest the
         calibration data (``history`` then ends with a ``chosen`` entry); ``history`` records
         each attempt.
         """
@@ -313,11 +266,11 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         name = effect.name if effect else None
         m_bounds = self._m_bounds(effect) if effect else None
         sc0 = sur.rows(ci)
-        sc = start["sur_cal"] if (start is not None and SECANT) else sc0
+        sc = start["sur_cal"] if (start is not None and self.opts.secant) else sc0
         history: list[dict[str, Any]] = []
-        f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds)
+        f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds)
         u, m = f.u, (f.m if effect is not None else None)
-        if start is not None and SECANT:
+        if start is not None and self.opts.secant:
             m_off = 0.0 if effect.kind == "binary" else effect.baseline(self.sc)
             prev = (np.asarray(start.get("verified", start)["fit"].u), m_off, np.asarray(start["cal_real"]))
         else:
@@ -328,14 +281,14 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         dirs: dict[int, Any] = {}
         real = prev[2]
         tried: list[tuple] = []  # every verified point: (u, m, real values, surrogate miss)
-        radius, relinearised = 1.0, set()  # trust region (in STEP and magnitude-scale units)
+        radius, relinearised = 1.0, set()  # trust region (in Jacobian steps and magnitude scales)
         while True:
             pred = sc.predict(u, name, m) if effect else sc.predict(u)
             got = self._combine(self.evaluate([(u, c, effect, m, f"verify {label}") for c in self.cal],
                                               f"verify {label}", allow_fail=True))[ci]
             if not np.all(np.isfinite(got)):
                 history.append({"u": u.tolist(), "m": m, "failed": True})
-                if backtracks < MAX_BACKTRACKS:
+                if backtracks < self.opts.max_backtracks:
                     backtracks += 1
                     u = 0.5 * (u + good[0])
                     m = None if m is None else (m if effect.kind == "binary" else 0.5 * (m + good[1]))
@@ -350,9 +303,9 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
             good = (u, m, real)
             tried.append((u, m, real, miss))
             history.append({"u": u.tolist(), "m": m, "max_miss_sigma": float(np.max(np.abs(miss / s)))})
-            if np.all(np.abs(miss) <= MISS_TOL * s):
+            if np.all(np.abs(miss) <= self.opts.miss_tol * s):
                 break
-            if corrections == MAX_CORRECTIONS:
+            if corrections == self.opts.max_corrections:
                 # the corrections ran out: the result is the verified run nearest the data (a
                 # correction step can overshoot on a rough response; every verified run is real)
                 k = best_verified([t[2] for t in tried], y, s)
@@ -362,7 +315,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
                                     "why": "the verified run nearest the calibration data"})
                 break
             corrections += 1
-            if SECANT and RELINEARISE and corrections > 1:
+            if self.opts.secant and self.opts.relinearise and corrections > 1:
                 # the secant step missed as well: slopes measured at the best verified run so far,
                 # and a step from it bounded by a trust region that halves after a step that did
                 # not improve on that run and doubles after one that improved at its edge
@@ -374,28 +327,28 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
                 # the last step's length, from the best run before it (if it improved) or to the best
                 improved = k == len(tried) - 1
                 k0 = best_verified([t[2] for t in tried[:-1]], y, s) if improved else len(tried) - 1
-                length = float(np.max(np.abs(np.asarray(tried[k0][0]) - np.asarray(ub)))) / STEP
+                length = float(np.max(np.abs(np.asarray(tried[k0][0]) - np.asarray(ub)))) / self.opts.step
                 if free_m:
                     length = max(length, abs(tried[k0][1] - mb) / ms)
-                radius = next_trust_radius(radius, length, improved, TR_EXPAND)
+                radius = next_trust_radius(radius, length, improved, self.opts.tr_expand)
                 if k not in relinearised:
                     sc = self._relinearised(sc, effect, ub, mb, rb, label)
                     relinearised.add(k)
-                lo_u = np.maximum(self.bounds[0], ub - radius * STEP)
-                hi_u = np.minimum(self.bounds[1], ub + radius * STEP)
+                lo_u = np.maximum(self.bounds[0], ub - radius * self.opts.step)
+                hi_u = np.minimum(self.bounds[1], ub + radius * self.opts.step)
                 mb_tr = (max(m_bounds[0], mb - radius * ms), min(m_bounds[1], mb + radius * ms)) if free_m else m_bounds
                 history[-1].update({"next": "slopes measured here" if k == len(tried) - 1 else
                                     f"back to verified run {k}", "trust_radius": radius})
-                f = gap.fit(sc, y, s, effect=name, m_bounds=mb_tr, prior_sd=PRIOR_SD, u_bounds=(lo_u, hi_u),
+                f = gap.fit(sc, y, s, effect=name, m_bounds=mb_tr, prior_sd=self.opts.prior_sd, u_bounds=(lo_u, hi_u),
                             m_start=mb)
                 u, m = f.u, (f.m if effect is not None else None)
                 continue
-            if SECANT:
-                sc = sc.secant_updated(prev[0], prev[2], u, real, name, prev[1], m, u_scale=STEP,
+            if self.opts.secant:
+                sc = sc.secant_updated(prev[0], prev[2], u, real, name, prev[1], m, u_scale=self.opts.step,
                                        m_scale=self._m_scale(effect))
             sc = sc.reanchored(u, real, name, m)
             prev = (u, m, real)
-            f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds,
+            f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds,
                         m_start=m)
             u, m = f.u, (f.m if effect is not None else None)
         f = dataclasses.replace(f, u=np.asarray(u), m=m)
@@ -420,15 +373,15 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         (``res["var_res"]``, :meth:`own_resolution`) when measured, else the anchor's; the
         parameters' covariance is weighted by the same resolution, so a rougher model carries
         both its jumps and the looser parameters they leave, and it is built and propagated with
-        the model's own local slopes (``res["J_own"]``, :data:`OWN_SLOPES`) where measured.
+        the model's own local slopes (``res["J_own"]``, ``opts.own_slopes``) where measured.
         """
         ci = self.cal_idx
         var_sim = res.get("var_res")
         var_sim = self.var_res if var_sim is None else var_sim
         var_sur = np.zeros(len(self.rows))
         var_sur[ci] = res["miss"] ** 2
-        J = res.get("J_own", sur.J) if OWN_SLOPES else sur.J
-        cov = gap.param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci], PRIOR_SD)
+        J = res.get("J_own", sur.J) if self.opts.own_slopes else sur.J
+        cov = gap.param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci], self.opts.prior_sd)
         var_par = np.einsum("ij,jk,ik->i", J, cov, J)
         var_par[ci] = 0.0
         return {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,
@@ -450,7 +403,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         # that no parameter controls
         self.s_obs = np.sqrt(self.var_obs + self.var_res)
         base = self.calibrate(sur, None, "baseline")
-        if OWN_RESOLUTION:
+        if self.opts.own_resolution:
             self.own_resolution(base, sur, None, "baseline")
         comp = self.sigmas(base, sur)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])

@@ -17,7 +17,6 @@ class CandidateMixin:
     """Judges one candidate (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
 
     def candidate(self, e: fx.Effect, sur, base, base_fit, sig0, z0) -> dict[str, Any]:
-        from . import diagnose as D  # its switches, read at call time
 
         ci, hi = self.cal_idx, self.held_idx
         em = sur.effects[e.name]
@@ -48,7 +47,7 @@ class CandidateMixin:
         cf = gap.Fit(res["fit"].u, res["m"], chi2, np.full(len(ci), np.nan), k, len(ci), True)  # z: not compared
         cmp = gap.compare(base_fit, cf)
         beats = gap.beats_baseline(cmp)
-        if D.OWN_RESOLUTION and beats:
+        if self.opts.own_resolution and beats:
             # a candidate that beats the baseline is judged, like the baseline, with its own resolution
             # at its own calibrated point (its gap is the one reported); the candidates that do not
             # keep the anchor's (not worth RESOLUTION_RUNS runs per condition each)
@@ -71,7 +70,7 @@ class CandidateMixin:
             # each model judged with its own full uncertainty (sigma of the baseline for z0, the
             # candidate's for za); the baseline's sigma for both is kept beside it (*_same_sigma)
             za0 = gap.standardised(self.y, res["f"], sig0)
-            za = z if D.OWN_RESOLUTION else za0
+            za = z if self.opts.own_resolution else za0
             # rows where either model's run failed are left out of both gaps (like with like)
             both = hi[np.isfinite(z0[hi]) & np.isfinite(za[hi])]
             gb, ga, ga0 = gap.gap(z0[both]), gap.gap(za[both]), gap.gap(za0[both])
@@ -97,13 +96,12 @@ class CandidateMixin:
                     f"no interval: a verification run of the {held_back[0]} failed at a calibration "
                     f"condition, and the bootstrap's linear surrogates cannot know where the model stops running")
             else:
-                out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0, sig if D.OWN_RESOLUTION else None)
+                out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0, sig if self.opts.own_resolution else None)
         return out
 
     def _interval(self, sur, base, res, e, sig0, sig_c=None):
         """Bootstrap interval of the shrinkage; the surrogates are re-anchored at the real runs, each model
         with its own slopes."""
-        from . import diagnose as D  # its switches, read at call time
 
         ci, hi = self.cal_idx, self.held_idx
         hi = hi[np.isfinite(base["f"][hi]) & np.isfinite(res["f"][hi])]
@@ -115,7 +113,7 @@ class CandidateMixin:
         # each model's slopes at the held-out rows: its own where its runs measured them (as in
         # its parameter covariance), else the anchor's
         def held_rows(model):
-            J = model.get("J_own", sur.J) if D.OWN_SLOPES else sur.J
+            J = model.get("J_own", sur.J) if self.opts.own_slopes else sur.J
             return gap.Surrogate(sur.y0, sur.u0, np.asarray(J, float), sur.effects).rows(hi)
 
         sb = held_rows(base).reanchored(base["fit"].u, base["f"][hi])
@@ -124,7 +122,7 @@ class CandidateMixin:
         sbe = se.reanchored(base["fit"].u, base["f"][hi])
         held_e = gap.Surrogate(sbe.y0, sbe.u0, sbe.J, {e.name: self._effect_through(sbe, sa, e, m)})
         lo, up = gap.bootstrap_shrinkage(cal, sb, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
-                                         self._m_bounds(e), n_boot=self.n_boot, prior_sd=D.PRIOR_SD,
+                                         self._m_bounds(e), n_boot=self.n_boot, prior_sd=self.opts.prior_sd,
                                          u_bounds=self.bounds, rng=np.random.default_rng(20261215),
                                          scale_held=sig0[hi], sur_cal_effect=cal_e,
                                          scale_held_after=None if sig_c is None else sig_c[hi],

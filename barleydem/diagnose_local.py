@@ -1,7 +1,7 @@
 """Local updates of the flexible diagnosis's calibration surrogate: slopes measured anew at a
 point (the relinearisation), the surrogate's build run nearest a point, an effect's magnitude
 scale and its allowed magnitudes (a mixin of :class:`barleydem.diagnose.Diagnosis`; the step sizes
-it reads, ``STEP`` and ``RELIN_M_STEP``, are :mod:`barleydem.diagnose`'s, documented there)."""
+it reads, ``step`` and ``relin_m_step``, are the diagnosis's options, :class:`barleydem.diagnosis.options.FlexOptions`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -16,23 +16,22 @@ class LocalMixin:
     def _relinearised(self, sc: gap.Surrogate, effect: fx.Effect | None, u, m, real, label: str) -> gap.Surrogate:
         """The calibration surrogate with its slopes measured at ``(u, m)``, passing through the run there.
 
-        One forward step per parameter (:data:`barleydem.diagnose.STEP`, backward at an upper bound) and, for a
-        continuous effect, one magnitude step of :data:`barleydem.diagnose.RELIN_M_STEP` times its scale; a step
+        One forward step per parameter (``opts.step``, backward at an upper bound) and, for a
+        continuous effect, one magnitude step of ``opts.relin_m_step`` times its scale; a step
         whose run failed keeps the old slope.  The effect's curvature ``b`` is kept, so its
         linear coefficient is set from the measured slope at ``m``.
         """
-        from . import diagnose as D  # its step sizes, read at call time
 
         ci, name = self.cal_idx, (effect.name if effect else None)
         u = np.asarray(u, float)
         pts = []
         for j in range(len(self.params)):
             uj = u.copy()
-            uj[j] += D.STEP if u[j] + D.STEP <= self.bounds[1][j] else -D.STEP
+            uj[j] += self.opts.step if u[j] + self.opts.step <= self.bounds[1][j] else -self.opts.step
             pts.append((uj, m))
         dm = 0.0
         if effect is not None and effect.kind != "binary":
-            dm = D.RELIN_M_STEP * self._m_scale(effect)
+            dm = self.opts.relin_m_step * self._m_scale(effect)
             dm = dm if m + dm <= self._m_bounds(effect)[1] else -dm
             pts.append((u, m + dm))
         nc = len(self.cal)
@@ -65,7 +64,6 @@ class LocalMixin:
         The surrogate passes exactly through each of these runs, so its values there are the
         runs' own; a binary effect's only such run is its probe (switched on at the anchor).
         """
-        from . import diagnose as D
 
         name = e.name if e else None
         if e is not None and e.kind == "binary":
@@ -74,14 +72,14 @@ class LocalMixin:
         pts = [(self.u0.copy(), m0)]
         for j in range(len(self.params)):
             uj = self.u0.copy()
-            uj[j] += D.STEP
+            uj[j] += self.opts.step
             pts.append((uj, m0))
         if e is not None:
             pts += [(self.u0.copy(), float(p)) for p in e.probe]
         ms = self._m_scale(e)
 
         def dist(pt):
-            d = float(np.sum(((pt[0] - u) / D.STEP) ** 2))
+            d = float(np.sum(((pt[0] - u) / self.opts.step) ** 2))
             return d + (((pt[1] - m) / ms) ** 2 if e is not None else 0.0)
 
         ub, mb = min(pts, key=dist)

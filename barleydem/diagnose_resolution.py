@@ -79,18 +79,17 @@ class ResolutionMixin:
                        label: str) -> np.ndarray:
         """The resolution of one model at its own calibrated point, at every condition.
 
-        :data:`RESOLUTION_RUNS` runs per condition with the calibrated parameters moved by
-        :data:`RESOLUTION_STEP` around the model's result (the effect at its fitted magnitude),
+        ``opts.resolution_runs`` runs per condition with the calibrated parameters moved by
+        ``opts.resolution_step`` around the model's result (the effect at its fitted magnitude),
         the jumps beyond the anchor's Jacobian as in :func:`resolution_variance` (conservative:
         where the model's slopes differ from the anchor's, the difference counts as jumps), and
         the slopes of the runs' least-squares plane (:func:`local_fit`) in ``res["J_own"]`` where
-        their standard errors are at most :data:`SLOPE_SE_MAX` (the anchor's elsewhere).  The
+        their standard errors are at most ``opts.slope_se_max`` (the anchor's elsewhere).  The
         anchor's resolution is the hollow stem's at the scenario's parameters; another section,
         a bow or parameters far from the anchor break bonds in another order, and move with the
         parameters in other proportions (the solid stem's 30 mm runs do not move with x9 at all).
         Stored in ``res["var_res"]``; a row whose runs failed keeps the anchor's value and slopes.
         """
-        from . import diagnose as D  # its switches, read at call time
 
         u, m = np.asarray(res["fit"].u, float), res["m"]
         steps = self._resolution_steps()
@@ -106,13 +105,13 @@ class ResolutionMixin:
         # stem's jumps do not vanish at another point because two degrees of freedom missed them
         mean, J_own, se = local_fit(f, per_step, steps, sd_floor=np.sqrt(self.var_res))
         planed = np.isfinite(mean)
-        if D.OWN_SLOPES:
-            trusted = planed & np.all(se <= D.SLOPE_SE_MAX, axis=1)
+        if self.opts.own_slopes:
+            trusted = planed & np.all(se <= self.opts.slope_se_max, axis=1)
             res["J_own"] = np.where(trusted[:, None], J_own, sur.J)
             res["own_slope_rows"] = [self.rows[i].label for i in np.flatnonzero(trusted)]
         v = np.where(ok, v, self.var_res)
         res["var_res"] = v
-        if D.RESOLUTION_MEAN:
+        if self.opts.resolution_mean:
             runs = (1 + np.isfinite(np.asarray(per_step, float)).sum(axis=0)).astype(int).tolist()
             self.local_mean_step(res, sur, effect, np.where(planed, mean, f), runs)
         return v
@@ -124,12 +123,12 @@ class ResolutionMixin:
         ``fbar`` is the local mean at the verified point (:func:`local_fit`: the plane through the
         verified run and the resolution runs, at its centre), ``runs`` the number of finite runs
         behind it per row (recorded).  The slopes (the model's own,
-        ``res["J_own"]``, with :data:`OWN_SLOPES`; else the calibration surrogate's at the
+        ``res["J_own"]``, with ``opts.own_slopes``; else the calibration surrogate's at the
         calibration rows and the anchor's elsewhere), with the effect's magnitude slope of the
         calibration surrogate, are anchored at that mean and at the verified run and fitted to
         the calibration data from each; the step is the difference of the two solutions (so it is
         0 where the runs agree: a smooth model, or one whose verification ran out of corrections,
-        gets no unverified correction), bounded by one Jacobian step (:data:`STEP`; for a
+        gets no unverified correction), bounded by one Jacobian step (``opts.step``; for a
         continuous effect one magnitude scale).  The model's values at the new point are the mean
         plus the slopes' prediction of the step (with the effect's fingerprint away from the
         calibration rows).  ``res["fit"]``, ``res["m"]`` and ``res["f"]`` become the stepped point
@@ -137,7 +136,6 @@ class ResolutionMixin:
         those: every model, judged or not, is compared on its verified run).  A calibration row
         without a finite mean leaves everything as it was.
         """
-        from . import diagnose as D  # its switches, read at call time
 
         ci = self.cal_idx
         f = np.asarray(res["f"], float)
@@ -148,7 +146,7 @@ class ResolutionMixin:
         u, m = np.asarray(res["fit"].u, float), res["m"]
         free_m = effect is not None and effect.kind != "binary"
         m_b = self._m_bounds(effect) if effect is not None else None
-        if D.OWN_SLOPES and "J_own" in res:
+        if self.opts.own_slopes and "J_own" in res:
             J_all = np.asarray(res["J_own"], float)
         else:
             J_all = sur.J.copy()
@@ -158,15 +156,15 @@ class ResolutionMixin:
 
         def solve(values):
             s_ = slopes_cal.reanchored(u, values[ci], name, m)
-            return s_, gap.fit(s_, self.y[ci], self.s_obs[ci], effect=name, m_bounds=m_b, prior_sd=D.PRIOR_SD,
+            return s_, gap.fit(s_, self.y[ci], self.s_obs[ci], effect=name, m_bounds=m_b, prior_sd=self.opts.prior_sd,
                                u_bounds=self.bounds, m_start=m if free_m else None)
 
         # the step is the difference of the two solutions on the same slopes: 0 where the runs
         # agree (a smooth model gets no unverified correction), the jumps' lean where they do not
         _, fit_run = solve(f)
         sc, fit_mean = solve(fbar)
-        lo = np.maximum(self.bounds[0], u - D.STEP)
-        hi = np.minimum(self.bounds[1], u + D.STEP)
+        lo = np.maximum(self.bounds[0], u - self.opts.step)
+        hi = np.minimum(self.bounds[1], u + self.opts.step)
         u1 = np.clip(u + (np.asarray(fit_mean.u) - np.asarray(fit_run.u)), lo, hi)
         m1 = m
         if free_m:

@@ -32,15 +32,7 @@ class RecordMixin:
 
     def record(self, sur, base, sig, comp, z0, chi2_0, ranked, winner, wall) -> dict[str, Any]:
         """The ``gap.json`` record (see :mod:`barleydem.diagnose`)."""
-        from .diagnose import (  # (imports this module)
-            MAX_CORRECTIONS,
-            MISS_TOL,
-            PRIOR_SD,
-            RELINEARISE,
-            SECANT,
-            STEP,
-        )
-
+        opt = self.opts
         imp = gap.implausibility(z0)
         obs = []
         for i, r in enumerate(self.rows):
@@ -90,7 +82,7 @@ class RecordMixin:
                          f"have no model value (a model that cannot run the test at these parameters): "
                          f"{fl['error'][-160:]}")
         notes += scope_limit_notes(len(self.held_idx), len(self.cal_idx), self.params,
-                                   f"the prior (sd {PRIOR_SD} in log units) decides the rest, and any effect that "
+                                   f"the prior (sd {opt.prior_sd} in log units) decides the rest, and any effect that "
                                    f"moves only these observables is absorbed (not identifiable)")
         notes += self.scope_notes(ranked, z0)
         cause = winner["effect"] if winner else None
@@ -121,10 +113,10 @@ class RecordMixin:
             "shrinkage_note": winner.get("shrinkage_note") if winner else None,
             "verdict": self.verdict(cause, ranked, where),
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
-                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": PRIOR_SD,
-                           "jacobian_step_log": STEP, "miss_tol_sigma": MISS_TOL,
-                           "max_corrections": MAX_CORRECTIONS, "secant_update": SECANT,
-                           "relinearise": RELINEARISE},
+                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": opt.prior_sd,
+                           "jacobian_step_log": opt.step, "miss_tol_sigma": opt.miss_tol,
+                           "max_corrections": opt.max_corrections, "secant_update": opt.secant,
+                           "relinearise": opt.relinearise},
             "failed_runs": self.failures,
             "notes": notes, "runs": log_runs, "wall_s": round(wall, 1), "run_points": self._raw,
         }

@@ -1,7 +1,7 @@
 """A bend model point's neighbourhood: its run and four runs at +-2 % (log) of two parameters, per span.
 
 The diagnosis judges each model by runs in this pattern around its calibrated point (its own
-resolution, ``barleydem.diagnose.RESOLUTION_RUNS``).  This script runs the same pattern around
+resolution, ``FlexOptions.resolution_runs``).  This script runs the same pattern around
 any point (by default a twin's truth: x7 3.0e12, x9 0.9e8, with an effect switched on) and
 prints, per observable and span, the centre run, the neighbours' mean (the pattern is centred,
 so that mean estimates the smooth trend at the centre), the centre's departure from it, and the

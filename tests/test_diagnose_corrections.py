@@ -8,11 +8,14 @@ short of it; Broyden's secant update learns the slope from the verification runs
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import test_diagnose_logic as base
 
 from barleydem import diagnose, diagnose_resolution, gap, scenario
+from barleydem.diagnosis.options import DEFAULTS
 from barleydem.diagnose import Diagnosis
 from barleydem.physical import read as read_physical
 
@@ -41,25 +44,25 @@ def sc():
     return scenario.load("diagnose-flexible")
 
 
-def bow_twin(sc, tmp_path, monkeypatch):
+def bow_twin(sc, tmp_path, monkeypatch, **opts):
     monkeypatch.setattr(base, "model", stiff_bow_model)
     tmp_path.mkdir(parents=True, exist_ok=True)
     data = read_physical(base.twin_csv(tmp_path / "twin.csv", sc, {"initial_bow_mm": -2.5}, cv=0.01))
-    g = Diagnosis(sc, data, StiffBowPool(tmp_path / "store", jobs=1), candidates=["initial_bow"], n_boot=20).run()
+    g = Diagnosis(sc, data, StiffBowPool(tmp_path / "store", jobs=1), candidates=["initial_bow"], n_boot=20,
+                  opts=replace(DEFAULTS, **opts)).run()
     return g["candidates"][0]
 
 
 def test_secant_corrections_converge_where_the_probes_slope_stalls(sc, tmp_path, monkeypatch):
     c = bow_twin(sc, tmp_path / "new", monkeypatch)
     steps = [h["max_miss_sigma"] for h in c["verification"]]
-    assert steps[-1] <= diagnose.MISS_TOL, steps
+    assert steps[-1] <= DEFAULTS.miss_tol, steps
     assert c["fitted_value"] == pytest.approx(-2.5, rel=0.08)
     assert c["shrinkage"] > 0.9
     # the old step on the same data: still several sigma off after the same number of corrections
-    monkeypatch.setattr(diagnose, "SECANT", False)
-    old = bow_twin(sc, tmp_path / "old", monkeypatch)
+    old = bow_twin(sc, tmp_path / "old", monkeypatch, secant=False)
     old_steps = [h["max_miss_sigma"] for h in old["verification"]]
-    assert len(old_steps) == diagnose.MAX_CORRECTIONS + 1 and old_steps[-1] > 3.0, old_steps
+    assert len(old_steps) == DEFAULTS.max_corrections + 1 and old_steps[-1] > 3.0, old_steps
     assert abs(old["fitted_value"] + 2.5) > 2 * abs(c["fitted_value"] + 2.5)
 
 
@@ -135,12 +138,12 @@ def test_a_correction_that_overshoots_does_not_become_the_result(sc, tmp_path, m
     # sabotaged secant update: slopes 5x too small after every correction, so the next step
     # overshoots; the result must be the verified run nearest the data, not the last one
     sabotage_secant(monkeypatch)
-    monkeypatch.setattr(diagnose, "RELINEARISE", False)  # the slopes measured anew would rescue it
-    monkeypatch.setattr(diagnose, "MAX_CORRECTIONS", 3)  # a fourth secant step happens to land
-    c = bow_twin(sc, tmp_path, monkeypatch)
+    # without the slopes measured anew (they would rescue it), and three corrections (a fourth
+    # secant step happens to land)
+    c = bow_twin(sc, tmp_path, monkeypatch, relinearise=False, max_corrections=3)
     hist = c["verification"]
     verified = [h for h in hist if h.get("max_miss_sigma") is not None]
-    assert len(verified) == diagnose.MAX_CORRECTIONS + 1
+    assert len(verified) == 3 + 1
     chosen = [h for h in hist if "chosen" in h]
     assert chosen, hist
     k = chosen[-1]["chosen"]
@@ -152,14 +155,12 @@ def test_slopes_measured_anew_rescue_corrections_whose_secant_slopes_are_wrong(s
     # overshoot and run out several sigma off; with the slopes measured at the best verified run
     # and a trust-region step the bow converges to the twin's magnitude
     sabotage_secant(monkeypatch)
-    monkeypatch.setattr(diagnose, "RELINEARISE", False)
-    old = bow_twin(sc, tmp_path / "old", monkeypatch)
+    old = bow_twin(sc, tmp_path / "old", monkeypatch, relinearise=False)
     old_best = min(h["max_miss_sigma"] for h in old["verification"] if h.get("max_miss_sigma") is not None)
-    assert old_best > diagnose.MISS_TOL
-    monkeypatch.setattr(diagnose, "RELINEARISE", True)
-    c = bow_twin(sc, tmp_path / "new", monkeypatch)
+    assert old_best > DEFAULTS.miss_tol
+    c = bow_twin(sc, tmp_path / "new", monkeypatch, relinearise=True)
     hist = [h for h in c["verification"] if h.get("max_miss_sigma") is not None]
-    assert hist[-1]["max_miss_sigma"] <= diagnose.MISS_TOL, hist
+    assert hist[-1]["max_miss_sigma"] <= DEFAULTS.miss_tol, hist
     assert any(h.get("next") == "slopes measured here" for h in hist)
     assert all(h["trust_radius"] <= 1.0 for h in hist if "trust_radius" in h)
     # no correction verifies a point twice (a halved radius the rejected step did not fill would)
@@ -180,13 +181,12 @@ def test_trust_radius_halves_after_a_miss_and_doubles_after_a_gain_at_its_edge()
 
 def test_the_trust_region_grows_again_after_a_gain_at_its_edge(sc, tmp_path, monkeypatch):
     # the sabotaged secant: the first correction overshoots (172 sigma), the radius halves to 0.5,
-    # the next step gains at that edge; with TR_EXPAND the region is one step again, without it
+    # the next step gains at that edge; with tr_expand the region is one step again, without it
     # it stays at half for every later correction (the bow twin on fresh noise crawled so)
     sabotage_secant(monkeypatch)
     radii = {}
     for expand in (False, True):
-        monkeypatch.setattr(diagnose, "TR_EXPAND", expand)
-        c = bow_twin(sc, tmp_path / str(expand), monkeypatch)
+        c = bow_twin(sc, tmp_path / str(expand), monkeypatch, tr_expand=expand)
         radii[expand] = [h["trust_radius"] for h in c["verification"] if "trust_radius" in h]
         assert c["fitted_value"] == pytest.approx(-2.5, rel=0.08)
     assert radii[False] == [0.5, 0.5, 0.5] and radii[True] == [0.5, 1.0, 1.0], radii

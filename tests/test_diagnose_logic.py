@@ -382,12 +382,15 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     assert "verified" not in res2 and np.asarray(res2["fit"].u) == pytest.approx(u_v)
 
 
-def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes(monkeypatch):
+def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes():
     """var_param = J_h Cov(u) J_h^T with Cov(u) = (J_c^T W J_c + I / prior^2)^-1, both J from the
     judged model's own plane (J_own), not the anchor's: here the anchor says x9 moves the calibration
     rows three times as much as it does (the hollow stem's peaks against the solid one's), which pins
     x9 too tightly and understates its share of the held-out uncertainty."""
-    from barleydem import diagnose, gap
+    from dataclasses import replace
+
+    from barleydem import gap
+    from barleydem.diagnosis.options import DEFAULTS
 
     J = np.array([[1.0, 0.0], [0.0, 0.3], [1.0, 0.2], [2.0, -1.0], [0.5, 1.5]])
     ci, hi = np.array([0, 1, 2]), np.array([3, 4])
@@ -400,11 +403,11 @@ def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes(monkeypa
     sur = gap.Surrogate(np.zeros(5), np.zeros(2), J_anchor)
     res = {"miss": np.zeros(3), "var_res": np.zeros(5), "J_own": J}
     Jc = J[ci] / 0.01
-    cov = np.linalg.inv(Jc.T @ Jc + np.eye(2) / diagnose.PRIOR_SD ** 2)
+    cov = np.linalg.inv(Jc.T @ Jc + np.eye(2) / DEFAULTS.prior_sd ** 2)
     want = np.einsum("ij,jk,ik->i", J[hi], cov, J[hi])
     got = d.sigmas(res, sur)["var_param"]
     assert got[hi] == pytest.approx(want) and np.all(got[ci] == 0.0)
-    monkeypatch.setattr(diagnose, "OWN_SLOPES", False)
+    d.opts = replace(DEFAULTS, own_slopes=False)
     anchor = d.sigmas(res, sur)["var_param"]
     assert anchor[4] < 0.5 * want[1]   # the anchor's slopes understate x9's share there
 
