@@ -75,6 +75,9 @@ from . import gap
 from .diagnose_candidate import CandidateMixin
 from .diagnose_local import LocalMixin
 from .diagnose_resolution import ResolutionMixin, best_verified, jumps, resolution_variance
+from .diagnosis import noise, verdict
+from .diagnosis.open_world import OpenWorldMixin
+from .diagnosis.verdict import VERDICT_DEFAULTS, VerdictOptions
 from .diagnosis.options import DEFAULTS, FlexOptions
 from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
 from .gap_record import RecordMixin
@@ -105,15 +108,17 @@ def next_trust_radius(radius: float, length: float, improved: bool, expand: bool
     return radius
 
 
-class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
+class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, OpenWorldMixin, RecordMixin):
     """One diagnosis (see the module docstring); :meth:`run` returns the ``gap.json`` record."""
 
     opts: FlexOptions = DEFAULTS
+    vopts: VerdictOptions = VERDICT_DEFAULTS
 
     def __init__(self, sc, data: PhysicalData, pool: RunPool, candidates: Sequence[str] | None = None,
                  calibrated: Sequence[str] | None = None, calibrate_at: Sequence[Mapping[str, float]] | None = None,
-                 n_boot: int = 300, opts: FlexOptions = DEFAULTS) -> None:
-        self.opts = opts
+                 n_boot: int = 300, opts: FlexOptions = DEFAULTS,
+                 vopts: VerdictOptions = VERDICT_DEFAULTS) -> None:
+        self.opts, self.vopts = opts, vopts
         self.sc = sc
         self.test = sc.test
         if self.test != "bend":
@@ -263,12 +268,13 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         """
         ci = self.cal_idx
         y, s = self.y[ci], self.s_obs[ci]
+        S = self.fit_cov(ci)  # the fits weigh by the full covariance; the miss tolerance by s
         name = effect.name if effect else None
         m_bounds = self._m_bounds(effect) if effect else None
         sc0 = sur.rows(ci)
         sc = start["sur_cal"] if (start is not None and self.opts.secant) else sc0
         history: list[dict[str, Any]] = []
-        f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds)
+        f = gap.fit(sc, y, S, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds)
         u, m = f.u, (f.m if effect is not None else None)
         if start is not None and self.opts.secant:
             m_off = 0.0 if effect.kind == "binary" else effect.baseline(self.sc)
@@ -339,7 +345,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
                 mb_tr = (max(m_bounds[0], mb - radius * ms), min(m_bounds[1], mb + radius * ms)) if free_m else m_bounds
                 history[-1].update({"next": "slopes measured here" if k == len(tried) - 1 else
                                     f"back to verified run {k}", "trust_radius": radius})
-                f = gap.fit(sc, y, s, effect=name, m_bounds=mb_tr, prior_sd=self.opts.prior_sd, u_bounds=(lo_u, hi_u),
+                f = gap.fit(sc, y, S, effect=name, m_bounds=mb_tr, prior_sd=self.opts.prior_sd, u_bounds=(lo_u, hi_u),
                             m_start=mb)
                 u, m = f.u, (f.m if effect is not None else None)
                 continue
@@ -348,7 +354,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
                                        m_scale=self._m_scale(effect))
             sc = sc.reanchored(u, real, name, m)
             prev = (u, m, real)
-            f = gap.fit(sc, y, s, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds,
+            f = gap.fit(sc, y, S, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds,
                         m_start=m)
             u, m = f.u, (f.m if effect is not None else None)
         f = dataclasses.replace(f, u=np.asarray(u), m=m)
@@ -361,31 +367,73 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         return {"fit": f, "f": f_all, "miss": miss, "history": history, "m": m,
                 "sur_cal": sc, "cal_real": real, "run_dirs": {str(c): d for c, d in dirs.items()}}
 
-    def _chi2(self, f) -> float:
-        """Chi-square of real-run values ``f`` at the calibration rows with the physical noise."""
-        ci = self.cal_idx
-        return float(np.sum(gap.standardised(self.y[ci], f[ci], self.s_obs[ci]) ** 2))
+    def fit_cov(self, idx, var_sim=None) -> np.ndarray:
+        """Covariance of the physical means at rows ``idx`` (:mod:`barleydem.diagnosis.noise`) plus the
+        model's resolution (``var_sim``, default the anchor's) on its diagonal: what the fits weigh by."""
+        idx = np.asarray(idx, int)
+        noise_model = getattr(self, "noise", None)
+        if noise_model is None and not hasattr(self, "var_obs"):
+            return np.diag(np.asarray(self.s_obs, float)[idx] ** 2)  # a bare fit's own sds (the tests' by hand)
+        C = noise_model.cov(idx) if noise_model is not None else np.diag(np.asarray(self.var_obs)[idx])
+        v = self.var_res if var_sim is None else var_sim
+        return C + np.diag(np.asarray(v, float)[idx])
 
-    def sigmas(self, res: Mapping[str, Any], sur: gap.Surrogate) -> dict[str, np.ndarray]:
+    def _chi2(self, f) -> float:
+        """Chi-square of real-run values ``f`` at the calibration rows with the physical noise (whitened)."""
+        ci = self.cal_idx
+        return noise.quad(self.y[ci] - np.asarray(f, float)[ci], self.fit_cov(ci))
+
+    def sigmas(self, res: Mapping[str, Any], sur: gap.Surrogate, effect: fx.Effect | None = None
+               ) -> dict[str, np.ndarray]:
         """Components of sigma^2 for every row (see the module docstring).
 
         The simulation variance is the model's own resolution at its calibrated point
         (``res["var_res"]``, :meth:`own_resolution`) when measured, else the anchor's; the
         parameters' covariance is weighted by the same resolution, so a rougher model carries
         both its jumps and the looser parameters they leave, and it is built and propagated with
-        the model's own local slopes (``res["J_own"]``, ``opts.own_slopes``) where measured.
+        the model's own local slopes (``res["J_own"]``, ``opts.own_slopes``) where measured.  A
+        continuous ``effect``'s fitted magnitude is one more parameter: its slope (the fingerprint's
+        at the fitted magnitude) joins the Jacobian, so its uncertainty reaches the held-out rows,
+        and ``m_se`` is its standard error.  ``cov_param`` is the full propagated covariance (zero at
+        the calibration rows).
         """
         ci = self.cal_idx
         var_sim = res.get("var_res")
         var_sim = self.var_res if var_sim is None else var_sim
         var_sur = np.zeros(len(self.rows))
         var_sur[ci] = res["miss"] ** 2
-        J = res.get("J_own", sur.J) if self.opts.own_slopes else sur.J
-        cov = gap.param_cov(J[ci], np.sqrt(self.var_obs + var_sim)[ci], self.opts.prior_sd)
-        var_par = np.einsum("ij,jk,ik->i", J, cov, J)
-        var_par[ci] = 0.0
-        return {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,
-                "var_param": var_par}
+        J = np.asarray(res.get("J_own", sur.J) if self.opts.own_slopes else sur.J, float)
+        prior = [1.0 / self.opts.prior_sd ** 2] * J.shape[1]
+        free_m = effect is not None and effect.kind != "binary" and res.get("m") is not None
+        if free_m:
+            em = sur.effects[effect.name]
+            dm = float(res["m"]) - em.m0
+            col = em.a + 2.0 * em.b * dm
+            own = res.get("sur_cal")
+            if own is not None and effect.name in own.effects:
+                ec = own.effects[effect.name]
+                col = col.copy()
+                col[ci] = ec.a + 2.0 * ec.b * dm
+            J = np.hstack([J, col[:, None]])
+            prior.append(1.0 / (100.0 * self._m_scale(effect)) ** 2)  # flat, but for a direction no row sees
+        L = noise.whiten(self.fit_cov(ci, var_sim))
+        Jw = np.linalg.solve(L, J[ci])
+        cov = np.linalg.inv(Jw.T @ Jw + np.diag(prior))
+        cov_par = J @ cov @ J.T
+        cov_par[ci, :] = 0.0
+        cov_par[:, ci] = 0.0
+        out = {"var_obs": self.var_obs, "var_sim": var_sim, "var_surrogate": var_sur,
+               "var_param": np.diag(cov_par).copy(), "cov_param": cov_par}
+        if free_m:
+            out["m_se"] = float(math.sqrt(cov[-1, -1]))
+        return out
+
+    def held_cov(self, comp: Mapping[str, np.ndarray], idx) -> np.ndarray:
+        """The full covariance of a model's discrepancy at rows ``idx``: the physical means' (with
+        the correlation of one curve), the model's resolution and surrogate miss, its parameters'."""
+        idx = np.asarray(idx, int)
+        return (self.fit_cov(idx, comp["var_sim"]) + np.diag(np.asarray(comp["var_surrogate"])[idx])
+                + np.asarray(comp["cov_param"])[np.ix_(idx, idx)])
 
     # ------------------------------------------------------------------ the whole diagnosis
     def run(self) -> dict[str, Any]:
@@ -393,7 +441,11 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         self._raw: list[dict] = []
         self.failures: list[dict] = []
         self.y = np.array([r.y for r in self.rows])
-        self.var_obs = np.array([r.var_obs for r in self.rows])
+        if self.opts.noise == "pooled":
+            self.noise = noise.estimate(self.rows, self.data.for_test(self.test), self.notes)
+        else:
+            self.noise = noise.known(np.array([r.var_obs for r in self.rows]))
+        self.var_obs = self.noise.var
         self.s_obs = np.sqrt(self.var_obs)
         self.cal_idx = np.array([i for i, r in enumerate(self.rows) if r.cond in self.cal])
         self.held_idx = np.array([i for i, r in enumerate(self.rows) if r.cond not in self.cal], dtype=int)
@@ -411,19 +463,33 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, RecordMixin):
         # the model comparison uses the physical noise and the resolution only: the real runs are the
         # model's values, and inflating sigma by a surrogate miss would favour a candidate whose
         # verification did not converge
-        chi2_0 = self._chi2(base.get("verified", base)["f"])
         k0, n_cal = len(self.params), len(self.cal_idx)
+        self._scores, self._fitted = {}, {}
+        # the screen on the verified run; the comparison on a run decided before it is scored
+        chi2_v = self._chi2(base.get("verified", base)["f"])
+        base_screen = gap.Fit(base["fit"].u, None, chi2_v, z0[self.cal_idx], k0, n_cal, True)
+        f_cal0 = self.score_run(base, None, "baseline")
+        chi2_0 = self._chi2(f_cal0)
         base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)
-        cands = [self.candidate(e, sur, base, base_fit, sig, z0) for e in self.effects]
+        base_score, base["open_world"] = self.score_model(None, base["f"], f_cal0, comp, k0, chi2_0)
+        cands = [self.candidate(e, sur, base, base_fit, sig, z0, base_screen) for e in self.effects]
         ranked = sorted(cands, key=lambda c: (-(c["score"] if c["score"] is not None else -np.inf)))
         for i, c in enumerate(ranked, 1):
             c["rank"] = i
-        winner = next((c for c in ranked if c["identifiable"] and c["beats_baseline"]), None)
-        if winner:
-            # candidates the calibration data cannot tell from the winner (BIC within the evidence threshold)
-            winner["ambiguous_with"] = [c["effect"] for c in ranked if c is not winner and c["beats_baseline"]
-                                        and c["score"] is not None
-                                        and winner["score"] - c["score"] < gap.DELTA_BIC_MIN]
+        flagged = [self.rows[i].label for i in np.flatnonzero(gap.implausibility(z0) > gap.IMPLAUSIBILITY_CUTOFF)]
+        v = verdict.decide(base_score, list(self._scores.values()), flagged, self.vopts)
+        if v["kind"] == "ambiguous":
+            v["separating_condition"] = self.separating_condition(self._fitted, v["effects"])
+        winner = next((c for c in ranked if c["effect"] == v["effects"][0]), None) if v["kind"] == "effect" else None
+        for c in ranked:
+            if c["effect"] in v["reasons"]:
+                c["not_admissible_because"] = v["reasons"][c["effect"]]
+            if winner is not None:
+                c["ambiguous_with"] = []
+        if v["kind"] == "ambiguous":
+            lead = next(c for c in ranked if c["effect"] == v["effects"][0])
+            lead["ambiguous_with"] = v["effects"][1:]
+        self._verdict = v
         return self.record(sur, base, sig, comp, z0, chi2_0, ranked, winner, time.monotonic() - t0)
 
     def _natural(self, u) -> dict[str, float]:

@@ -11,12 +11,23 @@ import numpy as np
 
 from . import effects as fx
 from . import gap
+from .diagnosis import noise
 
 
 class CandidateMixin:
     """Judges one candidate (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
 
-    def candidate(self, e: fx.Effect, sur, base, base_fit, sig0, z0) -> dict[str, Any]:
+    def compare_f(self, base_fit: gap.Fit, cf: gap.Fit) -> dict[str, float]:
+        """The model comparison with the likelihood ratio referred to F on the noise's degrees of freedom."""
+        cmp = gap.compare(base_fit, cf)
+        if cmp["dk"] >= 1:
+            cmp["lr_p"] = noise.lr_p(cmp["delta_chi2"], cmp["dk"], self.noise.nu(self.cal_idx))
+        return cmp
+
+    def candidate(self, e: fx.Effect, sur, base, base_fit, sig0, z0, base_screen=None) -> dict[str, Any]:
+        """One candidate judged against the baseline (``base_fit``: scored on its score run; ``base_screen``:
+        on its verified run, for the screen that decides whether the candidate is worth its own
+        resolution runs and a score run)."""
 
         ci, hi = self.cal_idx, self.held_idx
         em = sur.effects[e.name]
@@ -42,12 +53,16 @@ class CandidateMixin:
                            f"condition (r = {r:.3g} < {gap.R_MIN})")
             return out
         res = self.calibrate(sur, e, e.name, start=base)
-        chi2 = self._chi2(res["f"])
         k = len(self.params) + (0 if e.kind == "binary" else 1)
-        cf = gap.Fit(res["fit"].u, res["m"], chi2, np.full(len(ci), np.nan), k, len(ci), True)  # z: not compared
-        cmp = gap.compare(base_fit, cf)
-        beats = gap.beats_baseline(cmp)
-        if self.opts.own_resolution and beats:
+
+        def compared(chi2_, against):
+            cf = gap.Fit(res["fit"].u, res["m"], chi2_, np.full(len(ci), np.nan), k, len(ci), True)
+            return self.compare_f(against, cf)
+
+        # the screen, on the verified run (the one nearest the data: optimistic for the candidate,
+        # so a candidate that fails it fails on a run scored honestly too)
+        screen = gap.beats_baseline(compared(self._chi2(res["f"]), base_screen or base_fit))
+        if self.opts.own_resolution and screen:
             # a candidate that beats the baseline is judged, like the baseline, with its own resolution
             # at its own calibrated point (its gap is the one reported); the candidates that do not
             # keep the anchor's (not worth RESOLUTION_RUNS runs per condition each)
@@ -58,7 +73,11 @@ class CandidateMixin:
                 out["fitted_value_verified"] = res["verified"]["m"]
                 out["local_mean"] = res["local_mean"]
             out["own_slope_rows"] = res.get("own_slope_rows", [])
-        comp = self.sigmas(res, sur)
+        f_cal = self.score_run(res, e, e.name) if screen else np.asarray(res["f"], float)
+        chi2 = self._chi2(f_cal)
+        cmp = compared(chi2, base_fit)
+        beats = screen and gap.beats_baseline(cmp)
+        comp = self.sigmas(res, sur, e)
         sig = gap.total_sigma(comp["var_obs"], comp["var_sim"], comp["var_surrogate"] + comp["var_param"])
         z = gap.standardised(self.y, res["f"], sig)
         out.update({"delta_bic": cmp["delta_bic"], "delta_chi2": cmp["delta_chi2"], "lr_p": cmp["lr_p"],
@@ -95,8 +114,23 @@ class CandidateMixin:
                 out["shrinkage_interval_note"] = (
                     f"no interval: a verification run of the {held_back[0]} failed at a calibration "
                     f"condition, and the bootstrap's linear surrogates cannot know where the model stops running")
-            else:
+            elif beats:
+                # the interval is the verdict's last test: worth its refits only for a candidate
+                # that beats the baseline
                 out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0, sig if self.opts.own_resolution else None)
+        score, rec = self.score_model(e.name, res["f"], f_cal, comp, k, chi2)
+        m_se = comp.get("m_se")
+        iv = self.magnitude_interval(res["m"], m_se) if e.kind != "binary" else None
+        score.beats, score.lr_p, score.delta_bic = beats, cmp["lr_p"], cmp["delta_bic"]
+        score.m, score.m_interval, score.unit = res["m"], (tuple(iv) if iv else None), e.unit
+        score.m_off = None if e.kind == "binary" else em.m0
+        score.m_bounds = None if e.kind == "binary" else self._m_bounds(e)
+        score.shrinkage = out.get("shrinkage")
+        score.shrinkage_interval = tuple(out["shrinkage_interval"]) if out.get("shrinkage_interval") else None
+        out.update({"open_world": rec, "fitted_se": m_se, "fitted_interval": iv, "scored_on": (
+            "a run at the local-mean point, decided before it ran" if "verified" in res else "the verified run")})
+        self._scores[e.name] = score
+        self._fitted[e.name] = (res, e)
         return out
 
     def _interval(self, sur, base, res, e, sig0, sig_c=None):
@@ -121,7 +155,7 @@ class CandidateMixin:
         sa = se.reanchored(res["fit"].u, res["f"][hi], e.name, m)
         sbe = se.reanchored(base["fit"].u, base["f"][hi])
         held_e = gap.Surrogate(sbe.y0, sbe.u0, sbe.J, {e.name: self._effect_through(sbe, sa, e, m)})
-        lo, up = gap.bootstrap_shrinkage(cal, sb, self.y[ci], self.s_obs[ci], self.y[hi], self.s_obs[hi], e.name,
+        lo, up = gap.bootstrap_shrinkage(cal, sb, self.y[ci], self.fit_cov(ci), self.y[hi], self.fit_cov(hi), e.name,
                                          self._m_bounds(e), n_boot=self.n_boot, prior_sd=self.opts.prior_sd,
                                          u_bounds=self.bounds, rng=np.random.default_rng(20261215),
                                          scale_held=sig0[hi], sur_cal_effect=cal_e,

@@ -156,7 +156,7 @@ class ResolutionMixin:
 
         def solve(values):
             s_ = slopes_cal.reanchored(u, values[ci], name, m)
-            return s_, gap.fit(s_, self.y[ci], self.s_obs[ci], effect=name, m_bounds=m_b, prior_sd=self.opts.prior_sd,
+            return s_, gap.fit(s_, self.y[ci], self.fit_cov(ci), effect=name, m_bounds=m_b, prior_sd=self.opts.prior_sd,
                                u_bounds=self.bounds, m_start=m if free_m else None)
 
         # the step is the difference of the two solutions on the same slopes: 0 where the runs

@@ -33,6 +33,8 @@ class Row:
     n: int
     log: bool
     segment: str
+    #: the physical observation's own condition (before mapping to the model's)
+    key: tuple = ()
 
 
 def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
@@ -75,7 +77,7 @@ def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
             raise DiagnosisError(f"{data.path}: {o.label()} has zero scatter; a comparison needs its uncertainty")
         ci = conds.index(mc)
         rows.append(Row(o.observable, ci, f"{o.observable}@{_cond_label(mc)}", y, var, o.mean, sd, o.n,
-                        ob.log, ob.segment))
+                        ob.log, ob.segment, tuple(o.condition)))
     return rows, conds
 
 

@@ -9,6 +9,7 @@ scenario loader can both import it without a cycle.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import field, fields
@@ -84,10 +85,16 @@ def _check_number(value: Any, kind: type, meta: Mapping[str, Any], source: str, 
     return value
 
 
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, once per class (it re-evaluates every annotation per call)."""
+    return typing.get_type_hints(cls)
+
+
 def check_value(cls: type, name: str, value: Any, source: str, key: str) -> Any:
     """Validate ``value`` for field ``name`` of dataclass ``cls``; return it normalised."""
     meta = next(f for f in fields(cls) if f.name == name).metadata
-    kind = typing.get_type_hints(cls)[name]
+    kind = _type_hints(cls)[name]
     if kind is bool:
         if not isinstance(value, bool):
             raise ScenarioError(source, key, f"expected true or false, got {value!r}")

@@ -25,8 +25,8 @@ Recalibration and comparison
     likelihood ratio of nested models is ``chi2_0 - chi2_1 ~ chi^2(dk)`` under the
     baseline (Wilks 1938).
 How far it shrinks
-    ``gap = sqrt(max(mean z^2 - 1, 0))`` over held-out observations (the discrepancy beyond
-    noise, :func:`gap`; the raw RMS is :func:`rms`), ``shrinkage = 1 - after/before``,
+    ``gap = sign(e) sqrt(|e|)``, ``e = mean z^2 - 1``, over held-out observations (the
+    discrepancy beyond noise, unclipped, :func:`gap`; the raw RMS is :func:`rms`), ``shrinkage = 1 - after/before``,
     interval by a parametric bootstrap of the physical means with refits
     (:func:`bootstrap_shrinkage`).
 """
@@ -129,15 +129,20 @@ def rms(z: np.ndarray) -> float:
 
 
 def gap(z: np.ndarray) -> float:
-    """The gap beyond noise, ``sqrt(max(mean z^2 - 1, 0))`` (nan for no observations).
+    """The gap beyond noise, the signed root of the excess ``mean z^2 - 1`` (nan for no observations).
 
     With sigma holding every uncertainty, a model without discrepancy has ``E[z^2] = 1``;
     the RMS z of such a model is ~1, not 0, so a shrinkage of the raw RMS could never
     reach 1 and would mostly measure the noise.  The excess ``mean z^2 - 1`` is the part
-    of the squared discrepancy the noise does not explain.
+    of the squared discrepancy the noise does not explain.  It is not clipped at 0: a model
+    without discrepancy scatters on both sides of 0 (negative: closer than the noise), so
+    its shrinkage scatters about 1 instead of piling up at exactly 1.
     """
     m = rms(z)
-    return float(math.sqrt(max(m * m - 1.0, 0.0))) if math.isfinite(m) else math.nan
+    if not math.isfinite(m):
+        return math.nan
+    e = m * m - 1.0
+    return float(math.copysign(math.sqrt(abs(e)), e))
 
 
 #: the baseline's held-out discrepancy is a gap to shrink only when its chi-square rejects "no
@@ -341,7 +346,9 @@ def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = N
     ----------
     sur : Surrogate
         Restricted to the rows fitted.
-    y, sigma : (n,) arrays
+    y : (n,) array
+    sigma : (n,) or (n, n) array
+        The rows' standard deviations, or their covariance (the residuals are then whitened).
     effect : str, optional
         Fit this effect's magnitude as well (fixed at 1 for a binary effect).
     m_bounds : (lo, hi)
@@ -359,6 +366,15 @@ def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = N
         (calibrated parameters + 1 for a continuous effect).
     """
     y, sigma = np.asarray(y, float), np.asarray(sigma, float)
+    if sigma.ndim == 2:
+        # a covariance: residuals whitened by its Cholesky factor
+        W = np.linalg.inv(np.linalg.cholesky(sigma))
+
+        def scaled(r):
+            return W @ r
+    else:
+        def scaled(r):
+            return r / sigma
     p = len(sur.u0)
     eff = sur.effects.get(effect) if effect else None
     free_m = eff is not None and not eff.binary
@@ -370,7 +386,7 @@ def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = N
     def resid(x):
         u, m = unpack(x)
         f = sur.predict(u, effect, m) if eff is not None else sur.predict(u)
-        return np.concatenate([(y - f) / sigma, (u - sur.u0) / prior_sd])
+        return np.concatenate([scaled(y - f), (u - sur.u0) / prior_sd])
 
     lo = np.full(p, -np.inf) if u_bounds is None else np.asarray(u_bounds[0], float)
     hi = np.full(p, np.inf) if u_bounds is None else np.asarray(u_bounds[1], float)
@@ -390,7 +406,7 @@ def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = N
             best = r
     u, m = unpack(best.x)
     f = sur.predict(u, effect, m) if eff is not None else sur.predict(u)
-    z = standardised(y, f, sigma)
+    z = scaled(y - f)
     return Fit(u, None if m is None else float(m), float(np.sum(z ** 2)), z, p + (1 if free_m else 0), len(y),
                bool(best.success), str(best.message))
 
@@ -434,7 +450,8 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
     Every draw replaces the physical means by ``y + sigma * N(0, 1)`` (calibration and
     held-out rows), refits the baseline and the candidate on the calibration rows, predicts
     the held-out rows with the surrogates (re-anchored at the real runs by the caller), and
-    computes the shrinkage.  ``s_cal``, ``s_held`` are the noise of the physical means;
+    computes the shrinkage.  ``s_cal``, ``s_held`` are the noise of the physical means (sds, or
+    covariances: the draws are then correlated and the fits whitened);
     ``scale_held`` (default ``s_held``) the sigma of the held-out gap.  Returns the central
     ``level`` interval.  ``sur_cal_effect`` (default ``sur_cal``) is the candidate's own
     calibration surrogate when its slopes differ from the baseline's (secant-updated), and
@@ -443,13 +460,17 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
     ``sur_held``) the candidate's held-out surrogate when its slopes there are its own.
     """
     rng = rng or np.random.default_rng(0)
-    sh = s_held if scale_held is None else np.asarray(scale_held, float)
+    s_cal, s_held = np.asarray(s_cal, float), np.asarray(s_held, float)
+    # a covariance (2-D) draws correlated noise through its Cholesky factor
+    L_cal = np.linalg.cholesky(s_cal) if s_cal.ndim == 2 else np.diag(s_cal)
+    L_held = np.linalg.cholesky(s_held) if s_held.ndim == 2 else np.diag(s_held)
+    sh = np.sqrt(np.diag(L_held @ L_held.T)) if scale_held is None else np.asarray(scale_held, float)
     sa = sh if scale_held_after is None else np.asarray(scale_held_after, float)
     held1 = sur_held_effect or sur_held
     vals = []
     for _ in range(n_boot):
-        yc = y_cal + s_cal * rng.standard_normal(len(y_cal))
-        yh = y_held + s_held * rng.standard_normal(len(y_held))
+        yc = y_cal + L_cal @ rng.standard_normal(len(y_cal))
+        yh = y_held + L_held @ rng.standard_normal(len(y_held))
         f0 = fit(sur_cal, yc, s_cal, prior_sd=prior_sd, u_bounds=u_bounds)
         f1 = fit(sur_cal_effect or sur_cal, yc, s_cal, effect=effect, m_bounds=m_bounds, prior_sd=prior_sd, u_bounds=u_bounds)
         g0 = gap(standardised(yh, sur_held.predict(f0.u), sh))

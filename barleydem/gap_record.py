@@ -41,7 +41,7 @@ class RecordMixin:
                         "label": r.label, "segment": r.segment,
                         "calibration": bool(r.cond in self.cal), "physical_mean": r.mean, "physical_sd": r.sd,
                         "n": r.n, "sim_mean": sim_nat, "sim_sd": 0.0, "z": float(z0[i]),
-                        "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items()},
+                        "sigma": float(sig[i]), "sigma_components": {k: float(v[i]) for k, v in comp.items() if np.ndim(v) == 1},
                         "implausibility": float(imp[i]),
                         "model_failed": not bool(np.isfinite(base["f"][i])),
                         "flagged": bool(imp[i] > gap.IMPLAUSIBILITY_CUTOFF or not np.isfinite(base["f"][i]))})
@@ -98,7 +98,8 @@ class RecordMixin:
                          "bic": gap.bic(chi2_0, len(self.params), len(self.cal_idx)),
                          "verification": base["history"], "run_dirs": base["run_dirs"],
                          "params_verified": self._natural(base["verified"]["u"]) if "verified" in base else base_params,
-                         "local_mean": base.get("local_mean"), "own_slope_rows": base.get("own_slope_rows", [])},
+                         "local_mean": base.get("local_mean"), "own_slope_rows": base.get("own_slope_rows", []),
+                         "open_world": base.get("open_world")},
             "observables": obs, "where": where, "where_segments": segs,
             "candidates": ranked, "cause": cause,
             "not_identifiable": undetermined,
@@ -112,6 +113,12 @@ class RecordMixin:
             "remaining_within_noise": winner.get("remaining_within_noise") if winner else None,
             "shrinkage_note": winner.get("shrinkage_note") if winner else None,
             "verdict": self.verdict(cause, ranked, where),
+            "verdict_kind": self._verdict["kind"], "verdict_effects": self._verdict["effects"],
+            "verdict_where": self._verdict["where"], "gap_tests": self._verdict["gap_tests"],
+            "separating_condition": self._verdict.get("separating_condition"),
+            "fitted_interval": winner.get("fitted_interval") if winner else None,
+            "noise": {"pooled": self.noise.pooled, "dof": [float(d) for d in self.noise.dof],
+                      "correlated": bool(np.any(np.abs(self.noise.corr - np.eye(len(self.rows))) > 0))},
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
                            "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": opt.prior_sd,
                            "jacobian_step_log": opt.step, "miss_tol_sigma": opt.miss_tol,
@@ -140,23 +147,11 @@ class RecordMixin:
         return out
 
     def verdict(self, cause, ranked, where) -> str:
-        if cause:
-            c = next(c for c in ranked if c["effect"] == cause)
-            s = ("" if c["shrinkage"] is None else
-                 f"; held-out gap shrinks {100 * c['shrinkage']:.0f} %{gap.remaining_words(c)}")
-            if c.get("held_out_gap") is False:
-                s = (f"; no held-out gap to shrink (the baseline predicts the held-out conditions within noise, "
-                     f"p = {c['gap_before_p']:.2f}): the held-out data do not test it")
-            amb = ""
-            if c.get("ambiguous_with"):
-                amb = (f"; the calibration data barely tell it from {', '.join(c['ambiguous_with'])} "
-                       f"(delta BIC within {gap.DELTA_BIC_MIN:g})")
-            return (f"cause: {cause} (fitted {c['fitted_value']:g} {c['unit']}, delta BIC {c['delta_bic']:.1f}"
-                    f"{s}{amb})")
-        parts = ["cause: none beats the baseline by more than noise"]
+        """The verdict in words (:func:`barleydem.diagnosis.verdict.words`), with what could not be tried."""
+        from .diagnosis.verdict import words
+
+        s = words(self._verdict, {c["effect"]: c for c in ranked})
         ni = [c["effect"] for c in ranked if not c["identifiable"]]
         if ni:
-            parts.append(f"not identifiable from these data: {', '.join(ni)}")
-        if where:
-            parts.append(f"unexplained gap at {', '.join(where)}")
-        return "; ".join(parts)
+            s += f"; not identifiable from these data: {', '.join(ni)}"
+        return s

@@ -45,11 +45,13 @@ def sc():
 
 
 def bow_twin(sc, tmp_path, monkeypatch, **opts):
+    # the corrections' mechanics, measured with the replicates' variances taken as known (their sigma
+    # scale is what the step counts below were set on)
     monkeypatch.setattr(base, "model", stiff_bow_model)
     tmp_path.mkdir(parents=True, exist_ok=True)
     data = read_physical(base.twin_csv(tmp_path / "twin.csv", sc, {"initial_bow_mm": -2.5}, cv=0.01))
     g = Diagnosis(sc, data, StiffBowPool(tmp_path / "store", jobs=1), candidates=["initial_bow"], n_boot=20,
-                  opts=replace(DEFAULTS, **opts)).run()
+                  opts=replace(DEFAULTS, **{"noise": "known", **opts})).run()
     return g["candidates"][0]
 
 

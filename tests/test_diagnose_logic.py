@@ -76,16 +76,22 @@ def diagnose(sc, tmp_path, effect=None, **kw):
 
 def test_withheld_bow_is_named_recovered_and_shrinks_the_held_out_gap(sc, tmp_path):
     g = diagnose(sc, tmp_path, {"initial_bow_mm": -2.5})
-    assert g["cause"] == "initial_bow"
+    assert g["cause"] == "initial_bow" and g["verdict_kind"] == "effect" and g["verdict_effects"] == ["initial_bow"]
     assert g["fitted_value"] == pytest.approx(-2.5, rel=0.25)
+    # the magnitude's t interval holds the truth and excludes "none" (0 mm)
+    iv = g["fitted_interval"]
+    assert iv[0] < -2.5 < iv[1] < 0.0
     assert g["held_out_gap"] is True and g["shrinkage_note"] is None
-    assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] < g["shrinkage"] <= g["shrinkage_interval"][1] + 1e-9
+    assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] > 0.0
+    assert g["verdict"].startswith("effect: initial_bow")
     # what remains after the bow: the chi-square of the candidate's own held-out z, said in the verdict
     won = next(c for c in g["candidates"] if c["effect"] == "initial_bow")
     za = [z for z, o in zip(won["z"], g["observables"]) if not o["calibration"]]
     assert won["gap_after_chi2"] == pytest.approx(sum(z * z for z in za))
     assert g["gap_after_p"] == won["gap_after_p"] and g["remaining_within_noise"] == (won["gap_after_p"] > 0.05)
-    assert "what remains is" in g["verdict"] and f"on {len(za)}, p = " in g["verdict"]
+    # the other continuous candidate is not admissible, and the record says why
+    fr = next(c for c in g["candidates"] if c["effect"] == "tool_friction")
+    assert fr["not_admissible_because"] and won["not_admissible_because"] == []
     assert any(w.startswith("peak_load_N@") or w.startswith("disp_at_peak_mm@") for w in g["where"])
     solid = next(c for c in g["candidates"] if c["effect"] == "solid_core")
     assert not solid["identifiable"] and solid["r"] < 1e-6 and "not identifiable" in solid["note"]
@@ -105,7 +111,7 @@ def test_withheld_friction_is_named(sc, tmp_path):
 def test_null_twin_names_no_cause(sc, tmp_path):
     g = diagnose(sc, tmp_path, None)
     assert g["cause"] is None and g["fitted_value"] is None
-    assert "none beats the baseline" in g["verdict"]
+    assert g["verdict_kind"] == "no_gap" and g["verdict"].startswith("no gap")
     assert not g["where"]
     # a candidate recalibrated on null data has no held-out gap to shrink, and the record says so
     tried = [c for c in g["candidates"] if c["gap_before"] is not None]
@@ -178,7 +184,7 @@ def test_gap_json_has_the_issue_keys_and_a_report(sc, tmp_path):
         assert k in d["candidates"][0], k
     rep = gap_report.write_report(d, tmp_path / "out")
     text = rep.read_text()
-    assert "cause: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
+    assert "effect: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
     assert (tmp_path / "out" / "report" / "candidates.png").is_file()
 
 

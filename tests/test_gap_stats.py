@@ -110,7 +110,8 @@ def test_null_data_rarely_beat_the_baseline_and_a_real_effect_does():
 def test_gap_and_shrinkage():
     assert gap.rms([3.0, -4.0]) == pytest.approx(math.sqrt(12.5))
     assert gap.gap([3.0, -4.0]) == pytest.approx(math.sqrt(11.5))      # beyond noise: mean z^2 - 1
-    assert gap.gap([0.5, -1.0]) == 0.0 and math.isnan(gap.gap([]))
+    # within noise the excess is negative and kept (not clipped at 0): -sqrt(1 - 0.625)
+    assert gap.gap([0.5, -1.0]) == pytest.approx(-math.sqrt(0.375)) and math.isnan(gap.gap([]))
     # a correct model's z are N(0, 1): its gap beyond noise is near 0, its RMS near 1
     z = np.random.default_rng(2).standard_normal(4000)
     assert gap.rms(z) == pytest.approx(1.0, abs=0.03) and gap.gap(z) < 0.25
@@ -177,7 +178,8 @@ def test_bootstrap_interval_brackets_the_true_shrinkage():
     assert point > 0.99  # noise-free data of the true model: the effect removes the whole gap
     lo, hi = gap.bootstrap_shrinkage(cal, held, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5), n_boot=100,
                                      prior_sd=100.0, rng=np.random.default_rng(1))
-    assert lo < hi and lo > 0.7 and hi <= 1.0
+    # unclipped, a draw whose after-gap falls below the noise shrinks by more than 1: the true 1 is inside
+    assert lo > 0.7 and lo < 1.0 < hi
 
 
 def test_bootstrap_judges_the_candidate_on_its_own_held_out_slopes():
@@ -196,7 +198,7 @@ def test_bootstrap_judges_the_candidate_on_its_own_held_out_slopes():
     kw = dict(n_boot=100, prior_sd=100.0)
     lo, hi = gap.bootstrap_shrinkage(cal, held_b, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5),
                                      rng=np.random.default_rng(1), sur_held_effect=held_true, **kw)
-    assert lo > 0.9 and hi <= 1.0
+    assert lo > 0.9 and lo < 1.0 < hi
     lo_b, hi_b = gap.bootstrap_shrinkage(cal, held_b, y[:7], s[:7], y[7:], s[7:], "e", (-5, 5),
                                          rng=np.random.default_rng(1), **kw)
     assert hi_b < lo
