@@ -97,7 +97,7 @@ diagnose-twins:     ## the flexible twin study on diagnose-flexible (one twin pe
 	$(PYTHON) benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \
 	    --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs $(or $(JOBS),2)
 
-diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 1e5 J/m3, curvature 40 mm, null (~120 runs of ~5 CPU-min: ~11 CPU-hours; rerun to resume)
+diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 6e4 J/m3, curvature 18 1/m, null (~120 runs of ~5 CPU-min: ~11 CPU-hours; rerun to resume)
 	$(PYTHON) benchmarks/gap_twins.py --test rigid --scenario quick-rigid --out campaigns/twins-rigid --jobs $(or $(JOBS),2)
 
 diagnose-study:     ## the diagnosis on the study's published physical data (quick-flexible, 40 mm span)

@@ -231,7 +231,8 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, OpenWorldMixin, Rec
             for q in range(len(e.probe)):
                 dys.append(self._combine([vals[c * per + k + q] for c in range(C)]) - y0)
             k += len(e.probe)
-            effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe, dys, e.kind == "binary")
+            effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe, dys, e.kind == "binary",
+                                                          even=e.even)
         bad = ~np.isfinite(y0) | ~np.all(np.isfinite(J), axis=1)
         if bad.any():
             raise DiagnosisError("the model gives no finite value for " + ", ".join(

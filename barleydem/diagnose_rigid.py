@@ -260,7 +260,7 @@ class RigidDiagnosis(RigidRecordMixin):
             dys = [got[k + q].mean - y0 for q in range(len(e.probe))]
             effects[e.name] = gap.EffectModel.from_probes(e.baseline(self.sc), e.probe,
                                                           [np.where(np.isfinite(d), d, 0.0) for d in dys],
-                                                          e.kind == "binary")
+                                                          e.kind == "binary", even=e.even)
             probe_pts[e.name] = [got[k + q] for q in range(len(e.probe))]
             k += len(e.probe)
         self._anchor, self._probe_pts = anchor, probe_pts

@@ -22,8 +22,11 @@ flexible (bend, LAMMPS BPM)
 rigid (repose, LIGGGHTS) -- diagnosed by :mod:`barleydem.diagnose_rigid` (means over seeds)
     ``cohesion``  stem-stem cohesion energy density, J/m3 (``cohesion_ss_J_m3``,
                   LIGGGHTS ``cohesion sjkr``); baseline 0.
-    ``curvature`` stems bent to an arc of this radius, mm (``curvature_radius_mm``);
-                  baseline 0 (straight).
+    ``curvature`` the stems' curvature 1/R, 1/m: 0 = straight, larger = more curved (carried
+                  by ``curvature_radius_mm = 1000 / curvature``, 0 for straight; below
+                  0.01 1/m, a radius over 100 m, a 40 mm stem is straight); baseline 0.  A
+                  stem bent either way is the same stem, so its fingerprint is even in the
+                  curvature: one probe fits ``b k^2`` (``even``), not a line through 0.
     ``length_spread`` relative spread of the stem lengths within each length class
                   (``length_spread``: lengths uniform on L (1 +- s), as three sub-lengths of
                   equal counts, :meth:`barleydem.virtual.repose.ReposeParams.sub_lengths_mm`);
@@ -65,6 +68,9 @@ class Effect:
         Magnitude of the baseline model; None = the scenario's own value of ``param``.
     probe : tuple of float
         Magnitudes of the fingerprint runs.
+    even : bool
+        The effect's fingerprint is even in the magnitude about its baseline (one probe then
+        fits a parabola through the baseline, not a line).
     """
 
     name: str
@@ -77,6 +83,7 @@ class Effect:
     hi: float
     off: float | None = None
     probe: tuple[float, ...] = field(default=())
+    even: bool = False
 
     def baseline(self, sc) -> float:
         """The magnitude the baseline model assumes (the effect switched off)."""
@@ -88,6 +95,9 @@ class Effect:
         """The scenario parameter value for magnitude ``value``."""
         if self.name == "solid_core":
             return "solid" if value >= 0.5 else "hollow"
+        if self.name == "curvature":
+            # 1/R in 1/m -> the scenario's arc radius in mm (0: straight)
+            return 0.0 if value < CURVATURE_STRAIGHT else 1000.0 / float(value)
         return float(value)
 
     def check(self, value: float, source: str = "--effect") -> float:
@@ -109,6 +119,9 @@ class Effect:
         return sc.with_params({self.param: self.param_value(v)}, source=f"{source} {self.name}")
 
 
+#: a curvature below this (1/m; a radius over 100 m) is a straight stem (the radius parameter's range ends there)
+CURVATURE_STRAIGHT = 0.01
+
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect("tool_friction", "bend", "friction_sw", "continuous", "",
            "friction coefficient of supports and indenter against the stem", 0.0, 2.0, None, (0.2, 1.0)),
@@ -118,8 +131,9 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "pith of bonded spheres filling the hollow section (0/1)", 0.0, 1.0, 0.0, (1.0,)),
     Effect("cohesion", "repose", "cohesion_ss_J_m3", "continuous", "J/m3",
            "stem-stem cohesion energy density (LIGGGHTS cohesion sjkr)", 0.0, 1.0e7, 0.0, (1.0e5,)),
-    Effect("curvature", "repose", "curvature_radius_mm", "continuous", "mm",
-           "stems bent to an arc of this radius (0 = straight)", 0.0, 1.0e5, 0.0, (40.0,)),
+    Effect("curvature", "repose", "curvature_radius_mm", "continuous", "1/m",
+           "stem curvature 1/R (0 = straight; 25 1/m is an arc of 40 mm radius)", 0.0, 50.0, 0.0, (25.0,),
+           even=True),
     Effect("length_spread", "repose", "length_spread", "continuous", "",
            "relative spread of stem lengths within each class (uniform on L (1 +- s))", 0.0, 0.5, 0.0, (0.24,)),
 )}

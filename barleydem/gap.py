@@ -207,13 +207,16 @@ class EffectModel:
     binary: bool = False
 
     @classmethod
-    def from_probes(cls, m0: float, mags, dys, binary: bool = False) -> EffectModel:
+    def from_probes(cls, m0: float, mags, dys, binary: bool = False, even: bool = False) -> EffectModel:
         """Fit through the baseline and one (linear) or two (quadratic) probe runs.
 
-        ``dys[i]`` is the observables' change at magnitude ``mags[i]``.
+        ``dys[i]`` is the observables' change at magnitude ``mags[i]``.  ``even``: an effect whose
+        sign does not matter (a stem bent either way), fitted as ``b dm^2`` from its first probe.
         """
         mags = [float(m) - m0 for m in mags]
         dys = [np.asarray(d, float) for d in dys]
+        if even and not binary:
+            return cls(np.zeros_like(dys[0]), dys[0] / mags[0] ** 2, m0, binary)
         if len(mags) == 1 or binary:
             return cls(dys[0] / mags[0], np.zeros_like(dys[0]), m0, binary)
         (h1, h2), (d1, d2) = mags[:2], dys[:2]

@@ -13,8 +13,8 @@ Usage::
         --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs 2
     python benchmarks/gap_twins.py --test rigid --scenario quick-rigid --out campaigns/twins-rigid --jobs 2
 
-Rigid (``--test rigid``): the twins of issue 11's rigid bar (cohesion 1e5 J/m3, curvature 40 mm,
-null: the magnitudes measured earlier to move the heap clearly), the truth at friction_ss x1.2
+Rigid (``--test rigid``): cohesion 6e4 J/m3, curvature 18 1/m (an arc of 56 mm radius) and null,
+magnitudes away from the probes (1e5 J/m3, 25 1/m), the truth at friction_ss x1.2
 of the scenario's, the heaps at the scenario's lift speed and the other of 0.05 / 0.1 m/s (synth
 rigid's default conditions, the first the calibration condition), no measurement noise (each
 replicate is its own pour: the heap's own scatter), the model's means over ``--seeds`` seeds.
@@ -32,7 +32,8 @@ from click.testing import CliRunner
 from barleydem.cli import main
 
 DEFAULT_TWINS = {"null": None, "tool_friction": 0.25, "initial_bow": -2.5, "solid_core": 1}
-DEFAULT_TWINS_RIGID = {"null": None, "cohesion": 1e5, "curvature": 40.0}
+#: magnitudes away from the probes (cohesion 1e5 J/m3, curvature 25 1/m = a 40 mm arc)
+DEFAULT_TWINS_RIGID = {"null": None, "cohesion": 6e4, "curvature": 18.0}
 
 
 def run_cli(args: list[str]) -> str:

@@ -146,3 +146,34 @@ def test_length_spread_pours_three_sub_lengths_per_class_in_equal_counts(tmp_pat
     short = scenario.load(rigid).with_params({"stem_lengths_mm": [2.0, 30.0, 40.0]})
     with pytest.raises(ScenarioError, match=r"length_spread.*no longer than a sphere.*below 0.3\b"):
         short.with_params({"length_spread": 0.31})
+
+
+def test_curvature_is_one_over_the_radius_and_zero_is_straight():
+    sc = scenario.load("quick-rigid")
+    cu = fx.get("curvature", "repose")
+    assert cu.unit == "1/m" and cu.baseline(sc) == 0.0 and cu.even
+    assert cu.apply(sc, 25.0).params.curvature_radius_mm == pytest.approx(40.0)   # 1/R = 25 1/m: R = 40 mm
+    assert cu.apply(sc, 50.0).params.curvature_radius_mm == pytest.approx(20.0)   # more curved: a smaller arc
+    assert cu.apply(sc, 0.0).params.curvature_radius_mm == 0.0                    # straight
+    assert cu.apply(sc, 0.005).params.curvature_radius_mm == 0.0                  # R > 100 m: straight
+    with pytest.raises(ScenarioError, match=r"out of range: allowed is \[0, 50\] 1/m"):
+        cu.apply(sc, 80.0)
+
+
+def test_an_even_fingerprint_from_one_probe_holds_away_from_the_probe():
+    """A stem bent either way is the same stem: the heap's change is even in the curvature.  From
+    the one probe (25 1/m) the parabola through the baseline predicts the change at 10 and 18 1/m
+    (magnitudes away from the probe) within 12 %; a line through the baseline and the probe (the
+    fingerprint of an odd effect) is 1.4-2.5x too large there."""
+    from barleydem import gap
+
+    def heap(k):  # a response even in k, with a quartic term as a real heap might have
+        return np.array([0.004 * k * k * (1 + 0.0002 * k * k), -0.002 * k * k])
+
+    cu = fx.get("curvature", "repose")
+    even = gap.EffectModel.from_probes(0.0, cu.probe, [heap(25.0)], even=cu.even)
+    line = gap.EffectModel.from_probes(0.0, cu.probe, [heap(25.0)])
+    for k in (10.0, 18.0):
+        assert even.delta(k) == pytest.approx(heap(k), rel=0.12)
+        assert np.all(np.abs(line.delta(k)) > 1.3 * np.abs(heap(k)))
+    assert even.delta(25.0) == pytest.approx(heap(25.0)) and even.delta(-18.0) == pytest.approx(even.delta(18.0))

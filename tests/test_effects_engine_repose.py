@@ -35,7 +35,7 @@ def circumradius(a, b, c) -> float:
 def runs(tmp_path_factory):
     sc = scenario.load(str(DATA / "tiny-rigid.toml")).with_params({"dump_every_s": 0.0})
     root = tmp_path_factory.mktemp("repose-effects")
-    cases = {"cohesion": ("cohesion", 1e5), "curvature": ("curvature", 40.0)}
+    cases = {"cohesion": ("cohesion", 1e5), "curvature": ("curvature", 25.0)}  # 25 1/m: a 40 mm arc
 
     def one(item):
         name, (eff, val) = item
