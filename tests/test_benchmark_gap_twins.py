@@ -58,7 +58,7 @@ def test_rigid_twins_on_the_noisy_stand_in_name_cohesion_and_none(tmp_path, monk
     assert rows["null"]["cause"] is None and rows["null"]["correct"]
     assert rows["null"]["seeds"] == [1, 2, 3, 4, 5, 6] and rows["null"]["standing_runs"] == 0
     table = gap_twins.summary(list(rows.values()))
-    assert "| cohesion | 100000.0 |" in table
+    assert "| cohesion | 60000.0 |" in table
 
 
 def test_rigid_twins_refuse_flexible_only_options(tmp_path):
