@@ -4,7 +4,9 @@ The twin runs the scenario (optionally with ``--set`` overrides as the twin's tr
 parameters and ``--effect NAME=VALUE`` switched on) at every ``--condition`` and writes
 ``--replicates`` noisy copies of every physical observable in the physical-data format
 (:mod:`barleydem.physical`).  Noise: each replicate is ``value * exp(cv * N(0, 1))`` (a
-log-normal of CV ~ ``--noise-cv``), seeded by ``--seed``.  ``load_drop_fraction`` is left
+log-normal of CV ~ ``--noise-cv``), seeded by ``--seed``; ``--curve-rho`` correlates the noise
+of the observables of one curve (a physical curve's slopes, peak and energy share its specimen and
+its reduction).  ``load_drop_fraction`` is left
 out when the runs saturate it at 0 or 1 (a bounded observable at its bound carries no
 information and cannot take multiplicative noise).
 
@@ -126,13 +128,17 @@ def specimen_overrides(sc, conds, replicates: int, cv: float, seed: int) -> list
              for _ in range(replicates)] for _ in conds]
 
 
-def twin_rows(results, conds, replicates: int, cv: float, seed: int, test: str = "bend"):
+def twin_rows(results, conds, replicates: int, cv: float, seed: int, test: str = "bend", rho: float = 0.0):
     """Noisy replicate rows ``(condition, observable, replicate, value, unit)`` from real-run observables.
 
     ``results[i]`` holds condition ``i``'s ``replicates`` runs (one per specimen, or one stem's run
-    repeated).
+    repeated).  ``rho`` is the correlation of the measurement noise of the observables of one curve
+    (replicate): each one's log-noise is ``sqrt(rho) a + sqrt(1 - rho) b`` with ``a`` one draw per
+    curve (from a generator of its own, seeded ``(seed, 2)``) and ``b`` its own; at 0 the draws are
+    those without it.
     """
     rng = np.random.default_rng(seed)
+    shared = np.random.default_rng([seed, 2]).standard_normal((len(conds), replicates)) if rho > 0 else None
     units = {o.name: o.unit for o in OBS[test]}
     rows = []
     names = [o.name for o in OBS[test] if not o.sim_only]
@@ -140,11 +146,14 @@ def twin_rows(results, conds, replicates: int, cv: float, seed: int, test: str =
         drop = [r["observables"]["load_drop_fraction"] for res in results for r in res]
         if all(d <= 0.0 or d >= 1.0 for d in drop):
             names.remove("load_drop_fraction")
-    for cond, res in zip(conds, results):
+    for ci, (cond, res) in enumerate(zip(conds, results)):
         for name in names:
             for k in range(1, replicates + 1):
                 v = float(res[k - 1]["observables"][name])
-                noisy = v * math.exp(cv * rng.standard_normal())
+                e = rng.standard_normal()
+                if shared is not None:
+                    e = math.sqrt(rho) * shared[ci, k - 1] + math.sqrt(1.0 - rho) * e
+                noisy = v * math.exp(cv * e)
                 if math.isfinite(v):  # a standing repose column has no heap: that replicate is left out
                     rows.append((cond, name, k, noisy, units[name]))
     return rows, names
@@ -187,6 +196,9 @@ def _c(cond, key) -> str:
 @click.option("--specimen-cv", type=click.FloatRange(0.0, 0.2), default=0.0, show_default=True,
               help="flexible only: specimen-to-specimen variation of the calibrated factors (sd of their log); "
                    ">0 runs one stem per replicate and condition.")
+@click.option("--curve-rho", "curve_rho", type=click.FloatRange(0.0, 0.99), default=0.0, show_default=True,
+              help="flexible: correlation of the measurement noise of the observables of one curve (they share a "
+                   "specimen and a reduction).")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True,
               help="Seed of the noise (and of the specimens).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path), default=Path("campaigns/store"),
@@ -194,8 +206,8 @@ def _c(cond, key) -> str:
 @click.option("--jobs", type=click.IntRange(1, 1024), default=None, help="Engine runs side by side (default: cores).")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="CSV file to write.")
-def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, specimen_cv, seed,
-              store, jobs, out):
+def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicates, noise_cv, specimen_cv, curve_rho,
+              seed, store, jobs, out):
     """Write twin "physical" data of the MODE model, with an effect switched on or none."""
     test = TESTS[mode]
     if noise_cv is None:
@@ -230,13 +242,14 @@ def synth_cmd(mode, scenario_name, overrides, effect_items, cond_items, replicat
     per_rep = bool(specimens) or test == "repose"
     results = ([flat[i * replicates:(i + 1) * replicates] for i in range(len(conds))] if per_rep
                else [[r] * replicates for r in flat])
-    rows, names = twin_rows(results, conds, replicates, noise_cv, seed, test)
+    rows, names = twin_rows(results, conds, replicates, noise_cv, seed, test, rho=curve_rho)
     standing = sum(1 for res in results for r in res if not r["observables"].get("collapsed", 1.0))
     if standing:
         click.echo(f"synth: {standing} of {len(flat)} twin heaps stood as columns; their replicates are left out",
                    err=True)
     truth = {"scenario": sc0.name, "set": parse_overrides(overrides), "effect": eff, "conditions": conds,
              "noise_cv": noise_cv, "replicates": replicates, "seed": seed, "specimen_cv": specimen_cv,
+             "curve_rho": curve_rho,
              "runs": [[r["run_id"] for r in res] if per_rep else res[0]["run_id"] for res in results],
              "model_values": [{k: float(np.nanmean([r["observables"][k] for r in res])) for k in names}
                               for res in results]}

@@ -469,3 +469,24 @@ def test_synth_specimens_leave_the_noise_draws_as_they_were(tmp_path, monkeypatc
     assert len(key) >= 10 and key == [(o.observable, o.condition, o.replicates) for o in tiny.observations]
     flat = [v for o in plain.observations for v in o.values]
     assert [v for o in tiny.observations for v in o.values] == pytest.approx(flat, rel=1e-6)
+
+
+def test_synth_correlates_the_noise_of_one_curve(tmp_path, monkeypatch):
+    """--curve-rho: the observables of one replicate curve share part of their noise (one specimen, one
+    reduction); without it they are independent, and the draws are the ones synth made before."""
+    def corr(data):
+        by = {}
+        for o in data.observations:
+            if dict(o.condition).get("span_mm") == 30.0:
+                by[o.observable] = dict(zip(o.replicates, np.log(o.values)))
+        ids = sorted(by["peak_load_N"])
+        a = np.array([by["peak_load_N"][i] for i in ids])
+        b = np.array([by["stiffness_N_per_m"][i] for i in ids])
+        return float(np.corrcoef(a, b)[0, 1])
+
+    plain, _, _ = _synth(tmp_path, monkeypatch, "r0", "--replicates", "60", "--noise-cv", "0.05")
+    same, _, _ = _synth(tmp_path, monkeypatch, "r00", "--replicates", "60", "--noise-cv", "0.05", "--curve-rho", "0")
+    rho, _, truth = _synth(tmp_path, monkeypatch, "r9", "--replicates", "60", "--noise-cv", "0.05",
+                           "--curve-rho", "0.9")
+    assert [v for o in same.observations for v in o.values] == [v for o in plain.observations for v in o.values]
+    assert abs(corr(plain)) < 0.35 and corr(rho) > 0.75 and truth["curve_rho"] == 0.9
