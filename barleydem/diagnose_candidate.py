@@ -21,7 +21,7 @@ class CandidateMixin:
         """The model comparison with the likelihood ratio referred to F on the noise's degrees of freedom."""
         cmp = gap.compare(base_fit, cf)
         if cmp["dk"] >= 1:
-            cmp["lr_p"] = noise.lr_p(cmp["delta_chi2"], cmp["dk"], self.noise.nu(self.cal_idx))
+            cmp["lr_p"] = noise.lr_p(cmp["delta_chi2"], cmp["dk"], self.noise.nu(self.cal_idx), self.noise.block)
         return cmp
 
     def candidate(self, e: fx.Effect, sur, base, base_fit, sig0, z0, base_screen=None) -> dict[str, Any]:

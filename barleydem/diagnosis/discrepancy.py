@@ -47,7 +47,7 @@ def design(rows: Sequence, conds: Sequence[Mapping[str, float]], defaults: Mappi
 
 
 def test(resid: np.ndarray, cov: np.ndarray, X: np.ndarray, nu: float, labels: Sequence[str],
-         z_where: float = 2.0) -> dict[str, Any]:
+         z_where: float = 2.0, block: int = 1) -> dict[str, Any]:
     """Fit the discrepancy to ``resid`` (GLS with ``cov``) and test it against none.
 
     Returns ``T`` (the residuals' quadratic form), ``T_after`` (with the discrepancy), ``q``,
@@ -76,5 +76,5 @@ def test(resid: np.ndarray, cov: np.ndarray, X: np.ndarray, nu: float, labels: S
     se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", X, cov_b, X), 0.0))
     lab = [lb for lb, k in zip(labels, ok) if k]
     where = [lb for lb, d, s in zip(lab, fitted, se) if s > 0 and abs(d) > z_where * s]
-    return {"T": T, "T_after": T_after, "q": q, "p": noise.lr_p(T - T_after, q, nu), "where": where,
+    return {"T": T, "T_after": T_after, "q": q, "p": noise.lr_p(T - T_after, q, nu, block), "where": where,
             "delta": {lb: float(d) for lb, d in zip(lab, fitted)}}

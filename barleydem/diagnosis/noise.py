@@ -12,15 +12,15 @@ A diagnosis compares means of n = 3-10 replicate curves.  Three things follow th
 * **One curve, several observables.**  The stiffness, the 20-60 % slope, the peak, its travel
   and the energy of one curve share a specimen: their replicate deviations are correlated
   (the two slopes almost fully).  Their correlation is estimated from the replicate
-  deviations of all conditions together, standardised, by the Ledoit-Wolf shrinkage estimator
-  (scikit-learn's ``LedoitWolf``: well conditioned when there are fewer curves than
-  observables), so the covariance of one condition's means is ``D R D / n``.  Rows of
+  deviations of all conditions together, standardised: their pooled sample covariance when the
+  curves give at least :data:`SAMPLE_COV_MIN` degrees of freedom per observable, else the
+  Ledoit-Wolf shrinkage estimator (scikit-learn's ``LedoitWolf``: well conditioned when there are
+  fewer curves than observables), so the covariance of one condition's means is ``D R D / n``.  Rows of
   different conditions are independent (other specimens).
 * **Tests.**  A quadratic form ``T = r' C^-1 r`` of q rows with ``C`` estimated on ``nu``
-  degrees of freedom is referred to ``q F(q, nu)`` (:func:`chi2_p`), the Hotelling-type
-  reference for an estimated covariance (exact for one common variance estimate, and
-  conservative beside chi-square otherwise); a likelihood-ratio difference of ``dk``
-  parameters to ``dk F(dk, nu)`` (:func:`lr_p`).  ``nu`` is the smallest degrees of freedom
+  degrees of freedom is referred to Hotelling's reference for a covariance of ``p`` observables
+  estimated on ``nu`` degrees of freedom, per degree of freedom (:func:`chi2_p`; ``p = 1`` is
+  Student's t); a likelihood-ratio difference of ``dk`` parameters likewise (:func:`lr_p`).  ``nu`` is the smallest degrees of freedom
   among the rows involved.
 """
 from __future__ import annotations
@@ -34,6 +34,11 @@ from scipy import linalg, stats
 #: an observable's variance is pooled over the conditions unless Bartlett's test rejects equal
 #: variances at this level (a specimen population whose CV changes with the span keeps its own)
 BARTLETT_P = 0.01
+#: the pooled sample correlation is used when the replicate curves give at least this many degrees of
+#: freedom per observable; below, Ledoit-Wolf's shrinkage (chosen on the blind twins' seed set 1:
+#: shrinking at 12 degrees of freedom for 5 observables made the calibration fit test conservative,
+#: 4.5 % of null twins below p = 0.2)
+SAMPLE_COV_MIN = 2
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,8 @@ class NoiseModel:
     pooled : list of str
         Observables whose variance is pooled over the conditions.
     notes : list of str
+    block : int
+        Dimension of the estimated correlation (1: none), for the tests' reference (:func:`chi2_p`).
     """
 
     var: np.ndarray
@@ -58,6 +65,7 @@ class NoiseModel:
     corr: np.ndarray
     pooled: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    block: int = 1
 
     def cov(self, idx=None) -> np.ndarray:
         """Covariance of the rows' means (restricted to ``idx``)."""
@@ -139,10 +147,18 @@ def estimate(rows, observations, notes: list[str] | None = None) -> NoiseModel:
         # over the kept curves estimates the variance on n - 1 degrees of freedom
         z_rows.append((X - X.mean(axis=0)) / sd * math.sqrt(len(ids) / (len(ids) - 1)))
     if z_rows and len(names) > 1:
-        from sklearn.covariance import LedoitWolf
-
         Z = np.vstack(z_rows)
-        S = LedoitWolf(assume_centered=True).fit(Z).covariance_
+        nu_c = sum(len(z) - 1 for z in z_rows)
+        if nu_c >= SAMPLE_COV_MIN * len(names):
+            # enough curves: the pooled sample covariance (shrinking it toward the identity would blur
+            # the near-singular direction a specimen's stiffness shares between the two slopes)
+            S = Z.T @ Z / len(Z)
+            how = "pooled sample covariance"
+        else:
+            from sklearn.covariance import LedoitWolf
+
+            S = LedoitWolf(assume_centered=True).fit(Z).covariance_
+            how = "Ledoit-Wolf"
         d = np.sqrt(np.diag(S))
         R = S / np.outer(d, d)
         pos = {n: k for k, n in enumerate(names)}
@@ -151,9 +167,9 @@ def estimate(rows, observations, notes: list[str] | None = None) -> NoiseModel:
                 if i != j and ri.cond == rj.cond and reps[i] is not None and reps[j] is not None:
                     corr[i, j] = R[pos[ri.name], pos[rj.name]]
         notes.append("the observables of one curve share a specimen: their correlation, pooled over "
-                     f"{len(Z)} replicate curves (Ledoit-Wolf), enters the fits and tests "
+                     f"{len(Z)} replicate curves ({how}), enters the fits and tests "
                      f"(largest |r| {np.max(np.abs(R - np.eye(len(R)))):.2f})")
-    return NoiseModel(var, dof, corr, pooled, notes)
+    return NoiseModel(var, dof, corr, pooled, notes, len(names) if z_rows and len(names) > 1 else 1)
 
 
 def whiten(cov: np.ndarray) -> np.ndarray:
@@ -175,18 +191,24 @@ def quad(r: np.ndarray, cov: np.ndarray) -> float:
     return float(w @ w)
 
 
-def chi2_p(T: float, q: int, nu: float) -> float:
-    """Upper-tail p of a quadratic form ``T`` on ``q`` degrees of freedom, covariance estimated on ``nu``."""
+def chi2_p(T: float, q: int, nu: float, block: int = 1) -> float:
+    """Upper-tail p of a quadratic form ``T`` on ``q`` degrees of freedom, covariance estimated on ``nu``.
+
+    ``block`` is the dimension of the estimated correlation (the observables of one curve): Hotelling's
+    ``T^2 = p nu / (nu - p + 1) F(p, nu - p + 1)`` for one block of ``p``, applied per degree of freedom
+    (``T / c ~ q F(q, nu - p + 1)``, ``c = nu / (nu - p + 1)``); ``block = 1`` is Student's t (F(q, nu)).
+    """
     if q < 1 or not math.isfinite(T):
         return math.nan
     if not math.isfinite(nu):
         return float(stats.chi2.sf(T, q))
-    return float(stats.f.sf(T / q, q, nu))
+    nu2 = max(nu - block + 1, 1.0)
+    return float(stats.f.sf(T * nu2 / nu / q, q, nu2))
 
 
-def lr_p(delta: float, dk: int, nu: float) -> float:
+def lr_p(delta: float, dk: int, nu: float, block: int = 1) -> float:
     """P-value of a drop ``delta`` of the quadratic form by ``dk`` extra parameters."""
-    return chi2_p(max(delta, 0.0), dk, nu)
+    return chi2_p(max(delta, 0.0), dk, nu, block)
 
 
 def t_quantile(level: float, nu: float) -> float:

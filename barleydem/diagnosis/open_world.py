@@ -67,17 +67,18 @@ class OpenWorldMixin:
         f[ci] = np.asarray(f_cal, float)[ci]
         r = self.y - f
         n_cal = len(ci)
-        fit_p = noise.chi2_p(chi2, n_cal - k, self.noise.nu(ci)) if n_cal > k else math.nan
+        fit_p = noise.chi2_p(chi2, n_cal - k, self.noise.nu(ci), self.noise.block) if n_cal > k else math.nan
         held = hi[np.isfinite(r[hi])] if len(hi) else hi
         if len(held):
             T_h = noise.quad(r[held], self.held_cov(comp, held))
-            held_p = noise.chi2_p(T_h, len(held), self.noise.nu(held))
+            held_p = noise.chi2_p(T_h, len(held), self.noise.nu(held), self.noise.block)
         else:
             T_h, held_p = math.nan, math.nan
         every = np.arange(len(self.rows))
         C_all = self.held_cov(comp, every)
         T_all = noise.quad(r, C_all)
-        d = discrepancy.test(r, C_all, self._design(), self.noise.nu(), [row.label for row in self.rows])
+        d = discrepancy.test(r, C_all, self._design(), self.noise.nu(), [row.label for row in self.rows],
+                             block=self.noise.block)
         score = Score(name, k, fit_p, held_p, d["p"], T_all, d["where"])
         rec = {"calibration_fit_p": fit_p, "held_out_T": T_h, "held_out_p_full": held_p, "T_all": T_all,
                "discrepancy": {k_: d[k_] for k_ in ("T", "T_after", "q", "p", "where")},
