@@ -473,6 +473,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, OpenWorldMixin, Rec
         chi2_0 = self._chi2(f_cal0)
         base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)
         base_score, base["open_world"] = self.score_model(None, base["f"], f_cal0, comp, k0, chi2_0)
+        self._base_gap = verdict.has_gap(base_score, self.vopts)
         cands = [self.candidate(e, sur, base, base_fit, sig, z0, base_screen) for e in self.effects]
         ranked = sorted(cands, key=lambda c: (-(c["score"] if c["score"] is not None else -np.inf)))
         for i, c in enumerate(ranked, 1):

@@ -61,7 +61,8 @@ class CandidateMixin:
 
         # the screen, on the verified run (the one nearest the data: optimistic for the candidate,
         # so a candidate that fails it fails on a run scored honestly too)
-        screen = gap.beats_baseline(compared(self._chi2(res["f"]), base_screen or base_fit))
+        # (or: the baseline has a gap, and the candidate may explain it out of sample)
+        screen = gap.beats_baseline(compared(self._chi2(res["f"]), base_screen or base_fit)) or self._base_gap
         if self.opts.own_resolution and screen:
             # a candidate that beats the baseline is judged, like the baseline, with its own resolution
             # at its own calibrated point (its gap is the one reported); the candidates that do not
@@ -114,9 +115,9 @@ class CandidateMixin:
                 out["shrinkage_interval_note"] = (
                     f"no interval: a verification run of the {held_back[0]} failed at a calibration "
                     f"condition, and the bootstrap's linear surrogates cannot know where the model stops running")
-            elif beats:
-                # the interval is the verdict's last test: worth its refits only for a candidate
-                # that beats the baseline
+            elif self._base_gap and out["shrinkage"] is not None and out["shrinkage"] > 0:
+                # the interval is the verdict's out-of-sample test: worth its refits only where the
+                # baseline has a gap and the candidate shrinks it at all
                 out["shrinkage_interval"] = self._interval(sur, base, res, e, sig0, sig if self.opts.own_resolution else None)
         score, rec = self.score_model(e.name, res["f"], f_cal, comp, k, chi2)
         m_se = comp.get("m_se")

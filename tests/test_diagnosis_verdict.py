@@ -57,8 +57,9 @@ def test_the_verdict_by_hand():
         v = decide(BASE_GAP, [good("initial_bow", **bad)], ["disp_at_peak_mm@span_mm=22"])
         assert v["kind"] == "none" and v["where"] == ["peak_load_N@span_mm=22"], bad
         assert any(why in r for r in v["reasons"]["initial_bow"]), (why, v["reasons"])
-    # a rival that does not beat the baseline is no rival
-    v = decide(BASE_GAP, [good("initial_bow"), good("tool_friction", T_all=9.0, beats=False)], [])
+    # an admissible candidate need not beat the baseline at the calibration condition (the held-out
+    # conditions test it); a rival that is not identifiable is no rival
+    v = decide(BASE_GAP, [good("initial_bow", beats=False), good("solid_core", T_all=9.0, identifiable=False)], [])
     assert v["kind"] == "effect" and v["effects"] == ["initial_bow"]
 
 

@@ -8,13 +8,15 @@ data say so on every count, and otherwise says what they do say (:func:`decide`)
     held-out conditions within their uncertainty, and leaves no discrepancy over the conditions
     (:mod:`barleydem.diagnosis.discrepancy`), each at :attr:`VerdictOptions.alpha_gap`.
 ``effect``
-    One candidate E is *admissible*: it beats the baseline (BIC lower by ``delta_bic`` and the
-    likelihood-ratio F test at ``lr_p``), it fits at the calibration conditions
+    One candidate E is *admissible*: it fits at the calibration conditions
     (``alpha_fit``), what it leaves at the held-out conditions is within noise
     (``alpha_remaining``), it leaves no discrepancy over the conditions (``alpha_delta``), its
     held-out shrinkage interval excludes 0, its magnitude is not at a bound of its range, and
-    the magnitude's t interval excludes the baseline's value; and no other candidate that beats
-    the baseline comes within ``distinguish`` of its quadratic form over all rows.
+    the magnitude's t interval excludes the baseline's value; and no other identifiable candidate
+    comes within ``distinguish`` of its quadratic form over all rows.  Beating the baseline at the
+    calibration conditions alone (the BIC, the likelihood ratio) is recorded but not required: at one
+    calibration span an effect can hide behind the recalibrated parameters there and show only at
+    the held-out spans, which the shrinkage interval tests out of sample.
 ``ambiguous``
     Two or more candidates fit the data alike (within ``distinguish``): "E or F", with the
     condition that would separate them when one was searched for.
@@ -44,8 +46,6 @@ class VerdictOptions:
     alpha_fit, alpha_remaining, alpha_delta : float
         Levels of a candidate's calibration fit, of what it leaves at the held-out conditions, and
         of the discrepancy it leaves over the conditions; below them it is not admissible.
-    delta_bic, lr_p : float
-        A candidate beats the baseline with a BIC lower by ``delta_bic`` and an LR F-test p below ``lr_p``.
     distinguish : float
         Two candidates are told apart when their quadratic forms over every row differ by this much
         (Kass & Raftery's "strong" BIC difference of 6 at equal numbers of parameters).
@@ -59,8 +59,6 @@ class VerdictOptions:
     alpha_fit: float = 0.01
     alpha_remaining: float = 0.05
     alpha_delta: float = 0.01
-    delta_bic: float = 6.0
-    lr_p: float = 0.01
     distinguish: float = 6.0
     bound_frac: float = 0.02
     level: float = 0.9
@@ -117,8 +115,6 @@ def reasons(s: Score, o: VerdictOptions) -> list[str]:
     out = []
     if not s.identifiable:
         return ["not identifiable from the calibration conditions"]
-    if not s.beats:
-        out.append(f"does not beat the baseline (delta BIC {s.delta_bic:.1f}, LR p {s.lr_p:.2g})")
     if _rejects(s.fit_p, o.alpha_fit):
         out.append(f"does not fit at the calibration conditions (p = {s.fit_p:.2g})")
     if _rejects(s.held_p, o.alpha_remaining):
@@ -141,21 +137,24 @@ def reasons(s: Score, o: VerdictOptions) -> list[str]:
     return out
 
 
+def has_gap(base: Score, o: VerdictOptions = VERDICT_DEFAULTS) -> bool:
+    """Does any of the baseline's three tests (calibration fit, held-out, discrepancy) reject "no gap"?"""
+    return any(_rejects(p, o.alpha_gap) for p in (base.fit_p, base.held_p, base.delta_p))
+
+
 def decide(base: Score, cands: Sequence[Score], flagged: Sequence[str], o: VerdictOptions = VERDICT_DEFAULTS
            ) -> dict[str, Any]:
     """The verdict (see the module docstring) as a dict: ``kind``, ``effects``, ``where``, ``reasons``, ``gap``."""
     gap_tests = {"calibration_fit_p": base.fit_p, "held_out_p": base.held_p, "discrepancy_p": base.delta_p}
-    has_gap = any(_rejects(p, o.alpha_gap) for p in gap_tests.values())
     why = {c.name: reasons(c, o) for c in cands}
     out: dict[str, Any] = {"gap_tests": gap_tests, "reasons": why, "effects": [], "where": []}
-    if not has_gap:
+    if not has_gap(base, o):
         out.update(kind="no_gap")
         return out
     ok = sorted((c for c in cands if not why[c.name]), key=lambda c: c.T_all)
     if ok:
         best = ok[0]
-        rivals = [c for c in cands if c is not best and c.identifiable and c.beats
-                  and c.T_all - best.T_all < o.distinguish]
+        rivals = [c for c in cands if c is not best and c.identifiable and c.T_all - best.T_all < o.distinguish]
         if rivals:
             out.update(kind="ambiguous", effects=[best.name] + [c.name for c in sorted(rivals, key=lambda c: c.T_all)])
         else:
