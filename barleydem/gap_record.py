@@ -85,6 +85,12 @@ class RecordMixin:
                                    f"the prior (sd {opt.prior_sd} in log units) decides the rest, and any effect that "
                                    f"moves only these observables is absorbed (not identifiable)")
         notes += self.scope_notes(ranked, z0)
+        sep = self._verdict.get("separating_condition")
+        if sep:
+            notes.append(f"{' and '.join(sep['between'])} would differ at {sep['label']} by chi2 {sep['chi2']:.0f} "
+                         f"({sep['observables']} observables, {sep['replicates']} replicates, the pooled noise of one "
+                         f"curve): test there too and diagnose again with it among the conditions (twin data: "
+                         f"barleydem synth flexible ... --condition {sep['label']})")
         cause = winner["effect"] if winner else None
         undetermined = [c["effect"] for c in ranked if not c["identifiable"]]
         base_params = self._natural(base["fit"].u)

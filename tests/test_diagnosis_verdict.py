@@ -120,3 +120,29 @@ def test_an_unlisted_effect_is_none_of_the_candidates(tmp_path):
     assert g["verdict_kind"] == "none" and g["cause"] is None, g["verdict"]
     assert g["verdict"].startswith("none of the candidates: an unmodelled effect at")
     assert any(w.startswith(("stiffness", "slope")) for w in g["verdict_where"]), g["verdict_where"]
+
+
+def test_when_two_candidates_cannot_be_told_apart_a_condition_that_would_is_named(tmp_path):
+    """With the distinguishing margin set beyond reach every identifiable candidate is a rival, so the
+    verdict is "E or F" and the diagnosis runs both fitted models at conditions the data lack; the one
+    it names is where they differ most, it is a span the scenario accepts, and synth and diagnose take
+    data there (as one more held-out condition)."""
+    from barleydem.cli_synth import parse_conditions
+    from barleydem.diagnosis.verdict import VerdictOptions
+
+    sc, data, truth = _twin(tmp_path, np.random.default_rng(5), "single", "b", set={"initial_bow_mm": 3.2})
+    d = Diagnosis(sc, data, StandinPool(tmp_path / "s"), n_boot=20, vopts=VerdictOptions(distinguish=1e9))
+    g = d.run()
+    assert g["verdict_kind"] == "ambiguous" and set(g["verdict_effects"]) == {"initial_bow", "tool_friction"}
+    sep = g["separating_condition"]
+    assert sep and set(sep["between"]) == {"initial_bow", "tool_friction"} and sep["chi2"] > 0
+    assert "span_mm" in sep["condition"] and sep["condition"] not in [dict(c) for c in CONDS]
+    assert f"{sep['label']} would (the fitted models differ there by chi2" in g["verdict"]
+    assert g["runs"]["by_purpose"]["design"] > 0
+    # the condition named is the best of those tried, by the same measure
+    assert parse_conditions([sep["label"]], "bend") == [sep["condition"]]
+    extra = twins.curves(truth, sc, model, [sep["condition"]], 5, 0.03, 0.5, 0.03, np.random.default_rng(6))
+    p = tmp_path / "b.csv"
+    p.write_text(p.read_text() + "".join(f"bend,{c['span_mm']},{o},{k},{v!r}\n" for c, o, k, v in extra))
+    g2 = Diagnosis(sc, read_physical(p), StandinPool(tmp_path / "s2"), n_boot=20).run()
+    assert sep["condition"] in g2["conditions"] and len(g2["conditions"]) == 4
