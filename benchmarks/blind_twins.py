@@ -64,14 +64,14 @@ def make_twin(d: Path, truth, sc, args, rng, seed: int) -> None:
         rows = twins.curves(truth, sc, model, CONDS, args.replicates, args.noise_cv, args.rho, args.specimen_cv, rng)
         write_csv(d / "data.csv", rows)
     else:
-        real_synth(d, truth, args, seed)
+        truth = {**truth, "synth": real_synth(d, truth, args, seed)}
     (d / "truth.json").write_text(json.dumps(truth, indent=1, sort_keys=True))
     # what the user of the diagnosis knows: the candidate list (a withheld effect is not in it)
     (d / "setup.json").write_text(json.dumps({"candidates": truth["candidates"]}))
 
 
-def real_synth(d: Path, truth, args, seed: int) -> None:
-    """The twin data from LAMMPS, by ``barleydem synth flexible`` (one specimen per replicate)."""
+def real_synth(d: Path, truth, args, seed: int) -> list[str]:
+    """The twin data from LAMMPS, by ``barleydem synth flexible`` (one specimen per replicate); synth's comment lines."""
     from click.testing import CliRunner
 
     from barleydem.cli import main
@@ -89,6 +89,10 @@ def real_synth(d: Path, truth, args, seed: int) -> None:
     r = CliRunner().invoke(main, argv)
     if r.exit_code != 0:
         raise SystemExit(f"synth failed for {d}: {r.output[-2000:]}")
+    # synth writes its truth into the CSV's comment lines: they move to the truth file
+    lines = (d / "data.csv").read_text().splitlines()
+    (d / "data.csv").write_text("\n".join(ln for ln in lines if not ln.startswith("#")) + "\n")
+    return [ln for ln in lines if ln.startswith("#")]
 
 
 def diagnose(d: Path, sc, args, candidates) -> dict:
