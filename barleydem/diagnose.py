@@ -39,7 +39,7 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    :meth:`Diagnosis.own_resolution`) +
    surrogate variance (the last verification's miss at the calibration condition) +
    the calibrated parameters' uncertainty propagated to the held-out conditions
-   (``J_h Cov(u) J_h^T`` with ``Cov(u)`` from the weighted least squares).
+   (``J_h Cov(u) J_h^T`` with ``Cov(u)`` from the least squares, the magnitude included).
 5. **Which.**  Per candidate: identifiability ratio ``r`` at the calibration condition;
    if identifiable, recalibration with the magnitude as an extra parameter (binary
    effects: switched on, parameters refitted), real verification as in 3, and the model
@@ -51,6 +51,10 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    (:func:`barleydem.gap.bootstrap_shrinkage`), read only where the baseline's held-out gap is
    real (:func:`barleydem.gap.held_gap_test`); the shrinkage with the baseline's sigma for both
    is kept beside it.
+7. **The verdict.**  Open-world (:mod:`barleydem.diagnosis.verdict`, docs/diagnosis.md): "effect
+   E", "E or F" (with the condition that would separate them), "none of the candidates" or "no
+   gap", on the noise the replicates estimate (:mod:`barleydem.diagnosis.noise`) and a discrepancy
+   term over the conditions (:mod:`barleydem.diagnosis.discrepancy`).
 
 The calibration uses only the calibration condition(s) (default: the scenario's own;
 ``--calibrate-at`` names one or more); the other conditions are held out, so the shrinkage
