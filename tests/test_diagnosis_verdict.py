@@ -146,3 +146,16 @@ def test_when_two_candidates_cannot_be_told_apart_a_condition_that_would_is_name
     p.write_text(p.read_text() + "".join(f"bend,{c['span_mm']},{o},{k},{v!r}\n" for c, o, k, v in extra))
     g2 = Diagnosis(sc, read_physical(p), StandinPool(tmp_path / "s2"), n_boot=20).run()
     assert sep["condition"] in g2["conditions"] and len(g2["conditions"]) == 4
+
+
+def test_a_separating_condition_the_fitted_bow_does_not_fit_on_is_skipped(tmp_path):
+    """A fitted bow of ~5 mm cannot sit on an 18 mm span (a bow is at most a quarter of the span): that
+    span is not tried, instead of stopping the diagnosis with the scenario's error (as it did)."""
+    from barleydem.diagnosis.verdict import VerdictOptions
+
+    sc, data, _ = _twin(tmp_path, np.random.default_rng(5), "single", "b5", set={"initial_bow_mm": 5.0})
+    g = Diagnosis(sc, data, StandinPool(tmp_path / "s"), n_boot=10, vopts=VerdictOptions(distinguish=1e9),
+                  candidates=["initial_bow", "tool_friction"]).run()
+    bow = next(c for c in g["candidates"] if c["effect"] == "initial_bow")
+    assert g["verdict_kind"] == "ambiguous" and bow["fitted_value"] > 4.5
+    assert g["separating_condition"] and g["separating_condition"]["condition"] != {"span_mm": 18.0}

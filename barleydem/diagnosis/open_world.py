@@ -112,23 +112,20 @@ class OpenWorldMixin:
         tried = [{"span_mm": round(fct * span, 1)} for fct in SPAN_FACTORS] + \
                 [{"indenter_speed_m_s": fct * speed} for fct in SPEED_FACTORS]
         have = [dict(c) for c in self.conds]
-        cands = []
+        cands, items = [], []
         for c in tried:
             if c in have:
                 continue
-            try:
-                self.sc.with_params(c, source="separating condition")
+            try:  # both fitted models must be possible there (a bow is at most a quarter of the span)
+                pair = [self._scenario_cond(np.asarray(res["fit"].u, float), c, e, res["m"]) for res, e in
+                        ((ra, ea), (rb, eb))]
             except ValueError:
                 continue
             cands.append(c)
+            items += [(s, "design") for s in pair]
         if not cands:
             return None
-        pts = []
-        for c in cands:
-            for res, e in ((ra, ea), (rb, eb)):
-                pts.append((res, e, c))
-        runs = self.pool.run([(self._scenario_cond(np.asarray(res["fit"].u, float), c, e, res["m"]), "design")
-                              for res, e, c in pts], "separating condition", allow_fail=True)
+        runs = self.pool.run(items, "separating condition", allow_fail=True)
         best = None
         logs = {o.name: o.log for o in self.rows}
         for j, c in enumerate(cands):
