@@ -123,6 +123,10 @@ class RecordMixin:
             "verdict_where": self._verdict["where"], "gap_tests": self._verdict["gap_tests"],
             "separating_condition": self._verdict.get("separating_condition"),
             "fitted_interval": winner.get("fitted_interval") if winner else None,
+            # the candidates' quadratic forms over every row, pairwise: within the verdict's
+            # distinguish margin they cannot be told apart
+            "pairwise_delta_T": {f"{a}|{b}": float(sa.T_all - sb.T_all) for a, sa in self._scores.items()
+                                 for b, sb in self._scores.items() if a < b},
             "noise": {"pooled": self.noise.pooled, "dof": [float(d) for d in self.noise.dof],
                       "correlated": bool(np.any(np.abs(self.noise.corr - np.eye(len(self.rows))) > 0))},
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,

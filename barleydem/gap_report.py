@@ -181,6 +181,8 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
             L.append(f"- {c['effect']}: {c['note']}")
         if c.get("shrinkage_note"):
             L.append(f"- {c['effect']}: {c['shrinkage_note']}")
+        if c.get("not_admissible_because"):
+            L.append(f"- {c['effect']} is not the verdict's effect: {'; '.join(c['not_admissible_because'])}")
         if c.get("moves"):
             ch = c.get("change_at_probe", {})
             how = (">1 sigma; change in %, the drop fraction absolute" if rec["test"] == "bend" else

@@ -92,6 +92,8 @@ def test_withheld_bow_is_named_recovered_and_shrinks_the_held_out_gap(sc, tmp_pa
     # the other continuous candidate is not admissible, and the record says why
     fr = next(c for c in g["candidates"] if c["effect"] == "tool_friction")
     assert fr["not_admissible_because"] and won["not_admissible_because"] == []
+    # the candidates compared pairwise over every row, the bow far ahead of friction
+    assert g["pairwise_delta_T"]["initial_bow|tool_friction"] < -6.0
     assert any(w.startswith("peak_load_N@") or w.startswith("disp_at_peak_mm@") for w in g["where"])
     solid = next(c for c in g["candidates"] if c["effect"] == "solid_core")
     assert not solid["identifiable"] and solid["r"] < 1e-6 and "not identifiable" in solid["note"]
@@ -184,6 +186,7 @@ def test_gap_json_has_the_issue_keys_and_a_report(sc, tmp_path):
         assert k in d["candidates"][0], k
     rep = gap_report.write_report(d, tmp_path / "out")
     text = rep.read_text()
+    assert "tool_friction is not the verdict's effect: " in text
     assert "effect: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
     assert (tmp_path / "out" / "report" / "candidates.png").is_file()
 
