@@ -1,10 +1,11 @@
 """The diagnosis pipeline on an analytic stand-in for the bend model (no engine; the real twins run
 behind ``make diagnose-twin-tiny`` and benchmarks/gap_twins.py).
 
-The stand-in has the structure the diagnosis relies on and nothing more: stiffness ~ x7 / span^3,
-peak ~ x9 / span, travel and energy from both; tool friction and the bow act on the peak, the
-travel and the energy with a span dependence the parameters cannot copy; the solid core scales
-stiffness and peak only (so recalibration absorbs it exactly: not identifiable).
+The stand-in (:mod:`barleydem.diagnosis.standin`) has the structure the diagnosis relies on and
+nothing more: stiffness ~ x7 / span^3, peak ~ x9 / span, travel and energy from both; tool friction
+and the bow act on the peak, the travel and the energy with a span dependence the parameters cannot
+copy; the solid core scales stiffness and peak only (so recalibration absorbs it exactly: not
+identifiable).
 """
 from __future__ import annotations
 
@@ -19,23 +20,11 @@ from click.testing import CliRunner
 from barleydem import scenario
 from barleydem.cli import main
 from barleydem.diagnose import Diagnosis
+from barleydem.diagnosis.standin import model  # the stand-in (tests here swap it by monkeypatching)
 from barleydem.gap_runs import RunPool
 from barleydem.physical import read as read_physical
 
 CONDS = (30.0, 22.0, 34.0)
-
-
-def model(p) -> dict[str, float]:
-    s = p.span_mm / 30.0
-    mu, bow = p.friction_sw - 0.6, p.initial_bow_mm
-    solid = p.section == "solid"
-    k = 600.0 * (p.normal_stiffness_N_m3 / 2.5e12) / s ** 3 * (1.6 if solid else 1.0)
-    peak = 3.8 * (p.normal_strength_Pa / 1e8) / s * (1.7 if solid else 1.0)
-    peak *= (1 + 0.2 * mu * s ** 2) * (1 + 0.02 * bow + 0.006 * bow ** 2)
-    disp = 0.9e3 * peak / k * (1 - 0.15 * mu * s) * (1 - 0.04 * bow)
-    return {"stiffness_N_per_m": k, "slope_20_60_N_per_m": 1.05 * k, "peak_load_N": peak,
-            "disp_at_peak_mm": disp, "load_drop_fraction": 1.0, "energy_to_peak_mJ": 0.5 * peak * disp,
-            "bonds_broken": 6.0}
 
 
 class FakePool(RunPool):
