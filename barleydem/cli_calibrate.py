@@ -20,7 +20,6 @@ from pathlib import Path
 import click
 
 from .cli_names import mode_choice
-from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .jsonout import dumps_strict
 from .progress import StageProgress

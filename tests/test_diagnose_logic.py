@@ -1,10 +1,11 @@
 """The diagnosis pipeline on an analytic stand-in for the bend model (no engine; the real twins run
 behind ``make diagnose-twin-tiny`` and benchmarks/gap_twins.py).
 
-The stand-in has the structure the diagnosis relies on and nothing more: stiffness ~ x7 / span^3,
-peak ~ x9 / span, travel and energy from both; tool friction and the bow act on the peak, the
-travel and the energy with a span dependence the parameters cannot copy; the solid core scales
-stiffness and peak only (so recalibration absorbs it exactly: not identifiable).
+The stand-in (:mod:`barleydem.diagnosis.standin`) has the structure the diagnosis relies on and
+nothing more: stiffness ~ x7 / span^3, peak ~ x9 / span, travel and energy from both; tool friction
+and the bow act on the peak, the travel and the energy with a span dependence the parameters cannot
+copy; the solid core scales stiffness and peak only (so recalibration absorbs it exactly: not
+identifiable).
 """
 from __future__ import annotations
 
@@ -19,23 +20,11 @@ from click.testing import CliRunner
 from barleydem import scenario
 from barleydem.cli import main
 from barleydem.diagnose import Diagnosis
+from barleydem.diagnosis.standin import model  # the stand-in (tests here swap it by monkeypatching)
 from barleydem.gap_runs import RunPool
 from barleydem.physical import read as read_physical
 
 CONDS = (30.0, 22.0, 34.0)
-
-
-def model(p) -> dict[str, float]:
-    s = p.span_mm / 30.0
-    mu, bow = p.friction_sw - 0.6, p.initial_bow_mm
-    solid = p.section == "solid"
-    k = 600.0 * (p.normal_stiffness_N_m3 / 2.5e12) / s ** 3 * (1.6 if solid else 1.0)
-    peak = 3.8 * (p.normal_strength_Pa / 1e8) / s * (1.7 if solid else 1.0)
-    peak *= (1 + 0.2 * mu * s ** 2) * (1 + 0.02 * bow + 0.006 * bow ** 2)
-    disp = 0.9e3 * peak / k * (1 - 0.15 * mu * s) * (1 - 0.04 * bow)
-    return {"stiffness_N_per_m": k, "slope_20_60_N_per_m": 1.05 * k, "peak_load_N": peak,
-            "disp_at_peak_mm": disp, "load_drop_fraction": 1.0, "energy_to_peak_mJ": 0.5 * peak * disp,
-            "bonds_broken": 6.0}
 
 
 class FakePool(RunPool):
@@ -76,16 +65,24 @@ def diagnose(sc, tmp_path, effect=None, **kw):
 
 def test_withheld_bow_is_named_recovered_and_shrinks_the_held_out_gap(sc, tmp_path):
     g = diagnose(sc, tmp_path, {"initial_bow_mm": -2.5})
-    assert g["cause"] == "initial_bow"
+    assert g["cause"] == "initial_bow" and g["verdict_kind"] == "effect" and g["verdict_effects"] == ["initial_bow"]
     assert g["fitted_value"] == pytest.approx(-2.5, rel=0.25)
+    # the magnitude's t interval holds the truth and excludes "none" (0 mm)
+    iv = g["fitted_interval"]
+    assert iv[0] < -2.5 < iv[1] < 0.0
     assert g["held_out_gap"] is True and g["shrinkage_note"] is None
-    assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] < g["shrinkage"] <= g["shrinkage_interval"][1] + 1e-9
+    assert g["shrinkage"] > 0.7 and g["shrinkage_interval"][0] > 0.0
+    assert g["verdict"].startswith("effect: initial_bow")
     # what remains after the bow: the chi-square of the candidate's own held-out z, said in the verdict
     won = next(c for c in g["candidates"] if c["effect"] == "initial_bow")
     za = [z for z, o in zip(won["z"], g["observables"]) if not o["calibration"]]
     assert won["gap_after_chi2"] == pytest.approx(sum(z * z for z in za))
     assert g["gap_after_p"] == won["gap_after_p"] and g["remaining_within_noise"] == (won["gap_after_p"] > 0.05)
-    assert "what remains is" in g["verdict"] and f"on {len(za)}, p = " in g["verdict"]
+    # the other continuous candidate is not admissible, and the record says why
+    fr = next(c for c in g["candidates"] if c["effect"] == "tool_friction")
+    assert fr["not_admissible_because"] and won["not_admissible_because"] == []
+    # the candidates compared pairwise over every row, the bow far ahead of friction
+    assert g["pairwise_delta_T"]["initial_bow|tool_friction"] < -6.0
     assert any(w.startswith("peak_load_N@") or w.startswith("disp_at_peak_mm@") for w in g["where"])
     solid = next(c for c in g["candidates"] if c["effect"] == "solid_core")
     assert not solid["identifiable"] and solid["r"] < 1e-6 and "not identifiable" in solid["note"]
@@ -105,7 +102,7 @@ def test_withheld_friction_is_named(sc, tmp_path):
 def test_null_twin_names_no_cause(sc, tmp_path):
     g = diagnose(sc, tmp_path, None)
     assert g["cause"] is None and g["fitted_value"] is None
-    assert "none beats the baseline" in g["verdict"]
+    assert g["verdict_kind"] == "no_gap" and g["verdict"].startswith("no gap")
     assert not g["where"]
     # a candidate recalibrated on null data has no held-out gap to shrink, and the record says so
     tried = [c for c in g["candidates"] if c["gap_before"] is not None]
@@ -178,7 +175,8 @@ def test_gap_json_has_the_issue_keys_and_a_report(sc, tmp_path):
         assert k in d["candidates"][0], k
     rep = gap_report.write_report(d, tmp_path / "out")
     text = rep.read_text()
-    assert "cause: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
+    assert "tool_friction is not the verdict's effect: " in text
+    assert "effect: initial_bow" in text and (tmp_path / "out" / "report" / "discrepancy.png").stat().st_size > 0
     assert (tmp_path / "out" / "report" / "candidates.png").is_file()
 
 
@@ -382,12 +380,15 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     assert "verified" not in res2 and np.asarray(res2["fit"].u) == pytest.approx(u_v)
 
 
-def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes(monkeypatch):
+def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes():
     """var_param = J_h Cov(u) J_h^T with Cov(u) = (J_c^T W J_c + I / prior^2)^-1, both J from the
     judged model's own plane (J_own), not the anchor's: here the anchor says x9 moves the calibration
     rows three times as much as it does (the hollow stem's peaks against the solid one's), which pins
     x9 too tightly and understates its share of the held-out uncertainty."""
-    from barleydem import diagnose, gap
+    from dataclasses import replace
+
+    from barleydem import gap
+    from barleydem.diagnosis.options import DEFAULTS
 
     J = np.array([[1.0, 0.0], [0.0, 0.3], [1.0, 0.2], [2.0, -1.0], [0.5, 1.5]])
     ci, hi = np.array([0, 1, 2]), np.array([3, 4])
@@ -400,11 +401,11 @@ def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes(monkeypa
     sur = gap.Surrogate(np.zeros(5), np.zeros(2), J_anchor)
     res = {"miss": np.zeros(3), "var_res": np.zeros(5), "J_own": J}
     Jc = J[ci] / 0.01
-    cov = np.linalg.inv(Jc.T @ Jc + np.eye(2) / diagnose.PRIOR_SD ** 2)
+    cov = np.linalg.inv(Jc.T @ Jc + np.eye(2) / DEFAULTS.prior_sd ** 2)
     want = np.einsum("ij,jk,ik->i", J[hi], cov, J[hi])
     got = d.sigmas(res, sur)["var_param"]
     assert got[hi] == pytest.approx(want) and np.all(got[ci] == 0.0)
-    monkeypatch.setattr(diagnose, "OWN_SLOPES", False)
+    d.opts = replace(DEFAULTS, own_slopes=False)
     anchor = d.sigmas(res, sur)["var_param"]
     assert anchor[4] < 0.5 * want[1]   # the anchor's slopes understate x9's share there
 
@@ -460,3 +461,24 @@ def test_synth_specimens_leave_the_noise_draws_as_they_were(tmp_path, monkeypatc
     assert len(key) >= 10 and key == [(o.observable, o.condition, o.replicates) for o in tiny.observations]
     flat = [v for o in plain.observations for v in o.values]
     assert [v for o in tiny.observations for v in o.values] == pytest.approx(flat, rel=1e-6)
+
+
+def test_synth_correlates_the_noise_of_one_curve(tmp_path, monkeypatch):
+    """--curve-rho: the observables of one replicate curve share part of their noise (one specimen, one
+    reduction); without it they are independent, and the draws are the ones synth made before."""
+    def corr(data):
+        by = {}
+        for o in data.observations:
+            if dict(o.condition).get("span_mm") == 30.0:
+                by[o.observable] = dict(zip(o.replicates, np.log(o.values)))
+        ids = sorted(by["peak_load_N"])
+        a = np.array([by["peak_load_N"][i] for i in ids])
+        b = np.array([by["stiffness_N_per_m"][i] for i in ids])
+        return float(np.corrcoef(a, b)[0, 1])
+
+    plain, _, _ = _synth(tmp_path, monkeypatch, "r0", "--replicates", "60", "--noise-cv", "0.05")
+    same, _, _ = _synth(tmp_path, monkeypatch, "r00", "--replicates", "60", "--noise-cv", "0.05", "--curve-rho", "0")
+    rho, _, truth = _synth(tmp_path, monkeypatch, "r9", "--replicates", "60", "--noise-cv", "0.05",
+                           "--curve-rho", "0.9")
+    assert [v for o in same.observations for v in o.values] == [v for o in plain.observations for v in o.values]
+    assert abs(corr(plain)) < 0.35 and corr(rho) > 0.75 and truth["curve_rho"] == 0.9
