@@ -19,6 +19,7 @@ from pathlib import Path
 
 import click
 
+from .cli_guard import EXIT_STOPPED
 from .cli_names import mode_choice
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .jsonout import dumps_strict

@@ -11,11 +11,6 @@ import sys
 
 import click
 
-from .campaign import CampaignAborted, CampaignError, StageFailed
-from .engines import EngineNotFound
-from .executors import ExecutorError
-from .plan import BudgetExceeded
-
 EXIT_STOPPED = 3
 
 
@@ -23,6 +18,12 @@ EXIT_STOPPED = 3
 def campaign_guard(ex, before: str, root=None):
     """Run the body; exit as the module docstring says.  ``before`` names what a budget stop precedes;
     ``root`` is the campaign folder named when a file error (a full disk) stops it."""
+    # imported here: the command modules import this one, and `--help` loads no campaign machinery
+    from .campaign import CampaignAborted, CampaignError, StageFailed
+    from .engines import EngineNotFound
+    from .executors import ExecutorError
+    from .plan import BudgetExceeded
+
     try:
         yield
     except CampaignError as exc:
