@@ -61,14 +61,15 @@ calibrate-tiny-rigid: ## real LIGGGHTS: 12 stems, 2 factors, 4 seeds, 20+ short 
 	$(BARLEYDEM) calibrate rigid --scenario $(TINY_RIGID) --campaign campaigns/tiny-calibrate-rigid \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-rigid --exit-code $$rc --engine liggghts \
-	    --min-runs 16 --expect no_significant_effect --expect calibrated --blocks
+	    --min-runs 16 --expect no_significant_effect --expect calibrated_equivalent --expect calibrated_consistent \
+	    --expect not_equivalent --blocks
 
 calibrate-tiny-flexible: ## real LAMMPS BPM: 20 mm stem, 4 factors, ~24 runs of a few seconds; must calibrate
 	rm -rf campaigns/tiny-calibrate-flexible
 	$(BARLEYDEM) calibrate flexible --scenario $(TINY_FLEXIBLE) --campaign campaigns/tiny-calibrate-flexible \
 	    $(if $(JOBS),--jobs $(JOBS)); rc=$$?; \
 	  $(PYTHON) scripts/check_campaign.py campaigns/tiny-calibrate-flexible --exit-code $$rc --engine lammps \
-	    --min-runs 20 --expect calibrated
+	    --min-runs 20 --expect calibrated_consistent --expect calibrated_equivalent
 
 bend-speed-study:   ## quasi-static check: bend peak load vs indenter speed (halving), quick-flexible
 	$(PYTHON) benchmarks/bend_speed_study.py --scenario quick-flexible --factors 2,1,0.5,0.25

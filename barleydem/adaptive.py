@@ -12,18 +12,20 @@ Sequence:
    ``calibration.start_seed``) of ``adaptive_start`` points (default: factors + 1).  Unless the
    scenario says the response is deterministic, the centre is run twice (or ``replicates``
    times): identical values mean deterministic (one seed a point from then on), different ones
-   give the replicate scatter that becomes the surrogate's white-noise term.
+   give the replicate scatter that becomes the surrogate's white-noise term.  A deterministic
+   response's roughness is measured over nearby parameter sets of the centre
+   (:func:`barleydem.roughness.measure`) and is that noise instead.
 3. **Surrogate** (stage ``surrogate``, grown point by point like the steepest path): the next
    point is, among candidates likely to land inside the target band (probability under the
    posterior, :func:`barleydem.gp.next_point`), the one nearest the box centre.  It stops when the
    surrogate is ``adaptive_p_stop`` sure of such a point (the target set is tight there), or
-   after ``adaptive_max_runs`` design points.  A deterministic response's run is the model's
-   value itself, so there it stops when a run lands in the band (that point is the answer;
-   nearest the centre when several did) and the surrogate's certainty only chooses the runs.
-4. **Verification** at that point (``verify_runs`` seeds; one for a deterministic response, and none
-   when the answer is a run point of a deterministic response: that run is the verification), and
+   after ``adaptive_max_runs`` design points; the same rule for a deterministic response (one
+   run landing in the band is one draw of its roughness, not the answer).
+4. **Verification** at that point (``verify_runs`` seeds, or for a deterministic response
+   ``verify_runs`` parameter sets of its neighbourhood: :func:`barleydem.roughness.run_neighbourhood`),
+   tested for consistency and equivalence (:func:`barleydem.decide.verify_responses`), and
    **refinement** (:mod:`barleydem.refine`) with the surrogate refitted on every run so far.
-5. **Solution set** from the final posterior (:func:`barleydem.gp.solution_set`).
+5. **Solution set** from the final posterior, with its uncertainty (:func:`barleydem.gp.solution_set`).
 
 Resume: every point follows from the finished runs (fixed seeds, coded points rounded to
 1e-4), so a rerun meets the same points and reads their runs from disk.
@@ -41,11 +43,12 @@ import numpy as np
 from . import gp
 from .adaptive_record import AdaptiveStage, AdaptiveStep
 from .box import Box
-from .calibrate import _begin, _screening, _totals
+from .calibrate import _begin, _screening, _totals, answer_status, final_verification, status_sentence
 from .calibrate_path import Stop as _Stop, fixed_values as _fixed_values
 from .calrecord import CalibrationRecord, Verification
 from .campaign import Campaign
-from .decide import verification_stats
+from . import roughness
+from .decide import equivalence_margin, target_sd, verification_alpha, verification_family, verification_stats
 from .determinism import Determinism
 from .refine import refine, tolerance
 
@@ -57,9 +60,7 @@ __all__ = ["run_adaptive", "choose_factors", "ROUND_CODED"]
 ROUND_CODED = 4
 #: a deterministic response's next run stays this far (coded) from every point run (same value)
 MIN_DISTANCE = 0.01
-#: a deterministic run counts as in the band within this fraction of it (a run on its edge is not taken for one inside)
-BAND_INSIDE = 0.9
-_KINDS = ("start", "surrogate", "verify_chosen", "refine")
+_KINDS = ("start", "roughness", "surrogate", "verify_chosen", "refine")
 
 
 def choose_factors(sc, factors: str | None) -> list[str] | None:
@@ -99,7 +100,8 @@ def run_adaptive(camp: Campaign, contacts: dict[str, Any] | None = None,
     Returns
     -------
     CalibrationRecord
-        ``status`` ``calibrated``, or ``outside_box`` / ``no_significant_effect`` /
+        ``status`` ``calibrated_equivalent`` / ``calibrated_consistent`` / ``not_equivalent`` (what the
+        verification showed), or ``outside_box`` / ``no_significant_effect`` /
         ``analysis_failed`` with a message.
 
     Raises
@@ -152,21 +154,16 @@ def _adaptive(camp: Campaign, record: CalibrationRecord, det: Determinism, fids:
     ast.chosen = box.point(z)
     ast.predicted = {"mean": nxt.mean, "sd": nxt.sd, "p_in": nxt.p_in}
     ast.params_chosen = _params(camp, {**fixed, **ast.chosen})
-    ran = _run_at(camp, box, z) if det.deterministic and ast.stop.get("reason") == "run_in_band" else None
-    if ran is not None:
-        # no run that measures nothing: a deterministic response gives every seed the same value, and the
-        # answer is a point already run, so that run is its verification
-        v = Verification(ran.stage, 1, verification_stats([ran.response], tgt))
-        det.saved.append({"where": "verification", "configured": int(cal.verify_runs), "run": 0})
-        note(f"verification: the response is deterministic and the answer is a point already run ({ran.stage}, "
-             f"run {ran.run_id}): that run is its verification (a new seed would repeat its value)")
-    else:
-        stage = camp.run_stage("verify_chosen", [{**fixed, **ast.chosen}], None,
-                               replicates=det.replicates(cal.verify_runs, "verification"))
-        det.observe(stage)
-        v = Verification(stage.name, stage.n_runs, verification_stats([r.response for r in stage.ok()], tgt))
+    margin, m_how = equivalence_margin(cal, tgt)
+    stage, noise = roughness.run_neighbourhood(camp, det, "verify_chosen", fixed, box, ast.chosen, cal.verify_runs,
+                                               "verification")
+    st = verification_stats([r.response for r in stage.ok()], tgt, verification_alpha(cal, 1), margin,
+                            noise_from=noise["from"])
+    st.update(margin_from=m_how, noise=noise, family=verification_family(cal, 1))
+    v = Verification(stage.name, stage.n_runs, st)
     record.verification = {"chosen": v}
-    note(f"verification: mean {v.stats['mean']:.4g} ({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g})")
+    note(f"verification: mean {v.stats['mean']:.4g} ({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); "
+         f"{v.stats.get('statement', '')}")
 
     def surface_for(history):
         return _fit(camp, box, fixed, det).mean
@@ -174,9 +171,10 @@ def _adaptive(camp: Campaign, record: CalibrationRecord, det: Determinism, fids:
     record.refinement = refine(camp, det, box, fixed, surface_for, v.stats, z, note)
     final = _fit(camp, box, fixed, det)
     ast.kernel = final.kernel_text()
-    noise = final.roughness_sd if det.deterministic else math.sqrt(final.noise_var)
-    ast.solution_set = gp.solution_set(final, tgt.value, tol, box, noise_sd=noise, seed=cal.start_seed)
-    record.status, record.message = "calibrated", _message(record, tgt.value)
+    s_t, n_t = target_sd(tgt)
+    ast.solution_set = gp.solution_set(final, tgt.value, box, s_target=s_t, n_target=n_t, seed=cal.start_seed)
+    record.status = answer_status(record)
+    record.message = _message(record, tgt.value)
 
 
 def _start(camp, det: Determinism, box: Box, fixed, n0: int, ast: AdaptiveStage, note) -> None:
@@ -193,15 +191,16 @@ def _start(camp, det: Determinism, box: Box, fixed, n0: int, ast: AdaptiveStage,
         raise _Stop("analysis_failed", "every run of the start design failed; no surrogate can be fitted")
     if det.evidence:
         note(f"determinism: {det.evidence}")
+    if det.deterministic:
+        roughness.measure(camp, det, box, fixed, [stage.ok()[0].response], note)
 
 
 def _band(camp, box: Box, det: Determinism) -> tuple[float, str]:
     """The acquisition's band: the tolerance the verification will be held to."""
     cal, tgt = camp.sc.calibration, camp.sc.target
     noise_var = _observations(camp, box, det)[3]
-    n_v = 1 if det.deterministic else cal.verify_runs
     sd = math.sqrt(noise_var) if noise_var > 0 else math.nan
-    return tolerance(tgt.value, {"n": n_v, "sd": sd}, cal.tolerance_percent)
+    return tolerance(tgt.value, {"n": cal.verify_runs, "sd": sd}, cal.tolerance_percent)
 
 
 def _surrogate_loop(camp, det: Determinism, box: Box, fixed, n0: int, ast: AdaptiveStage, tol: float, note):
@@ -211,17 +210,11 @@ def _surrogate_loop(camp, det: Determinism, box: Box, fixed, n0: int, ast: Adapt
     allowed = max(0, cal.adaptive_max_runs - n0)
     for step in range(1, allowed + 2):
         sur = _fit(camp, box, fixed, det)
-        landed = _landed(sur, tgt.value, tol) if det.deterministic else None
-        if landed is not None:
-            ast.stop = {"reason": "run_in_band", "p_in": landed.p_in, "after_steps": step - 1}
-            note(f"surrogate: a run landed in the band {tgt.value:g} +- {tol:.3g} ({landed.mean:.4g}); the response "
-                 f"is deterministic, so that point is the answer (after {step - 1} steps)")
-            return landed
         nxt = gp.next_point(sur, tgt.value, tol, cal.adaptive_p_stop, seed=cal.start_seed + step,
                             min_distance=MIN_DISTANCE if det.deterministic else 0.0)
-        # a deterministic response's run gives the model's value exactly: run the point rather than trust
-        # the surrogate's certainty (it stops when a run lands in the band)
-        sure = nxt.p_in >= cal.adaptive_p_stop and not det.deterministic
+        # a deterministic response's roughness is its noise (the surrogate's white-noise term is the measured
+        # roughness): one run landing in the band is one draw of it, so the same certainty rule holds
+        sure = nxt.p_in >= cal.adaptive_p_stop
         if sure or step > allowed:
             ast.stop = {"reason": "sure" if sure else "budget", "p_in": nxt.p_in,
                         "after_steps": step - 1}
@@ -238,20 +231,6 @@ def _surrogate_loop(camp, det: Determinism, box: Box, fixed, n0: int, ast: Adapt
              f"{nxt.mean:.4g} +- {nxt.sd:.2g}, P(in band) {nxt.p_in:.2f}): got "
              + ("nothing (every run failed)" if n == 0 else f"{m:.4g}"))
     raise AssertionError("unreachable")  # pragma: no cover
-
-
-def _landed(sur: gp.Surrogate, target: float, tol: float) -> gp.NextPoint | None:
-    """The run point nearest the centre whose value lies in the band (a deterministic response's run is
-    the model's value there, so no surrogate can be surer); None when no run landed in the band.
-
-    The band is shrunk by a tenth so that a run on its edge is not taken for one inside.
-    """
-    inside = np.flatnonzero(np.abs(sur.y - target) <= BAND_INSIDE * tol)
-    if not inside.size:
-        return None
-    i = inside[np.argmin(np.linalg.norm(sur.z[inside], axis=1))]
-    return gp.NextPoint(sur.z[i].copy(), 1.0, float(sur.y[i]), 0.0, len(sur.y),
-                        "a run in the band, nearest the centre (deterministic response)")
 
 
 def _coded_runs(camp, box: Box):
@@ -271,14 +250,9 @@ def _observations(camp, box: Box, det: Determinism):
     z = np.array(list(groups), float).reshape(-1, box.k)
     ys = [np.asarray(v, float) for v in groups.values()]
     var, df = gp.pooled_variance(ys)
-    noise = 0.0 if det.deterministic or not df else var
+    rough = det.noise()[0] if det.deterministic else None
+    noise = (rough ** 2 if rough else 0.0) if det.deterministic else (var if df else 0.0)
     return z, np.array([y.mean() for y in ys]), np.array([y.size for y in ys]), noise
-
-
-def _run_at(camp, box: Box, z: np.ndarray):
-    """A finished run of the adaptive stages at coded point ``z`` (None when there is none)."""
-    key = tuple(np.round(np.asarray(z, float), 9))
-    return next((run for zr, run in _coded_runs(camp, box) if zr == key), None)
 
 
 def _fit(camp, box: Box, fixed, det: Determinism) -> gp.Surrogate:
@@ -290,10 +264,12 @@ def _check_reachable(camp, box: Box, fixed, det, ast: AdaptiveStage) -> None:
     """Stop when the surrogate says the box cannot reach the target (no corner offered)."""
     tgt = camp.sc.target
     sur = _fit(camp, box, fixed, det)
-    ast.noise = {"deterministic": det.deterministic,
-                 "noise_sd": sur.roughness_sd if det.deterministic else math.sqrt(sur.noise_var),
-                 "from": ("no seed noise (deterministic); roughness between parameter sets fitted as a white-noise "
-                          "kernel term" if det.deterministic else "pooled replicate scatter")}
+    ast.noise = {"deterministic": det.deterministic, "noise_sd": math.sqrt(sur.noise_var) if sur.noise_var > 0
+                 else sur.roughness_sd,
+                 "from": ("no seed noise (deterministic); the roughness measured over nearby parameter sets is the "
+                          "surrogate's noise" if det.deterministic and sur.noise_var > 0 else
+                          "no seed noise (deterministic); roughness fitted as a white-noise kernel term"
+                          if det.deterministic else "pooled replicate scatter")}
     best, _, (lo, hi) = gp.iso_points(sur, tgt.value, polish=0)
     if best is None:
         raise _Stop("outside_box", f"the surrogate cannot reach the target over the box: its mean spans "
@@ -314,5 +290,5 @@ def _message(record: CalibrationRecord, target: float) -> str:
     ast = record.adaptive
     return (f"calibrated (adaptive): {', '.join(f'{k} = {x:.4g}' for k, x in ast.chosen.items())} (predicted "
             f"{ast.predicted['mean']:.4g}); verification mean {v['mean']:.4g} ({v['rel_error_percent']:+.2f} % "
-            f"from {target:g}, {'within' if v['within_scatter'] else 'outside'} the physical scatter)"
+            f"from {target:g}): {status_sentence(record.status, final_verification(record))}"
             + refinement_message(record.refinement))

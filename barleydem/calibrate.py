@@ -44,14 +44,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import design, inference, optimize, surface
+from . import design, inference, optimize, roughness, surface
 from .box import Box
-from .decide import (answer_uncertainty, box_reach, detectable_effect,
+from .decide import (answer_uncertainty, box_reach, detectable_effect, equivalence_margin, verification_alpha,
+                     verification_family,
                      lack_of_fit, physical_band, screen, steepest_path, verification_stats,
                      widen_flat)
 from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
-from .calrecord import (CalibrationRecord, Choice, Screening, SurfaceStage, Totals,
-                        Verification, num)
+from .calrecord import (ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Choice, Screening, SurfaceStage,
+                        Totals, Verification, num)
 from .campaign import Campaign, param_limits
 from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
 from .determinism import Determinism
@@ -60,7 +61,7 @@ from .scenario import calibration_dict
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "Outcome", "run_calibration", "rsm_design", "physical_band",
+__all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "CALIBRATED_STATUSES", "ANSWER_STATUSES", "answer_status", "Outcome", "run_calibration", "rsm_design", "physical_band",
            "verification_stats", "detectable_effect", "screen", "box_reach", "lack_of_fit", "write_json"]
 
 MAX_BOX_MOVES = 2
@@ -128,12 +129,19 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     record, det, note = _begin(camp, contacts, notify)
     try:
         sig, fit, bpath = _screening(camp, record, note, det, confirm)
-        path_nat, path_resp = run_path(camp, record, sig, fit, bpath, note)
-        sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
+        if _curved_inside(record):
+            note("screening: the curvature is significant and the target lies inside the box's first-order range: "
+                 "a first-order path is not trusted here, so it is not walked; the response surface is fitted on "
+                 "the screening box")
+            sol = _surfaces(camp, record, sig, None, None, note, det)
+        else:
+            path_nat, path_resp = run_path(camp, record, sig, fit, bpath, note)
+            sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
         _uncertainty(record, sol, sc.target, sc.calibration.alpha)
         _verify(camp, record, sig, sol, note, det)
-        record.refinement = _refine(camp, record, sig, det, note)   # issue 12: refinement hook
-        record.status, record.message = "calibrated", _calibrated_message(record, sc.target.value)
+        record.refinement = _refine(camp, record, sig, det, note)
+        record.status = answer_status(record)
+        record.message = _calibrated_message(record, sc.target.value)
     except _Stop as stop:
         record.status, record.message = stop.status, stop.message
         log.info("calibration stopped (%s): %s", stop.status, stop.message)
@@ -145,12 +153,37 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     return record
 
 
+def _curved_inside(record: CalibrationRecord) -> bool:
+    """The screening's curvature test is significant and its first-order model reaches the target inside the box."""
+    sc = record.screening
+    return bool((sc.extra.get("curvature") or {}).get("significant")) and sc.steps_needed is None
+
+
 def _refine(camp: Campaign, record: CalibrationRecord, sig, det: Determinism, note):
     """Refine the chosen point on the last reduced surface when its verification missed (:mod:`barleydem.refine`)."""
     s = record.surfaces[-1]
     return refine(camp, det, s.box, _fixed_values(camp.sc, sig), lambda history: s.reduced.predict,
                   record.verification["chosen"].stats, s.box.to_coded([record.choice.chosen[f] for f in s.box.names]),
                   note)
+
+
+def final_verification(record: CalibrationRecord) -> dict[str, Any]:
+    """The verification of the answer offered: the best refinement step's when a refinement found a
+    better point than the first verification, else the chosen point's."""
+    ref, t = record.refinement, record.target["value"]
+    best = record.verification["chosen"].stats
+    if ref is not None and ref.params:   # refine.refine keeps the parameters of its step nearest the target
+        for st in (step.stats for step in ref.steps if step.stats.get("n")):
+            if abs(st["mean"] - t) < abs(best["mean"] - t):
+                best = st
+    return best
+
+
+def answer_status(record: CalibrationRecord) -> str:
+    """``calibrated_equivalent``, ``calibrated_consistent`` or ``not_equivalent``: what the answer's
+    verification (:func:`final_verification`) showed."""
+    st = final_verification(record).get("status")
+    return {"equivalent": "calibrated_equivalent", "consistent": "calibrated_consistent"}.get(st, "not_equivalent")
 
 
 def _begin(camp: Campaign, contacts, notify) -> tuple[CalibrationRecord, Determinism, Callable[[str], None]]:
@@ -179,17 +212,35 @@ def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
         contacts=contacts or None)
 
 
+def status_sentence(status: str, v: dict[str, Any]) -> str:
+    """What the answer's verification showed, in words (the message's verdict part)."""
+    iv, ci = v.get("interval") or [math.nan] * 2, v.get("consistency_interval") or [math.nan] * 2
+    m = v.get("margin", math.nan)
+    a = v.get("alpha", math.nan)
+    tost = (f"{100 * (1 - 2 * a):.0f} % interval of the difference {iv[0]:+.3g} .. {iv[1]:+.3g} against the margin "
+            f"+-{m:.3g}")
+    need = v.get("seeds_for_equivalence")
+    more = (f"equivalence would need about {need} verification values" if need else
+            "equivalence would need more physical repeats (the target's own error is too large for the margin)")
+    if status == "calibrated_equivalent":
+        return f"equivalent to the physical target within +-{m:.3g} ({tost})"
+    if status == "calibrated_consistent":
+        return (f"consistent with the physical target ({100 * (1 - a):.0f} % interval {ci[0]:+.3g} .. {ci[1]:+.3g} "
+                f"holds 0) but not shown within +-{m:.3g} ({tost}); {more}")
+    return (f"NOT shown equivalent: the verification differs from the physical target ({100 * (1 - a):.0f} % "
+            f"interval {ci[0]:+.3g} .. {ci[1]:+.3g} excludes 0) and is not shown within +-{m:.3g} ({tost})")
+
+
 def _calibrated_message(record: CalibrationRecord, target: float) -> str:
-    v = record.verification["chosen"].stats
-    iv = v.get("interval") or [math.nan, math.nan]
+    v = final_verification(record)
     ri = (record.uncertainty or {}).get("response_interval")
     interval = (f", {100 * (1 - record.settings['alpha']):.0f} % interval of the response there "
                 f"{ri[0]:.4g} .. {ri[1]:.4g}" if ri else "")
-    msg = (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
-            f"(predicted {record.choice.predicted['chosen']:.4g}{interval}); verification mean "
-            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from {target:g}): {v.get('verdict', 'n/a')} to the "
-            f"physical target (interval of the difference {iv[0]:+.3g} .. {iv[1]:+.3g} against the margins "
-            f"{v['band'][0] - target:+.3g} .. {v['band'][1] - target:+.3g})")
+    head = "calibrated" if record.status in CALIBRATED_STATUSES else "not equivalent"
+    msg = (f"{head}: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
+           f"(predicted {record.choice.predicted['chosen']:.4g}{interval}); verification mean "
+           f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from {target:g}): "
+           + status_sentence(record.status, v))
     from .report_refine import refinement_message
 
     return msg + refinement_message(record.refinement)
@@ -233,7 +284,9 @@ def _pilot_and_plan(camp: Campaign, record: CalibrationRecord, note, det: Determ
             f"calibration.relevant_effect (now {plan.effect:.4g}) or machine.budget_cpu_h.")
     if plan.deterministic:
         note("the pilot's centre runs were identical: the response is deterministic here; repeats are not run "
-             "(one seed per point, one BBD centre, one verification run)")
+             "(one seed per point, one BBD centre); its roughness between nearby parameter sets is measured "
+             "and taken as its noise (verification over nearby parameter sets)")
+        roughness.measure(camp, det, box, {}, [r.response for r in ok], note)
     return stage, plan
 
 
@@ -273,6 +326,8 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
         "residual sd: no seed replicates, so this is model misfit plus any seed noise",
         d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
     record.screening.extra = screening_extra(d, plan, z, y, cal.alpha, note)
+    if plan.deterministic:
+        _roughness_power(record, det, plan, fit, d, z, note)
     if blocked is not None:
         record.screening.extra["blocks"] = blocked.to_dict()
         note(f"screening: the {blocked.n_blocks} shared packings are blocks: seed sd within a packing "
@@ -306,16 +361,33 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     record.screening.steps_needed = reach.steps_needed
     limits = [param_limits(sc, sc.factor(f).param) for f in d.significant]
     bpath = steepest_path(fit, d.significant, tgt.value, cal.path_step, cal.path_max_steps + 1, box, limits)
-    check_path(record, reach, bpath, cal, tgt, note)
+    check_path(record, reach, bpath, cal, tgt, note, fit, d.significant,
+               stage.seeds() if camp.shared_specimens and not plan.deterministic else None)
     return d.significant, fit, bpath
+
+
+def _roughness_power(record: CalibrationRecord, det: Determinism, plan, fit, d, z, note) -> None:
+    """A deterministic screening's power at the relevant effect, with the measured roughness as its noise."""
+    rough, _ = det.noise()
+    rp = record.screening.extra["replicate_plan"]
+    n_two = int(np.sum(~np.all(z == 0, axis=1)))
+    df = int(fit.anova.loc["residual", "df"])
+    rp["power"] = inference.effect_power(plan.effect, rough, n_two, df, d.alpha_per_test) if rough else math.nan
+    rp["sd"], rp["sd_from"] = rough, "the measured roughness between nearby parameter sets (deterministic response)"
+    note(f"screening: with the roughness sd {rough if rough is not None else math.nan:.4g} as the noise, a main effect of "
+         f"{plan.effect:.4g} is found with power {rp['power']:.2f} ({n_two} two-level runs, {df} residual df)")
 
 
 # ------------------------------------------------------------------ response surfaces
 def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_resp, note, det: Determinism):
-    """Box-Behnken (or its stand-in) around the best path point; move the box until the target is reachable."""
+    """Box-Behnken (or its stand-in) around the best path point (on the screening box when no path was
+    walked: ``path_nat`` None); move the box until the target is reachable."""
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
-    pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
-    box = Box(tuple(sig), *widen_flat(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
+    if path_nat is None:   # no path walked (_curved_inside): the screening box itself
+        pbox, box = None, sc.box.subset(sig)
+    else:
+        pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
+        box = Box(tuple(sig), *widen_flat(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
     record.surfaces = []
     dec = None
     if cal.round_decimals:
@@ -343,15 +415,43 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
         if sol.reachable:
             return sol
         if move == MAX_BOX_MOVES:
-            raise _Stop("outside_box",
-                        f"{sol.message}. After {MAX_BOX_MOVES} moves of the box toward the target the model "
-                        f"still cannot reach it; no corner of the box is offered as an answer.")
+            return _edge_answer(s, sol, tgt, cal, dec, note)
         centre = box.to_natural(sol.nearest_extreme_coded)
         note(f"{s.stage}: the box cannot reach the target ({sol.status}: predicted "
              f"{sol.box_min:.4g} .. {sol.box_max:.4g}); moving the box to its extreme nearest the target, "
              f"{', '.join(f'{f} = {c:.4g}' for f, c in zip(sig, centre))}")
         box = box.moved(centre - box.half, centre + box.half)
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _edge_answer(s: SurfaceStage, sol, tgt, cal, dec, note):
+    """The last box cannot reach the target by its fit's point estimate: stop ``outside_box`` only when
+    the target lies outside the full model's ``1 - alpha`` interval at the box's extreme nearest it;
+    otherwise that extreme is the answer (the verification decides)."""
+    z = np.asarray(sol.nearest_extreme_coded, float)
+    lo, hi, pred, _ = inference.response_interval(s.full, z, cal.alpha, groups=s.packings)
+    if not lo <= tgt.value <= hi:
+        raise _Stop("outside_box",
+                    f"{sol.message}. After {MAX_BOX_MOVES} moves of the box toward the target the model still cannot "
+                    f"reach it: at the box's extreme nearest the target the {100 * (1 - cal.alpha):.0f} % interval "
+                    f"of the mean response is {lo:.4g} .. {hi:.4g}, which excludes the target {tgt.value:g}; no "
+                    f"corner of the box is offered as an answer.")
+    # the reduced surface shifted so that it meets the target just inside the extreme: its solution is
+    # the extreme's neighbourhood, with the usual rounding and solution set
+    shift = tgt.value - s.reduced.predict(z) + (1e-6 if tgt.value > pred else -1e-6) * max(1.0, abs(tgt.value))
+    edge = optimize.solve_target(lambda x: s.reduced.predict(x) + shift, tgt.value, box=s.box, decimals=dec,
+                                 sig_figs=None if dec else 2, seed=0)
+    if not edge.reachable:  # pragma: no cover - the shifted surface meets the target at the extreme
+        raise _Stop("outside_box", f"{sol.message}; no point of the box reaches the target")
+    note(f"{s.stage}: the fit's point estimate misses the target over the box ({sol.status}: predicted "
+         f"{sol.box_min:.4g} .. {sol.box_max:.4g}), but its {100 * (1 - cal.alpha):.0f} % interval at the extreme "
+         f"nearest the target, {lo:.4g} .. {hi:.4g}, holds it: the target is not shown outside the box, so that "
+         f"extreme is the answer and the verification decides")
+    s.extra["edge_answer"] = {"interval": [lo, hi], "predicted": pred, "alpha": cal.alpha}
+    unshift = (lambda v: None if v is None else float(v) - shift)
+    return dataclasses.replace(edge, predicted=unshift(edge.predicted), rounded_predicted=unshift(edge.rounded_predicted),
+                               message=f"{sol.message}; the box's extreme nearest the target is offered: the fit's "
+                                       f"interval there holds the target")
 
 
 def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None,
@@ -376,7 +476,8 @@ def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, fr
     robust = "hc3" if vc.equal_variance is False else None
     red = surface.reduce_model(full, alpha=cal.alpha, robust=robust)
     s = SurfaceStage(stage.name, f"{dname}, {D.shape[0]} points x {stage.replicates} seeds", box, full, red,
-                     stage.n_runs)
+                     stage.n_runs, robust=robust,
+                     packings=stage.seeds() if camp.shared_specimens and not det.deterministic else None)
     s.extra = {"variance_check": {"statistic": vc.statistic, "p": vc.p, "equal_variance": vc.equal_variance,
                                   "errors": vc.errors, "statement": vc.statement},
                "selection": inference.selection_statement(red)["statement"]}
@@ -428,22 +529,55 @@ def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Dete
                  "closest to the box centre"},
         sol.message, params["chosen"], params["rounded"])
     record.verification = {}
+    margin, m_how = equivalence_margin(cal, tgt)
+    box = record.surfaces[-1].box if record.surfaces else sc.box.subset(sig)
+    a_each = verification_alpha(cal, len(points))
+    n = _verify_runs(camp, record, det, margin, a_each, note)
     for key, vals in points.items():
-        n = det.replicates(cal.verify_runs, f"verification ({key})")  # a deterministic model's repeats are copies
-        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=n)
-        det.observe(stage)
-        v = Verification(stage.name, stage.n_runs,
-                         verification_stats([r.response for r in stage.ok()], tgt, cal.alpha))
+        stage, noise = roughness.run_neighbourhood(camp, det, f"verify_{key}", fixed, box, vals, n,
+                                                   f"verification ({key})")
+        st = verification_stats([r.response for r in stage.ok()], tgt, a_each, margin, noise_from=noise["from"])
+        st.update(margin_from=m_how, noise=noise, family=verification_family(cal, len(points)))
+        v = Verification(stage.name, stage.n_runs, st)
         record.verification[key] = v
         note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "
              f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); {v.stats.get('statement', '')}")
+
+
+def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, margin: float, alpha: float,
+                 note) -> int:
+    """Verification values per point: ``verify_runs``, raised toward the count equivalence needs (power 0.8
+    for a perfect answer, from the screening's seed sd or the measured roughness), capped by the seeds a
+    design point may get (``max_replicates``); the plan is recorded in ``record.plan["verification"]``."""
+    from .decide import target_sd
+    from .plan import _cap
+
+    cal, tgt = camp.sc.calibration, camp.sc.target
+    sd = det.noise()[0] if det.deterministic else (record.screening.seed_sd if record.screening else None)
+    s_t, n_t = target_sd(tgt)
+    need = (inference.seeds_for_equivalence(sd, margin, s_t, n_t, alpha)
+            if sd is not None and math.isfinite(sd) else None)
+    cap = max(cal.verify_runs, _cap(cal))
+    n = cal.verify_runs if need is None else int(min(max(cal.verify_runs, need), cap))
+    enough = need is not None and need <= n
+    record.plan = record.plan or {}
+    record.plan["verification"] = {"runs": n, "seeds_for_equivalence": need, "sd": sd, "margin": margin,
+                                   "alpha_each": alpha, "suffice": enough, "cap": cap,
+                                   "sd_from": "measured roughness" if det.deterministic else "screening seed sd"}
+    note(f"verification plan: {n} values per point; " + (
+        f"equivalence within +-{margin:.4g} needs about {need} for power 0.8 at sd {sd:.3g}"
+        + ("" if enough else f", more than the cap {cap}: the plan does not suffice") if need is not None else
+        f"no count gives power 0.8 for equivalence within +-{margin:.4g} (sd {sd}, the target's own error): the "
+        f"verification can show consistency, not equivalence"))
+    return n
 
 
 def _uncertainty(record: CalibrationRecord, sol, target, alpha: float) -> None:
     """The answer's interval, inverse-prediction region and bootstrap (record.uncertainty)."""
     s = record.surfaces[-1]
     chosen = {f: float(v) for f, v in zip(s.box.names, sol.point_natural)}
-    record.uncertainty = answer_uncertainty(s.reduced, np.asarray(sol.point_coded, float), chosen, target, alpha)
+    record.uncertainty = answer_uncertainty(s.reduced, np.asarray(sol.point_coded, float), chosen, target, alpha,
+                                            full=s.full, groups=s.packings, robust=s.robust)
 
 
 def write_json(path: Path, record: CalibrationRecord) -> None:

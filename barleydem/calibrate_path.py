@@ -30,8 +30,28 @@ class Stop(Exception):
         self.status, self.message = status, message
 
 
-def check_path(record: CalibrationRecord, reach: Reach, bpath, cal, tgt, note) -> None:
-    """Stop when the first-order model needs more than path_max_steps; say how far the path goes."""
+def path_bound(fit, sig: list[str], bpath, max_steps: int, alpha: float, groups=None) -> tuple[float, float, np.ndarray]:
+    """The ``1 - alpha`` interval of the screening fit's mean at the last path point within ``max_steps``
+    (the other factors at their centre), and that point (coded, the significant factors)."""
+    from .inference import response_interval
+
+    pts = np.asarray(bpath.points, float)
+    last = pts[min(max_steps, len(pts)) - 1]
+    z = np.zeros(len(fit.factors))
+    for f, v in zip(sig, last):
+        z[list(fit.factors).index(f)] = v
+    lo, hi, _, _ = response_interval(fit, z, alpha, groups=groups)
+    return lo, hi, last
+
+
+def check_path(record: CalibrationRecord, reach: Reach, bpath, cal, tgt, note, fit=None, sig=None,
+               groups=None) -> None:
+    """Stop when the path cannot reach the target within path_max_steps; say how far the path goes.
+
+    The claim is decided with the screening fit's uncertainty: the stop needs the target outside
+    the ``1 - alpha`` interval of the first-order mean at the last allowed path point (when
+    ``fit`` is given); while the interval holds it, the path is walked and the runs decide.
+    """
     if reach.inside:
         return
     above = tgt.value > reach.high
@@ -41,7 +61,18 @@ def check_path(record: CalibrationRecord, reach: Reach, bpath, cal, tgt, note) -
     msg = (f"the screening box cannot reach the target: the first-order model predicts {tgt.response} "
            f"{reach.low:.4g} .. {reach.high:.4g} over the box and the target {tgt.value:g} lies "
            f"{'above the maximum' if above else 'below the minimum'}{ratio}")
-    if bpath.status == "max_steps" or (bpath.pass_index is not None and bpath.pass_index >= cal.path_max_steps):
+    short = bpath.status == "max_steps" or (bpath.pass_index is not None and bpath.pass_index >= cal.path_max_steps)
+    if short and fit is not None and len(bpath.points):
+        lo, hi, _ = path_bound(fit, sig, bpath, cal.path_max_steps, cal.alpha, groups)
+        if lo <= tgt.value <= hi or (above and tgt.value <= hi) or (not above and tgt.value >= lo):
+            record.screening.extra["path_bound"] = {"interval": [lo, hi], "steps": cal.path_max_steps,
+                                                    "alpha": cal.alpha}
+            note(f"{msg}; the first-order prediction does not reach it within path_max_steps = {cal.path_max_steps}, "
+                 f"but its {100 * (1 - cal.alpha):.0f} % interval at the last allowed step, {lo:.4g} .. {hi:.4g}, "
+                 f"holds the target: the claim that the path cannot reach it is not supported, so the path is walked "
+                 f"and its runs decide")
+            return
+    if short:
         raise Stop("outside_box", f"{msg}. Along the steepest path (factors held at their allowed bounds) the "
                                    f"first-order prediction does not reach it within path_max_steps = "
                                    f"{cal.path_max_steps} steps of {cal.path_step:g} coded units: {bpath.statement}. "
@@ -113,6 +144,18 @@ def walk(camp: Campaign, stage, path: SteepestPath, box: Box, coded_path, direct
                     f"the steepest path walked to the allowed bounds ({bpath.statement}) and the measured "
                     f"{tgt.response} did not pass the target {tgt.value:g}{best}. The target cannot be reached "
                     f"with physically allowed values of these factors along the path.")
+    left_out = [f.id for f in camp.sc.factors if f.id not in path.coef_coded]
+    if bpath.pass_index is not None and bpath.pass_index < len(coded_path):
+        # the first-order model said the path passes the target within the steps walked: more steps
+        # are not the remedy; the model that chose the direction is wrong
+        raise Stop("path_not_reached",
+                    f"after {len(means)} steps the path's {tgt.response} {means[-1] if means else math.nan:.4g} has "
+                    f"not passed the target {tgt.value:g}{best}, although the screening's first-order model predicted "
+                    f"it would at step {bpath.pass_index + 1}: the measured response moves less along the path than "
+                    f"that model says, so its direction is wrong - a factor the screening left out "
+                    f"({', '.join(left_out) or 'none'}) or curvature is steering {tgt.response}. More path steps will "
+                    f"not fix that: screen again with more seeds per point (calibration.max_replicates) or wider factor "
+                    f"ranges (a new campaign).")
     raise Stop("path_not_reached",
                 f"after {len(means)} steps (path_max_steps) the path's {tgt.response} "
                 f"{means[-1] if means else math.nan:.4g} has not passed the target {tgt.value:g}{best}; the box "

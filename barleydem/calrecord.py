@@ -20,6 +20,13 @@ import numpy as np
 
 from .box import Box
 
+#: statuses of a campaign that offered a verified parameter set, by what its verification showed:
+#: equivalence to the target within the relevance margin, or only consistency with it
+CALIBRATED_STATUSES = ("calibrated_equivalent", "calibrated_consistent")
+#: ... and every status with an offered parameter set (``not_equivalent``: its verification differs
+#: from the target and is not shown within the margin)
+ANSWER_STATUSES = (*CALIBRATED_STATUSES, "not_equivalent")
+
 __all__ = ["Screening", "PathPoint", "SteepestPath", "SurfaceStage", "Choice", "Verification", "RefineStep",
            "Refinement", "Totals", "CalibrationRecord", "RecordError", "num"]
 
@@ -159,6 +166,8 @@ class SurfaceStage:
     optimisation: dict[str, Any] | None = None         # its JSON summary
     point: np.ndarray | None = None                    # the chosen point, coded (when reachable)
     extra: dict[str, Any] = field(default_factory=dict)  # variance_check, selection (JSON-ready)
+    packings: Any = None                               # seed of every row when packings are shared (not in the JSON)
+    robust: str | None = None                          # "hc3" when the reduction used HC3 errors (not in the JSON)
 
     def solved(self, sol) -> None:
         """Attach the target solution of the reduced model."""

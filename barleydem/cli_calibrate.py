@@ -1,8 +1,9 @@
 """``barleydem calibrate rigid | flexible``: the whole calibration, resumable, on disk.
 
-Exit status: 0 calibrated; 3 stopped without a parameter set (no significant effect,
-target outside what the box / path can reach; the reason is printed and written to
-``calibration.json``) or refused to start the screening design because the plan's CPU-hours
+Exit status: 0 calibrated (``calibrated_equivalent`` or ``calibrated_consistent``); 3 stopped
+without a parameter set (no significant effect, target outside what the box / path can reach; the
+reason is printed and written to ``calibration.json``), or a parameter set whose verification
+differs from the target (``not_equivalent``), or refused to start the screening design because the plan's CPU-hours
 exceed ``machine.budget_cpu_h`` (rerun with ``--yes``); 1 runs failed under ``--on-failure abort``,
 every run of a stage failed, the engine is missing or the Dask scheduler cannot be reached; 2 usage
 errors (bad scenario, wrong test, campaign folder of another scenario or in use by another process,
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import click
 
+from .calrecord import CALIBRATED_STATUSES
 from .campaign import POLICIES, Campaign, CampaignAborted, CampaignError, StageFailed
 from .engines import EngineNotFound
 from .executors import EXECUTORS, ExecutorError, make_executor
@@ -42,7 +44,8 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
     Parameters
     ----------
     campaign_dir : Path
-        A rigid campaign folder with a ``calibration.json`` of status ``calibrated``.
+        A rigid campaign folder with a ``calibration.json`` of a calibrated status
+        (``calibrated_equivalent`` / ``calibrated_consistent``; ``calibrated`` in older records).
     bend_params_cls : type
         The bend test's Params dataclass (its fields decide what can be set).
 
@@ -71,9 +74,10 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
         raise click.UsageError(f"--contacts {campaign_dir}: {path} is unreadable: {exc}") from None
     if cal.get("scenario", {}).get("test") != "repose":
         raise click.UsageError(f"--contacts {campaign_dir}: not a rigid (repose) calibration")
-    if cal.get("status") != "calibrated":
+    if cal.get("status") not in (*CALIBRATED_STATUSES, "calibrated"):
         raise click.UsageError(f"--contacts {campaign_dir}: the rigid calibration ended with status "
-                               f"{cal.get('status')!r}, not 'calibrated': {cal.get('message', '')}")
+                               f"{cal.get('status')!r}, not one of {', '.join(CALIBRATED_STATUSES)}: "
+                               f"{cal.get('message', '')}")
     refined = cal.get("refinement") if isinstance(cal.get("refinement"), dict) else {}
     params = ((refined.get("params") if refined.get("status") == "met" else None)
               or cal.get("params_rounded") or cal.get("params_chosen") or {})
@@ -147,7 +151,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     command resumes: finished runs are read from disk, never repeated.  The plan (seeds per
     point from the pilot's centre runs, runs and CPU-hours per stage) is printed before the
     screening design runs; over machine.budget_cpu_h it stops (exit 3) unless --yes.  Exit
-    status: 0 calibrated, 3 stopped with a reason (or over budget), 1 runs failed or engine
+    status: 0 calibrated (equivalent or consistent), 3 stopped or not equivalent with a reason (or over budget), 1 runs failed or engine
     missing, 2 bad usage.
 
     \b
@@ -221,7 +225,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
                f"wall time {record.totals.wall_s:.1f} s (runs in progress over all invocations "
                f"{record.totals.active_wall_s:.1f} s); report {rpath}", err=True)
-    if record.status != "calibrated":
+    if record.status not in CALIBRATED_STATUSES:
         sys.exit(EXIT_STOPPED)
 
 

@@ -4,7 +4,7 @@ Which factors act (:func:`screen`), whether the screening box can reach the targ
 how far the path must go (:func:`box_reach`), the steepest path that holds a factor at its
 allowed bound (:func:`steepest_path`), whether lack of fit is significant or cannot be
 tested (:func:`lack_of_fit`), the noise threshold (:func:`detectable_effect`), the
-verification's equivalence verdict (:func:`verification_stats`) and the answer's
+verification's consistency and equivalence (:func:`verify_responses`, :func:`verification_stats`) and the answer's
 uncertainty (:func:`answer_uncertainty`).  The statistics are :mod:`barleydem.inference`'s
 (rules and references in ``docs/statistics.md``).  Whether a response
 surface reaches the target is :func:`barleydem.optimize.solve_target`'s ``reachable``.
@@ -21,7 +21,8 @@ import numpy as np
 from . import design, inference
 from .box import Box
 
-__all__ = ["detectable_effect", "physical_band", "verification_stats", "ScreenDecision", "screen", "Reach",
+__all__ = ["detectable_effect", "physical_band", "DEFAULT_MARGIN_PERCENT", "equivalence_margin", "verify_responses", "verification_alpha", "verification_family",
+           "verification_stats", "ScreenDecision", "screen", "Reach",
            "box_reach", "lack_of_fit", "coded_limits", "steepest_path", "target_sd", "answer_uncertainty", "widen_flat"]
 
 
@@ -45,37 +46,73 @@ def physical_band(target) -> tuple[float, float, str]:
     return target.value - s, target.value + s, f"physical mean +- cv ({target.cv_percent:g} %)"
 
 
-def verification_stats(values, target, alpha: float = 0.05) -> dict[str, Any]:
-    """Mean, sd, relative error and the equivalence verdict against the physical target.
+#: default relevance margin, percent of |target|: the difference from the target that matters
+DEFAULT_MARGIN_PERCENT = 5.0
 
-    ``verdict`` (``equivalent`` / ``not equivalent`` / ``inconclusive``), ``interval`` (the
-    ``1 - 2 alpha`` interval of verification mean minus target, with the target's own error),
-    ``margins`` and ``statement`` come from :func:`barleydem.inference.verify_against_target`
-    (TOST against the physical band).  ``within_scatter`` (the mean inside the band, without
-    sampling error) is kept as a description; decisions use the verdict.
+
+def equivalence_margin(cal, target) -> tuple[float, str]:
+    """The relevance margin (response units) and where it comes from: ``calibration.equivalence_margin``,
+    else :data:`DEFAULT_MARGIN_PERCENT` of ``|target.value|`` (docs/statistics.md says why)."""
+    m = float(getattr(cal, "equivalence_margin", 0.0) or 0.0)
+    if m > 0:
+        return m, "calibration.equivalence_margin"
+    return DEFAULT_MARGIN_PERCENT / 100.0 * abs(target.value), f"{DEFAULT_MARGIN_PERCENT:g} % of the target (default)"
+
+
+def verify_responses(values, target, margin: float, alpha: float = 0.05, noise_sd: float | None = None,
+                     noise_df: int | None = None, noise_from: str = "") -> inference.Verification:
+    """Verify simulated ``values`` against the physical ``target`` with the relevance ``margin``.
+
+    ``target`` is a :class:`barleydem.scenario.Target` (its value, cv, repeats and individual
+    values carry the target's own error).  Consistency (two-sided test of no difference at
+    ``alpha``) and equivalence (TOST against ``+-margin`` at ``alpha``) are tested separately;
+    ``noise_sd`` (on ``noise_df`` df) is the values' sd when it is known from elsewhere, e.g.
+    a deterministic response's roughness.  :func:`barleydem.inference.verify_against_target`;
+    the result's ``status`` is ``equivalent``, ``consistent`` or ``not_equivalent``.
+    """
+    return inference.verify_against_target(values, target.value, margin, target.cv_percent, target.repeats,
+                                           target.values, alpha, noise_sd=noise_sd, noise_df=noise_df,
+                                           noise_from=noise_from)
+
+
+def verification_stats(values, target, alpha: float = 0.05, margin: float | None = None,
+                       noise_sd: float | None = None, noise_df: int | None = None,
+                       noise_from: str = "") -> dict[str, Any]:
+    """The record's entry of one verification: mean, sd, relative error and :func:`verify_responses`.
+
+    ``margin`` defaults to :data:`DEFAULT_MARGIN_PERCENT` of the target.  ``within_scatter``
+    (the mean inside the physical band, without sampling error) is kept as a description;
+    decisions use ``status``.
     """
     y = np.asarray(values, dtype=float)
     lo, hi, how = physical_band(target)
+    if margin is None:
+        margin = DEFAULT_MARGIN_PERCENT / 100.0 * abs(target.value)
     mean = float(y.mean()) if y.size else math.nan
     sd = float(y.std(ddof=1)) if y.size > 1 else math.nan
     rel = (mean - target.value) / target.value if target.value else math.nan
     out = {"n": int(y.size), "mean": mean, "sd": sd, "rel_error": rel, "rel_error_percent": 100.0 * rel,
            "within_scatter": bool(lo <= mean <= hi) if y.size else False, "band": [lo, hi], "band_from": how,
            "values": [float(v) for v in y]}
-    if y.size and lo < target.value < hi:
-        v = inference.verify_against_target(y, target.value, (lo, hi), target.cv_percent, target.repeats,
-                                            target.values, alpha)
-        out.update(verdict=v.verdict, interval=[float(v.interval[0]), float(v.interval[1])],
-                   margins=[float(v.margins[0]), float(v.margins[1])], p_tost=v.p_tost, method=v.method,
-                   statement=v.statement)
-    elif y.size:
-        out.update(verdict="equivalent" if out["within_scatter"] else "not equivalent", interval=[mean - target.value, mean - target.value],
-                   statement="the target has no physical band (cv 0, no repeats): only the mean is compared")
-    if y.size > 1 and np.ptp(y) == 0.0:
-        out["note"] = (f"all {y.size} seeds gave the same value: the model has no seeded randomness at these "
-                       f"parameters (e.g. the bend stem with jitter_mm = 0), so sd = 0 is by construction "
-                       f"and measures no scatter")
+    if y.size and margin > 0:
+        v = verify_responses(y, target, margin, alpha, noise_sd, noise_df, noise_from).to_dict()
+        v.pop("mean"), v.pop("n")
+        v["sd_used"] = v.pop("sd")
+        out.update(v)
     return out
+
+
+def verification_alpha(cal, points: int = 2) -> float:
+    """Level of each verification test: ``alpha`` shared (Bonferroni) by the verified points and the
+    refinement steps that may replace the answer, so the chance that any verdict is wrong is at most alpha."""
+    return cal.alpha / (points + cal.refine_max)
+
+
+def verification_family(cal, points: int = 2) -> dict[str, Any]:
+    """The record's statement of the verification's multiplicity rule."""
+    return {"points": points, "refine_max": cal.refine_max, "alpha": cal.alpha,
+            "alpha_each": verification_alpha(cal, points),
+            "rule": f"Bonferroni over the {points} verified points and up to {cal.refine_max} refinement steps"}
 
 
 @dataclass(frozen=True)
@@ -206,8 +243,16 @@ def target_sd(target) -> tuple[float, int]:
 
 
 def answer_uncertainty(fit, point_coded, chosen: dict[str, float], target, alpha: float,
-                       n_boot: int = 150, seed: int = 0) -> dict[str, Any]:
+                       n_boot: int = 150, seed: int = 0, full=None, groups=None,
+                       robust: str | None = None) -> dict[str, Any]:
     """The record's ``uncertainty`` entry for the chosen point of a (reduced) fit.
+
+    The point was chosen on ``fit`` (the reduced model), whose terms were selected on the same
+    data; its own standard errors ignore that selection and under-cover.  With ``full`` (the
+    full model on the same rows) the intervals are the full model's, and the bootstrap redoes
+    the whole selection (:func:`barleydem.inference.backward_select`) per draw.  With
+    ``groups`` (the packing of every row, when packings are shared) every interval carries the
+    packing-to-packing variance (:func:`barleydem.inference.coefficient_cov`).
 
     * ``response_interval``: the ``1 - alpha`` confidence interval of the mean response at the
       point (:func:`barleydem.inference.response_interval`);
@@ -219,25 +264,35 @@ def answer_uncertainty(fit, point_coded, chosen: dict[str, float], target, alpha
     * ``bootstrap``: sd of the chosen point per factor and of the response there
       (:func:`barleydem.inference.bootstrap_answer`).
     """
-    lo, hi, pred, se = inference.response_interval(fit, point_coded, alpha)
+    base = full if full is not None else fit
+    lo, hi, pred, se = inference.response_interval(base, point_coded, alpha, groups=groups)
     s_t, n_t = target_sd(target)
-    region = inference.inverse_prediction_region(fit, target.value, s_t, n_t, alpha=alpha, seed=seed)
+    region = inference.inverse_prediction_region(base, target.value, s_t, n_t, alpha=alpha, seed=seed, groups=groups)
     rng = {}
     for i, f in enumerate(fit.factors):
         a, b = region.range_natural[i]
         v = chosen[f]
         rng[f] = [float(np.nanmin([a, v])), float(np.nanmax([b, v]))]
-    boot = inference.bootstrap_answer(fit, target.value, n_boot=n_boot, seed=seed)
+    s_b2 = inference.packing_components(base, groups)[0] if groups is not None else 0.0
+    select = inference.backward_select(full, alpha, robust) if full is not None else None
+    boot = inference.bootstrap_answer(base, target.value, n_boot=n_boot, seed=seed, select=select, groups=groups,
+                                      sd_between=math.sqrt(s_b2))
+    how = ("the full quadratic model (the reduced model's terms were selected on these data)" if full is not None
+           else "the reduced model")
+    cov_how = inference.coefficient_cov(base, groups)[2]
     return {"alpha": alpha,
-            "response_interval": [lo, hi], "predicted": pred, "se_fit": se,
+            "response_interval": [lo, hi], "predicted": pred, "se_fit": se, "model": how,
+            "packings": cov_how if groups is not None else None,
             "statement": (f"{100 * (1 - alpha):.0f} % confidence interval of the mean {fit.response} at the "
-                          f"chosen point: {lo:.4g} .. {hi:.4g} (predicted {pred:.4g}, se {se:.3g}; "
-                          f"statsmodels get_prediction on the reduced model)"),
+                          f"chosen point: {lo:.4g} .. {hi:.4g} (predicted {pred:.4g}, se {se:.3g}; {how}; "
+                          f"errors {cov_how})"),
             "inverse_region": {"fraction": region.fraction, "range": rng, "s_target": s_t, "n_target": n_t,
                                "n_sampled": region.n_sampled, "statement": region.statement},
             "bootstrap": {"sd": {f: float(v) for f, v in zip(fit.factors, boot.sd_natural)},
                           "response_sd": boot.response_sd, "response_rms_error": boot.response_rms_error,
-                          "n_draws": boot.n_draws, "n_reached": boot.n_reached, "statement": boot.statement}}
+                          "n_draws": boot.n_draws, "n_reached": boot.n_reached,
+                          "selection": "redone per draw" if select is not None else "fixed terms",
+                          "statement": boot.statement}}
 
 
 def widen_flat(low, high, width):

@@ -26,6 +26,14 @@ class Determinism:
     detected: bool | None = None            # None until a point had several seeds
     evidence: str = ""
     saved: list[dict[str, Any]] = field(default_factory=list)
+    #: a deterministic response's measured roughness (:func:`barleydem.roughness.measure`), else None
+    roughness: dict[str, Any] | None = None
+
+    def noise(self) -> tuple[float | None, int | None]:
+        """(sd, df) of the measured roughness, (None, None) when none was measured."""
+        r = self.roughness or {}
+        sd = r.get("sd")
+        return (float(sd), int(r.get("df") or 0)) if sd is not None and sd == sd else (None, None)
 
     @property
     def deterministic(self) -> bool:
@@ -62,5 +70,8 @@ class Determinism:
         """The JSON form, or None when nothing was declared or found deterministic (noisy, auto)."""
         if self.declared == "auto" and not self.detected:
             return None
-        return {"declared": self.declared, "deterministic": self.deterministic,
-                "detected": self.detected, "evidence": self.evidence, "replicates_saved": list(self.saved)}
+        out = {"declared": self.declared, "deterministic": self.deterministic,
+               "detected": self.detected, "evidence": self.evidence, "replicates_saved": list(self.saved)}
+        if self.roughness is not None:
+            out["roughness"] = dict(self.roughness)
+        return out

@@ -260,32 +260,32 @@ def next_point(sur: Surrogate, target: float, tol: float, p_stop: float, seed: i
                      "nearest the centre with P(in band) >= half the best")
 
 
-def solution_set(sur: Surrogate, target: float, tol: float, box, noise_sd: float = 0.0, n: int = 4096,
+def solution_set(sur: Surrogate, target: float, box, s_target: float = 0.0, n_target: int = 1, n: int = 4096,
                  seed: int = 0, keep: int = 50, z_crit: float = 1.96) -> dict[str, Any]:
-    """The parameter sets consistent with the target within noise, by the posterior mean.
+    """The parameter sets where the target is consistent with the surrogate: its inverse-prediction region.
 
-    A point belongs when ``|mean(x) - target| <= tol + z_crit * noise_sd``: the surrogate
-    predicts the target there within the tolerance and the noise of one run (``noise_sd``:
-    the seed scatter, or a deterministic response's roughness between parameter sets).  The
-    posterior's own uncertainty is left out on purpose: with ten runs in five dimensions it
-    cannot exclude most of the box, which says how little the runs tell, not where the target
-    is met.  Returns the JSON form shared with the study's inverse-prediction region:
-    ``{"factors": {f: [lo, hi]}, "points": [...], "rule": str}`` (natural units; ``points``
-    are up to ``keep`` members, nearest the centre first), plus ``n`` (members found of the
-    candidates tried).
+    A point belongs when ``|mean(x) - target| <= z_crit * sqrt(sd(x)^2 + s_T^2 / n_T)``: the
+    posterior mean misses the target by less than its own uncertainty there (``sd``, the
+    posterior sd of the mean response) and the target's (``s_target`` on ``n_target``
+    repeats), as the study's inverse-prediction region does with its fit's standard error.
+    With few runs the surrogate cannot exclude much of the box, and the set says so.  Returns
+    the JSON form shared with the study's region: ``{"factors": {f: [lo, hi]}, "points": [...],
+    "rule": str}`` (natural units; ``points`` are up to ``keep`` members, nearest the centre
+    first), plus ``n`` (members found of the candidates tried) and ``fraction``.
     """
     k = sur.k
     _, sample, _ = iso_points(sur, target, seed + 2, polish=0)
     cand = np.vstack([2.0 * qmc.Sobol(d=k, scramble=True, rng=np.random.default_rng(seed)).random(n) - 1.0, sample])
-    mu = sur.predict(cand)
-    band = tol + z_crit * noise_sd
-    member = cand[np.abs(mu - target) <= band]
+    mu, sd = sur.predict(cand, return_std=True)
+    half = z_crit * np.sqrt(sd ** 2 + (s_target ** 2 / n_target if s_target > 0 else 0.0))
+    inside = np.abs(mu - target) <= half
+    member = cand[inside]
     member = member[np.argsort(np.linalg.norm(member, axis=1))]
     nat = box.to_natural(member) if len(member) else np.empty((0, k))
     ranges = {f: ([float(nat[:, i].min()), float(nat[:, i].max())] if len(nat) else [math.nan, math.nan])
               for i, f in enumerate(box.names)}
     return {"factors": ranges, "points": [{f: float(v) for f, v in zip(box.names, row)} for row in nat[:keep]],
-            "rule": (f"Gaussian-process posterior mean within {tol:.3g} + {z_crit:g} x {noise_sd:.3g} (tolerance + "
-                     f"noise of one run) of {target:g}; {len(member)} of {len(cand)} box points (Sobol and "
-                     f"iso-surface samples)"),
-            "n": int(len(member))}
+            "rule": (f"Gaussian-process posterior mean within {z_crit:g} x sqrt(posterior sd^2 + target sd^2 / n) "
+                     f"(target sd {s_target:.3g} on {n_target}) of {target:g}; {len(member)} of {len(cand)} box "
+                     f"points (Sobol and iso-surface samples)"),
+            "n": int(len(member)), "fraction": float(inside[:n].mean())}

@@ -308,7 +308,7 @@ def _stages(sc, r: int, det: bool, bbd_points: int | None) -> list[dict[str, Any
     if bbd_points is None:
         D, _ = rsm_design(k, centres)
         bbd_points = D.shape[0]
-    verify = 1 if det else cal.verify_runs
+    verify = cal.verify_runs   # a deterministic response's: nearby parameter sets (barleydem.roughness)
     return [
         {"stage": "pilot", "runs": cal.pb_centers, "what": f"{cal.pb_centers} seeds at the screening box centre"},
         {"stage": "pb", "runs": cal.pb_runs * r, "what": f"{cal.pb_runs} Plackett-Burman points x {r}"},
@@ -316,7 +316,8 @@ def _stages(sc, r: int, det: bool, bbd_points: int | None) -> list[dict[str, Any
          "what": f"1 .. {cal.path_max_steps} steps x {r}"},
         {"stage": "bbd", "runs": bbd_points * r, "at_most": (MAX_BOX_MOVES + 1) * bbd_points * r,
          "what": f"{bbd_points} points x {r} per box (all factors significant), up to {MAX_BOX_MOVES + 1} boxes"},
-        {"stage": "verify", "runs": 2 * verify, "what": f"{verify} at the chosen and at the rounded point"},
+        {"stage": "verify", "runs": 2 * verify, "what": f"{verify} at the chosen and at the rounded point"
+                                                     + (" (nearby parameter sets)" if det else "")},
     ]
 
 
@@ -348,7 +349,7 @@ def screening_extra(d, plan: CampaignPlan, z, y, alpha: float, note=None) -> dic
 def replicate_plan_entry(plan: CampaignPlan) -> dict[str, Any]:
     """The seeds per point and the power they give at the relevant effect in this screening fit."""
     pp = plan.power or {}
-    achieved = pp.get("power", 1.0 if plan.deterministic else math.nan)
+    achieved = pp.get("power", math.nan)   # a deterministic response's: from its roughness (calibrate)
     return {"replicates": plan.replicates, "relevant_effect": plan.effect, "effect_from": plan.effect_from,
             "sd": plan.sd, "sd_from": plan.sd_from, "power": achieved, "target_power": 0.8,
             "capped": bool(pp.get("capped", False)) or not (plan.deterministic or plan.power),

@@ -16,8 +16,11 @@ where the surface was checked.  When ``g`` cannot reach the target in the region
 point nearest the target is run instead.
 
 A miss counts when ``|mean - target|`` exceeds the tolerance: ``tolerance_percent`` of the
-target, or, for a noisy response, the 95 % half-width ``t * sd / sqrt(n)`` of the verification
-mean when that is larger (a smaller miss cannot be told from the seeds' scatter).
+target, or the 95 % half-width ``t * sd / sqrt(n)`` of the verification mean when that is
+larger (a smaller miss cannot be told from the scatter).  The scatter is the seeds', or for a
+deterministic response its roughness: every step is verified like the first, on seeds or on
+nearby parameter sets (:func:`barleydem.roughness.run_neighbourhood`), each at the Bonferroni
+level of :func:`barleydem.calibrate.verification_alpha`.
 """
 from __future__ import annotations
 
@@ -32,7 +35,8 @@ from scipy import stats as sstats
 from . import optimize
 from .box import Box
 from .calrecord import RefineStep, Refinement
-from .decide import verification_stats
+from .decide import equivalence_margin, verification_alpha, verification_family, verification_stats
+from .roughness import run_neighbourhood
 
 log = logging.getLogger(__name__)
 
@@ -127,15 +131,18 @@ def refine(camp, det, box: Box, fixed: dict[str, float], surface_for: Callable[[
         return ref
     note(f"verification missed the target by {miss:+.4g} (tolerance {tol:.3g}, {how}); refining "
          f"(at most {cal.refine_max} steps)")
+    margin, m_how = equivalence_margin(cal, tgt)
+    alpha, family = verification_alpha(cal), verification_family(cal)
+    n_values = max(int(first_stats.get("n") or 0), cal.verify_runs)   # as many values as the first verification
     history = [(np.asarray(z_first, float), float(first_stats["mean"]))]
     best = (abs(miss), None)
     for step in range(1, cal.refine_max + 1):
         z, pred, slope = secant_step(surface_for(history), box, history, tgt.value)
         z = np.round(z, ROUND_CODED)          # a float's last bits must not change the run id on resume
         values = box.point(z)
-        stage = camp.run_stage("refine", [{**fixed, **values}], None,
-                               replicates=det.replicates(cal.verify_runs, f"refinement {step}"))
-        st = verification_stats([r.response for r in stage.ok()], tgt)
+        stage, noise = run_neighbourhood(camp, det, "refine", fixed, box, values, n_values, f"refinement {step}")
+        st = verification_stats([r.response for r in stage.ok()], tgt, alpha, margin, noise_from=noise["from"])
+        st.update(margin_from=m_how, noise=noise, family=family)
         met = st["n"] > 0 and abs(st["mean"] - tgt.value) <= tolerance(tgt.value, st, cal.tolerance_percent)[0]
         ref.steps.append(RefineStep(step, stage.name, values, pred, slope, st, bool(met)))
         note(f"refinement {step}: {', '.join(f'{f} = {v:.4g}' for f, v in values.items())} (corrected prediction "

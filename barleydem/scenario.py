@@ -90,6 +90,10 @@ class Calibration:
     relevant_effect: float = spec(0.0, None, default=0.0,
                                   doc="whole-range effect that must be found with 80 % power, response units "
                                       "(0: 10 % of |target value|)")
+    equivalence_margin: float = spec(0.0, None, default=0.0,
+                                     doc="difference from the target that matters, response units: the verification "
+                                         "calls the answer equivalent when |sim - target| < margin is shown "
+                                         "(0: 5 % of |target value|)")
     max_replicates: int = spec(0, 200, default=0, doc="cap of the planned seeds per point (0: replicates)")
     seed_sd: float = spec(0.0, None, default=0.0,
                           doc="prior seed sd for planning before any run (0: plan from the pilot)")
@@ -121,8 +125,8 @@ class Calibration:
 
 
 #: calibration keys left out of hashes and records while at their default (see Calibration)
-NEW_KEYS = ("method", "tolerance_percent", "refine_max", "deterministic", "adaptive_factors", "adaptive_screen",
-            "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed", "standing_columns")
+NEW_KEYS = ("equivalence_margin", "method", "tolerance_percent", "refine_max", "deterministic", "adaptive_factors",
+            "adaptive_screen", "adaptive_start", "adaptive_max_runs", "adaptive_p_stop", "start_seed", "standing_columns")
 
 
 def calibration_dict(cal: Calibration) -> dict[str, Any]:

@@ -37,8 +37,10 @@ import numpy as np
 from scipy import stats
 
 from barleydem import gp, scenario
-from barleydem.adaptive import BAND_INSIDE, MIN_DISTANCE, ROUND_CODED
+from barleydem.adaptive import MIN_DISTANCE, ROUND_CODED
 
+#: a run counts as a hit within this fraction of the band (a run on its edge is not taken for one inside)
+BAND_INSIDE = 0.9
 #: runs in all per simulated design (the 3-point-start study's cap: start, steps, verification, refinements)
 MAX_RUNS = 14
 

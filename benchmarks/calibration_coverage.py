@@ -1,29 +1,37 @@
 """Does the whole calibration tell the truth under noise?  (a measurement, not a test)
 
 Runs ``barleydem.calibrate.run_calibration`` on the fake engine (``fake-plane``:
-y = 10 + 10 a + 6 b - 3 c - 4 a^2 + N(0, sd), target 20) over ``--sets`` independent noise
-realisations (the fake engine's ``noise_set`` parameter) for each noise sd in ``--sd``, and
-prints per level:
+y = 10 + 10 a + 6 b - 3 c - 4 a^2 + noise, true target 20) over ``--sets`` independent noise
+realisations (the fake engine's ``noise_set`` parameter) for each cell of ``--cells``: a cell is
+``NAME:noise_sd[:rough_sd[:packing_sd]]`` (seed noise; a deterministic roughness fixed per
+parameter set; a shared packing's offset fixed per seed, which makes the campaign share seeds
+across design points).  The physical target is drawn per campaign like a real one, the mean of
+5 repeats at cv 2 % around the true 20, so every interval that carries the target's error can
+be checked.  Printed per cell:
 
-* ``calibrated``: fraction of campaigns that ended ``calibrated``;
-* ``false_stop``: fraction that stopped with a claim the known true surface contradicts
-  ("no significant effect" when the true surface varies over the box; "cannot be reached" /
-  "outside the box" / "path limit" when the target is reachable inside the allowed parameter
-  ranges; "path not reached" when the true response at a walked path point passes the target);
-* ``true_stop``: stops whose claim is true; ``failed``: ``analysis_failed``;
-* ``coverage``: fraction of calibrated campaigns whose reported interval for the response at
-  the answer (``record["uncertainty"]["response_interval"]``) holds the true response there;
-  NaN while the campaign reports no interval;
-* ``median |err|``: median |true response at the chosen point - target| over calibrated ones;
-* ``runs``: median and maximum engine runs per campaign; ``cpu_s``: engine CPU seconds.
+* ``calibrated``: fraction of campaigns that offered a verified answer (any of
+  ``calibrated_equivalent`` / ``calibrated_consistent`` / ``not_equivalent``); ``false stop``:
+  stops whose claim the known true surface contradicts (as before); ``equiv`` / ``cons`` /
+  ``not eq``: the answer statuses;
+* ``resp cov``: the answer's response interval holds the true response at the chosen point;
+* ``cons cov``: the verification's ``1 - alpha`` interval of the difference holds the true one
+  (true response at the chosen point minus 20); ``tost cov``: its ``1 - 2 alpha`` interval does
+  (nominal 0.90 at the per-test level);
+* ``region``: the inverse-prediction region's per-factor ranges hold the true solution point
+  nearest the chosen one (in the final box);
+* ``boot ratio``: the RMS of the true response at the answer minus 20 over the cell, divided by
+  the RMS the bootstrap reported (1 = the bootstrap is right; > 1 too small);
+* ``perfect eq``: among campaigns whose plan says the verification values suffice for
+  equivalence, the fraction in which a perfect answer (true response 20, the campaign's own
+  noise, values, target and level) is called equivalent (planned power 0.8); ``n plan``: how many
+  campaigns that is;
+* ``runs``: median engine runs per campaign.
 
-Replicates are whatever the campaign's own rule gives: the pilot's centre runs plan the seeds per
-point for power 0.8 at the relevant effect (``barleydem.plan``), capped by ``--max-replicates``
-(which sets ``calibration.max_replicates``; the scenario's own cap is its ``replicates`` = 2).  Campaign folders live under ``--out`` (one per level and
-set), so an interrupted study resumes without rerunning a finished run; ``--jobs`` campaigns
-run side by side (each one engine run at a time).
+Campaign folders live under ``--out`` (one per cell and set), so an interrupted study resumes;
+``--jobs`` campaigns run side by side; the fake engine runs inside the process (no interpreter
+start-up per run).
 
-    python benchmarks/calibration_coverage.py --out runs/coverage --sets 20 --jobs 1 --max-replicates 10
+    nice -n 10 python benchmarks/calibration_coverage.py --out runs/coverage --sets 200 --jobs 2
 """
 from __future__ import annotations
 
@@ -48,15 +56,41 @@ for p in (str(ROOT), str(TESTS)):
 CLAIMS_UNREACHABLE = ("outside_box", "path_limit")
 
 
-def _scenario(path: str, sd: float, noise_set: int, overrides: dict, max_replicates: int = 0):
+#: the default cells: three seed-noise levels, a deterministic response with 2 % roughness, shared packings
+CELLS = "sd0.3:0.3,sd1:1.0,sd2:2.0,rough2pc:0:0.4,packing:0.5:0:0.5"
+#: the true response the target is drawn around, and the drawn target's cv and repeats
+TRUE_TARGET, TARGET_CV, TARGET_REPEATS = 20.0, 2.0, 5
+
+
+def parse_cells(text: str) -> list[tuple[str, float, float, float]]:
+    """``NAME:noise_sd[:rough_sd[:packing_sd]],...`` -> [(name, noise, rough, packing)]."""
+    out = []
+    for part in text.split(","):
+        name, *vals = part.split(":")
+        v = [float(x) for x in vals] + [0.0] * (3 - len(vals))
+        out.append((name, v[0], v[1], v[2]))
+    return out
+
+
+def drawn_target(noise_set: int) -> float:
+    """The physical target of one campaign: the mean of 5 repeats at cv 2 % around the true 20."""
+    sd = TRUE_TARGET * TARGET_CV / 100.0
+    return float(TRUE_TARGET + np.random.default_rng(10_000 + noise_set).normal(0.0, sd / math.sqrt(TARGET_REPEATS)))
+
+
+def _scenario(path: str, cell: tuple, noise_set: int, overrides: dict, max_replicates: int = 0):
     import dataclasses
 
     from barleydem import scenario
 
-    sc = scenario.load(path).with_params({**overrides, "noise_sd": sd, "noise_set": float(noise_set)})
+    _, sd, rough, packing = cell
+    sc = scenario.load(path).with_params({**overrides, "noise_sd": sd, "rough_sd": rough, "packing_sd": packing,
+                                         "noise_set": float(noise_set)})
+    tgt = dataclasses.replace(sc.target, value=drawn_target(noise_set), cv_percent=TARGET_CV, repeats=TARGET_REPEATS)
+    cal = sc.calibration
     if max_replicates:
-        sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, max_replicates=max_replicates))
-    return sc
+        cal = dataclasses.replace(cal, max_replicates=max_replicates)
+    return dataclasses.replace(sc, target=tgt, calibration=cal)
 
 
 def reachable_in_limits(sc) -> bool:
@@ -94,6 +128,9 @@ def _varies_over(sc, box: dict[str, list[float]]) -> bool:
     return float(np.ptp(vals)) > 1e-9
 
 
+ANSWER = ("calibrated_equivalent", "calibrated_consistent", "not_equivalent")
+
+
 def classify(sc, rec: dict) -> str:
     """``calibrated``, ``true_stop``, ``false_stop`` or ``failed`` for one campaign record."""
     import dataclasses
@@ -101,7 +138,7 @@ def classify(sc, rec: dict) -> str:
     import fake_engine
 
     status = rec["status"]
-    if status == "calibrated":
+    if status in ANSWER:
         return "calibrated"
     if status == "analysis_failed":
         return "failed"
@@ -124,60 +161,119 @@ def classify(sc, rec: dict) -> str:
     return "failed"
 
 
-def one_campaign(args: tuple) -> dict:
-    """Run (or resume) one campaign; returns the summary row (also cached as summary.json)."""
-    path, sd, noise_set, out, overrides, max_reps = args
+def nearest_true_solution(sc, rec: dict) -> dict | None:
+    """The point of the final box where the true response is 20, nearest the chosen point (coded distance)."""
+    import dataclasses
+
     import fake_engine
 
-    fake_engine.install()
+    box = rec["stages"]["bbd"][-1]["box"] if rec["stages"].get("bbd") else None
+    if not box:
+        return None
+    ids = list(box)
+    lo, hi = np.array([box[f][0] for f in ids]), np.array([box[f][1] for f in ids])
+    half = (hi - lo) / 2.0
+    base = {**dataclasses.asdict(sc.params), **{sc.factor(f).param: v for f, v in rec["fixed"].items()}}
+    x0 = np.array([rec["chosen"][f] for f in ids])
+
+    def true(x):
+        return fake_engine.true_response({**base, **{sc.factor(f).param: v for f, v in zip(ids, x)}}) - TRUE_TARGET
+
+    r = optimize.minimize(lambda x: float(np.sum(((x - x0) / half) ** 2)), x0, method="SLSQP",
+                          bounds=list(zip(lo, hi)), constraints=[{"type": "eq", "fun": true}])
+    return dict(zip(ids, r.x)) if r.success and abs(true(r.x)) < 1e-6 else None
+
+
+def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | None:
+    """Whether a perfect answer (true response 20) is called equivalent with the campaign's own plan,
+    noise, target and level; None when the plan does not say the values suffice."""
+    from barleydem.decide import verify_responses
+
+    plan = (rec.get("plan") or {}).get("verification") or {}
+    if not plan.get("suffice"):
+        return None
+    _, sd, rough, packing = cell
+    noise = math.sqrt(sd ** 2 + rough ** 2 + packing ** 2)
+    y = TRUE_TARGET + np.random.default_rng(20_000 + noise_set).normal(0.0, noise, int(plan["runs"]))
+    return verify_responses(y, target, plan["margin"], plan["alpha_each"]).equivalent
+
+
+def one_campaign(args: tuple) -> dict:
+    """Run (or resume) one campaign; returns the summary row (also cached as summary.json)."""
+    path, cell, noise_set, out, overrides, max_reps = args
+    import fake_engine
+
+    fake_engine.install(in_process=True)
     from barleydem.calibrate import run_calibration
     from barleydem.campaign import Campaign
 
-    folder = Path(out) / f"sd{sd:g}" / f"set{noise_set:03d}"
+    folder = Path(out) / cell[0] / f"set{noise_set:03d}"
     summ = folder / "summary.json"
     if summ.is_file():
         return json.loads(summ.read_text())
-    sc = _scenario(path, sd, noise_set, overrides, max_reps)
+    sc = _scenario(path, cell, noise_set, overrides, max_reps)
     run_calibration(Campaign(folder, sc, jobs=1)).write(folder / "calibration.json")
     rec = json.loads((folder / "calibration.json").read_text())
-    row = {"sd": sd, "set": noise_set, "status": rec["status"], "kind": classify(sc, rec),
+    row = {"cell": cell[0], "set": noise_set, "status": rec["status"], "kind": classify(sc, rec),
            "replicates": (rec.get("plan") or {}).get("replicates"),
-           "verdict": (rec.get("verification") or {}).get("chosen", {}).get("verdict"),
            "runs": rec["runs_total"], "cpu_s": rec.get("engine_cpu_s_total", math.nan),
            "true_at_answer": None, "covered": None, "message": rec["message"][:300]}
-    if rec["status"] == "calibrated":
+    if rec["status"] in ANSWER:
         y_true = fake_engine.true_response(rec["params_chosen"])
         row["true_at_answer"] = y_true
-        iv = (rec.get("uncertainty") or {}).get("response_interval")
+        unc = rec.get("uncertainty") or {}
+        iv = unc.get("response_interval")
         if iv is not None:
             row["covered"] = bool(iv[0] <= y_true <= iv[1])
+        v = rec["verification"]["chosen"]
+        d = y_true - TRUE_TARGET
+        row["cons_covered"] = bool(v["consistency_interval"][0] <= d <= v["consistency_interval"][1])
+        row["tost_covered"] = bool(v["interval"][0] <= d <= v["interval"][1])
+        row["boot_rms"] = (unc.get("bootstrap") or {}).get("response_rms_error")
+        near = nearest_true_solution(sc, rec)
+        rng = (unc.get("inverse_region") or {}).get("range") or {}
+        if near is not None and rng:
+            row["region_covered"] = bool(all(rng[f][0] <= v_ <= rng[f][1] for f, v_ in near.items()))
+        row["perfect_equivalent"] = perfect_answer(rec, cell, sc.target, noise_set)
     summ.write_text(json.dumps(row, indent=1))
     return row
 
 
-def table(rows: list[dict], target: float) -> str:
-    """The per-level table (markdown)."""
-    out = ["| noise sd | sets | calibrated | false stop | true stop | failed | coverage | median abs err "
-           "| runs median (max) | engine cpu s |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
-    for sd in sorted({r["sd"] for r in rows}):
-        rs = [r for r in rows if r["sd"] == sd]
+def _frac(rs, key):
+    v = [r[key] for r in rs if r.get(key) is not None]
+    return (float(np.mean(v)) if v else math.nan), len(v)
+
+
+def table(rows: list[dict]) -> str:
+    """The per-cell table (markdown)."""
+    out = ["| cell | sets | calibrated | false stop | equiv | cons | not eq | resp cov | cons cov | tost cov "
+           "| region | boot ratio | perfect eq (n plan) | runs median |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for cell in dict.fromkeys(r["cell"] for r in rows):
+        rs = [r for r in rows if r["cell"] == cell]
         n = len(rs)
-        frac = {k: sum(r["kind"] == k for r in rs) / n for k in ("calibrated", "false_stop", "true_stop", "failed")}
-        cov = [r["covered"] for r in rs if r["covered"] is not None]
-        err = [abs(r["true_at_answer"] - target) for r in rs if r["true_at_answer"] is not None]
-        runs = [r["runs"] for r in rs]
-        out.append(f"| {sd:g} | {n} | {frac['calibrated']:.2f} | {frac['false_stop']:.2f} | "
-                   f"{frac['true_stop']:.2f} | {frac['failed']:.2f} | "
-                   f"{np.mean(cov) if cov else math.nan:.2f} | {np.median(err) if err else math.nan:.3f} | "
-                   f"{np.median(runs):.0f} ({max(runs)}) | {sum(r['cpu_s'] or 0 for r in rs):.0f} |")
+        kind = {k: sum(r["kind"] == k for r in rs) / n for k in ("calibrated", "false_stop")}
+        st = {k: sum(r["status"] == k for r in rs) / n for k in ANSWER}
+        cols = {k: _frac(rs, k) for k in ("covered", "cons_covered", "tost_covered", "region_covered",
+                                          "perfect_equivalent")}
+        err = [(r["true_at_answer"] - TRUE_TARGET) ** 2 for r in rs if r["true_at_answer"] is not None]
+        boot = [r["boot_rms"] ** 2 for r in rs if r.get("boot_rms") is not None and math.isfinite(r["boot_rms"])]
+        ratio = math.sqrt(np.mean(err) / np.mean(boot)) if err and boot and np.mean(boot) > 0 else math.nan
+
+        def c(k):
+            return f"{cols[k][0]:.3f}"
+
+        out.append(f"| {cell} | {n} | {kind['calibrated']:.2f} | {kind['false_stop']:.2f} | "
+                   f"{st['calibrated_equivalent']:.2f} | {st['calibrated_consistent']:.2f} | {st['not_equivalent']:.2f} | "
+                   f"{c('covered')} | {c('cons_covered')} | {c('tost_covered')} | {c('region_covered')} | {ratio:.2f} | "
+                   f"{c('perfect_equivalent')} ({cols['perfect_equivalent'][1]}) | {np.median([r['runs'] for r in rs]):.0f} |")
     return "\n".join(out)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default=str(FAKE), help="a fake-engine scenario file")
-    ap.add_argument("--sd", default="0.3,1.0,2.0", help="comma-separated noise sds")
+    ap.add_argument("--cells", default=CELLS, help="NAME:noise_sd[:rough_sd[:packing_sd]],... (default %(default)s)")
     ap.add_argument("--sets", type=int, default=20, help="noise seed sets per level (>= 20 for the study)")
     ap.add_argument("--first-set", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1, help="campaigns side by side")
@@ -191,9 +287,9 @@ def main() -> int:
     from barleydem import scenario
 
     overrides = scenario.parse_overrides(tuple(a.set))
-    sds = [float(s) for s in a.sd.split(",")]
-    tasks = [(a.scenario, sd, k, str(a.out), overrides, a.max_replicates) for sd in sds
-             for k in range(a.first_set, a.first_set + a.sets)]
+    cells = parse_cells(a.cells)
+    tasks = [(a.scenario, cell, k, str(a.out), overrides, a.max_replicates) for k in
+             range(a.first_set, a.first_set + a.sets) for cell in cells]
     t0 = time.monotonic()
     if a.jobs > 1:
         with ProcessPoolExecutor(a.jobs) as pool:
@@ -202,12 +298,11 @@ def main() -> int:
         rows = [one_campaign(t) for t in tasks]
     if a.verbose:
         for r in rows:
-            print(f"sd {r['sd']:g} set {r['set']:3d}: {r['kind']:10s} {r['status']:22s} runs {r['runs']:4d} "
-                  f"r {r.get('replicates')} {r.get('verdict')} "
+            print(f"{r['cell']} set {r['set']:3d}: {r['kind']:10s} {r['status']:22s} runs {r['runs']:4d} "
+                  f"r {r.get('replicates')} "
                   f"true {r['true_at_answer'] if r['true_at_answer'] is None else round(r['true_at_answer'], 3)}"
                   f" | {r['message'][:150]}")
-    target = scenario.load(a.scenario).target.value
-    print(table(rows, target))
+    print(table(rows))
     print(f"\n{len(rows)} campaigns, wall {time.monotonic() - t0:.0f} s")
     return 0
 

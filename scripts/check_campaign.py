@@ -3,14 +3,14 @@
 Used by the make targets ``calibrate-tiny-rigid`` / ``calibrate-tiny-flexible`` (and so by
 CI) after ``barleydem calibrate``::
 
-    python scripts/check_campaign.py CAMPAIGN --expect calibrated [--expect STATUS ...]
+    python scripts/check_campaign.py CAMPAIGN --expect calibrated_equivalent [--expect STATUS ...]
         [--min-runs N] [--engine liggghts|lammps] [--exit-code RC] [--blocks]
 
 It reads ``CAMPAIGN/calibration.json`` and fails (exit status 1, one line per problem)
 when the status is not one of the expected ones, or when the record is not internally
 consistent: an empty message, a stage with no runs, a total that is not the sum of the
-stages, a calibrated record without its verification, an exit status that does not match
-the status (0 calibrated, 3 stopped), runs made by another engine than the one named, and
+stages, a record with a parameter set but without its verification, an exit status that does
+not match the status (0 calibrated_equivalent / calibrated_consistent, 3 stopped or not_equivalent), runs made by another engine than the one named, and
 (``--blocks``) a screening on shared packings without its block term.
 """
 from __future__ import annotations
@@ -22,7 +22,9 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-EXIT_BY_STATUS = {"calibrated": 0}
+EXIT_BY_STATUS = {"calibrated_equivalent": 0, "calibrated_consistent": 0}
+#: statuses whose record offers a verified parameter set (barleydem.calrecord.ANSWER_STATUSES)
+ANSWER_STATUSES = ("calibrated_equivalent", "calibrated_consistent", "not_equivalent")
 EXIT_STOPPED = 3
 
 
@@ -61,7 +63,7 @@ def check_record(rec: Mapping[str, Any], expect: set[str], min_runs: int = 1,
         problems.append(f"runs_total {total!r} is not the sum of the stage counts {dict(counts)}")
     if isinstance(total, int) and total < min_runs:
         problems.append(f"only {total} runs in total, expected at least {min_runs}")
-    if status == "calibrated":
+    if status in ANSWER_STATUSES:
         problems += _check_calibrated(rec, counts)
     if exit_code is not None:
         want = EXIT_BY_STATUS.get(status, EXIT_STOPPED)
@@ -72,23 +74,27 @@ def check_record(rec: Mapping[str, Any], expect: set[str], min_runs: int = 1,
 
 def _check_calibrated(rec: Mapping[str, Any], counts: Mapping[str, Any]) -> list[str]:
     problems = []
+    status = rec.get("status")
     if not any("verify" in s for s in counts):
-        problems.append("status calibrated, but no verification stage ran")
+        problems.append(f"status {status}, but no verification stage ran")
     if not rec.get("chosen"):
-        problems.append("status calibrated, but no chosen parameter set")
+        problems.append(f"status {status}, but no chosen parameter set")
     ver = rec.get("verification")
     if not isinstance(ver, Mapping):
-        return problems + ["status calibrated, but the record has no verification"]
+        return problems + [f"status {status}, but the record has no verification"]
     for key in ("chosen", "rounded"):
         v = ver.get(key)
         if not isinstance(v, Mapping):
-            problems.append(f"status calibrated, but no verification at the {key} point")
+            problems.append(f"status {status}, but no verification at the {key} point")
             continue
         n, mean = v.get("n"), v.get("mean")
         if not isinstance(n, int) or n < 1:
             problems.append(f"verification at the {key} point has {n!r} runs")
         if not isinstance(mean, (int, float)) or not math.isfinite(mean):
             problems.append(f"verification at the {key} point has no finite mean ({mean!r})")
+        if v.get("status") not in ("equivalent", "consistent", "not_equivalent"):
+            problems.append(f"verification at the {key} point has no consistency / equivalence status "
+                            f"({v.get('status')!r})")
     return problems
 
 

@@ -4,6 +4,7 @@ Usage: ``python fake_dem.py INPUT LOG``.  INPUT holds ``key = value`` lines (wri
 ``fake_engine.FakeTest``).  The response is
 
     y = c0 + ca a + cb b + cc c + cd d + caa a^2 + cab a b + N(0, noise_sd)   (noise seeded)
+        [+ N(0, rough_sd) fixed per parameter set] [+ N(0, packing_sd) fixed per seed]
 
 (the noise is drawn from the run seed and ``noise_set``: each set is an independent realisation)
 
@@ -42,6 +43,15 @@ if p.get("sleep_s", 0) > 0:
 rng = random.Random(int(p["seed"]) + int(p.get("noise_set", 0)) * 2**32)
 fail_draw = rng.random()
 noise = rng.gauss(0.0, 1.0) * p["noise_sd"]
+if p.get("packing_sd", 0) > 0 or p.get("rough_sd", 0) > 0:
+    # keyed by the factor values: the roughness is the parameter set's own (every seed gets it), and with
+    # shared packings the seed's own noise differs between points while the packing offset is the seed's
+    where = repr((tuple(round(p[k], 9) for k in ("a", "b", "c", "d")), p.get("noise_set", 0)))
+    rough = random.Random("rough" + where).gauss(0.0, 1.0) * p.get("rough_sd", 0.0)
+    if p.get("packing_sd", 0) > 0:
+        own = random.Random(where + repr(int(p["seed"]))).gauss(0.0, 1.0) * p["noise_sd"]
+        noise = own + rng.gauss(0.0, 1.0) * p["packing_sd"]
+    noise += rough
 with open(logname, "w") as log:
     log.write("fake_dem 1.0\n")
     if fail_draw < p.get("fail_rate", 0.0):

@@ -15,11 +15,15 @@ from __future__ import annotations
 import hashlib
 import os
 import random
+import runpy
 import sys
+import threading
+import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 from barleydem.engines import Engine
+from barleydem.engines.base import EngineFailed, EngineRun, tail
 from barleydem.fields import spec
 from barleydem.virtual.base import ResultError, VirtualTest
 
@@ -46,6 +50,12 @@ class FakeParams:
     # which noise realisation: 0 keeps the campaign-derived seeds' own draws; another value
     # gives an independent set (coverage studies repeat a whole campaign over noise sets)
     noise_set: float = spec(0.0, 1e9, default=0.0)
+    # a deterministic roughness: the same offset N(0, rough_sd) for every seed at one parameter
+    # set, independent between parameter sets (a bond that breaks one step earlier or later)
+    rough_sd: float = spec(0.0, 1e6, default=0.0)
+    # a shared packing: replicate r of every design point starts from the same specimen, whose
+    # offset N(0, packing_sd) all those runs share (> 0 makes the campaign share seeds)
+    packing_sd: float = spec(0.0, 1e6, default=0.0)
     fail_rate: float = spec(0.0, 1.0, default=0.0)
     sleep_s: float = spec(0.0, 60.0, default=0.0)
 
@@ -73,6 +83,35 @@ class FakeEngine(Engine):
         return "fake-1.0"
 
 
+_CWD = threading.Lock()
+
+
+class InProcessFakeEngine(FakeEngine):
+    """``fake_dem.py`` run inside this process (no interpreter start-up per run): for benchmarks that
+    run hundreds of fake campaigns.  The same inputs, outputs and failures as :class:`FakeEngine`."""
+
+    def run(self, run_dir, input_name, timeout, log_name="log.engine", progress=None, poll_s=5.0):
+        run_dir = Path(run_dir)
+        t0, c0 = time.monotonic(), time.process_time()
+        code = 0
+        with _CWD:
+            old, argv = os.getcwd(), sys.argv
+            os.chdir(run_dir)
+            sys.argv = [str(FAKE_DEM), input_name, log_name]
+            try:
+                runpy.run_path(str(FAKE_DEM), run_name="__main__")
+            except SystemExit as exc:
+                code = int(exc.code or 0)
+            finally:
+                os.chdir(old)
+                sys.argv = argv
+        log_path = run_dir / log_name
+        if code:
+            raise EngineFailed(f"{self.name} exited with status {code}", run_dir, tail(log_path))
+        return EngineRun(self.name, self.version(), ("in-process", str(FAKE_DEM), input_name), 0,
+                         time.monotonic() - t0, time.process_time() - c0, str(log_path), "", "")
+
+
 class FakeTest(VirtualTest):
     """The analytic stand-in for a DEM test."""
 
@@ -81,6 +120,9 @@ class FakeTest(VirtualTest):
     calibration_mode = "rigid"      # `barleydem calibrate rigid` accepts fake scenarios
     Params = FakeParams
     RESPONSES = ("y",)
+
+    def seed_shared_across_points(self, params) -> bool:
+        return params.packing_sd > 0
 
     def template_hash(self) -> str:
         return hashlib.sha256(FAKE_DEM.read_bytes()).hexdigest()[:16]
@@ -104,18 +146,19 @@ class FakeTest(VirtualTest):
         return out
 
 
-def install(monkeypatch=None) -> None:
+def install(monkeypatch=None, in_process: bool = False) -> None:
     """Register the fake test (``"fake"``) and engine (``"fakedem"``) in barleydem's registries.
 
     ``monkeypatch`` is accepted for older callers and not needed: the names are the fake's
-    own, so registering them for the rest of the process changes nothing else.
+    own, so registering them for the rest of the process changes nothing else.  ``in_process``
+    runs ``fake_dem.py`` inside this process (:class:`InProcessFakeEngine`).
     """
     from barleydem.engines import register_engine
     from barleydem.virtual import register_test
 
     sys.modules.setdefault("fake_engine", sys.modules[__name__])
     register_test("fake", FakeTest)
-    register_engine("fakedem", FakeEngine)
+    register_engine("fakedem", InProcessFakeEngine if in_process else FakeEngine)
 
 
 def invocations(path: Path) -> list[str]:

@@ -67,11 +67,26 @@ def test_next_point_and_solution_set_of_a_known_surface():
     nxt = gp.next_point(sur, 6.0, 0.05, 0.9)
     assert nxt.p_in >= 0.9 and nxt.z == pytest.approx([0.4, -0.2, 0.0], abs=0.02)
     box = Box(("p", "q", "r"), [0.0, 0.0, 0.0], [2.0, 2.0, 2.0])
-    ss = gp.solution_set(sur, 6.0, 0.05, box)
-    assert set(ss) == {"factors", "points", "rule", "n"} and ss["n"] > 20
+    ss = gp.solution_set(sur, 6.0, box)
+    assert set(ss) == {"factors", "points", "rule", "n", "fraction"} and ss["n"] > 20
     z = box.to_coded(np.array([[p[f] for f in box.names] for p in ss["points"]]))
     assert np.all(np.abs(5.0 + 2.0 * z[:, 0] - z[:, 1] - 6.0) < 0.1)
     assert ss["factors"]["r"][0] < 0.3 and ss["factors"]["r"][1] > 1.7   # r has no effect: its whole range
+
+
+def test_solution_set_carries_the_surrogates_uncertainty():
+    """Like the inverse-prediction region, the set holds the points where the target is consistent with
+    the posterior: a surrogate of few noisy runs cannot exclude points a tolerance band would."""
+    z = gp.start_design(2, 5, seed=3)
+    y = 5.0 + 2.0 * z[:, 0] + np.array([0.2, -0.3, 0.1, 0.25, -0.2])
+    sur = gp.fit_surrogate(z, y, noise_var=0.09)
+    box = Box(("p", "q"), [0.0, 0.0], [2.0, 2.0])
+    ss = gp.solution_set(sur, 6.0, box, s_target=0.12, n_target=5)
+    pts = box.to_coded(np.array([[p[f] for f in box.names] for p in ss["points"]]))
+    mu, sd = sur.predict(pts, return_std=True)
+    assert np.all(np.abs(mu - 6.0) <= 1.96 * np.sqrt(sd ** 2 + 0.12 ** 2 / 5) + 1e-9)
+    assert np.max(np.abs(mu - 6.0)) > 0.1 and "posterior sd" in ss["rule"]
+    assert gp.solution_set(sur, 6.0, box)["n"] < ss["n"]             # the target's own error widens it
 
 
 def stage_with(values):

@@ -261,10 +261,45 @@ def test_verification_of_a_perfect_answer_is_not_called_outside():
     tgt = Target(response="y", value=20.0, cv_percent=2.0, repeats=5)
     draws = [20 + rng.normal(0, 1.0, 4) for _ in range(600)]
     old_outside = np.mean([not verification_stats(v, tgt)["within_scatter"] for v in draws])
-    new = [inf.verify_against_target(v, 20.0, BAND, cv_percent=2.0, repeats=5).verdict for v in draws]
+    new = [inf.verify_against_target(v, 20.0, BAND, cv_percent=2.0, repeats=5) for v in draws]
     assert 0.35 < old_outside < 0.5                               # the issue's 42 %
-    assert new.count("not equivalent") / len(new) < 0.05
-    assert new.count("inconclusive") / len(new) > 0.9             # 4 seeds at sd 1 cannot decide +-0.4
+    assert np.mean([v.status == "not_equivalent" for v in new]) <= 0.05 + 0.02   # the consistency test's alpha
+    assert np.mean([v.verdict == "inconclusive" for v in new]) > 0.9     # 4 seeds at sd 1 cannot decide +-0.4
+
+
+def test_consistency_and_equivalence_keep_their_error_rates():
+    """A perfect answer is called inconsistent at rate alpha; one whose true difference is the margin
+    is called equivalent at most alpha (TOST's bound), whatever the seeds."""
+    rng = np.random.default_rng(5)
+
+    def verify(true_sim, sd, n):
+        phys = 20 + rng.normal(0, 0.4, 5)                  # the physical mean is itself a sample
+        return inf.verify_against_target(true_sim + rng.normal(0, sd, n), 20.0, 1.0, physical_values=phys)
+
+    perfect = [verify(20.0, 1.0, 6) for _ in range(2000)]
+    assert np.mean([not v.consistent for v in perfect]) == pytest.approx(0.05, abs=0.015)
+    edge = [verify(21.0, 0.3, 30) for _ in range(2000)]
+    assert np.mean([v.equivalent for v in edge]) <= 0.05 + 0.015
+
+
+def test_seeds_for_equivalence_give_a_perfect_answer_its_power():
+    """The issue's case: sd 1, target 20 +- 2 % on 5 repeats.  With the old margin (one physical sd,
+    +-0.4) a perfect answer with 4 seeds is practically never equivalent; with the relevance margin
+    (5 % = 1.0) the seeds the verification reports give it power 0.8."""
+    rng = np.random.default_rng(11)
+    old = [inf.verify_against_target(20 + rng.normal(0, 1.0, 4), 20.0, 0.4, cv_percent=2.0, repeats=5).equivalent
+           for _ in range(1000)]
+    assert np.mean(old) < 0.01
+    n = inf.seeds_for_equivalence(1.0, 1.0, 0.4, 5)
+    assert 8 <= n <= 30
+    calls = [inf.verify_against_target(20 + rng.normal(0, 1.0, n), 20.0, 1.0, cv_percent=2.0, repeats=5)
+             for _ in range(2000)]
+    assert np.mean([v.equivalent for v in calls]) >= 0.77
+    assert np.mean([v.power for v in calls]) == pytest.approx(0.8, abs=0.1)   # computed, not assumed
+    # the target's own error alone forbids a margin of one of its sds: more physical repeats are needed
+    assert inf.seeds_for_equivalence(1.0, 0.302, 0.302, 5) is None
+    assert "physical repeats" in inf.verify_against_target(20 + rng.normal(0, 1, 5), 20.0, 0.302, cv_percent=1.51,
+                                                           repeats=5).statement
 
 
 def test_verification_decides_when_the_data_can():
@@ -284,7 +319,10 @@ def test_verification_interval_against_physical_repeats_is_welch():
     half = stats.t.ppf(0.95, dof) * math.sqrt(v1 + v2)
     d = sim.mean() - phys.mean()
     assert v.interval == pytest.approx((d - half, d + half), rel=1e-9)
-    assert "ttost_ind" in v.method
+    from statsmodels.stats.weightstats import ttost_ind
+
+    m = inf.verify_against_target(sim, phys.mean(), 0.2, physical_values=phys)
+    assert m.p_tost == pytest.approx(ttost_ind(sim, phys, -0.2, 0.2, usevar="unequal")[0], rel=1e-9)
 
 
 def test_verification_interval_covers_with_both_errors():
@@ -299,11 +337,17 @@ def test_verification_interval_covers_with_both_errors():
     assert cover / 1500 == pytest.approx(0.90, abs=0.025)
 
 
-def test_verification_of_a_deterministic_model_judges_against_the_band():
-    v = inf.verify_against_target([2.5, 2.5, 2.5], 2.62, (2.41, 2.81), physical_values=(2.41, 2.52, 2.63, 2.73, 2.81))
-    assert v.deterministic and v.verdict == "equivalent" and "deterministic" in v.statement
-    out = inf.verify_against_target([3.0, 3.0], 2.62, (2.41, 2.81), physical_values=(2.41, 2.52, 2.63, 2.73, 2.81))
-    assert out.verdict == "not equivalent"
+def test_verification_of_identical_values_gives_no_exact_verdict():
+    """Identical values (a deterministic model at one parameter set) measure no scatter: without the
+    roughness equivalence cannot be shown; with it, the roughness is the values' noise."""
+    phys = (2.41, 2.52, 2.63, 2.73, 2.81)
+    v = inf.verify_against_target([2.6, 2.6, 2.6], 2.62, 0.3, physical_values=phys)
+    assert v.deterministic and not v.equivalent and "unknown" in v.statement
+    r = inf.verify_against_target([2.6, 2.6, 2.6], 2.62, 0.3, physical_values=phys, noise_sd=0.058, noise_df=4,
+                                  noise_from="roughness")
+    assert r.sd == 0.058 and 0.0 < r.power < 1.0 and "roughness" in r.method
+    wide = inf.verify_against_target([2.6, 2.6, 2.6], 2.62, 0.3, physical_values=phys, noise_sd=0.3, noise_df=4)
+    assert wide.interval[1] - wide.interval[0] > r.interval[1] - r.interval[0]
 
 
 # ------------------------------------------------------------------ answer uncertainty

@@ -16,8 +16,9 @@ Submodules, each built on statsmodels / scipy rather than hand-written formulas:
 The rules, with references, are in ``docs/statistics.md``.
 """
 from .anova import AnovaStats, anova_statsmodels
-from .answer import (BootstrapAnswer, InverseRegion, bootstrap_answer, closest_solution,
-                     inverse_prediction_region, plot_region, response_interval)
+from .answer import (BootstrapAnswer, InverseRegion, backward_select, bootstrap_answer, closest_solution,
+                     coefficient_cov, inverse_prediction_region, packing_components, plot_region,
+                     response_interval)
 from .assumptions import (ReplicateStructure, VarianceCheck, coefficient_table, collapse_replicates,
                           replicate_structure, variance_check)
 from .blocks import BlockedFit, blocked_first_order
@@ -26,11 +27,11 @@ from .power import (ReplicatePlan, detectable_effect_at_power, detectable_effect
                     planning_alpha, relevant_effect, replicates_for_power)
 from .screening import (MULTIPLICITY, CurvatureTest, ScreeningDecision, curvature_test, pure_error,
                         screening_decisions, selection_statement, with_centre_runs)
-from .verify import Verification, verify_against_target
+from .verify import Verification, seeds_for_equivalence, tost_power, verify_against_target
 
 __all__ = [
     "AnovaStats", "anova_statsmodels",
-    "BootstrapAnswer", "InverseRegion", "bootstrap_answer", "closest_solution", "inverse_prediction_region",
+    "BootstrapAnswer", "InverseRegion", "backward_select", "bootstrap_answer", "coefficient_cov", "packing_components", "closest_solution", "inverse_prediction_region",
     "plot_region", "response_interval",
     "ReplicateStructure", "VarianceCheck", "coefficient_table", "collapse_replicates", "replicate_structure",
     "variance_check",
@@ -40,5 +41,5 @@ __all__ = [
     "planning_alpha", "relevant_effect", "replicates_for_power",
     "MULTIPLICITY", "CurvatureTest", "ScreeningDecision", "curvature_test", "pure_error",
     "screening_decisions", "selection_statement", "with_centre_runs",
-    "Verification", "verify_against_target",
+    "Verification", "seeds_for_equivalence", "tost_power", "verify_against_target",
 ]

@@ -29,7 +29,7 @@ import statsmodels.api as sm
 from scipy import optimize, stats
 from scipy.stats import qmc
 
-__all__ = ["response_interval", "InverseRegion", "inverse_prediction_region", "plot_region",
+__all__ = ["backward_select", "packing_components", "coefficient_cov", "response_interval", "InverseRegion", "inverse_prediction_region", "plot_region",
            "closest_solution", "BootstrapAnswer", "bootstrap_answer"]
 
 
@@ -75,24 +75,87 @@ def _to_nat(fit, z):
     return (low + high) / 2.0 + np.asarray(z, float) * (high - low) / 2.0
 
 
-def response_interval(fit, point_coded, alpha: float = 0.05) -> tuple[float, float, float, float]:
-    """Confidence interval of the mean response at a coded point (statsmodels ``get_prediction``).
+def packing_components(fit, groups) -> tuple[float, float, int]:
+    """Between- and within-packing variance of a fit whose rows share packings: ``(s_b^2, s_w^2, J)``.
+
+    ``groups`` labels every row of ``fit`` with its packing (the seed of a shared specimen).  The
+    model's terms plus one dummy per packing are fitted by OLS; ``s_w^2`` is its residual mean
+    square and ``s_b^2 = max(0, (MS_packing - s_w^2) / m0)`` the method-of-moments estimate with
+    ``m0 = (N - sum n_j^2 / N) / (J - 1)`` (Searle, Casella & McCulloch, *Variance Components*,
+    1992, sec. 3.6); ``J`` is the number of packings.
+    """
+    g = np.asarray(groups)
+    labels, idx = np.unique(g, return_inverse=True)
+    J, N = labels.size, g.size
+    if J < 2 or J == N:
+        return 0.0, float(fit.result.mse_resid), int(J)
+    X = _X(fit, fit.coded)
+    D = np.eye(J)[idx][:, 1:]
+    y = np.asarray(fit.y if hasattr(fit, "y") else fit.result.model.endog, float)
+    full = sm.OLS(y, np.column_stack([X, D])).fit()
+    base = sm.OLS(y, X).fit()
+    df_b = full.df_model - base.df_model
+    if full.df_resid < 1 or df_b < 1:
+        return 0.0, float(base.mse_resid), int(J)
+    ms_b = (base.ssr - full.ssr) / df_b
+    n_j = np.bincount(idx)
+    m0 = (N - float(np.sum(n_j ** 2)) / N) / (J - 1)
+    return float(max(0.0, (ms_b - full.mse_resid) / m0)), float(full.mse_resid), int(J)
+
+
+def coefficient_cov(fit, groups=None) -> tuple[np.ndarray, float, str]:
+    """Covariance of the fit's coefficients and the df of its t quantiles: ``(C, df, how)``.
+
+    Without ``groups`` (or when the packings add no variance) the fit's own (statsmodels
+    ``cov_params``: OLS, or HC3 when the fit used it) on its residual df.  With packings shared
+    by the rows, the sandwich ``(X'X)^-1 X' S X (X'X)^-1`` with ``S = s_w^2 I + s_b^2 Z Z'``
+    (:func:`packing_components`): a packing's offset is common to every point it starts, so it
+    does not average out across the design; the df are then ``J - 1`` (the packings).
+    """
+    C = np.asarray(fit.result.cov_params(), float)
+    df = float(fit.result.df_resid)
+    if groups is None:
+        return C, df, "the fit's own"
+    s_b2, s_w2, J = packing_components(fit, groups)
+    if s_b2 <= 0:
+        return C, df, f"the fit's own (no packing-to-packing variance over {J} packings)"
+    X = _X(fit, fit.coded)
+    _, idx = np.unique(np.asarray(groups), return_inverse=True)
+    Z = np.eye(J)[idx]
+    S = s_w2 * np.eye(X.shape[0]) + s_b2 * Z @ Z.T
+    B = np.linalg.pinv(X.T @ X) @ X.T
+    return B @ S @ B.T, float(max(J - 1, 1)), (f"with the shared packings: packing-to-packing sd {math.sqrt(s_b2):.3g}, "
+                                               f"within {math.sqrt(s_w2):.3g}, on {J - 1} df")
+
+
+def response_interval(fit, point_coded, alpha: float = 0.05, groups=None) -> tuple[float, float, float, float]:
+    """Confidence interval of the mean response at a coded point.
 
     Parameters
     ----------
     fit : barleydem.surface.SurfaceFit
         Any object with ``result`` (statsmodels OLS results on the coded term matrix),
-        ``factors`` and ``terms``.
+        ``factors`` and ``terms``.  For an interval that holds after term selection, pass the
+        full model (the reduced one's standard errors ignore that its terms were chosen on the
+        same data).
     point_coded : array_like, shape (k,)
     alpha : float
+    groups : array_like, optional
+        The packing of every row when packings are shared (:func:`coefficient_cov`).
 
     Returns
     -------
     low, high, predicted, se_fit : float
     """
-    pr = fit.result.get_prediction(_X(fit, point_coded))
-    lo, hi = np.asarray(pr.conf_int(alpha=alpha))[0]
-    return float(lo), float(hi), float(np.asarray(pr.predicted_mean)[0]), float(np.asarray(pr.se_mean)[0])
+    if groups is None:
+        pr = fit.result.get_prediction(_X(fit, point_coded))
+        lo, hi = np.asarray(pr.conf_int(alpha=alpha))[0]
+        return float(lo), float(hi), float(np.asarray(pr.predicted_mean)[0]), float(np.asarray(pr.se_mean)[0])
+    x = _X(fit, point_coded)[0]
+    C, df, _ = coefficient_cov(fit, groups)
+    pred, se = float(x @ np.asarray(fit.result.params)), float(math.sqrt(max(x @ C @ x, 0.0)))
+    q = stats.t.ppf(1.0 - alpha / 2.0, df)
+    return pred - q * se, pred + q * se, pred, se
 
 
 @dataclass(frozen=True)
@@ -137,7 +200,7 @@ def _half_width(se_fit, df_fit, s_t, n_t, alpha):
 
 def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_target: int = 1,
                               lower=None, upper=None, alpha: float = 0.05, m: int = 14,
-                              seed: int = 0) -> InverseRegion:
+                              seed: int = 0, groups=None) -> InverseRegion:
     """Points of the box whose prediction is consistent with the target.
 
     Parameters
@@ -156,6 +219,8 @@ def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_targe
     m : int
         ``2**m`` Sobol points.
     seed : int
+    groups : array_like, optional
+        The packing of every row when packings are shared (:func:`coefficient_cov`).
 
     Returns
     -------
@@ -165,9 +230,11 @@ def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_targe
     k = lo.size
     u = qmc.Sobol(d=k, scramble=True, seed=seed).random_base2(m)
     z = qmc.scale(u, lo, up) if k else u
-    pr = fit.result.get_prediction(_X(fit, z))
-    yhat, se = np.asarray(pr.predicted_mean), np.asarray(pr.se_mean)
-    hw = _half_width(se, float(fit.result.df_resid), float(s_target), int(n_target), alpha)
+    Xz = _X(fit, z)
+    C, df, _ = coefficient_cov(fit, groups)
+    yhat = Xz @ np.asarray(fit.result.params, float)
+    se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Xz, C, Xz), 0.0))
+    hw = _half_width(se, df, float(s_target), int(n_target), alpha)
     inside = np.abs(yhat - target) <= hw
     zc = z[inside]
     nat = _to_nat(fit, zc) if zc.size else np.empty((0, k))
@@ -293,6 +360,30 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
     return best
 
 
+def backward_select(fit, alpha: float, robust: str | None = None) -> Callable[[np.ndarray], list[str]]:
+    """``select(y)``: the terms of ``fit`` that :func:`barleydem.surface.reduce_model`'s rule keeps for
+    responses ``y`` at ``fit``'s rows (hierarchical backward elimination on the partial t-tests,
+    HC3 with ``robust="hc3"``), without building an ANOVA table per draw (for the bootstrap)."""
+    from ..terms import is_parent
+
+    X = _X(fit, fit.coded)
+    names = list(fit.terms)
+
+    def select(y):
+        terms = list(names)
+        while terms:
+            cols = [0] + [1 + names.index(t) for t in terms]
+            res = sm.OLS(y, X[:, cols]).fit(**({"cov_type": "HC3"} if robust == "hc3" else {}))
+            p = dict(zip(terms, np.asarray(res.pvalues)[1:]))
+            cand = [t for t in terms if p[t] > alpha and not any(is_parent(t, o, fit.factors) for o in terms)]
+            if not cand:
+                break
+            terms.remove(max(cand, key=lambda t: p[t]))
+        return terms
+
+    return select
+
+
 @dataclass(frozen=True)
 class BootstrapAnswer:
     """Result of :func:`bootstrap_answer`.
@@ -326,12 +417,16 @@ class BootstrapAnswer:
 
 
 def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 150, seed: int = 0,
-                     sigma: float | None = None) -> BootstrapAnswer:
-    """Parametric bootstrap of the chosen point.
+                     sigma: float | None = None, select: Callable[[np.ndarray], Sequence[str]] | None = None,
+                     groups=None, sd_between: float = 0.0) -> BootstrapAnswer:
+    """Parametric bootstrap of the chosen point, with the whole term selection redone per draw.
 
     Each draw replaces the responses by ``fitted + N(0, sigma^2)`` (``sigma`` the model's
-    residual sd by default), refits the same terms by OLS (statsmodels), and re-solves with
-    :func:`closest_solution` in the same box.
+    residual sd by default; plus one ``N(0, sd_between^2)`` offset per packing of ``groups``
+    when packings are shared), redoes the term selection (``select(y)`` -> the terms kept, a
+    subset of ``fit.terms``; default: keep them all), refits them by OLS and re-solves with
+    :func:`closest_solution` in the same box.  ``fit`` is the model the draws come from: pass
+    the full model with ``select`` so that the spread includes the selection's own.
 
     Parameters
     ----------
@@ -356,12 +451,23 @@ def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 1
     mu = X @ b0
     s = math.sqrt(float(fit.result.mse_resid)) if sigma is None else float(sigma)
     starts = qmc.scale(qmc.Sobol(d=lo.size, scramble=True, seed=seed + 1).random_base2(9), lo, up)
-    fx = _fast_X(_exponents(fit))
+    E = _exponents(fit)
+    fx = _fast_X(E)
     if not np.allclose(fx(starts[:8]), _X(fit, starts[:8])):  # pragma: no cover - guards _exponents
         raise AssertionError("fast term evaluation disagrees with surface.term_matrix")
+    if groups is not None and sd_between > 0:
+        _, gidx = np.unique(np.asarray(groups), return_inverse=True)
+    else:
+        gidx = None
+    cols = {t: 1 + j for j, t in enumerate(fit.terms)}
     pts = []
     for _ in range(int(n_boot)):
-        b = np.asarray(sm.OLS(mu + rng.normal(0.0, s, mu.size), X).fit().params)
+        y = mu + rng.normal(0.0, s, mu.size)
+        if gidx is not None:
+            y = y + rng.normal(0.0, sd_between, gidx.max() + 1)[gidx]
+        keep = [0] + sorted(cols[t] for t in (select(y) if select is not None else fit.terms))
+        b = np.zeros(X.shape[1])
+        b[keep] = np.linalg.lstsq(X[:, keep], y, rcond=None)[0]
         pred = lambda Z, b=b: fx(Z) @ b  # noqa: E731
         x = closest_solution(pred, target, lo, up, starts=starts)
         if x is not None:
