@@ -48,6 +48,7 @@ from .calibrate_path import Stop as _Stop, fixed_values as _fixed_values
 from .calrecord import CalibrationRecord, Verification
 from .campaign import Campaign
 from . import roughness
+from .roughness import noise_args
 from .decide import equivalence_margin, target_sd, verification_alpha, verification_family, verification_stats
 from .determinism import Determinism
 from .refine import refine, tolerance
@@ -158,7 +159,7 @@ def _adaptive(camp: Campaign, record: CalibrationRecord, det: Determinism, fids:
     stage, noise = roughness.run_neighbourhood(camp, det, "verify_chosen", fixed, box, ast.chosen, cal.verify_runs,
                                                "verification")
     st = verification_stats([r.response for r in stage.ok()], tgt, verification_alpha(cal, 1), margin,
-                            noise_from=noise["from"])
+                            **noise_args(det, noise))
     st.update(margin_from=m_how, noise=noise, family=verification_family(cal, 1))
     v = Verification(stage.name, stage.n_runs, st)
     record.verification = {"chosen": v}

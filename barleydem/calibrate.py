@@ -57,6 +57,7 @@ from .campaign import Campaign, param_limits
 from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
 from .determinism import Determinism
 from .refine import refine
+from .roughness import noise_args
 from .scenario import calibration_dict
 
 log = logging.getLogger(__name__)
@@ -536,7 +537,7 @@ def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Dete
     for key, vals in points.items():
         stage, noise = roughness.run_neighbourhood(camp, det, f"verify_{key}", fixed, box, vals, n,
                                                    f"verification ({key})")
-        st = verification_stats([r.response for r in stage.ok()], tgt, a_each, margin, noise_from=noise["from"])
+        st = verification_stats([r.response for r in stage.ok()], tgt, a_each, margin, **noise_args(det, noise))
         st.update(margin_from=m_how, noise=noise, family=verification_family(cal, len(points)))
         v = Verification(stage.name, stage.n_runs, st)
         record.verification[key] = v

@@ -99,6 +99,10 @@ def verification_stats(values, target, alpha: float = 0.05, margin: float | None
         v.pop("mean"), v.pop("n")
         v["sd_used"] = v.pop("sd")
         out.update(v)
+    if y.size > 1 and np.ptp(y) == 0.0:
+        out["note"] = (f"all {y.size} seeds gave the same value: the model has no seeded randomness at these "
+                       f"parameters (e.g. the bend stem with jitter_mm = 0), so sd = 0 is by construction "
+                       f"and measures no scatter; its roughness between nearby parameter sets is its noise")
     return out
 
 

@@ -36,7 +36,7 @@ from . import optimize
 from .box import Box
 from .calrecord import RefineStep, Refinement
 from .decide import equivalence_margin, verification_alpha, verification_family, verification_stats
-from .roughness import run_neighbourhood
+from .roughness import noise_args, run_neighbourhood
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +141,7 @@ def refine(camp, det, box: Box, fixed: dict[str, float], surface_for: Callable[[
         z = np.round(z, ROUND_CODED)          # a float's last bits must not change the run id on resume
         values = box.point(z)
         stage, noise = run_neighbourhood(camp, det, "refine", fixed, box, values, n_values, f"refinement {step}")
-        st = verification_stats([r.response for r in stage.ok()], tgt, alpha, margin, noise_from=noise["from"])
+        st = verification_stats([r.response for r in stage.ok()], tgt, alpha, margin, **noise_args(det, noise))
         st.update(margin_from=m_how, noise=noise, family=family)
         met = st["n"] > 0 and abs(st["mean"] - tgt.value) <= tolerance(tgt.value, st, cal.tolerance_percent)[0]
         ref.steps.append(RefineStep(step, stage.name, values, pred, slope, st, bool(met)))

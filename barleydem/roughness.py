@@ -7,9 +7,12 @@ jump at ~2.2 %).  One run at one parameter set is then one draw of that roughnes
 "exact" verdict on it is a verdict on the draw.  So wherever a noisy response would get
 ``n`` seeds, a deterministic one gets ``n`` parameter sets inside a small neighbourhood of the
 point (:func:`neighbours`: the point itself and antithetic pairs ``z +- ROUGH_STEP u`` along
-fixed random unit directions ``u``, so a linear trend cancels in their mean), one run each:
-their scatter is the local roughness (:func:`local_scatter`), and their mean, with that
-scatter as its noise, is what verification, refinement and the adaptive method judge.
+fixed random unit directions ``u``, so a linear trend cancels in their mean), one run each.
+Their mean, with the local roughness as its noise, is what verification, refinement and the
+adaptive method judge.  The roughness is measured without the smooth trend
+(:func:`local_scatter`): each pair's mean minus the point's own value,
+``r = (y(z + h u) + y(z - h u)) / 2 - y(z)``, has no linear part and variance ``1.5 sigma^2``
+for a white roughness of sd ``sigma``, so ``sigma^2 = mean(r^2) / 1.5`` on one df per pair.
 """
 from __future__ import annotations
 
@@ -18,7 +21,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["ROUGH_STEP", "ROUGH_POINTS", "ROUND_CODED", "neighbours", "local_scatter", "run_neighbourhood"]
+__all__ = ["ROUGH_STEP", "ROUGH_POINTS", "ROUND_CODED", "neighbours", "local_scatter", "pooled", "run_neighbourhood",
+           "measure"]
 
 #: half-width of the neighbourhood, coded units (1 % of the factor's range): distinct parameter
 #: sets whose smooth response differs far less than the bend's roughness
@@ -52,11 +56,22 @@ def neighbours(z0, n: int, step: float = ROUGH_STEP, seed: int = 0, lower=None, 
 
 
 def local_scatter(values: Sequence[float]) -> tuple[float, int]:
-    """(sd, df) of the responses at the parameter sets of one neighbourhood (NaN, 0 for fewer than two)."""
-    y = np.asarray([v for v in values if math.isfinite(v)], float)
-    if y.size < 2:
+    """(sd, df) of the roughness from the values at :func:`neighbours` (point first, then pairs),
+    without the smooth trend (module docstring); (NaN, 0) without a finished pair."""
+    y = np.asarray(values, float)
+    if y.size < 3 or not math.isfinite(y[0]):
         return math.nan, 0
-    return float(y.std(ddof=1)), int(y.size - 1)
+    r = [(y[i] + y[i + 1]) / 2.0 - y[0] for i in range(1, y.size - 1, 2) if math.isfinite(y[i] + y[i + 1])]
+    if not r:
+        return math.nan, 0
+    return float(math.sqrt(np.mean(np.square(r)) / 1.5)), len(r)
+
+
+def pooled(a: tuple[float | None, int | None], b: tuple[float, int]) -> tuple[float, int]:
+    """Two (sd, df) estimates of one roughness, pooled by their df."""
+    parts = [(s, d) for s, d in (a, b) if s is not None and d and math.isfinite(s)]
+    df = sum(d for _, d in parts)
+    return (math.sqrt(sum(d * s ** 2 for s, d in parts) / df), df) if df else (math.nan, 0)
 
 
 def run_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, point: dict[str, float], n: int,
@@ -71,13 +86,17 @@ def run_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, point:
         pts = [dict(point)] + [box.point(z) for z in Z[1:]]
         Z[0] = z0
         stage = camp.run_stage(name, [{**fixed, **p} for p in pts], Z, box.names, box.low, box.high, replicates=1)
-        sd, df = local_scatter([r.response for r in stage.ok()])
-        return stage, {"from": f"roughness: the scatter over {len(pts)} parameter sets within +-{ROUGH_STEP:g} coded "
-                               f"of the point (deterministic response, one run each)", "sd": sd, "df": df,
-                       "points": len(pts), "where": where}
+        by_point = {r.point: r.response for r in stage.ok()}
+        here = local_scatter([by_point.get(i, math.nan) for i in range(len(pts))])
+        sd, df = pooled(det.noise(), here)
+        return stage, {"from": f"roughness: {len(pts)} parameter sets within +-{ROUGH_STEP:g} coded of the point "
+                               f"(deterministic response, one run each); their roughness pooled with the one "
+                               f"measured before", "sd": sd, "df": df, "points": len(pts), "where": where,
+                       "here": {"sd": here[0], "df": here[1]}}
     stage = camp.run_stage(name, [{**fixed, **point}], None, replicates=det.replicates(n, where))
     det.observe(stage)
-    sd, df = local_scatter([r.response for r in stage.ok()])
+    ys = [r.response for r in stage.ok()]
+    sd, df = (float(np.std(ys, ddof=1)), len(ys) - 1) if len(ys) > 1 else (math.nan, 0)
     return stage, {"from": "the seeds' scatter at the point", "sd": sd, "df": df, "points": 1, "where": where}
 
 
@@ -88,16 +107,26 @@ def measure(camp, det, box, fixed: dict[str, float], centre_values: Sequence[flo
     Z = neighbours(np.zeros(box.k), n)[1:]
     stage = camp.run_stage("roughness", [{**fixed, **box.point(z)} for z in Z], Z, box.names, box.low, box.high,
                            replicates=1)
-    ys = [float(centre_values[0])] if len(centre_values) else []
-    ys += [r.response for r in stage.ok()]
+    by_point = {r.point: r.response for r in stage.ok()}
+    ys = [float(centre_values[0]) if len(centre_values) else math.nan] + [by_point.get(i, math.nan)
+                                                                           for i in range(len(Z))]
     sd, df = local_scatter(ys)
-    centre = float(np.mean(ys)) if ys else math.nan
+    centre = float(np.nanmean(ys)) if np.isfinite(ys).any() else math.nan
     det.roughness = {"sd": sd, "df": df, "relative": sd / abs(centre) if centre else math.nan, "points": len(ys),
                      "step_coded": ROUGH_STEP, "stage": stage.name,
                      "statement": f"roughness of the deterministic response: sd {sd:.4g} ({100 * sd / abs(centre):.2f} % "
                                   f"of {centre:.4g}) over {len(ys)} parameter sets within +-{ROUGH_STEP:g} coded of "
-                                  f"the box centre, {df} df; it is this response's noise from here on"
+                                  f"the box centre (trend removed by antithetic pairs), {df} df; it is this "
+                                  f"response's noise from here on"
                      if centre and math.isfinite(sd) else "roughness could not be measured (fewer than two runs)"}
     if note is not None:
         note(det.roughness["statement"])
     return det.roughness
+
+
+def noise_args(det, noise: dict[str, Any]) -> dict[str, Any]:
+    """``verification_stats`` keywords for values from :func:`run_neighbourhood`: a deterministic
+    response's values carry the roughness (their own scatter holds the smooth trend too)."""
+    if det.deterministic and noise.get("sd") is not None and math.isfinite(noise["sd"]):
+        return {"noise_sd": noise["sd"], "noise_df": noise["df"], "noise_from": noise["from"]}
+    return {"noise_from": noise["from"]}

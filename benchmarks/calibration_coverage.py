@@ -36,6 +36,7 @@ start-up per run).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -200,10 +201,14 @@ def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | Non
 
 def one_campaign(args: tuple) -> dict:
     """Run (or resume) one campaign; returns the summary row (also cached as summary.json)."""
-    path, cell, noise_set, out, overrides, max_reps = args
+    path, cell, noise_set, out, overrides, max_reps, n_boot = args
     import fake_engine
 
     fake_engine.install(in_process=True)
+    if n_boot:
+        from barleydem import calibrate, decide
+
+        calibrate.answer_uncertainty = functools.partial(decide.answer_uncertainty, n_boot=n_boot)
     from barleydem.calibrate import run_calibration
     from barleydem.campaign import Campaign
 
@@ -282,13 +287,16 @@ def main() -> int:
                     help="calibration.max_replicates of every campaign (the power rule's cap; 0: the scenario's)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="further parameter overrides (as barleydem --set)")
+    ap.add_argument("--n-boot", type=int, default=0,
+                    help="bootstrap draws of the answer (0: the campaign's 150); fewer make the study cheaper and "
+                         "the bootstrap's RMS noisier, not biased")
     ap.add_argument("--verbose", action="store_true", help="one line per campaign")
     a = ap.parse_args()
     from barleydem import scenario
 
     overrides = scenario.parse_overrides(tuple(a.set))
     cells = parse_cells(a.cells)
-    tasks = [(a.scenario, cell, k, str(a.out), overrides, a.max_replicates) for k in
+    tasks = [(a.scenario, cell, k, str(a.out), overrides, a.max_replicates, a.n_boot) for k in
              range(a.first_set, a.first_set + a.sets) for cell in cells]
     t0 = time.monotonic()
     if a.jobs > 1:

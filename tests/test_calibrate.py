@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -39,7 +40,12 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
     assert KEYS <= set(cal)
-    assert cal["status"] == "calibrated"
+    assert cal["status"] in ("calibrated_equivalent", "calibrated_consistent")
+    # the status is the answer's verification: equivalent within the stated margin, or only consistent
+    v = cal["verification"]["chosen"]
+    assert cal["status"] == "calibrated_" + v["status"] and v["margin"] == pytest.approx(1.0)   # 5 % of 20
+    assert v["family"]["alpha_each"] == pytest.approx(0.05 / 4)     # chosen, rounded, 2 refinement steps
+    assert cal["plan"]["verification"]["seeds_for_equivalence"] >= 2 and 0 < v["power"] < 1
     assert cal["significant"] == ["a", "b", "c"]                  # d has no effect
     assert cal["fixed"] == {"d": pytest.approx(0.3)}
     # the true (noise-free) response at the chosen and the rounded point hits the target
@@ -47,8 +53,8 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     assert truth(cal["params_chosen"]) == pytest.approx(20.0, abs=0.4)
     assert truth(cal["params_rounded"]) == pytest.approx(20.0, abs=0.8)
     v = cal["verification"]["chosen"]
-    assert v["n"] == 4 and abs(v["mean"] - 20.0) < 0.6 and v["rel_error"] == pytest.approx((v["mean"] - 20) / 20)
-    assert cal["verification"]["rounded"]["n"] == 4
+    assert v["n"] >= 4 and abs(v["mean"] - 20.0) < 0.6 and v["rel_error"] == pytest.approx((v["mean"] - 20) / 20)
+    assert cal["verification"]["rounded"]["n"] == v["n"]
     assert cal["stages"]["pb"]["seed_sd"] == pytest.approx(0.3, rel=0.5)
     # ANOVA of every stage, run counts per stage
     assert "pb" in cal["anova"] and any(k.endswith("_reduced") for k in cal["anova"])
@@ -94,7 +100,7 @@ def test_interrupted_campaign_resumes_without_repeating(counter, tmp_path):
     done_before = {p.parent.name for p in (tmp_path / "c" / "runs").glob("*/result.json")}
     assert len(done_before) >= 30
     out = run_calibration(Campaign(tmp_path / "c", sc, jobs=2))
-    assert out.status == "calibrated"
+    assert out.status in ("calibrated_equivalent", "calibrated_consistent")
     inv = invocations(counter)
     assert len(inv) == len(set(inv)), "a run was executed twice"
     assert done_before <= set(inv)
@@ -210,7 +216,7 @@ def test_contacts_from_a_rigid_campaign(tmp_path):
     with pytest.raises(click.UsageError, match="none of the stem-steel contact fields"):
         contacts_from(tmp_path, Without)
     (tmp_path / "calibration.json").write_text(json.dumps({**cal, "status": "outside_box"}))
-    with pytest.raises(click.UsageError, match="not 'calibrated'"):
+    with pytest.raises(click.UsageError, match="not one of calibrated_equivalent"):
         contacts_from(tmp_path, WithContacts)
     with pytest.raises(click.UsageError, match="no calibration.json"):
         contacts_from(tmp_path / "missing", WithContacts)
@@ -246,16 +252,25 @@ def test_contacts_reach_the_bend_campaign(monkeypatch, tmp_path):
 
 
 def test_deterministic_pilot_runs_each_point_once(counter, tmp_path):
-    """noise_sd = 0: the pilot's centre runs are identical, so the campaign plans one seed per point,
-    one BBD centre and one verification run (repeats would be copies), and says so."""
-    sc = variant(tmp_path, "fake-exact", params="noise_sd = 0.0\n")
+    """noise_sd = 0, rough_sd 0.4 (2 % of the target): the pilot's centre runs are identical, so the
+    campaign plans one seed per point and one BBD centre (repeats would be copies), measures the
+    roughness over nearby parameter sets and verifies on such sets, with the roughness as the noise."""
+    sc = variant(tmp_path, "fake-exact", params="noise_sd = 0.0\nrough_sd = 0.4\n")
     camp = tmp_path / "camp"
     r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
-    assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
+    assert r.exit_code == (0 if cal["status"].startswith("calibrated_") else 3), r.output
     assert cal["plan"]["deterministic"] and cal["plan"]["replicates"] == 1
-    assert cal["run_counts"]["01_pb"] == 4 + 12
-    assert cal["run_counts"]["03_bbd"] == 13 and cal["run_counts"]["04_verify_chosen"] == 1
+    assert cal["run_counts"]["01_pb"] == 4 + 12 and cal["run_counts"]["02_roughness"] == 4
+    rough = cal["determinism"]["roughness"]
+    assert rough["sd"] == pytest.approx(0.4, rel=0.7) and rough["df"] == 4
+    # power at the relevant effect computed with the roughness, not recorded as 1.0
+    rp = cal["stages"]["pb"]["replicate_plan"]
+    assert "roughness" in rp["sd_from"] and rp["sd"] == rough["sd"] and math.isfinite(rp["power"])
+    # every verification value is its own nearby parameter set: their scatter is the noise
+    v = cal["verification"]["chosen"]
+    assert cal["run_counts"]["05_verify_chosen"] == v["n"] >= 4 and "roughness" in v["noise"]["from"]
+    assert v["sd"] > 0 and 0 < v["power"] < 1
     assert "deterministic" in r.output
     assert "untestable" in cal["anova"]["03_bbd_full"] or "lack_of_fit" not in cal["anova"]["03_bbd_full"]["anova"]
 
@@ -283,7 +298,8 @@ def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
     same = verification_stats([2.5, 2.5, 2.5], tgt)
     assert same["sd"] == 0.0 and "by construction" in same["note"]
     assert same["band"] == [2.41, 2.81] and same["within_scatter"]
-    assert same["verdict"] == "equivalent" and "no sampling error" in same["statement"]
+    # identical values measure no error: no "exact" equivalence (the roughness is needed)
+    assert same["verdict"] != "equivalent" and "unknown" in same["statement"]
     varied = verification_stats([2.5, 2.6, 2.4], tgt)
     assert varied["verdict"] in ("equivalent", "inconclusive", "not equivalent") and len(varied["interval"]) == 2
     assert "note" not in varied and varied["sd"] == pytest.approx(0.1)
