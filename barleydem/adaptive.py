@@ -43,7 +43,8 @@ import numpy as np
 from . import gp
 from .adaptive_record import AdaptiveStage, AdaptiveStep
 from .box import Box
-from .calibrate import _begin, _screening, _totals, answer_status, final_verification, status_sentence
+from .calibrate import _begin, _screening, _totals
+from .calibrate_verify import answer_status, final_verification, status_sentence
 from .calibrate_path import Stop as _Stop, fixed_values as _fixed_values
 from .calrecord import CalibrationRecord, Verification
 from .campaign import Campaign

@@ -22,10 +22,18 @@ on an effect it cannot tell from that noise (rules and references: ``docs/statis
   quadratic fit, ANOVA with lack of fit, the equal-variance check (HC3 errors when it fails),
   hierarchical reduced model refitted (its p-values are after selection); if the reduced
   model has no term left, it stops; if it cannot reach the target inside the box it says so
-  and moves the box toward the nearest extreme (at most :data:`MAX_BOX_MOVES` times);
-* the answer's uncertainty: response interval, inverse-prediction region, bootstrap;
-* verification: ``verify_runs`` new seeds at the chosen and at the rounded point, judged by an
-  equivalence test against the physical band (verdict and interval).
+  and moves the box toward the nearest extreme (at most :data:`MAX_BOX_MOVES` times; after the
+  last, ``outside_box`` only when the fit's interval at that extreme excludes the target);
+* the answer's uncertainty: response interval and inverse-prediction region of the full model (the
+  reduced model's terms were selected on the same data), with the shared packings' variance,
+  and a bootstrap that redoes the selection;
+* verification: ``verify_runs`` new seeds (raised toward the count equivalence needs) at the
+  chosen and at the rounded point - for a deterministic response as many nearby parameter sets,
+  its measured roughness the noise (:mod:`barleydem.roughness`) - tested for consistency with
+  and equivalence to the physical target within the relevance margin
+  (:func:`barleydem.decide.verify_responses`, Bonferroni over the points and refinement steps);
+  the status says which holds (``calibrated_equivalent``, ``calibrated_consistent``,
+  ``not_equivalent``).
 
 The decisions are pure functions of the fits (:mod:`barleydem.decide`, :mod:`barleydem.plan`,
 :mod:`barleydem.inference`; and :func:`barleydem.optimize.solve_target`'s reachability);
@@ -46,23 +54,21 @@ import numpy as np
 
 from . import design, inference, optimize, roughness, surface
 from .box import Box
-from .decide import (answer_uncertainty, box_reach, detectable_effect, equivalence_margin, verification_alpha,
-                     verification_family,
-                     lack_of_fit, physical_band, screen, steepest_path, verification_stats,
-                     widen_flat)
+from .decide import (answer_uncertainty, box_reach, detectable_effect, lack_of_fit, physical_band, screen,
+                     steepest_path, verification_stats, widen_flat)
 from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
-from .calrecord import (ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Choice, Screening, SurfaceStage,
-                        Totals, Verification, num)
+from .calrecord import ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Screening, SurfaceStage, Totals
 from .campaign import Campaign, param_limits
 from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
+from .calibrate_verify import answer_status, calibrated_message, verify
 from .determinism import Determinism
 from .refine import refine
-from .roughness import noise_args
 from .scenario import calibration_dict
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "CALIBRATED_STATUSES", "ANSWER_STATUSES", "answer_status", "Outcome", "run_calibration", "rsm_design", "physical_band",
+__all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "CALIBRATED_STATUSES", "ANSWER_STATUSES", "answer_status", "Outcome",
+           "run_calibration", "rsm_design", "physical_band",
            "verification_stats", "detectable_effect", "screen", "box_reach", "lack_of_fit", "write_json"]
 
 MAX_BOX_MOVES = 2
@@ -109,7 +115,7 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     Returns
     -------
     CalibrationRecord
-        ``status`` is ``calibrated`` or one of :data:`STOP_STATUSES`, with a plain
+        ``status`` is one of :data:`ANSWER_STATUSES` or :data:`STOP_STATUSES`, with a plain
         ``message``; ``write(path)`` writes ``calibration.json``.
 
     Raises
@@ -139,10 +145,10 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
             path_nat, path_resp = run_path(camp, record, sig, fit, bpath, note)
             sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
         _uncertainty(record, sol, sc.target, sc.calibration.alpha)
-        _verify(camp, record, sig, sol, note, det)
+        verify(camp, record, sig, sol, note, det)
         record.refinement = _refine(camp, record, sig, det, note)
         record.status = answer_status(record)
-        record.message = _calibrated_message(record, sc.target.value)
+        record.message = calibrated_message(record, sc.target.value)
     except _Stop as stop:
         record.status, record.message = stop.status, stop.message
         log.info("calibration stopped (%s): %s", stop.status, stop.message)
@@ -166,25 +172,6 @@ def _refine(camp: Campaign, record: CalibrationRecord, sig, det: Determinism, no
     return refine(camp, det, s.box, _fixed_values(camp.sc, sig), lambda history: s.reduced.predict,
                   record.verification["chosen"].stats, s.box.to_coded([record.choice.chosen[f] for f in s.box.names]),
                   note)
-
-
-def final_verification(record: CalibrationRecord) -> dict[str, Any]:
-    """The verification of the answer offered: the best refinement step's when a refinement found a
-    better point than the first verification, else the chosen point's."""
-    ref, t = record.refinement, record.target["value"]
-    best = record.verification["chosen"].stats
-    if ref is not None and ref.params:   # refine.refine keeps the parameters of its step nearest the target
-        for st in (step.stats for step in ref.steps if step.stats.get("n")):
-            if abs(st["mean"] - t) < abs(best["mean"] - t):
-                best = st
-    return best
-
-
-def answer_status(record: CalibrationRecord) -> str:
-    """``calibrated_equivalent``, ``calibrated_consistent`` or ``not_equivalent``: what the answer's
-    verification (:func:`final_verification`) showed."""
-    st = final_verification(record).get("status")
-    return {"equivalent": "calibrated_equivalent", "consistent": "calibrated_consistent"}.get(st, "not_equivalent")
 
 
 def _begin(camp: Campaign, contacts, notify) -> tuple[CalibrationRecord, Determinism, Callable[[str], None]]:
@@ -211,40 +198,6 @@ def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
         settings=calibration_dict(sc.calibration),
         failure_policy=camp.failure_policy(),
         contacts=contacts or None)
-
-
-def status_sentence(status: str, v: dict[str, Any]) -> str:
-    """What the answer's verification showed, in words (the message's verdict part)."""
-    iv, ci = v.get("interval") or [math.nan] * 2, v.get("consistency_interval") or [math.nan] * 2
-    m = v.get("margin", math.nan)
-    a = v.get("alpha", math.nan)
-    tost = (f"{100 * (1 - 2 * a):.0f} % interval of the difference {iv[0]:+.3g} .. {iv[1]:+.3g} against the margin "
-            f"+-{m:.3g}")
-    need = v.get("seeds_for_equivalence")
-    more = (f"equivalence would need about {need} verification values" if need else
-            "equivalence would need more physical repeats (the target's own error is too large for the margin)")
-    if status == "calibrated_equivalent":
-        return f"equivalent to the physical target within +-{m:.3g} ({tost})"
-    if status == "calibrated_consistent":
-        return (f"consistent with the physical target ({100 * (1 - a):.0f} % interval {ci[0]:+.3g} .. {ci[1]:+.3g} "
-                f"holds 0) but not shown within +-{m:.3g} ({tost}); {more}")
-    return (f"NOT shown equivalent: the verification differs from the physical target ({100 * (1 - a):.0f} % "
-            f"interval {ci[0]:+.3g} .. {ci[1]:+.3g} excludes 0) and is not shown within +-{m:.3g} ({tost})")
-
-
-def _calibrated_message(record: CalibrationRecord, target: float) -> str:
-    v = final_verification(record)
-    ri = (record.uncertainty or {}).get("response_interval")
-    interval = (f", {100 * (1 - record.settings['alpha']):.0f} % interval of the response there "
-                f"{ri[0]:.4g} .. {ri[1]:.4g}" if ri else "")
-    head = "calibrated" if record.status in CALIBRATED_STATUSES else "not equivalent"
-    msg = (f"{head}: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
-           f"(predicted {record.choice.predicted['chosen']:.4g}{interval}); verification mean "
-           f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from {target:g}): "
-           + status_sentence(record.status, v))
-    from .report_refine import refinement_message
-
-    return msg + refinement_message(record.refinement)
 
 
 def _totals(camp: Campaign, t_start: float) -> Totals:
@@ -508,69 +461,6 @@ def _clip_box(sc, box: Box, note) -> Box:
             note(f"box of {f} [{low[i]:.4g}, {high[i]:.4g}] clipped to the allowed range [{lo:g}, {hi:g}]")
             low[i], high[i] = max(low[i], lo), min(high[i], hi)
     return box.moved(low, high)
-
-
-# ------------------------------------------------------------------ verification
-def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Determinism) -> None:
-    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
-    fixed = _fixed_values(sc, sig)
-    points = {"chosen": {f: float(v) for f, v in zip(sig, sol.point_natural)},
-              "rounded": {f: float(v) for f, v in zip(sig, sol.rounded_natural)}}
-    params = {key: {k: (list(v) if isinstance(v, tuple) else v)
-                    for k, v in dataclasses.asdict(camp.scenario_at({**fixed, **vals}).params).items()}
-              for key, vals in points.items()}
-    record.choice = Choice(
-        points["chosen"], points["rounded"], bool(sol.rounded_in_box),
-        {"chosen": num(sol.predicted), "rounded": num(sol.rounded_predicted)},
-        {"n": int(sol.sample_natural.shape[0]),
-         "range": {f: [float(a), float(b)] for f, (a, b) in zip(sig, sol.range_natural)},
-         "sample": [[float(v) for v in row] for row in sol.sample_natural[:50]],
-         "factors": list(sig),
-         "note": "the target is met on a whole surface of parameter sets; the chosen point is the one "
-                 "closest to the box centre"},
-        sol.message, params["chosen"], params["rounded"])
-    record.verification = {}
-    margin, m_how = equivalence_margin(cal, tgt)
-    box = record.surfaces[-1].box if record.surfaces else sc.box.subset(sig)
-    a_each = verification_alpha(cal, len(points))
-    n = _verify_runs(camp, record, det, margin, a_each, note)
-    for key, vals in points.items():
-        stage, noise = roughness.run_neighbourhood(camp, det, f"verify_{key}", fixed, box, vals, n,
-                                                   f"verification ({key})")
-        st = verification_stats([r.response for r in stage.ok()], tgt, a_each, margin, **noise_args(det, noise))
-        st.update(margin_from=m_how, noise=noise, family=verification_family(cal, len(points)))
-        v = Verification(stage.name, stage.n_runs, st)
-        record.verification[key] = v
-        note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "
-             f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); {v.stats.get('statement', '')}")
-
-
-def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, margin: float, alpha: float,
-                 note) -> int:
-    """Verification values per point: ``verify_runs``, raised toward the count equivalence needs (power 0.8
-    for a perfect answer, from the screening's seed sd or the measured roughness), capped by the seeds a
-    design point may get (``max_replicates``); the plan is recorded in ``record.plan["verification"]``."""
-    from .decide import target_sd
-    from .plan import _cap
-
-    cal, tgt = camp.sc.calibration, camp.sc.target
-    sd = det.noise()[0] if det.deterministic else (record.screening.seed_sd if record.screening else None)
-    s_t, n_t = target_sd(tgt)
-    need = (inference.seeds_for_equivalence(sd, margin, s_t, n_t, alpha)
-            if sd is not None and math.isfinite(sd) else None)
-    cap = max(cal.verify_runs, _cap(cal))
-    n = cal.verify_runs if need is None else int(min(max(cal.verify_runs, need), cap))
-    enough = need is not None and need <= n
-    record.plan = record.plan or {}
-    record.plan["verification"] = {"runs": n, "seeds_for_equivalence": need, "sd": sd, "margin": margin,
-                                   "alpha_each": alpha, "suffice": enough, "cap": cap,
-                                   "sd_from": "measured roughness" if det.deterministic else "screening seed sd"}
-    note(f"verification plan: {n} values per point; " + (
-        f"equivalence within +-{margin:.4g} needs about {need} for power 0.8 at sd {sd:.3g}"
-        + ("" if enough else f", more than the cap {cap}: the plan does not suffice") if need is not None else
-        f"no count gives power 0.8 for equivalence within +-{margin:.4g} (sd {sd}, the target's own error): the "
-        f"verification can show consistency, not equivalence"))
-    return n
 
 
 def _uncertainty(record: CalibrationRecord, sol, target, alpha: float) -> None:

@@ -30,7 +30,8 @@ class Stop(Exception):
         self.status, self.message = status, message
 
 
-def path_bound(fit, sig: list[str], bpath, max_steps: int, alpha: float, groups=None) -> tuple[float, float, np.ndarray]:
+def path_bound(fit, sig: list[str], bpath, max_steps: int, alpha: float,
+               groups=None) -> tuple[float, float, np.ndarray]:
     """The ``1 - alpha`` interval of the screening fit's mean at the last path point within ``max_steps``
     (the other factors at their centre), and that point (coded, the significant factors)."""
     from .inference import response_interval

@@ -151,8 +151,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     command resumes: finished runs are read from disk, never repeated.  The plan (seeds per
     point from the pilot's centre runs, runs and CPU-hours per stage) is printed before the
     screening design runs; over machine.budget_cpu_h it stops (exit 3) unless --yes.  Exit
-    status: 0 calibrated (equivalent or consistent), 3 stopped or not equivalent with a reason (or over budget), 1 runs failed or engine
-    missing, 2 bad usage.
+    status: 0 calibrated (equivalent or consistent), 3 stopped with a reason, not equivalent
+    or over budget, 1 runs failed or engine missing, 2 bad usage.
 
     \b
     barleydem calibrate flexible                            # quick-flexible, ~50 runs of ~1 CPU-min

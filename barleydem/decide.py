@@ -21,7 +21,8 @@ import numpy as np
 from . import design, inference
 from .box import Box
 
-__all__ = ["detectable_effect", "physical_band", "DEFAULT_MARGIN_PERCENT", "equivalence_margin", "verify_responses", "verification_alpha", "verification_family",
+__all__ = ["detectable_effect", "physical_band", "DEFAULT_MARGIN_PERCENT", "equivalence_margin", "verify_responses",
+           "verification_alpha", "verification_family",
            "verification_stats", "ScreenDecision", "screen", "Reach",
            "box_reach", "lack_of_fit", "coded_limits", "steepest_path", "target_sd", "answer_uncertainty", "widen_flat"]
 

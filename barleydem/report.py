@@ -361,14 +361,18 @@ def _uncertainty(r, figs: Path) -> list[str]:
 def _verification(r, figs: Path) -> list[str]:
     if not r.verification:
         return []
-    L = ["## Verification", "", "Each point is judged by an equivalence test (TOST) of the verification mean "
-         "against the physical target, with the target's own error: `equivalent` when the interval of the "
-         "difference lies inside the margins of the physical band, `not equivalent` when it lies outside, "
-         "`inconclusive` when it overlaps a margin (more verification seeds or physical repeats are needed).", ""]
-    L += _table(["point", "n", "mean", "sd", "relative error %", "difference interval", "verdict"],
-                [(k, v.stats["n"], _g(v.stats["mean"]), _g(v.stats["sd"], ".3g"),
+    L = ["## Verification", "", "Each point is tested twice against the physical target, with the target's own "
+         "error: for consistency (the two-sided test of no difference) and for equivalence within the relevance "
+         "margin (TOST: the interval of the difference inside +-margin). `equivalent`: shown within the margin; "
+         "`consistent`: cannot be told from the target but not shown within the margin; `not_equivalent`: "
+         "differs from the target and not shown within the margin. A deterministic response's values are "
+         "nearby parameter sets, its roughness their noise.", ""]
+    L += _table(["point", "n", "mean", "sd used", "relative error %", "difference interval", "margin", "power",
+                 "status"],
+                [(k, v.stats["n"], _g(v.stats["mean"]), _g(v.stats.get("sd_used", v.stats["sd"]), ".3g"),
                   _g(v.stats["rel_error_percent"], "+.2f"), _interval(v.stats.get("interval")),
-                  v.stats.get("verdict", "n/a")) for k, v in r.verification.items()])
+                  _g(v.stats.get("margin"), ".3g"), _g(v.stats.get("power"), ".2f"),
+                  v.stats.get("status", v.stats.get("verdict", "n/a"))) for k, v in r.verification.items()])
     L += [f"\n{k}: {v.stats['statement']}." for k, v in r.verification.items() if v.stats.get("statement")]
     L += [f"\n{k}: {v.stats['note']}." for k, v in r.verification.items() if v.stats.get("note")]
     p = verification_plot(r, figs / "verification.png")

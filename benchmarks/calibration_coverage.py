@@ -19,8 +19,8 @@ be checked.  Printed per cell:
   (nominal 0.90 at the per-test level);
 * ``region``: the inverse-prediction region's per-factor ranges hold the true solution point
   nearest the chosen one (in the final box);
-* ``boot ratio``: the RMS of the true response at the answer minus 20 over the cell, divided by
-  the RMS the bootstrap reported (1 = the bootstrap is right; > 1 too small);
+* ``boot ratio``: the RMS of the true response at the answer minus the campaign's (drawn) target
+  over the cell, divided by the RMS the bootstrap reported (1 = the bootstrap is right; > 1 too small);
 * ``perfect eq``: among campaigns whose plan says the verification values suffice for
   equivalence, the fraction in which a perfect answer (true response 20, the campaign's own
   noise, values, target and level) is called equivalent (planned power 0.8); ``n plan``: how many
@@ -261,7 +261,8 @@ def table(rows: list[dict]) -> str:
         st = {k: sum(r["status"] == k for r in rs) / n for k in ANSWER}
         cols = {k: _frac(rs, k) for k in ("covered", "cons_covered", "tost_covered", "region_covered",
                                           "perfect_equivalent")}
-        err = [(r["true_at_answer"] - TRUE_TARGET) ** 2 for r in rs if r["true_at_answer"] is not None]
+        # the bootstrap's RMS is the answer's distance from the target it aimed at (the drawn one)
+        err = [(r["true_at_answer"] - drawn_target(r["set"])) ** 2 for r in rs if r["true_at_answer"] is not None]
         boot = [r["boot_rms"] ** 2 for r in rs if r.get("boot_rms") is not None and math.isfinite(r["boot_rms"])]
         ratio = math.sqrt(np.mean(err) / np.mean(boot)) if err and boot and np.mean(boot) > 0 else math.nan
 

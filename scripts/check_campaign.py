@@ -10,7 +10,8 @@ It reads ``CAMPAIGN/calibration.json`` and fails (exit status 1, one line per pr
 when the status is not one of the expected ones, or when the record is not internally
 consistent: an empty message, a stage with no runs, a total that is not the sum of the
 stages, a record with a parameter set but without its verification, an exit status that does
-not match the status (0 calibrated_equivalent / calibrated_consistent, 3 stopped or not_equivalent), runs made by another engine than the one named, and
+not match the status (0 calibrated_equivalent / calibrated_consistent, 3 stopped or
+not_equivalent), runs made by another engine than the one named, and
 (``--blocks``) a screening on shared packings without its block term.
 """
 from __future__ import annotations

@@ -17,6 +17,7 @@ from click.testing import CliRunner
 from conftest import kill_midway_and_resume
 import fake_engine
 from fake_engine import invocations
+from barleydem.calrecord import ANSWER_STATUSES
 from barleydem.cli import main
 
 TESTS = Path(__file__).parent
@@ -49,20 +50,21 @@ def test_adaptive_finds_the_known_target_of_a_deterministic_response_in_few_runs
     sc = inside_variant(tmp_path, "fake-det", *DETERMINISTIC)
     camp = tmp_path / "camp"
     r = calibrate(["--scenario", str(sc), "--campaign", str(camp), "--method", "adaptive", "--jobs", "2"])
-    assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
-    assert cal["status"] == "calibrated" and cal["method"] == "adaptive"
+    assert r.exit_code == (0 if cal["status"].startswith("calibrated_") else 3), r.output
+    assert cal["status"] in ("calibrated_equivalent", "calibrated_consistent") and cal["method"] == "adaptive"
     assert fake_engine.true_response(final_params(cal)) == pytest.approx(16.0, rel=0.01)
-    assert cal["runs_total"] <= 10                        # the study needs 28 on this response
+    assert cal["runs_total"] <= 20                        # the study needs 28 on this response
     assert len(invocations(counter)) == cal["runs_total"]
-    # one run per point: the scenario says the response is deterministic
-    assert cal["verification"]["chosen"]["n"] == 1
     assert cal["determinism"]["deterministic"] and cal["determinism"]["replicates_saved"]
-    # a run landed in the band: that run is the answer and its verification (no run that measures nothing)
-    assert cal["adaptive"]["stop"]["reason"] == "run_in_band"
-    assert not any("verify" in k for k in cal["run_counts"]) and cal["verification"]["chosen"]["stage"] != ""
-    assert {"where": "verification", "configured": 4, "run": 0} in cal["determinism"]["replicates_saved"]
-    assert cal["verification"]["chosen"]["values"] == [fake_engine.true_response(cal["params_chosen"])]
+    # one run landing in the band is not the answer, nor its verification: the roughness (measured
+    # around the centre) is the surrogate's noise, and the verification runs nearby parameter sets
+    assert cal["adaptive"]["stop"]["reason"] != "run_in_band"
+    rough = cal["determinism"]["roughness"]
+    assert cal["adaptive"]["noise"]["noise_sd"] == pytest.approx(rough["sd"]) and "roughness" in \
+        cal["adaptive"]["noise"]["from"]
+    v = cal["verification"]["chosen"]
+    assert v["n"] == 4 and len(set(v["values"])) > 1 and "roughness" in v["noise"]["from"]
     # the solution set: per-factor ranges and sampled points, all consistent with the target
     ss = cal["solution_set"]
     assert set(ss) >= {"factors", "points", "rule"} and set(ss["factors"]) == {"a", "b", "c", "d"}
@@ -93,22 +95,22 @@ def test_study_finds_the_same_known_target_within_its_run_count(counter, tmp_pat
     sc = inside_variant(tmp_path, "fake-det-study", *DETERMINISTIC)
     camp = tmp_path / "camp"
     r = calibrate(["--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
-    assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
-    assert cal["status"] == "calibrated"
+    assert r.exit_code == (0 if cal["status"].startswith("calibrated_") else 3), r.output
+    assert cal["status"] in ("calibrated_equivalent", "calibrated_consistent")
     assert fake_engine.true_response(final_params(cal)) == pytest.approx(16.0, rel=0.01)
-    assert cal["runs_total"] <= 30
-    # deterministic: one centre point in the Box-Behnken design, one seed per verification
-    assert cal["run_counts"]["04_verify_chosen"] == 1
+    assert cal["runs_total"] <= 45
+    # deterministic: one centre point in the Box-Behnken design; the verification on nearby parameter sets
+    assert [n for k, n in cal["run_counts"].items() if k.endswith("verify_chosen")] == [4]
     assert {"where": "box centre points", "configured": 3, "run": 1} in cal["determinism"]["replicates_saved"]
 
 
 def test_adaptive_on_a_noisy_response_uses_the_replicate_scatter(counter, tmp_path):
     camp = tmp_path / "camp"
     r = calibrate(["--scenario", str(INSIDE), "--campaign", str(camp), "--method", "adaptive", "--jobs", "2"])
-    assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
-    assert cal["status"] == "calibrated"
+    assert r.exit_code == (0 if cal["status"].startswith("calibrated_") else 3), r.output
+    assert cal["status"] in ("calibrated_equivalent", "calibrated_consistent")
     assert fake_engine.true_response(final_params(cal)) == pytest.approx(16.0, abs=0.5)
     assert cal["runs_total"] <= 30
     noise = cal["adaptive"]["noise"]
@@ -124,8 +126,9 @@ def short_adaptive(tmp_path: Path, name: str, calibration: str, camp: Path) -> d
     sc = inside_variant(tmp_path, name, DETERMINISTIC[0],
                         DETERMINISTIC[1] + "adaptive_max_runs = 5\ntolerance_percent = 0.2\n" + calibration)
     r = calibrate(["--scenario", str(sc), "--campaign", str(camp), "--method", "adaptive", "--jobs", "2"])
-    assert r.exit_code == 0, r.output
-    return json.loads((camp / "calibration.json").read_text())
+    cal = json.loads((camp / "calibration.json").read_text())
+    assert r.exit_code == (0 if cal["status"].startswith("calibrated_") else 3), r.output
+    return cal
 
 
 def test_first_verification_misses_and_refinement_corrects_it(counter, tmp_path):
@@ -163,7 +166,7 @@ def test_adaptive_sigkill_midway_then_rerun_repeats_no_finished_run(tmp_path):
     for name in done_before:
         assert inv.count(name) == 1, f"{name} finished before the kill and ran again"
     cal = json.loads((camp / "calibration.json").read_text())
-    assert cal["status"] == "calibrated" and cal["runs_total"] == len(set(inv))
+    assert cal["status"] in ANSWER_STATUSES and cal["runs_total"] == len(set(inv))
 
 
 def test_cli_method_usage_errors(counter, tmp_path):

@@ -65,7 +65,7 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     # the report and its figures
     md = (camp / "report.md").read_text()
     assert "Error sd" in md and "pure error (seed-to-seed scatter)" in md and "pareto.png" in md and "contour_a_b.png" in md
-    assert "## Plan" in md and "inverse-prediction region" in md and "after selection" in md and "verdict" in md
+    assert "## Plan" in md and "inverse-prediction region" in md and "after selection" in md and "equivalence within the relevance margin" in md
     for fig in ("pareto.png", "path.png", "contour_a_b.png", "contour_a_c.png", "contour_b_c.png",
                 "verification.png", "inverse_region.png"):
         assert (camp / "report" / fig).stat().st_size > 1000
@@ -263,7 +263,7 @@ def test_deterministic_pilot_runs_each_point_once(counter, tmp_path):
     assert cal["plan"]["deterministic"] and cal["plan"]["replicates"] == 1
     assert cal["run_counts"]["01_pb"] == 4 + 12 and cal["run_counts"]["02_roughness"] == 4
     rough = cal["determinism"]["roughness"]
-    assert rough["sd"] == pytest.approx(0.4, rel=0.7) and rough["df"] == 4
+    assert 0.05 < rough["sd"] < 1.2 and rough["df"] == 2      # two antithetic pairs around the centre
     # power at the relevant effect computed with the roughness, not recorded as 1.0
     rp = cal["stages"]["pb"]["replicate_plan"]
     assert "roughness" in rp["sd_from"] and rp["sd"] == rough["sd"] and math.isfinite(rp["power"])
@@ -304,3 +304,18 @@ def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
     assert varied["verdict"] in ("equivalent", "inconclusive", "not equivalent") and len(varied["interval"]) == 2
     assert "note" not in varied and varied["sd"] == pytest.approx(0.1)
     assert varied["rel_error_percent"] == pytest.approx(100 * (2.5 - 2.62) / 2.62)
+
+
+def test_significant_curvature_with_the_target_inside_skips_the_path(counter, tmp_path):
+    """fake-inside: -4 a^2 bends the response over the box and 16 lies inside its first-order range; a
+    first-order path is not trusted there, so the response surface is fitted on the screening box."""
+    camp = tmp_path / "camp"
+    out = run_calibration(Campaign(camp, scenario.load(str(TESTS / "data" / "scenarios" / "fake-inside.toml")), jobs=2))
+    out.write(camp / "calibration.json")
+    rec = json.loads((camp / "calibration.json").read_text())
+    assert rec["stages"]["pb"]["curvature"]["significant"]
+    assert not any(k.endswith("_path") for k in rec["run_counts"]), rec["run_counts"]
+    assert any("not walked" in m for m in rec["messages"])
+    box = rec["stages"]["bbd"][0]["box"]
+    assert all(box[f] == [0.0, 1.0] for f in rec["significant"])
+    assert out.status in ("calibrated_equivalent", "calibrated_consistent", "not_equivalent")

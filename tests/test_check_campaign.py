@@ -44,39 +44,46 @@ def calibrated(tmp_path_factory):
     return tmp / "camp"
 
 
+def status_of(camp) -> str:
+    """The campaign's status (calibrated_equivalent or calibrated_consistent: what its verification showed)."""
+    return json.loads((camp / "calibration.json").read_text())["status"]
+
+
 def test_a_calibrated_campaign_passes(calibrated):
-    r = script(calibrated, "--expect", "calibrated", "--exit-code", 0, "--min-runs", 20, "--engine", "fakedem")
+    r = script(calibrated, "--expect", status_of(calibrated), "--exit-code", 0, "--min-runs", 20, "--engine", "fakedem")
     assert r.returncode == 0, r.stderr
-    assert "status calibrated" in r.stdout and "runs per stage" in r.stdout and r.stderr == ""
+    assert f"status {status_of(calibrated)}" in r.stdout and "runs per stage" in r.stdout and r.stderr == ""
+    assert status_of(calibrated) in ("calibrated_equivalent", "calibrated_consistent")
 
 
 def test_unexpected_status_fails_with_the_status_and_message(calibrated):
     r = script(calibrated, "--expect", "no_significant_effect", "--expect", "outside_box")
     assert r.returncode == 1
-    assert "status 'calibrated' is not one of the expected no_significant_effect, outside_box" in r.stderr
+    assert (f"status '{status_of(calibrated)}' is not one of the expected no_significant_effect, outside_box"
+            in r.stderr)
     assert "(message: 'calibrated: " in r.stderr
 
 
 def test_exit_code_must_match_the_status(calibrated):
-    r = script(calibrated, "--expect", "calibrated", "--exit-code", 3)
-    assert r.returncode == 1 and "exited with 3, but status 'calibrated' means 0" in r.stderr
+    r = script(calibrated, "--expect", status_of(calibrated), "--exit-code", 3)
+    assert r.returncode == 1 and f"exited with 3, but status '{status_of(calibrated)}' means 0" in r.stderr
 
 
 def test_runs_of_another_engine_fail(calibrated):
-    r = script(calibrated, "--expect", "calibrated", "--engine", "lammps")
+    r = script(calibrated, "--expect", status_of(calibrated), "--engine", "lammps")
     assert r.returncode == 1 and "runs were made by fakedem, expected only lammps" in r.stderr
 
 
 def test_too_few_runs_fail(calibrated):
-    r = script(calibrated, "--expect", "calibrated", "--min-runs", 10_000)
+    r = script(calibrated, "--expect", status_of(calibrated), "--min-runs", 10_000)
     assert r.returncode == 1 and "runs in total, expected at least 10000" in r.stderr
 
 
 def test_missing_or_broken_record_fails(tmp_path):
-    r = script(tmp_path, "--expect", "calibrated")
+    r = script(tmp_path, "--expect", "calibrated_equivalent")
     assert r.returncode == 1 and "calibration.json: no such file (did the calibration run?)" in r.stderr
     (tmp_path / "calibration.json").write_text("{not json")
-    r = script(tmp_path, "--expect", "calibrated")
+    r = script(tmp_path, "--expect", "calibrated_equivalent")
     assert r.returncode == 1 and "not valid JSON" in r.stderr
 
 
@@ -90,7 +97,8 @@ def test_no_finished_run_fails_the_engine_check(tmp_path):
     (lambda r: r["run_counts"].update({"03_bbd": 0}), "stage 03_bbd was reached but has 0 runs"),
     (lambda r: r.update(run_counts={}), "run_counts is missing or empty"),
     (lambda r: r.update(runs_total=r["runs_total"] + 1), "is not the sum of the stage counts"),
-    (lambda r: r.pop("verification"), "status calibrated, but the record has no verification"),
+    (lambda r: r.pop("verification"), "but the record has no verification"),
+    (lambda r: r["verification"]["chosen"].pop("status"), "no consistency / equivalence status"),
     (lambda r: r["verification"].pop("rounded"), "no verification at the rounded point"),
     (lambda r: r["verification"]["chosen"].update(n=0), "verification at the chosen point has 0 runs"),
     (lambda r: r["verification"]["chosen"].update(mean=None), "no finite mean"),
@@ -100,12 +108,12 @@ def test_no_finished_run_fails_the_engine_check(tmp_path):
 ])
 def test_inconsistent_records_are_refused(calibrated, edit, problem):
     rec = json.loads((calibrated / "calibration.json").read_text())
-    assert check_campaign.check_record(rec, {"calibrated"}) == []
+    assert check_campaign.check_record(rec, {rec["status"]}) == []
     bad = copy.deepcopy(rec)
     edit(bad)
     if "runs_total" in bad and problem != "is not the sum of the stage counts":
         bad["runs_total"] = sum(bad["run_counts"].values())
-    problems = check_campaign.check_record(bad, {"calibrated"})
+    problems = check_campaign.check_record(bad, {rec["status"]})
     assert any(problem in p for p in problems), problems
 
 
@@ -126,5 +134,14 @@ def test_blocks_are_required_when_asked(calibrated):
     assert check_campaign.check_blocks(ok) == []
     ok["stages"]["pb"]["blocks"]["sd_within"] = float("nan")
     assert "not usable" in check_campaign.check_blocks(ok)[0]
-    r = script(calibrated, "--expect", "calibrated", "--blocks")
+    r = script(calibrated, "--expect", status_of(calibrated), "--blocks")
     assert r.returncode == 1 and "block term" in r.stdout + r.stderr
+
+
+def test_a_not_equivalent_answer_exits_as_a_stop(calibrated):
+    """not_equivalent offers a parameter set whose verification differs from the target: checked like a
+    calibrated record, but the CLI's exit status is 3."""
+    rec = {**json.loads((calibrated / "calibration.json").read_text()), "status": "not_equivalent"}
+    assert check_campaign.check_record(rec, {"not_equivalent"}, exit_code=3) == []
+    assert check_campaign.check_record(rec, {"not_equivalent"}, exit_code=0) == [
+        "barleydem calibrate exited with 0, but status 'not_equivalent' means 3"]

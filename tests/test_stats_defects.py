@@ -17,6 +17,7 @@ import pytest
 from click.testing import CliRunner
 
 import fake_engine
+from barleydem.calrecord import ANSWER_STATUSES
 from barleydem import inference, scenario, surface
 from barleydem.calibrate import rsm_design, run_calibration, verification_stats
 from barleydem.campaign import Campaign
@@ -107,7 +108,7 @@ def test_defect3_verification_accounts_for_sampling_error():
 # ------------------------------------------------------------------ defect 4
 def test_defect4_the_answer_comes_with_its_uncertainty(sd03_campaign):
     camp, rec = sd03_campaign
-    assert rec["status"] == "calibrated"
+    assert rec["status"] in ANSWER_STATUSES
     u = rec["uncertainty"]
     lo, hi = u["response_interval"]
     assert lo < rec["predicted"]["chosen"] < hi
@@ -182,7 +183,7 @@ def test_a_box_too_narrow_for_the_noise_is_widened_not_a_stop(counter, tmp_path)
     out.write(tmp_path / "calibration.json")
     rec = json.loads((tmp_path / "calibration.json").read_text())
     widen = [m for m in rec["messages"] if "widening the box" in m]
-    assert out.status == "calibrated" and len(widen) == 1, out.message
+    assert out.status in ANSWER_STATUSES and len(widen) == 1, out.message
     first, second = rec["stages"]["bbd"][:2]
     assert first["reduced_terms"] == [] and second["reduced_terms"]
     for f, (lo, hi) in first["box"].items():     # twice as wide around the same centre

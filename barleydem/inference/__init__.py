@@ -31,7 +31,8 @@ from .verify import Verification, seeds_for_equivalence, tost_power, verify_agai
 
 __all__ = [
     "AnovaStats", "anova_statsmodels",
-    "BootstrapAnswer", "InverseRegion", "backward_select", "bootstrap_answer", "coefficient_cov", "packing_components", "closest_solution", "inverse_prediction_region",
+    "BootstrapAnswer", "InverseRegion", "backward_select", "bootstrap_answer", "coefficient_cov", "packing_components",
+    "closest_solution", "inverse_prediction_region",
     "plot_region", "response_interval",
     "ReplicateStructure", "VarianceCheck", "coefficient_table", "collapse_replicates", "replicate_structure",
     "variance_check",

@@ -29,7 +29,8 @@ import statsmodels.api as sm
 from scipy import optimize, stats
 from scipy.stats import qmc
 
-__all__ = ["backward_select", "packing_components", "coefficient_cov", "response_interval", "InverseRegion", "inverse_prediction_region", "plot_region",
+__all__ = ["backward_select", "packing_components", "coefficient_cov", "response_interval", "InverseRegion",
+           "inverse_prediction_region", "plot_region",
            "closest_solution", "BootstrapAnswer", "bootstrap_answer"]
 
 
