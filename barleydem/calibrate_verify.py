@@ -106,20 +106,36 @@ def verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Deter
              f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); {v.stats.get('statement', '')}")
 
 
+def _planning_sd(record: CalibrationRecord, det: Determinism, upper) -> float | None:
+    """The sd a verification value is planned with: the upper confidence bound (``upper``:
+    :func:`barleydem.plan.sd_upper_bound`) of the measured roughness, or of the screening's seed sd -
+    with shared packings of the sd within a packing and of the packing-to-packing sd (every
+    verification seed has a packing of its own)."""
+    if det.deterministic:
+        sd, df = det.noise()
+        return upper(sd, 0, df=df) if sd is not None and df else None
+    sc = record.screening
+    if sc is None or not math.isfinite(sc.seed_sd):
+        return None
+    blocks = sc.extra.get("blocks") or {}
+    if blocks:
+        within = upper(blocks["sd_within"], 0, df=blocks["df_within"])
+        between = upper(blocks["sd_between"], 0, df=blocks["n_blocks"] - 1) if blocks["n_blocks"] > 1 else math.inf
+        return math.hypot(within, between)
+    df = (record.plan or {}).get("topup", {}).get("df") or int(sc.fit.anova.loc["residual", "df"])
+    return upper(sc.seed_sd, 0, df=df)
+
+
 def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, margin: float, alpha: float,
                  note) -> int:
     """Verification values per point: ``verify_runs``, raised toward the count equivalence needs (power 0.8
     for a perfect answer, from the screening's seed sd or the measured roughness), capped by the seeds a
     design point may get (``max_replicates``); the plan is recorded in ``record.plan["verification"]``."""
-    from .plan import _cap
+    from .plan import PILOT_SD_LEVEL, _cap, sd_upper_bound
 
     cal, tgt = camp.sc.calibration, camp.sc.target
-    sd = det.noise()[0] if det.deterministic else (record.screening.seed_sd if record.screening else None)
+    sd = _planning_sd(record, det, sd_upper_bound)
     blocks = (record.screening.extra.get("blocks") if record.screening else None) or {}
-    if blocks and sd is not None:
-        # the screening's sd is the scatter within a shared packing; every verification seed has a packing
-        # of its own, so its values scatter by the packing-to-packing sd as well
-        sd = math.hypot(sd, blocks.get("sd_between") or 0.0)
     s_t, n_t = target_sd(tgt)
     need = (inference.seeds_for_equivalence(sd, margin, s_t, n_t, alpha)
             if sd is not None and math.isfinite(sd) else None)
@@ -129,8 +145,9 @@ def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, ma
     record.plan = record.plan or {}
     record.plan["verification"] = {"runs": n, "seeds_for_equivalence": need, "sd": sd, "margin": margin,
                                    "alpha_each": alpha, "suffice": enough, "cap": cap,
-                                   "sd_from": "measured roughness" if det.deterministic else
-                                   "screening seed sd" + (" with the packing-to-packing sd" if blocks else "")}
+                                   "sd_from": f"{100 * PILOT_SD_LEVEL:.0f} % upper confidence bound of the " + (
+                                       "measured roughness" if det.deterministic else "screening seed sd" + (
+                                           " and of the packing-to-packing sd" if blocks else ""))}
     note(f"verification plan: {n} values per point; " + (
         f"equivalence within +-{margin:.4g} needs about {need} for power 0.8 at sd {sd:.3g}"
         + ("" if enough else f", more than the cap {cap}: the plan does not suffice") if need is not None else

@@ -308,7 +308,7 @@ def _stages(sc, r: int, det: bool, bbd_points: int | None) -> list[dict[str, Any
     if bbd_points is None:
         D, _ = rsm_design(k, centres)
         bbd_points = D.shape[0]
-    verify = cal.verify_runs   # a deterministic response's: nearby parameter sets (barleydem.roughness)
+    verify = (cal.verify_runs | 1) if det else cal.verify_runs   # nearby parameter sets, an odd count (roughness)
     return [
         {"stage": "pilot", "runs": cal.pb_centers, "what": f"{cal.pb_centers} seeds at the screening box centre"},
         {"stage": "pb", "runs": cal.pb_runs * r, "what": f"{cal.pb_runs} Plackett-Burman points x {r}"},

@@ -34,7 +34,9 @@ ROUND_CODED = 4
 
 
 def neighbours(z0, n: int, step: float = ROUGH_STEP, seed: int = 0, lower=None, upper=None) -> np.ndarray:
-    """``n`` distinct coded points around ``z0``: ``z0`` first, then antithetic pairs ``z0 +- step u``.
+    """Coded points around ``z0``: ``z0`` first, then antithetic pairs ``z0 +- h_j u_j`` (``n`` points,
+    rounded up to an odd count so that every point but ``z0`` has its mirror and a linear trend cancels
+    in their mean; ``h_j`` up to ``step``).
 
     The directions are unit vectors drawn once from ``seed`` (the same points on a resume); the
     points are clipped to ``lower`` .. ``upper`` (default -1 .. +1) and rounded to
@@ -46,12 +48,12 @@ def neighbours(z0, n: int, step: float = ROUGH_STEP, seed: int = 0, lower=None, 
     hi = np.ones(k) if upper is None else np.asarray(upper, float)
     rng = np.random.default_rng(seed)
     pts = [z0]
-    while len(pts) < n:
+    pairs = (n - 1 + 1) // 2
+    for j in range(pairs):
         u = rng.normal(size=k)
         u /= np.linalg.norm(u) or 1.0
-        for sign in (1.0, -1.0):
-            if len(pts) < n:
-                pts.append(np.clip(z0 + sign * step * u, lo, hi))
+        h = step * (j + 1) / pairs            # distinct distances: one factor's pairs would repeat otherwise
+        pts += [np.clip(z0 + h * u, lo, hi), np.clip(z0 - h * u, lo, hi)]
     return np.round(np.array(pts), ROUND_CODED)
 
 
@@ -78,8 +80,8 @@ def run_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, point:
                       where: str, seed: int = 0) -> tuple[Any, dict[str, Any]]:
     """Run ``n`` values at ``point`` (natural values of ``box``'s factors): ``n`` seeds there when the
     response is noisy, ``n`` parameter sets of its neighbourhood (the point itself first, one run
-    each) when it is deterministic.  Returns the stage and the noise entry (``from``, ``sd``,
-    ``df``, ``points``, ``where``)."""
+    each, rounded up to an odd count: :func:`neighbours`) when it is deterministic.  Returns the
+    stage and the noise entry (``from``, ``sd``, ``df``, ``points``, ``where``)."""
     if det.deterministic and n > 1:
         z0 = box.to_coded([point[f] for f in box.names])
         Z = neighbours(z0, n, seed=seed)

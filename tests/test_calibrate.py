@@ -272,7 +272,8 @@ def test_deterministic_pilot_runs_each_point_once(counter, tmp_path):
     assert cal["run_counts"]["05_verify_chosen"] == v["n"] >= 4 and "roughness" in v["noise"]["from"]
     assert v["sd"] > 0 and 0 < v["power"] < 1
     assert "deterministic" in r.output
-    assert "untestable" in cal["anova"]["03_bbd_full"] or "lack_of_fit" not in cal["anova"]["03_bbd_full"]["anova"]
+    full = next(v for k, v in cal["anova"].items() if k.endswith("_bbd_full"))
+    assert "untestable" in full or "lack_of_fit" not in full["anova"]
 
 
 def test_plan_over_budget_needs_yes(counter, tmp_path):

@@ -52,7 +52,7 @@ def test_deterministic_pilot_plans_one_run_per_point():
     p = plan_campaign(_sc(), [13.5, 13.5, 13.5, 13.5])
     assert p.deterministic and p.replicates == 1 and "deterministic" in p.rule
     st = {s["stage"]: s for s in p.stages}
-    assert st["pb"]["runs"] == 12 and st["verify"]["runs"] == 2
+    assert st["pb"]["runs"] == 12 and st["verify"]["runs"] == 2 * (_sc().calibration.verify_runs | 1)   # nearby sets, odd
     assert st["bbd"]["runs"] == 25                                   # 4-factor Box-Behnken, 1 centre
 
 

@@ -68,7 +68,9 @@ def test_refine_drives_a_wrong_surface_to_the_target_in_two_steps(counter, tmp_p
     assert ref.steps[0].slope == 1.0 and ref.steps[1].slope == pytest.approx(2.0)
     assert ref.steps[1].stats["mean"] == pytest.approx(16.0, abs=1e-3)      # points run are rounded to 1e-4 coded
     assert ref.params["b"] == pytest.approx(0.5 + 0.5 / 6.0, abs=1e-4)
-    assert [s.stage for s in ref.steps] == ["01_refine", "02_refine"] and all(s.stats["n"] == 1 for s in ref.steps)
+    assert [s.stage for s in ref.steps] == ["01_refine", "02_refine"] and all(s.stats["n"] == 5 for s in ref.steps)
+    # a deterministic response's steps are verified on 4 + 1 nearby parameter sets (an odd, symmetric count)
+    assert all("roughness" in s.stats["noise"]["from"] for s in ref.steps)
     assert any("refining" in m for m in notes)
     # a verification within the tolerance needs no refinement
     assert refine(camp, Determinism("yes"), box, fixed, lambda h: surface,
