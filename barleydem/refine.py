@@ -51,7 +51,9 @@ ROUND_CODED = 4
 def tolerance(target: float, stats: dict, tol_percent: float) -> tuple[float, str]:
     """Allowed ``|mean - target|`` for a verification with statistics ``stats`` (and where it comes from)."""
     base = tol_percent / 100.0 * abs(target)
-    n, sd = int(stats.get("n", 0)), stats.get("sd", math.nan)
+    # the verification's noise: the seeds' sd, or a deterministic response's roughness (the raw sd of
+    # nearby parameter sets also holds the smooth trend across them)
+    n, sd = int(stats.get("n", 0)), stats.get("sd_used", stats.get("sd", math.nan))
     if n > 1 and sd is not None and math.isfinite(sd) and sd > 0:
         se_band = float(sstats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
         if se_band > base:
