@@ -22,10 +22,18 @@ on an effect it cannot tell from that noise (rules and references: ``docs/statis
   quadratic fit, ANOVA with lack of fit, the equal-variance check (HC3 errors when it fails),
   hierarchical reduced model refitted (its p-values are after selection); if the reduced
   model has no term left, it stops; if it cannot reach the target inside the box it says so
-  and moves the box toward the nearest extreme (at most :data:`MAX_BOX_MOVES` times);
-* the answer's uncertainty: response interval, inverse-prediction region, bootstrap;
-* verification: ``verify_runs`` new seeds at the chosen and at the rounded point, judged by an
-  equivalence test against the physical band (verdict and interval).
+  and moves the box toward the nearest extreme (at most :data:`MAX_BOX_MOVES` times; after the
+  last, ``outside_box`` only when the fit's interval at that extreme excludes the target);
+* the answer's uncertainty: response interval and inverse-prediction region of the full model (the
+  reduced model's terms were selected on the same data), with the shared packings' variance,
+  and a bootstrap that redoes the selection;
+* verification: ``verify_runs`` new seeds (raised toward the count equivalence needs) at the
+  chosen and at the rounded point - for a deterministic response as many nearby parameter sets,
+  its measured roughness the noise (:mod:`barleydem.roughness`) - tested for consistency with
+  and equivalence to the physical target within the relevance margin
+  (:func:`barleydem.decide.verify_responses`, Bonferroni over the points and refinement steps);
+  the status says which holds (``calibrated_equivalent``, ``calibrated_consistent``,
+  ``not_equivalent``).
 
 The decisions are pure functions of the fits (:mod:`barleydem.decide`, :mod:`barleydem.plan`,
 :mod:`barleydem.inference`; and :func:`barleydem.optimize.solve_target`'s reachability);
@@ -44,23 +52,23 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import design, inference, optimize, surface
+from . import design, inference, optimize, roughness, surface
 from .box import Box
-from .decide import (answer_uncertainty, box_reach, detectable_effect,
-                     lack_of_fit, physical_band, screen, steepest_path, verification_stats,
-                     widen_flat)
+from .decide import (answer_uncertainty, box_reach, detectable_effect, lack_of_fit, physical_band, screen,
+                     steepest_path, verification_stats, widen_flat)
 from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
-from .calrecord import (CalibrationRecord, Choice, Screening, SurfaceStage, Totals,
-                        Verification, num)
+from .calrecord import ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Screening, SurfaceStage, Totals
 from .campaign import Campaign, param_limits
 from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
+from .calibrate_verify import answer_status, calibrated_message, verify
 from .determinism import Determinism
 from .refine import refine
 from .scenario import calibration_dict
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "Outcome", "run_calibration", "rsm_design", "physical_band",
+__all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "CALIBRATED_STATUSES", "ANSWER_STATUSES", "answer_status", "Outcome",
+           "run_calibration", "rsm_design", "physical_band",
            "verification_stats", "detectable_effect", "screen", "box_reach", "lack_of_fit", "write_json"]
 
 MAX_BOX_MOVES = 2
@@ -107,7 +115,7 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     Returns
     -------
     CalibrationRecord
-        ``status`` is ``calibrated`` or one of :data:`STOP_STATUSES`, with a plain
+        ``status`` is one of :data:`ANSWER_STATUSES` or :data:`STOP_STATUSES`, with a plain
         ``message``; ``write(path)`` writes ``calibration.json``.
 
     Raises
@@ -128,12 +136,19 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     record, det, note = _begin(camp, contacts, notify)
     try:
         sig, fit, bpath = _screening(camp, record, note, det, confirm)
-        path_nat, path_resp = run_path(camp, record, sig, fit, bpath, note)
-        sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
+        if _curved_inside(record):
+            note("screening: the curvature is significant and the target lies inside the box's first-order range: "
+                 "a first-order path is not trusted here, so it is not walked; the response surface is fitted on "
+                 "the screening box")
+            sol = _surfaces(camp, record, sig, None, None, note, det)
+        else:
+            path_nat, path_resp = run_path(camp, record, sig, fit, bpath, note)
+            sol = _surfaces(camp, record, sig, path_nat, path_resp, note, det)
         _uncertainty(record, sol, sc.target, sc.calibration.alpha)
-        _verify(camp, record, sig, sol, note, det)
-        record.refinement = _refine(camp, record, sig, det, note)   # issue 12: refinement hook
-        record.status, record.message = "calibrated", _calibrated_message(record, sc.target.value)
+        verify(camp, record, sig, sol, note, det)
+        record.refinement = _refine(camp, record, sig, det, note)
+        record.status = answer_status(record)
+        record.message = calibrated_message(record, sc.target.value)
     except _Stop as stop:
         record.status, record.message = stop.status, stop.message
         log.info("calibration stopped (%s): %s", stop.status, stop.message)
@@ -143,6 +158,12 @@ def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
     record.determinism = det.to_dict()
     record.totals = _totals(camp, t_start)
     return record
+
+
+def _curved_inside(record: CalibrationRecord) -> bool:
+    """The screening's curvature test is significant and its first-order model reaches the target inside the box."""
+    sc = record.screening
+    return bool((sc.extra.get("curvature") or {}).get("significant")) and sc.steps_needed is None
 
 
 def _refine(camp: Campaign, record: CalibrationRecord, sig, det: Determinism, note):
@@ -177,22 +198,6 @@ def _new_record(camp: Campaign, contacts) -> CalibrationRecord:
         settings=calibration_dict(sc.calibration),
         failure_policy=camp.failure_policy(),
         contacts=contacts or None)
-
-
-def _calibrated_message(record: CalibrationRecord, target: float) -> str:
-    v = record.verification["chosen"].stats
-    iv = v.get("interval") or [math.nan, math.nan]
-    ri = (record.uncertainty or {}).get("response_interval")
-    interval = (f", {100 * (1 - record.settings['alpha']):.0f} % interval of the response there "
-                f"{ri[0]:.4g} .. {ri[1]:.4g}" if ri else "")
-    msg = (f"calibrated: {', '.join(f'{k} = {x:.4g}' for k, x in record.choice.chosen.items())} "
-            f"(predicted {record.choice.predicted['chosen']:.4g}{interval}); verification mean "
-            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from {target:g}): {v.get('verdict', 'n/a')} to the "
-            f"physical target (interval of the difference {iv[0]:+.3g} .. {iv[1]:+.3g} against the margins "
-            f"{v['band'][0] - target:+.3g} .. {v['band'][1] - target:+.3g})")
-    from .report_refine import refinement_message
-
-    return msg + refinement_message(record.refinement)
 
 
 def _totals(camp: Campaign, t_start: float) -> Totals:
@@ -233,7 +238,9 @@ def _pilot_and_plan(camp: Campaign, record: CalibrationRecord, note, det: Determ
             f"calibration.relevant_effect (now {plan.effect:.4g}) or machine.budget_cpu_h.")
     if plan.deterministic:
         note("the pilot's centre runs were identical: the response is deterministic here; repeats are not run "
-             "(one seed per point, one BBD centre, one verification run)")
+             "(one seed per point, one BBD centre); its roughness between nearby parameter sets is measured "
+             "and taken as its noise (verification over nearby parameter sets)")
+        roughness.measure(camp, det, box, {}, [r.response for r in ok], note)
     return stage, plan
 
 
@@ -273,6 +280,8 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
         "residual sd: no seed replicates, so this is model misfit plus any seed noise",
         d.threshold, cal.alpha, d.significant, stage.n_runs, fit)
     record.screening.extra = screening_extra(d, plan, z, y, cal.alpha, note)
+    if plan.deterministic:
+        _roughness_power(record, det, plan, fit, d, z, note)
     if blocked is not None:
         record.screening.extra["blocks"] = blocked.to_dict()
         note(f"screening: the {blocked.n_blocks} shared packings are blocks: seed sd within a packing "
@@ -306,16 +315,33 @@ def _screening(camp: Campaign, record: CalibrationRecord, note, det: Determinism
     record.screening.steps_needed = reach.steps_needed
     limits = [param_limits(sc, sc.factor(f).param) for f in d.significant]
     bpath = steepest_path(fit, d.significant, tgt.value, cal.path_step, cal.path_max_steps + 1, box, limits)
-    check_path(record, reach, bpath, cal, tgt, note)
+    check_path(record, reach, bpath, cal, tgt, note, fit, d.significant,
+               stage.seeds() if camp.shared_specimens and not plan.deterministic else None)
     return d.significant, fit, bpath
+
+
+def _roughness_power(record: CalibrationRecord, det: Determinism, plan, fit, d, z, note) -> None:
+    """A deterministic screening's power at the relevant effect, with the measured roughness as its noise."""
+    rough, _ = det.noise()
+    rp = record.screening.extra["replicate_plan"]
+    n_two = int(np.sum(~np.all(z == 0, axis=1)))
+    df = int(fit.anova.loc["residual", "df"])
+    rp["power"] = inference.effect_power(plan.effect, rough, n_two, df, d.alpha_per_test) if rough else math.nan
+    rp["sd"], rp["sd_from"] = rough, "the measured roughness between nearby parameter sets (deterministic response)"
+    note(f"screening: with the roughness sd {rough if rough is not None else math.nan:.4g} as the noise, a main effect of "
+         f"{plan.effect:.4g} is found with power {rp['power']:.2f} ({n_two} two-level runs, {df} residual df)")
 
 
 # ------------------------------------------------------------------ response surfaces
 def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_resp, note, det: Determinism):
-    """Box-Behnken (or its stand-in) around the best path point; move the box until the target is reachable."""
+    """Box-Behnken (or its stand-in) around the best path point (on the screening box when no path was
+    walked: ``path_nat`` None); move the box until the target is reachable."""
     sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
-    pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
-    box = Box(tuple(sig), *widen_flat(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
+    if path_nat is None:   # no path walked (_curved_inside): the screening box itself
+        pbox, box = None, sc.box.subset(sig)
+    else:
+        pbox = design.bbd_box_from_path(path_nat, path_resp, tgt.value)
+        box = Box(tuple(sig), *widen_flat(pbox.low, pbox.high, sc.box.subset(sig).half * cal.path_step))
     record.surfaces = []
     dec = None
     if cal.round_decimals:
@@ -343,15 +369,43 @@ def _surfaces(camp: Campaign, record: CalibrationRecord, sig, path_nat, path_res
         if sol.reachable:
             return sol
         if move == MAX_BOX_MOVES:
-            raise _Stop("outside_box",
-                        f"{sol.message}. After {MAX_BOX_MOVES} moves of the box toward the target the model "
-                        f"still cannot reach it; no corner of the box is offered as an answer.")
+            return _edge_answer(s, sol, tgt, cal, dec, note)
         centre = box.to_natural(sol.nearest_extreme_coded)
         note(f"{s.stage}: the box cannot reach the target ({sol.status}: predicted "
              f"{sol.box_min:.4g} .. {sol.box_max:.4g}); moving the box to its extreme nearest the target, "
              f"{', '.join(f'{f} = {c:.4g}' for f, c in zip(sig, centre))}")
         box = box.moved(centre - box.half, centre + box.half)
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _edge_answer(s: SurfaceStage, sol, tgt, cal, dec, note):
+    """The last box cannot reach the target by its fit's point estimate: stop ``outside_box`` only when
+    the target lies outside the full model's ``1 - alpha`` interval at the box's extreme nearest it;
+    otherwise that extreme is the answer (the verification decides)."""
+    z = np.asarray(sol.nearest_extreme_coded, float)
+    lo, hi, pred, _ = inference.response_interval(s.full, z, cal.alpha, groups=s.packings)
+    if not lo <= tgt.value <= hi:
+        raise _Stop("outside_box",
+                    f"{sol.message}. After {MAX_BOX_MOVES} moves of the box toward the target the model still cannot "
+                    f"reach it: at the box's extreme nearest the target the {100 * (1 - cal.alpha):.0f} % interval "
+                    f"of the mean response is {lo:.4g} .. {hi:.4g}, which excludes the target {tgt.value:g}; no "
+                    f"corner of the box is offered as an answer.")
+    # the reduced surface shifted so that it meets the target just inside the extreme: its solution is
+    # the extreme's neighbourhood, with the usual rounding and solution set
+    shift = tgt.value - s.reduced.predict(z) + (1e-6 if tgt.value > pred else -1e-6) * max(1.0, abs(tgt.value))
+    edge = optimize.solve_target(lambda x: s.reduced.predict(x) + shift, tgt.value, box=s.box, decimals=dec,
+                                 sig_figs=None if dec else 2, seed=0)
+    if not edge.reachable:  # pragma: no cover - the shifted surface meets the target at the extreme
+        raise _Stop("outside_box", f"{sol.message}; no point of the box reaches the target")
+    note(f"{s.stage}: the fit's point estimate misses the target over the box ({sol.status}: predicted "
+         f"{sol.box_min:.4g} .. {sol.box_max:.4g}), but its {100 * (1 - cal.alpha):.0f} % interval at the extreme "
+         f"nearest the target, {lo:.4g} .. {hi:.4g}, holds it: the target is not shown outside the box, so that "
+         f"extreme is the answer and the verification decides")
+    s.extra["edge_answer"] = {"interval": [lo, hi], "predicted": pred, "alpha": cal.alpha}
+    unshift = (lambda v: None if v is None else float(v) - shift)
+    return dataclasses.replace(edge, predicted=unshift(edge.predicted), rounded_predicted=unshift(edge.rounded_predicted),
+                               message=f"{sol.message}; the box's extreme nearest the target is offered: the fit's "
+                                       f"interval there holds the target")
 
 
 def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, from_path=None,
@@ -376,7 +430,8 @@ def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, fr
     robust = "hc3" if vc.equal_variance is False else None
     red = surface.reduce_model(full, alpha=cal.alpha, robust=robust)
     s = SurfaceStage(stage.name, f"{dname}, {D.shape[0]} points x {stage.replicates} seeds", box, full, red,
-                     stage.n_runs)
+                     stage.n_runs, robust=robust,
+                     packings=stage.seeds() if camp.shared_specimens and not det.deterministic else None)
     s.extra = {"variance_check": {"statistic": vc.statistic, "p": vc.p, "equal_variance": vc.equal_variance,
                                   "errors": vc.errors, "statement": vc.statement},
                "selection": inference.selection_statement(red)["statement"]}
@@ -408,42 +463,12 @@ def _clip_box(sc, box: Box, note) -> Box:
     return box.moved(low, high)
 
 
-# ------------------------------------------------------------------ verification
-def _verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Determinism) -> None:
-    sc, cal, tgt = camp.sc, camp.sc.calibration, camp.sc.target
-    fixed = _fixed_values(sc, sig)
-    points = {"chosen": {f: float(v) for f, v in zip(sig, sol.point_natural)},
-              "rounded": {f: float(v) for f, v in zip(sig, sol.rounded_natural)}}
-    params = {key: {k: (list(v) if isinstance(v, tuple) else v)
-                    for k, v in dataclasses.asdict(camp.scenario_at({**fixed, **vals}).params).items()}
-              for key, vals in points.items()}
-    record.choice = Choice(
-        points["chosen"], points["rounded"], bool(sol.rounded_in_box),
-        {"chosen": num(sol.predicted), "rounded": num(sol.rounded_predicted)},
-        {"n": int(sol.sample_natural.shape[0]),
-         "range": {f: [float(a), float(b)] for f, (a, b) in zip(sig, sol.range_natural)},
-         "sample": [[float(v) for v in row] for row in sol.sample_natural[:50]],
-         "factors": list(sig),
-         "note": "the target is met on a whole surface of parameter sets; the chosen point is the one "
-                 "closest to the box centre"},
-        sol.message, params["chosen"], params["rounded"])
-    record.verification = {}
-    for key, vals in points.items():
-        n = det.replicates(cal.verify_runs, f"verification ({key})")  # a deterministic model's repeats are copies
-        stage = camp.run_stage(f"verify_{key}", [{**fixed, **vals}], None, replicates=n)
-        det.observe(stage)
-        v = Verification(stage.name, stage.n_runs,
-                         verification_stats([r.response for r in stage.ok()], tgt, cal.alpha))
-        record.verification[key] = v
-        note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "
-             f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); {v.stats.get('statement', '')}")
-
-
 def _uncertainty(record: CalibrationRecord, sol, target, alpha: float) -> None:
     """The answer's interval, inverse-prediction region and bootstrap (record.uncertainty)."""
     s = record.surfaces[-1]
     chosen = {f: float(v) for f, v in zip(s.box.names, sol.point_natural)}
-    record.uncertainty = answer_uncertainty(s.reduced, np.asarray(sol.point_coded, float), chosen, target, alpha)
+    record.uncertainty = answer_uncertainty(s.reduced, np.asarray(sol.point_coded, float), chosen, target, alpha,
+                                            full=s.full, groups=s.packings, robust=s.robust)
 
 
 def write_json(path: Path, record: CalibrationRecord) -> None:

@@ -75,5 +75,7 @@ def run_emulator_cli(sc, campaign_dir: Path | None, ex, policy: str, max_retries
     rc = rec.run_counts
     click.echo(f"runs: {sum(rc.values())} in {len(rc)} stages; wall time {rec.totals.get('wall_s', 0):.1f} s; "
                f"report {rpath}", err=True)
-    if rec.status != "calibrated":
+    from .calrecord import CALIBRATED_STATUSES
+
+    if rec.status not in CALIBRATED_STATUSES:
         sys.exit(EXIT_STOPPED)

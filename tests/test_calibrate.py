@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -39,7 +40,12 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
     assert KEYS <= set(cal)
-    assert cal["status"] == "calibrated"
+    assert cal["status"] in ("calibrated_equivalent", "calibrated_consistent")
+    # the status is the answer's verification: equivalent within the stated margin, or only consistent
+    v = cal["verification"]["chosen"]
+    assert cal["status"] == "calibrated_" + v["status"] and v["margin"] == pytest.approx(1.0)   # 5 % of 20
+    assert v["family"]["alpha_each"] == pytest.approx(0.05 / 4)     # chosen, rounded, 2 refinement steps
+    assert cal["plan"]["verification"]["seeds_for_equivalence"] >= 2 and 0 < v["power"] < 1
     assert cal["significant"] == ["a", "b", "c"]                  # d has no effect
     assert cal["fixed"] == {"d": pytest.approx(0.3)}
     # the true (noise-free) response at the chosen and the rounded point hits the target
@@ -47,8 +53,8 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     assert truth(cal["params_chosen"]) == pytest.approx(20.0, abs=0.4)
     assert truth(cal["params_rounded"]) == pytest.approx(20.0, abs=0.8)
     v = cal["verification"]["chosen"]
-    assert v["n"] == 4 and abs(v["mean"] - 20.0) < 0.6 and v["rel_error"] == pytest.approx((v["mean"] - 20) / 20)
-    assert cal["verification"]["rounded"]["n"] == 4
+    assert v["n"] >= 4 and abs(v["mean"] - 20.0) < 0.6 and v["rel_error"] == pytest.approx((v["mean"] - 20) / 20)
+    assert cal["verification"]["rounded"]["n"] == v["n"]
     assert cal["stages"]["pb"]["seed_sd"] == pytest.approx(0.3, rel=0.5)
     # ANOVA of every stage, run counts per stage
     assert "pb" in cal["anova"] and any(k.endswith("_reduced") for k in cal["anova"])
@@ -59,7 +65,7 @@ def test_recovers_known_optimum_and_resumes_without_rerunning(counter, tmp_path)
     # the report and its figures
     md = (camp / "report.md").read_text()
     assert "Error sd" in md and "pure error (seed-to-seed scatter)" in md and "pareto.png" in md and "contour_a_b.png" in md
-    assert "## Plan" in md and "inverse-prediction region" in md and "after selection" in md and "verdict" in md
+    assert "## Plan" in md and "inverse-prediction region" in md and "after selection" in md and "equivalence within the relevance margin" in md
     for fig in ("pareto.png", "path.png", "contour_a_b.png", "contour_a_c.png", "contour_b_c.png",
                 "verification.png", "inverse_region.png"):
         assert (camp / "report" / fig).stat().st_size > 1000
@@ -94,7 +100,7 @@ def test_interrupted_campaign_resumes_without_repeating(counter, tmp_path):
     done_before = {p.parent.name for p in (tmp_path / "c" / "runs").glob("*/result.json")}
     assert len(done_before) >= 30
     out = run_calibration(Campaign(tmp_path / "c", sc, jobs=2))
-    assert out.status == "calibrated"
+    assert out.status in ("calibrated_equivalent", "calibrated_consistent")
     inv = invocations(counter)
     assert len(inv) == len(set(inv)), "a run was executed twice"
     assert done_before <= set(inv)
@@ -210,7 +216,7 @@ def test_contacts_from_a_rigid_campaign(tmp_path):
     with pytest.raises(click.UsageError, match="none of the stem-steel contact fields"):
         contacts_from(tmp_path, Without)
     (tmp_path / "calibration.json").write_text(json.dumps({**cal, "status": "outside_box"}))
-    with pytest.raises(click.UsageError, match="not 'calibrated'"):
+    with pytest.raises(click.UsageError, match="not one of calibrated_equivalent"):
         contacts_from(tmp_path, WithContacts)
     with pytest.raises(click.UsageError, match="no calibration.json"):
         contacts_from(tmp_path / "missing", WithContacts)
@@ -246,18 +252,28 @@ def test_contacts_reach_the_bend_campaign(monkeypatch, tmp_path):
 
 
 def test_deterministic_pilot_runs_each_point_once(counter, tmp_path):
-    """noise_sd = 0: the pilot's centre runs are identical, so the campaign plans one seed per point,
-    one BBD centre and one verification run (repeats would be copies), and says so."""
-    sc = variant(tmp_path, "fake-exact", params="noise_sd = 0.0\n")
+    """noise_sd = 0, rough_sd 0.4 (2 % of the target): the pilot's centre runs are identical, so the
+    campaign plans one seed per point and one BBD centre (repeats would be copies), measures the
+    roughness over nearby parameter sets and verifies on such sets, with the roughness as the noise."""
+    sc = variant(tmp_path, "fake-exact", params="noise_sd = 0.0\nrough_sd = 0.4\n")
     camp = tmp_path / "camp"
     r = calibrate(["rigid", "--scenario", str(sc), "--campaign", str(camp), "--jobs", "2"])
-    assert r.exit_code == 0, r.output
     cal = json.loads((camp / "calibration.json").read_text())
+    assert r.exit_code == (0 if cal["status"].startswith("calibrated_") else 3), r.output
     assert cal["plan"]["deterministic"] and cal["plan"]["replicates"] == 1
-    assert cal["run_counts"]["01_pb"] == 4 + 12
-    assert cal["run_counts"]["03_bbd"] == 13 and cal["run_counts"]["04_verify_chosen"] == 1
+    assert cal["run_counts"]["01_pb"] == 4 + 12 and cal["run_counts"]["02_roughness"] == 4
+    rough = cal["determinism"]["roughness"]
+    assert 0.05 < rough["sd"] < 1.2 and rough["df"] == 2      # two antithetic pairs around the centre
+    # power at the relevant effect computed with the roughness, not recorded as 1.0
+    rp = cal["stages"]["pb"]["replicate_plan"]
+    assert "roughness" in rp["sd_from"] and rp["sd"] == rough["sd"] and math.isfinite(rp["power"])
+    # every verification value is its own nearby parameter set: their scatter is the noise
+    v = cal["verification"]["chosen"]
+    assert cal["run_counts"]["05_verify_chosen"] == v["n"] >= 4 and "roughness" in v["noise"]["from"]
+    assert v["sd"] > 0 and 0 < v["power"] < 1
     assert "deterministic" in r.output
-    assert "untestable" in cal["anova"]["03_bbd_full"] or "lack_of_fit" not in cal["anova"]["03_bbd_full"]["anova"]
+    full = next(v for k, v in cal["anova"].items() if k.endswith("_bbd_full"))
+    assert "untestable" in full or "lack_of_fit" not in full["anova"]
 
 
 def test_plan_over_budget_needs_yes(counter, tmp_path):
@@ -283,8 +299,24 @@ def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
     same = verification_stats([2.5, 2.5, 2.5], tgt)
     assert same["sd"] == 0.0 and "by construction" in same["note"]
     assert same["band"] == [2.41, 2.81] and same["within_scatter"]
-    assert same["verdict"] == "equivalent" and "no sampling error" in same["statement"]
+    # identical values measure no error: no "exact" equivalence (the roughness is needed)
+    assert same["verdict"] != "equivalent" and "unknown" in same["statement"]
     varied = verification_stats([2.5, 2.6, 2.4], tgt)
     assert varied["verdict"] in ("equivalent", "inconclusive", "not equivalent") and len(varied["interval"]) == 2
     assert "note" not in varied and varied["sd"] == pytest.approx(0.1)
     assert varied["rel_error_percent"] == pytest.approx(100 * (2.5 - 2.62) / 2.62)
+
+
+def test_significant_curvature_with_the_target_inside_skips_the_path(counter, tmp_path):
+    """fake-inside: -4 a^2 bends the response over the box and 16 lies inside its first-order range; a
+    first-order path is not trusted there, so the response surface is fitted on the screening box."""
+    camp = tmp_path / "camp"
+    out = run_calibration(Campaign(camp, scenario.load(str(TESTS / "data" / "scenarios" / "fake-inside.toml")), jobs=2))
+    out.write(camp / "calibration.json")
+    rec = json.loads((camp / "calibration.json").read_text())
+    assert rec["stages"]["pb"]["curvature"]["significant"]
+    assert not any(k.endswith("_path") for k in rec["run_counts"]), rec["run_counts"]
+    assert any("not walked" in m for m in rec["messages"])
+    box = rec["stages"]["bbd"][0]["box"]
+    assert all(box[f] == [0.0, 1.0] for f in rec["significant"])
+    assert out.status in ("calibrated_equivalent", "calibrated_consistent", "not_equivalent")

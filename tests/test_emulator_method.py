@@ -190,7 +190,7 @@ def test_several_responses_give_a_region_holding_the_truth(heap_counter, tmp_pat
     res = calibrate(["--scenario", str(sc), "--campaign", str(camp), "--physical", str(csv), "--jobs", "2"])
     assert res.exit_code == 0, res.output
     rec = strict_json(camp / "calibration.json")
-    assert rec["method"] == "emulator" and rec["status"] == "calibrated"
+    assert rec["method"] == "emulator" and rec["status"] in ("calibrated_equivalent", "calibrated_consistent")
     assert [t["response"] for t in rec["targets"]] == ["angle_image_deg", "angle_hr_deg", "spread_radius_mm"]
     ems = {r: emulator.Emulator.from_dict(d) for r, d in rec["emulators"].items()}
     tg = [history.Target(**t) for t in rec["targets"]]
@@ -267,5 +267,5 @@ def test_killed_midway_resumes_without_running_anything_twice(tmp_path):
     runs = counter.read_text().split()
     assert len(runs) == len(set(runs)), "a run ran twice"
     rec = strict_json(camp / "calibration.json")
-    assert rec["status"] == "calibrated" and rec["runs_total"] == len(set(runs)) >= len(done_before)
+    assert rec["status"] in ("calibrated_equivalent", "calibrated_consistent", "not_equivalent") and rec["runs_total"] == len(set(runs)) >= len(done_before)
     assert done_before <= set(runs)

@@ -121,8 +121,8 @@ def equivalence(values: Sequence[float], target: Target, sc) -> dict[str, Any]:
 def run_emulator(camp: Campaign, contacts: dict[str, Any] | None = None, notify: Callable[[str], None] | None = None,
                  confirm: bool = False, targets: Sequence[Target] = (), factors: str | None = None,
                  all_factors: bool = False) -> EmulatorRecord:
-    """Run (or resume) the emulator method on ``camp``; the record (``status`` calibrated / empty_region /
-    analysis_failed).
+    """Run (or resume) the emulator method on ``camp``; the record (``status`` calibrated_equivalent /
+    calibrated_consistent / not_equivalent / empty_region / analysis_failed).
 
     Raises
     ------
@@ -280,13 +280,24 @@ def _answer(camp, rec: EmulatorRecord, box, fixed, tg: list[Target], region: his
         per[t.response] = equivalence([v for v in vals if _finite(v)], t, camp.sc)
     main = per[tg[0].response]
     rec.verification = {"chosen": {"stage": stage.name, "runs": stage.n_runs, **main, "per_response": per}}
-    verdicts = {r: v.get("verdict", "n/a") for r, v in per.items()}
-    rec.status = "calibrated"
-    rec.message = (f"calibrated (emulator): region {', '.join(f'{k} {a:.4g}..{b:.4g}' for k, (a, b) in rec.region['ranges'].items())}"
+    verdicts = {r: v.get("status", "n/a") for r, v in per.items()}
+    rec.status = answer_status(verdicts.values())
+    rec.message = (f"{rec.status} (emulator): region {', '.join(f'{k} {a:.4g}..{b:.4g}' for k, (a, b) in rec.region['ranges'].items())}"
                    f" ({100 * rec.region['fraction']:.1f} % of the box); point {_fmt(rec.chosen)}; verification "
                    f"({stage.n_runs} heaps): " + "; ".join(
                        f"{r} mean {per[r]['mean']:.4g} ({verdicts[r]} to the band {per[r]['band'][0]:.4g}..{per[r]['band'][1]:.4g})"
                        for r in per))
+
+
+def answer_status(verdicts) -> str:
+    """The record's status from the verification verdicts of every target response: equivalent only
+    when every one is, consistent when every one is at least consistent, else not equivalent."""
+    v = set(verdicts)
+    if v and v <= {"equivalent"}:
+        return "calibrated_equivalent"
+    if v and v <= {"equivalent", "consistent"}:
+        return "calibrated_consistent"
+    return "not_equivalent"
 
 
 def _finite(v) -> bool:
