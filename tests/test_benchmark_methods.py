@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import math
 import sys
 import tomllib
@@ -56,7 +57,7 @@ def test_one_adaptive_repeat_on_the_fake_engine_resumes(tmp_path, capsys):
             str(tmp_path / "out"), "--jobs", "2", "--cli", f"{sys.executable} {ROOT / 'tests' / 'fake_cli.py'}"]
     assert methods.main(args) == 0
     first = capsys.readouterr().out
-    assert "| adaptive-0 | adaptive | calibrated |" in first
+    assert re.search(r"\| adaptive-0 \| adaptive \| calibrated_(equivalent|consistent) \|", first), first
     cal = json.loads((tmp_path / "out" / "adaptive-0" / "calibration.json").read_text())
     assert methods.main(args) == 0                                    # resumed: read back from disk
     again = json.loads((tmp_path / "out" / "adaptive-0" / "calibration.json").read_text())
