@@ -255,7 +255,7 @@ def test_all_factors_vary_every_factor(heap_counter, tmp_path):
     assert all(f["varied"] for f in rec["factors"].values()) and len(rec["heaps"][0]["coded"]) == 6
 
 
-def test_killed_midway_resumes_without_running_anything_twice(tmp_path):
+def test_killed_midway_resumes_without_rerunning_a_finished_run(tmp_path):
     camp = tmp_path / "c"
     counter = tmp_path / "invocations.txt"
     code = (f"import sys; sys.path[:0] = [{str(ROOT)!r}, {str(TESTS)!r}]; import fake_heap; fake_heap.install(); "
@@ -265,7 +265,10 @@ def test_killed_midway_resumes_without_running_anything_twice(tmp_path):
     env = {**os.environ, "FAKE_DEM_COUNTER": str(counter)}
     done_before = kill_midway_and_resume(cmd, env, camp, after_runs=14)
     runs = counter.read_text().split()
-    assert len(runs) == len(set(runs)), "a run ran twice"
+    for name in done_before:                     # a run that had finished before the kill never reruns
+        assert runs.count(name) == 1, f"{name} finished before the kill and ran again"
+    # the one run in flight at the kill (--jobs 1) had no result yet: it reruns, nothing else does
+    assert len(runs) - len(set(runs)) <= 1, "a run ran twice"
     rec = strict_json(camp / "calibration.json")
     assert rec["status"] in ("calibrated_equivalent", "calibrated_consistent", "not_equivalent") and rec["runs_total"] == len(set(runs)) >= len(done_before)
     assert done_before <= set(runs)
