@@ -267,7 +267,8 @@ def test_killed_midway_resumes_without_rerunning_a_finished_run(tmp_path):
     runs = counter.read_text().split()
     for name in done_before:                     # a run that had finished before the kill never reruns
         assert runs.count(name) == 1, f"{name} finished before the kill and ran again"
-    # the one run in flight at the kill (--jobs 1) had no result yet: it reruns, nothing else does
+    # the one run in flight at the kill (--jobs 1; its engine may have ended, its result.json not yet
+    # written) reruns; nothing else does
     assert len(runs) - len(set(runs)) <= 1, "a run ran twice"
     rec = strict_json(camp / "calibration.json")
     assert rec["status"] in ("calibrated_equivalent", "calibrated_consistent", "not_equivalent") and rec["runs_total"] == len(set(runs)) >= len(done_before)
