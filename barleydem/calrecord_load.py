@@ -8,6 +8,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from . import surface
@@ -129,12 +130,21 @@ def _refit(root: Path, record: CalibrationRecord, stage: str, box: Box, model: s
     df = pd.read_csv(design, dtype={"run_id": str})
     ok = df[df["status"] == "ok"]
     resp, test = record.target["response"], record.scenario["test"]
-    y = []
-    for run_id in ok["run_id"]:
-        res = root / "runs" / f"{test}-{run_id}" / "result.json"
-        try:
-            y.append(float(json.loads(res.read_text())[resp]))
-        except (OSError, ValueError, KeyError):
-            raise RecordError(f"{root}: run {run_id} of stage {stage} has no readable {resp} in {res}") from None
+    if not (root / "runs").is_dir() and resp in ok:
+        # a campaign published without its run folders (docs/data/campaigns/*): the design CSV
+        # carries each run's response as it was read from result.json when the stage ran
+        y = ok[resp].to_numpy(dtype=float)
+        if not np.all(np.isfinite(y)):
+            raise RecordError(f"{root}: the design of stage {stage} ({design}) has a run without a finite {resp}")
+    else:
+        y = [_run_response(root / "runs" / f"{test}-{run_id}" / "result.json", resp, root, stage, run_id)
+             for run_id in ok["run_id"]]
     z = ok[[f"{f}_coded" for f in box.names]].to_numpy(dtype=float)
     return surface.fit_coded(z, y, box.names, model=model, response=resp, box=box)
+
+
+def _run_response(res: Path, resp: str, root: Path, stage: str, run_id: str) -> float:
+    try:
+        return float(json.loads(res.read_text())[resp])
+    except (OSError, ValueError, KeyError):
+        raise RecordError(f"{root}: run {run_id} of stage {stage} has no readable {resp} in {res}") from None
