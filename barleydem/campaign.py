@@ -136,6 +136,11 @@ class Campaign(BatchMixin):
         Replacement for :func:`barleydem.runner.execute` (tests).
     executor : LocalExecutor or DaskExecutor, optional
         Where the runs go (default: ``LocalExecutor(jobs)``); see :mod:`barleydem.executors`.
+    seed_salt : str, optional
+        Mixed into every run's seed (default none: the seeds follow from stage, point and
+        replicate alone).  Campaigns of one scenario that must not share engine seeds, e.g. the
+        calibrations of several twin targets whose verification heaps would otherwise start from
+        the same packings, get salts of their own.
 
     Raises
     ------
@@ -146,7 +151,7 @@ class Campaign(BatchMixin):
 
     def __init__(self, root: Path | str, scenario, jobs: int = 1, policy: str = "retry", max_retries: int = 2,
                  progress: ProgressFn | None = None, execute: Callable | None = None,
-                 executor=None) -> None:
+                 executor=None, seed_salt: str = "") -> None:
         if policy not in POLICIES:
             raise ValueError(f"unknown failure policy {policy!r}; use one of {', '.join(POLICIES)}")
         self.root = Path(root)
@@ -154,6 +159,7 @@ class Campaign(BatchMixin):
         self.executor = executor or LocalExecutor(jobs)
         self.jobs = self.executor.jobs
         self.policy = policy
+        self.seed_salt = str(seed_salt)
         self.max_retries = max(0, int(max_retries))
         self.progress = progress
         self._execute = execute or runner.execute
@@ -324,10 +330,14 @@ class Campaign(BatchMixin):
         stage.coded = np.vstack([stage.coded, coded])
         reps = stage.replicates
         keys = self._seed_keys(stage, first, points)
-        new = [RunRecord(stage.name, first + p, r, 0, derive_seed(stage.name, keys[p], r, 0), "", dict(pt),
+        new = [RunRecord(stage.name, first + p, r, 0, self.seed(stage.name, keys[p], r, 0), "", dict(pt),
                          seed_key=keys[p])
                for p, pt in enumerate(points) for r in range(reps)]
         return self._run_new(stage, new, label)
+
+    def seed(self, stage: str, point: int, replicate: int, attempt: int = 0) -> int:
+        """The engine seed of one replicate run (:func:`derive_seed`, salted by ``seed_salt``)."""
+        return derive_seed(f"{stage}@{self.seed_salt}" if self.seed_salt else stage, point, replicate, attempt)
 
     def _seed_keys(self, stage: StageResult, first: int, points: Sequence[Mapping[str, float]]) -> list[int]:
         """The point index each new point's seeds derive from.
@@ -370,7 +380,7 @@ class Campaign(BatchMixin):
         for run in stage.records:
             have[run.point] = max(have.get(run.point, 0), run.replicate + 1)
             first.setdefault(run.point, run)
-        new = [RunRecord(stage.name, p, r, 0, derive_seed(stage.name, _key(first[p]), r, 0), "",
+        new = [RunRecord(stage.name, p, r, 0, self.seed(stage.name, _key(first[p]), r, 0), "",
                          dict(first[p].values), seed_key=first[p].seed_key)
                for p in points for r in range(have[p], int(upto))]
         stage.replicates = max(stage.replicates, int(upto))

@@ -15,7 +15,6 @@ from . import runner
 from .campaign_files import demote_nonfinite
 from .engines import EngineNotFound
 from .executors import attempt
-from .identity import derive_seed
 from .records import STANDING, RunRecord, StageResult
 from .runspec import RunSpec
 
@@ -207,7 +206,7 @@ class BatchMixin:
         run.error_kind, run.error = kind, msg
         if self.policy == "retry" and run.attempt < self.max_retries:
             run.attempt += 1
-            run.seed = derive_seed(run.stage, _key(run), run.replicate, run.attempt)
+            run.seed = self.seed(run.stage, _key(run), run.replicate, run.attempt)
             return True
         run.status = "failed" if self.policy == "abort" else "dropped"
         return False

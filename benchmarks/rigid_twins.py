@@ -80,8 +80,10 @@ def physical_heaps(folder: Path, sc, truth_path: Path, repeats: int, responses, 
     return path
 
 
-def calibrate(folder: Path, sc, physical: Path, jobs: int) -> dict:
-    """Run (or resume) the emulator method against ``physical``; its record."""
+def calibrate(folder: Path, sc, physical: Path, jobs: int, twin: int) -> dict:
+    """Run (or resume) the emulator method against ``physical``; its record.
+
+    The campaign's seeds are salted with the twin, so that twins do not share packings."""
     from barleydem.calibration.method import run_emulator
     from barleydem.calibration.record import write_report
     from barleydem.campaign import Campaign
@@ -89,7 +91,7 @@ def calibrate(folder: Path, sc, physical: Path, jobs: int) -> dict:
     from barleydem.executors import LocalExecutor
 
     root = folder / "cal"
-    with Campaign(root, sc, policy="retry", executor=LocalExecutor(jobs)) as camp:
+    with Campaign(root, sc, policy="retry", executor=LocalExecutor(jobs), seed_salt=f"twin{twin}") as camp:
         rec = run_emulator(camp, targets=physical_targets(physical, sc), notify=lambda m: print(f"  {m}"),
                            confirm=True)
         rec.write(root / "calibration.json")
@@ -147,7 +149,7 @@ def main(argv=None) -> int:
         print(f"twin {i}: physical heaps ({args.repeats})")
         physical = physical_heaps(folder, sc, folder / "twin.json", args.repeats, args.responses, args.jobs, i)
         print(f"twin {i}: calibration")
-        rec = calibrate(folder, sc, physical, args.jobs)
+        rec = calibrate(folder, sc, physical, args.jobs, i)
         scores[f"twin-{i}"] = score(rec, _read_truth(folder / "twin.json"))   # the truth is read here only
     from barleydem.runner import write_json_atomic
 

@@ -195,3 +195,16 @@ def test_active_wall_time_is_the_union_of_the_runs_intervals_over_invocations(co
         os.utime(d / "spec.json", (a, a))
         os.utime(d / "result.json", (a + 60.0, a + 60.0))
     assert later.active_wall_s() == pytest.approx(30.0 * (len(pb) - 1) + 60.0 + 60.0 * len(path))
+
+
+def test_a_seed_salt_gives_a_campaign_seeds_of_its_own_and_none_keeps_todays(counter, tmp_path):
+    sc = scenario.load(str(FAKE))
+    D, pts, fids, lo, hi = pb_points(sc)
+    seeds = {}
+    for salt in ("", "twin1", "twin2"):
+        camp = Campaign(tmp_path / f"c{salt}", sc, jobs=2, seed_salt=salt)
+        camp.run_stage("pb", pts[:2], D[:2], fids, lo, hi)
+        seeds[salt] = pd.read_csv(tmp_path / f"c{salt}" / "designs" / "01_pb.csv")["seed"].tolist()
+    assert seeds[""] == [derive_seed("01_pb", p, r) for p in range(2) for r in range(sc.calibration.replicates)]
+    assert not set(seeds["twin1"]) & set(seeds[""]) and not set(seeds["twin1"]) & set(seeds["twin2"])
+    assert Campaign(tmp_path / "d", sc, seed_salt="twin1").seed("01_pb", 0, 0, 1) not in seeds["twin1"]
