@@ -119,3 +119,11 @@ def kill_midway_and_resume(cmd: list[str], env: dict, camp: Path, after_runs: in
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     assert r.returncode == 0, r.stderr[-3000:]
     return done_before
+
+
+def digits5(text: str) -> str:
+    """``text`` with every decimal number rounded to 5 significant digits (reports refitted from the
+    design CSVs' 10 significant digits move a small sum of squares in its 6th digit)."""
+    import re
+
+    return re.sub(r"-?\d+\.\d+(?:e[-+]?\d+)?", lambda m: f"{float(m.group()):.5g}", text)

@@ -8,6 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from barleydem.cli import main
+from conftest import digits5
 from barleydem.cli_calibrate import TESTS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -112,3 +113,19 @@ def test_scenario_files_carry_no_measurement_log(path):
     comments = [line.split("#", 1)[1] for line in path.read_text().splitlines() if "#" in line]
     hits = [c for c in comments if diary.search(c)]
     assert not hits, hits
+
+
+@pytest.mark.parametrize("camp", sorted(p.name for p in (ROOT / "docs" / "data" / "campaigns").iterdir()))
+def test_a_published_example_campaign_reports_what_is_committed(camp, tmp_path):
+    """docs/data/campaigns/* (published by scripts/publish_campaign.sh, without run folders): the
+    committed report is what `barleydem report` writes from the committed record and tables."""
+    import shutil
+
+    src = ROOT / "docs" / "data" / "campaigns" / camp
+    shutil.copytree(src, tmp_path / camp)
+    (tmp_path / camp / "report.md").unlink()
+    r = CliRunner().invoke(main, ["report", str(tmp_path / camp)])
+    assert r.exit_code == 0, r.output
+
+    assert digits5((tmp_path / camp / "report.md").read_text()) == digits5((src / "report.md").read_text())
+    assert {p.name for p in (src / "report").glob("*.png")} <= {p.name for p in (tmp_path / camp / "report").glob("*.png")}

@@ -7,12 +7,12 @@ differences between CPUs and BLAS builds are not behaviour); text, counts and de
 """
 from __future__ import annotations
 
-import re
 import shutil
 
 import pytest
 
 import goldens
+from conftest import digits5
 
 
 @pytest.mark.parametrize("name", list(goldens.CAMPAIGNS))
@@ -37,10 +37,6 @@ def test_every_golden_file_exists():
     assert not missing, f"run python tests/golden/regenerate.py: missing {missing}"
 
 
-def _digits5(text: str) -> str:
-    return re.sub(r"-?\d+\.\d+(?:e[-+]?\d+)?", lambda m: f"{float(m.group()):.5g}", text)
-
-
 @pytest.mark.parametrize("name", ["fake-plane-2f", "fake-far"])
 def test_report_command_rewrites_the_same_report(name, counter, tmp_path):
     from click.testing import CliRunner
@@ -61,8 +57,7 @@ def test_report_command_rewrites_the_same_report(name, counter, tmp_path):
     (camp / "report.md").unlink()
     r = CliRunner().invoke(main, ["report", str(camp)])
     assert r.exit_code == 0, r.output
-    # (their 10 significant digits move a refitted small sum of squares in its 6th digit)
-    assert _digits5((camp / "report.md").read_text()) == _digits5(written)
+    assert digits5((camp / "report.md").read_text()) == digits5(written)
     if name == "fake-plane-2f":
         assert {p.name for p in (camp / "report").glob("*.png")} == {
             "pareto.png", "path.png", "contour_a_b.png", "verification.png", "inverse_region.png"}
