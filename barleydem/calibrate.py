@@ -56,7 +56,7 @@ from . import design, inference, optimize, roughness, surface
 from .box import Box
 from .decide import (answer_uncertainty, box_reach, detectable_effect, lack_of_fit, physical_band, screen,
                      steepest_path, verification_stats, widen_flat)
-from .plan import BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
+from .plan import MAX_BOX_MOVES, BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
 from .calrecord import ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Screening, SurfaceStage, Totals
 from .campaign import Campaign, param_limits
 from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
@@ -68,10 +68,9 @@ from .scenario import calibration_dict
 log = logging.getLogger(__name__)
 
 __all__ = ["MAX_BOX_MOVES", "STOP_STATUSES", "CALIBRATED_STATUSES", "ANSWER_STATUSES", "answer_status", "Outcome",
-           "run_calibration", "rsm_design", "physical_band",
+           "run_calibration", "physical_band",
            "verification_stats", "detectable_effect", "screen", "box_reach", "lack_of_fit", "write_json"]
 
-MAX_BOX_MOVES = 2
 #: statuses of a campaign that ended without a calibrated parameter set
 STOP_STATUSES = ("no_significant_effect", "outside_box", "path_limit", "path_not_reached", "analysis_failed")
 #: what :func:`run_calibration` returns (the typed record; ``calibration.json`` is its ``to_dict``)
@@ -79,23 +78,6 @@ Outcome = CalibrationRecord
 
 
 # ------------------------------------------------------------------ pure helpers and decisions
-def rsm_design(k: int, centers: int) -> tuple[np.ndarray, str]:
-    """Second-order design in coded units for ``k`` factors plus ``centers`` centre points.
-
-    Returns
-    -------
-    design : ndarray
-    name : str
-        ``Box-Behnken`` for k >= 3; for k = 2 the face-centred 3x3 design (Box-Behnken
-        needs 3 factors); for k = 1 the levels -1, +1 and the centre.
-    """
-    if k >= 3:
-        return design.box_behnken(k, centers), "Box-Behnken"
-    if k == 2:
-        return design.face_centred(2, centers), "3x3 face-centred (2 factors)"
-    return np.vstack([[[-1.0], [1.0]], np.zeros((max(centers, 1), 1))]), "three-level (1 factor)"
-
-
 # ------------------------------------------------------------------ the driver
 def run_calibration(camp: Campaign, contacts: dict[str, Any] | None = None,
                     notify: Callable[[str], None] | None = None, confirm: bool = False) -> CalibrationRecord:
@@ -419,7 +401,7 @@ def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, fr
     cal, tgt = camp.sc.calibration, camp.sc.target
     fixed = _fixed_values(camp.sc, list(box.names))
     det = det or Determinism(cal.deterministic)
-    D, dname = rsm_design(box.k, det.replicates(cal.bbd_centers, "box centre points"))
+    D, dname = design.rsm_design(box.k, det.replicates(cal.bbd_centers, "box centre points"))
     stage = camp.run_stage("bbd", [{**fixed, **box.point(row)} for row in D], D, box.names, box.low, box.high,
                            replicates=record.replicates)
     det.observe(stage)

@@ -31,6 +31,7 @@ from .box import Box
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "rsm_design",
     "plackett_burman",
     "screening_design",
     "valid_pb_sizes",
@@ -481,3 +482,20 @@ def bbd_box_from_path(
     low = np.minimum(below, above)
     high = np.maximum(below, above)
     return PathBox(best, p[best].copy(), low, high, (low + high) / 2.0, extrapolated)
+
+
+def rsm_design(k: int, centers: int) -> tuple[np.ndarray, str]:
+    """Second-order design in coded units for ``k`` factors plus ``centers`` centre points.
+
+    Returns
+    -------
+    design : ndarray
+    name : str
+        ``Box-Behnken`` for k >= 3; for k = 2 the face-centred 3x3 design (Box-Behnken
+        needs 3 factors); for k = 1 the levels -1, +1 and the centre.
+    """
+    if k >= 3:
+        return box_behnken(k, centers), "Box-Behnken"
+    if k == 2:
+        return face_centred(2, centers), "3x3 face-centred (2 factors)"
+    return np.vstack([[[-1.0], [1.0]], np.zeros((max(centers, 1), 1))]), "three-level (1 factor)"

@@ -17,22 +17,22 @@ flexible diagnosis (:mod:`barleydem.gap`); what differs is how the model is meas
    point's mean carries ``s^2 / n_i``.  The seed sd is also compared with the physical
    replicate sd (an F test, ``variance`` in the record): a variance gap is a gap too.
 4. **Surrogate.**  An anchor at the scenario's parameters, one point per calibrated parameter at a
-   log step :data:`STEP` (wide: a slope from two noisy means needs a change that stands out of
+   log step ``opts.step`` (wide: a slope from two noisy means needs a change that stands out of
    their scatter; backward at an upper bound), one point per probe magnitude of every candidate;
    all at every condition.  The slopes' and fingerprints' noise is their means' standard error.
 5. **Which.**  A candidate is identifiable when recalibration cannot absorb its fingerprint
    (``r >= R_MIN`` at the calibration condition, as for the bend) **and** the fingerprint stands
    out of the seed noise that measured it (largest ``|fingerprint| / its sd`` at the calibration
-   rows at least :data:`FINGERPRINT_Z_MIN`); otherwise the report says which of the two fails and
+   rows at least ``opts.fingerprint_z_min``); otherwise the report says which of the two fails and
    what would resolve it (more seeds).  An identifiable candidate is recalibrated (magnitude
    fitted), verified with the same seeds, and compared with the baseline (BIC and the
    likelihood ratio on the verified means, sigma = physical and seed noise of the means).
    A run costs minutes, so a candidate whose fit on the surrogate does not improve on the
-   baseline's surrogate fit by at least :data:`PREDICTED_GAIN_MIN` of the BIC threshold is not
+   baseline's surrogate fit by at least ``opts.predicted_gain_min`` of the BIC threshold is not
    verified (the record says so, with the predicted delta BIC).
 6. **Verification.**  The fitted point is run with every seed at the calibration conditions;
-   when a mean misses the surrogate by more than :data:`MISS_SIGMA` of the miss's noise, the
-   surrogate is re-anchored at that mean and refitted, at most :data:`MAX_CORRECTIONS` times,
+   when a mean misses the surrogate by more than ``opts.miss_sigma`` of the miss's noise, the
+   surrogate is re-anchored at that mean and refitted, at most ``opts.max_corrections`` times,
    and the verified point nearest the data is kept.  (The flexible diagnosis's secant updates,
    resolution runs and local-mean step are for a deterministic model's jumps; on means of a few
    seeds they would chase the noise.)  Then the same seeds at the held-out conditions.
@@ -52,61 +52,14 @@ from scipy import stats
 
 from . import effects as fx
 from . import gap
+from .diagnosis.options import RIGID_DEFAULTS, RigidOptions
 from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
 from .gap_record_rigid import RigidRecordMixin
 from .gap_runs import RunPool
 
-#: Jacobian step (log): friction_ss 0.63 -> 0.95, a change of the heap angle of several degrees,
-#: several times the standard error of a 4-seed mean
-STEP = math.log(1.5)
-PRIOR_SD = 1.0
-#: a verification mean that misses the surrogate by more than this many of the miss's sds
-#: (the mean's and the prediction's seed noise) re-anchors the surrogate
-MISS_SIGMA = 2.0
-MAX_CORRECTIONS = 1
-#: a fingerprint must stand out of the noise that measured it by this many sds on at least one
-#: calibration row to be told apart at all
-FINGERPRINT_Z_MIN = 2.0
-#: a candidate is verified with real runs only when its surrogate fit predicts at least this
-#: fraction of the BIC evidence threshold (gap.DELTA_BIC_MIN) against the baseline's surrogate fit
-PREDICTED_GAIN_MIN = 0.5
-#: the physical and the model's seed scatter differ (two-sided F test) below this p
-VARIANCE_P = 0.05
 #: calibrated parameter by default: the stem-stem sliding friction (factor x2), the study's
 #: strongest effect on the angle; one target angle determines one parameter
 DEFAULT_CALIBRATED = ("friction_ss",)
-
-
-def pooled_variance(groups: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Per row, the within-group variance pooled over groups, and its degrees of freedom.
-
-    ``groups[k]`` is an (n_k, rows) array of one point's runs (NaN = no value).  A row with no
-    degree of freedom gets NaN.
-    """
-    ss, dof = None, None
-    for g in groups:
-        g = np.atleast_2d(np.asarray(g, float))
-        ok = np.isfinite(g)
-        n = ok.sum(axis=0)
-        mean = np.where(n > 0, np.nansum(np.where(ok, g, 0.0), axis=0) / np.maximum(n, 1), 0.0)
-        dev = np.where(ok, (g - mean) ** 2, 0.0).sum(axis=0)
-        d = np.maximum(n - 1, 0)
-        ss = dev if ss is None else ss + dev
-        dof = d if dof is None else dof + d
-    if ss is None:
-        return np.array([]), np.array([])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        var = np.where(dof > 0, ss / np.maximum(dof, 1), np.nan)
-    return var, dof
-
-
-def variance_test(sd_phys: float, n_phys: int, sd_model: float, dof_model: int) -> float:
-    """Two-sided p of the F test that the physical and the model's seed variances are equal."""
-    if not (n_phys > 1 and dof_model > 0 and sd_phys > 0 and sd_model > 0):
-        return math.nan
-    f = (sd_model / sd_phys) ** 2
-    p = stats.f.cdf(f, dof_model, n_phys - 1)
-    return float(min(1.0, 2.0 * min(p, 1.0 - p)))
 
 
 class Point:
@@ -128,7 +81,9 @@ class RigidDiagnosis(RigidRecordMixin):
 
     def __init__(self, sc, data, pool: RunPool, candidates: Sequence[str] | None = None,
                  calibrated: Sequence[str] | None = None, calibrate_at: Sequence[Mapping[str, float]] | None = None,
-                 seeds: Sequence[int] | None = None, n_boot: int = 300) -> None:
+                 seeds: Sequence[int] | None = None, n_boot: int = 300,
+                 opts: RigidOptions = RIGID_DEFAULTS) -> None:
+        self.opts = opts
         self.sc = sc
         self.test = sc.test
         if self.test != "repose":
@@ -220,7 +175,7 @@ class RigidDiagnosis(RigidRecordMixin):
 
     def var_sim(self) -> tuple[np.ndarray, np.ndarray]:
         """Pooled seed variance per row over every point so far, and its degrees of freedom."""
-        return pooled_variance([p.runs for p in self.points])
+        return gap.pooled_variance([p.runs for p in self.points])
 
     def fit_sigma(self) -> np.ndarray:
         """Noise of the calibration rows in a fit: physical mean's plus a mean over ``--seeds`` heaps."""
@@ -235,7 +190,8 @@ class RigidDiagnosis(RigidRecordMixin):
         steps = []
         for j in range(len(self.params)):
             u = self.u0.copy()
-            h = STEP if u[j] + STEP <= self.bounds[1][j] else -STEP
+            step = self.opts.step
+            h = step if u[j] + step <= self.bounds[1][j] else -step
             u[j] += h
             steps.append(h)
             pts.append((u, all_c, None, None))
@@ -275,9 +231,9 @@ class RigidDiagnosis(RigidRecordMixin):
         m_bounds = (effect.lo, effect.hi) if effect else None
         sc = sur.rows(ci)
         history, tried = [], []
-        f = gap.fit(sc, self.y[ci], s_fit, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD, u_bounds=self.bounds)
+        f = gap.fit(sc, self.y[ci], s_fit, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd, u_bounds=self.bounds)
         u, m = f.u, (f.m if effect is not None else None)
-        for attempt in range(MAX_CORRECTIONS + 1):
+        for attempt in range(self.opts.max_corrections + 1):
             pred = sc.predict(u, name, m) if effect else sc.predict(u)
             pt = self.measure([(u, self.cal, effect, m)], f"verify {label}")[0]
             real = pt.mean[ci]
@@ -290,10 +246,10 @@ class RigidDiagnosis(RigidRecordMixin):
             worst = float(np.nanmax(np.abs(miss / sd_miss))) if ok.any() else math.inf
             history.append({"u": [float(x) for x in u], "m": m, "max_miss_sd": worst, "heaps": int(pt.n[ci].min()),
                             "standing": pt.standing})
-            if worst <= MISS_SIGMA or attempt == MAX_CORRECTIONS or not ok.all():
+            if worst <= self.opts.miss_sigma or attempt == self.opts.max_corrections or not ok.all():
                 break
             sc = sc.reanchored(u, real, name, m)
-            f = gap.fit(sc, self.y[ci], s_fit, effect=name, m_bounds=m_bounds, prior_sd=PRIOR_SD,
+            f = gap.fit(sc, self.y[ci], s_fit, effect=name, m_bounds=m_bounds, prior_sd=self.opts.prior_sd,
                         u_bounds=self.bounds, m_start=m)
             u, m = f.u, (f.m if effect is not None else None)
         k = int(np.argmin([t[3] for t in tried]))
@@ -316,7 +272,7 @@ class RigidDiagnosis(RigidRecordMixin):
         ci = self.cal_idx
         s2, _ = self.var_sim()
         var_sim = np.where(res["n"] > 0, s2 / np.maximum(res["n"], 1), np.nan)
-        cov = gap.param_cov(sur.J[ci], self.fit_sigma(), PRIOR_SD)
+        cov = gap.param_cov(sur.J[ci], self.fit_sigma(), self.opts.prior_sd)
         var_par = np.einsum("ij,jk,ik->i", sur.J, cov, sur.J)
         var_par[ci] = 0.0
         return {"var_obs": self.var_obs, "var_sim": var_sim, "var_param": var_par}
@@ -361,7 +317,7 @@ class RigidDiagnosis(RigidRecordMixin):
         with np.errstate(invalid="ignore", divide="ignore"):
             fz = np.where(fp_sd > 0, fp / fp_sd, np.nan)
         heaps = pp.n[ci] > 0  # a probe point whose runs all stood has no heap to compare there
-        resolved = bool(heaps.any() and np.nanmax(np.abs(fz[ci][heaps])) >= FINGERPRINT_Z_MIN)
+        resolved = bool(heaps.any() and np.nanmax(np.abs(fz[ci][heaps])) >= self.opts.fingerprint_z_min)
         r = gap.identifiability_ratio(sur.J[ci], fp[ci], sig0[ci])
         out: dict[str, Any] = {
             "effect": e.name, "kind": e.kind, "param": e.param, "unit": e.unit, "baseline_value": em.m0,
@@ -371,7 +327,7 @@ class RigidDiagnosis(RigidRecordMixin):
             "fingerprint_z": {self.rows[i].label: float(fp[i] / sig0[i]) for i in range(len(self.rows))},
             "change_at_probe": {row.label: float(100.0 * math.expm1(fp[i]) if row.log else fp[i])
                                 for i, row in enumerate(self.rows)},
-            "moves": [self.rows[i].label for i in np.flatnonzero(np.abs(fz) >= FINGERPRINT_Z_MIN)],
+            "moves": [self.rows[i].label for i in np.flatnonzero(np.abs(fz) >= self.opts.fingerprint_z_min)],
             "identifiable": bool(np.isfinite(r) and r >= gap.R_MIN and resolved),
             "score": None, "delta_bic": None, "lr_p": None, "fitted_value": None, "gap_before": None,
             "gap_after": None, "shrinkage": None, "shrinkage_interval": None, "beats_baseline": False}
@@ -383,7 +339,7 @@ class RigidDiagnosis(RigidRecordMixin):
             return out
         if not resolved:
             out["note"] = (f"not resolved by {len(self.seeds)} seeds: {e.name} at {probe:g} {e.unit} moves no "
-                           f"calibration observable by {FINGERPRINT_Z_MIN:g} sds of the seed noise of the means "
+                           f"calibration observable by {self.opts.fingerprint_z_min:g} sds of the seed noise of the means "
                            f"(largest {np.nanmax(np.abs(fz[ci][heaps])):.1f}"
                            + (f"; {pp.standing} of {out['probe_runs']} probe runs stood" if pp.standing else "")
                            + "); more seeds (--seeds) or a larger probe")
@@ -396,9 +352,9 @@ class RigidDiagnosis(RigidRecordMixin):
         k = len(self.params) + (0 if e.kind == "binary" else 1)
         pred = self._predicted_delta_bic(sur, e, k)
         out["predicted_delta_bic"] = pred
-        if pred > -PREDICTED_GAIN_MIN * gap.DELTA_BIC_MIN:
+        if pred > -self.opts.predicted_gain_min * gap.DELTA_BIC_MIN:
             out["note"] = (f"not verified: its fit on the surrogate predicts delta BIC {pred:+.1f} against the "
-                           f"baseline's (verification needs {-PREDICTED_GAIN_MIN * gap.DELTA_BIC_MIN:+.1f} or less), "
+                           f"baseline's (verification needs {-self.opts.predicted_gain_min * gap.DELTA_BIC_MIN:+.1f} or less), "
                            f"so the calibration data give it no support worth {2 * len(self.seeds) * len(self.conds)} "
                            f"runs")
             return out
@@ -433,8 +389,8 @@ class RigidDiagnosis(RigidRecordMixin):
         ci = self.cal_idx
         s_fit = self.fit_sigma()
         sc = sur.rows(ci)
-        f0 = gap.fit(sc, self.y[ci], s_fit, prior_sd=PRIOR_SD, u_bounds=self.bounds)
-        f1 = gap.fit(sc, self.y[ci], s_fit, effect=e.name, m_bounds=(e.lo, e.hi), prior_sd=PRIOR_SD,
+        f0 = gap.fit(sc, self.y[ci], s_fit, prior_sd=self.opts.prior_sd, u_bounds=self.bounds)
+        f1 = gap.fit(sc, self.y[ci], s_fit, effect=e.name, m_bounds=(e.lo, e.hi), prior_sd=self.opts.prior_sd,
                      u_bounds=self.bounds)
         return float(gap.bic(f1.chi2, k, len(ci)) - gap.bic(f0.chi2, len(self.params), len(ci)))
 
@@ -450,7 +406,7 @@ class RigidDiagnosis(RigidRecordMixin):
         held_e = sur.rows(both).reanchored(res["u"], res["f"][both], e.name, res["m"] if e.kind != "binary" else 1.0)
         lo, hi = gap.bootstrap_shrinkage(cal.reanchored(base["u"], base["f"][ci]), held_b, self.y[ci], s_cal,
                                          self.y[both], s_held, e.name, (e.lo, e.hi), n_boot=self.n_boot,
-                                         prior_sd=PRIOR_SD, u_bounds=self.bounds, scale_held=sig0[both],
+                                         prior_sd=self.opts.prior_sd, u_bounds=self.bounds, scale_held=sig0[both],
                                          sur_cal_effect=res["sur_cal"], scale_held_after=sig[both],
                                          sur_held_effect=held_e)
         return [lo, hi] if np.isfinite(lo) else None

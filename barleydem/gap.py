@@ -485,3 +485,35 @@ def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y
         return math.nan, math.nan
     a = 0.5 * (1.0 - level)
     return float(np.quantile(vals, a)), float(np.quantile(vals, 1.0 - a))
+
+
+def pooled_variance(groups: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the within-group variance pooled over groups, and its degrees of freedom.
+
+    ``groups[k]`` is an (n_k, rows) array of one point's runs (NaN = no value).  A row with no
+    degree of freedom gets NaN.
+    """
+    ss, dof = None, None
+    for g in groups:
+        g = np.atleast_2d(np.asarray(g, float))
+        ok = np.isfinite(g)
+        n = ok.sum(axis=0)
+        mean = np.where(n > 0, np.nansum(np.where(ok, g, 0.0), axis=0) / np.maximum(n, 1), 0.0)
+        dev = np.where(ok, (g - mean) ** 2, 0.0).sum(axis=0)
+        d = np.maximum(n - 1, 0)
+        ss = dev if ss is None else ss + dev
+        dof = d if dof is None else dof + d
+    if ss is None:
+        return np.array([]), np.array([])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = np.where(dof > 0, ss / np.maximum(dof, 1), np.nan)
+    return var, dof
+
+
+def variance_test(sd_phys: float, n_phys: int, sd_model: float, dof_model: int) -> float:
+    """Two-sided p of the F test that the physical and the model's seed variances are equal."""
+    if not (n_phys > 1 and dof_model > 0 and sd_phys > 0 and sd_model > 0):
+        return math.nan
+    f = (sd_model / sd_phys) ** 2
+    p = stats.f.cdf(f, dof_model, n_phys - 1)
+    return float(min(1.0, 2.0 * min(p, 1.0 - p)))

@@ -16,24 +16,21 @@ class RigidRecordMixin:
 
     def variance_rows(self) -> list[dict[str, Any]]:
         """The model's seed scatter against the physical replicates' per row (F test)."""
-        from . import diagnose_rigid as R  # (imports this module)
-
         s2, dof = self.var_sim()
         out = []
         for i, r in enumerate(self.rows):
             if r.sd is None or r.n < 2 or not np.isfinite(s2[i]):
                 continue
             sd_model = math.sqrt(s2[i]) * (abs(r.mean) if r.log else 1.0)  # log sd -> natural, to first order
-            p = R.variance_test(r.sd, r.n, sd_model, int(dof[i]))
+            p = gap.variance_test(r.sd, r.n, sd_model, int(dof[i]))
             out.append({"label": r.label, "physical_sd": r.sd, "physical_n": r.n, "model_seed_sd": sd_model,
                         "model_dof": int(dof[i]), "ratio": sd_model / r.sd if r.sd else math.nan, "p": p,
-                        "flagged": bool(np.isfinite(p) and p < R.VARIANCE_P)})
+                        "flagged": bool(np.isfinite(p) and p < self.opts.variance_p)})
         return out
 
     def record(self, sur, base, sig, comp, z0, ranked, winner, wall) -> dict[str, Any]:
         """The ``gap.json`` record (see :mod:`barleydem.diagnose_rigid`)."""
-        from . import diagnose_rigid as R  # (imports this module)
-
+        o = self.opts
         imp = gap.implausibility(z0)
         obs = []
         for i, r in enumerate(self.rows):
@@ -91,9 +88,9 @@ class RigidRecordMixin:
             "shrinkage_note": winner.get("shrinkage_note") if winner else None,
             "verdict": verdict,
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
-                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": R.PRIOR_SD,
-                           "jacobian_step_log": R.STEP, "miss_sigma": R.MISS_SIGMA, "max_corrections": R.MAX_CORRECTIONS,
-                           "fingerprint_z_min": R.FINGERPRINT_Z_MIN, "variance_p": R.VARIANCE_P},
+                           "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": o.prior_sd,
+                           "jacobian_step_log": o.step, "miss_sigma": o.miss_sigma, "max_corrections": o.max_corrections,
+                           "fingerprint_z_min": o.fingerprint_z_min, "variance_p": o.variance_p},
             "failed_runs": self.failures, "standing_runs": self.standing,
             "notes": notes, "runs": self.pool.log.as_dict(), "wall_s": round(wall, 1),
         }

@@ -32,10 +32,13 @@ import numpy as np
 from scipy import stats
 
 from . import inference
+from .design import rsm_design
 
 __all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of", "screening_extra",
            "replicate_plan_entry", "topup", "pooled_point_sd", "sd_upper_bound"]
 
+#: box moves of the second-order stage after the first box (an optimum outside it moves the box)
+MAX_BOX_MOVES = 2
 POWER = 0.8
 PILOT_SD_LEVEL = 0.8  # the seeds are planned for the pilot sd's 80 % upper confidence bound
 
@@ -300,8 +303,6 @@ def _plan_dict(rp) -> dict[str, Any]:
 
 
 def _stages(sc, r: int, det: bool, bbd_points: int | None) -> list[dict[str, Any]]:
-    from .calibrate import MAX_BOX_MOVES, rsm_design
-
     cal = sc.calibration
     k = len(sc.factors)
     centres = 1 if det else cal.bbd_centers

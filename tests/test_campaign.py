@@ -10,7 +10,7 @@ import pytest
 
 from fake_engine import invocations
 from barleydem import scenario
-from barleydem.calibrate import rsm_design
+from barleydem.design import rsm_design
 from barleydem.campaign import Campaign, CampaignAborted, CampaignError, derive_seed, scenario_hash
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"

@@ -21,7 +21,8 @@ from scipy import stats
 from barleydem import scenario
 from barleydem.cli import main
 from barleydem.diagnose_rows import DiagnosisError
-from barleydem.diagnose_rigid import RigidDiagnosis, pooled_variance, variance_test
+from barleydem.diagnose_rigid import RigidDiagnosis
+from barleydem.gap import pooled_variance, variance_test
 from barleydem.gap_runs import RunPool
 from barleydem.physical import read as read_physical
 

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from barleydem import design, inference as inf, surface
-from barleydem.calibrate import detectable_effect, rsm_design, verification_stats
+from barleydem.calibrate import detectable_effect, verification_stats
+from barleydem.design import rsm_design
 from barleydem.scenario import Target
 
 DOE = Path(__file__).parent / "data" / "doe"

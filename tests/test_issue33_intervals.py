@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from barleydem import inference, roughness, surface
-from barleydem.calibrate import rsm_design
+from barleydem.design import rsm_design
 
 
 def _packed_design(rng, sd_w=0.3, sd_b=0.6, packings=4):

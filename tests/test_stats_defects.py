@@ -19,7 +19,8 @@ from click.testing import CliRunner
 import fake_engine
 from barleydem.calrecord import ANSWER_STATUSES
 from barleydem import inference, scenario, surface
-from barleydem.calibrate import rsm_design, run_calibration, verification_stats
+from barleydem.calibrate import run_calibration, verification_stats
+from barleydem.design import rsm_design
 from barleydem.campaign import Campaign
 from barleydem.cli import main
 

@@ -1,4 +1,5 @@
-"""Settings of the flexible gap diagnosis (:class:`barleydem.diagnose.Diagnosis`), frozen.
+"""Settings of the gap diagnoses (:class:`barleydem.diagnose.Diagnosis`, flexible, and
+:class:`barleydem.diagnose_rigid.RigidDiagnosis`, rigid), frozen.
 
 Each field says what it is and why; the defaults are the ones measured on the twins
 (docs/measurements.md).  A study or a test changes one by ``dataclasses.replace(opts, ...)``
@@ -86,3 +87,42 @@ class FlexOptions:
 
 
 DEFAULTS = FlexOptions()
+
+
+@dataclass(frozen=True)
+class RigidOptions:
+    """Options of the rigid (repose) diagnosis: its model values are means over seeds.
+
+    Attributes
+    ----------
+    step : float
+        Jacobian step (log): friction_ss 0.63 -> 0.95, a change of the heap angle of several
+        degrees, several times the standard error of a 4-seed mean.
+    prior_sd : float
+        Sd (log units) of the Gaussian prior toward the scenario's values.
+    miss_sigma : float
+        A verification mean that misses the surrogate by more than this many of the miss's sds
+        (the mean's and the prediction's seed noise) re-anchors the surrogate.
+    max_corrections : int
+        Re-anchorings of a verification before the verified point nearest the data is kept.
+    fingerprint_z_min : float
+        A fingerprint must stand out of the noise that measured it by this many sds on at least
+        one calibration row to be told apart at all.
+    predicted_gain_min : float
+        A candidate is verified with real runs only when its surrogate fit predicts at least this
+        fraction of the BIC evidence threshold (``gap.DELTA_BIC_MIN``) against the baseline's
+        surrogate fit.
+    variance_p : float
+        The physical and the model's seed scatter differ (two-sided F test) below this p.
+    """
+
+    step: float = math.log(1.5)
+    prior_sd: float = 1.0
+    miss_sigma: float = 2.0
+    max_corrections: int = 1
+    fingerprint_z_min: float = 2.0
+    predicted_gain_min: float = 0.5
+    variance_p: float = 0.05
+
+
+RIGID_DEFAULTS = RigidOptions()

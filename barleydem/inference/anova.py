@@ -27,6 +27,8 @@ import statsmodels.formula.api as smf
 from statsmodels.stats.anova import anova_lm
 from statsmodels.stats.outliers_influence import OLSInfluence
 
+from ..terms import term_matrix
+
 __all__ = ["AnovaStats", "anova_statsmodels"]
 
 
@@ -72,8 +74,6 @@ def anova_statsmodels(coded, y, factors: Sequence[str], terms: Sequence[str]) ->
         ``pure_error`` (when points are replicated), ``total``; columns ``ss df ms f p``.
         Lack-of-fit F and p are NaN when pure error is zero (identical replicates).
     """
-    from ..surface import term_matrix
-
     z = np.atleast_2d(np.asarray(coded, float))
     yv = np.asarray(y, float).ravel()
     terms = list(terms)

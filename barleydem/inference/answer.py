@@ -29,14 +29,14 @@ import statsmodels.api as sm
 from scipy import optimize, stats
 from scipy.stats import qmc
 
+from ..terms import term_matrix
+
 __all__ = ["backward_select", "packing_components", "coefficient_cov", "response_interval", "InverseRegion",
            "inverse_prediction_region", "plot_region",
            "closest_solution", "BootstrapAnswer", "bootstrap_answer"]
 
 
 def _X(fit, z) -> np.ndarray:
-    from ..surface import term_matrix
-
     return term_matrix(np.atleast_2d(np.asarray(z, float)), fit.factors, fit.terms)
 
 
