@@ -48,7 +48,7 @@ def run_emulator_cli(sc, campaign_dir: Path | None, ex, policy: str, max_retries
                      physical_file: Path | None, confirm: bool) -> None:
     """Run the emulator method and exit with its status (module docstring)."""
     from .calibration.method import choose_factors, run_emulator, targets_from
-    from .calibration.record import write_report
+    from barleydem.calibration.emulator_record import write_report
 
     if all_factors:
         if sc.calibration.emulator_factors:

@@ -83,7 +83,7 @@ def physical_heaps(folder: Path, sc, truth_path: Path, repeats: int, responses, 
 def calibrate(folder: Path, sc, physical: Path, jobs: int) -> dict:
     """Run (or resume) the emulator method against ``physical``; its record."""
     from barleydem.calibration.method import run_emulator
-    from barleydem.calibration.record import write_report
+    from barleydem.calibration.emulator_record import write_report
     from barleydem.campaign import Campaign
     from barleydem.cli_emulator import physical_targets
     from barleydem.executors import LocalExecutor

@@ -34,7 +34,7 @@ from ..campaign import Campaign
 from ..plan import BudgetExceeded
 from . import design, emulator, history
 from .history import Target
-from .record import EmulatorRecord
+from barleydem.calibration.emulator_record import EmulatorRecord
 
 log = logging.getLogger(__name__)
 

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..gap_report import _clean as strict, _pyplot, _save
+from barleydem.gap_report import _clean as strict, _pyplot, _save
 
 __all__ = ["EmulatorRecord", "strict", "write_report"]
 
@@ -53,7 +53,7 @@ class EmulatorRecord:
 
     @classmethod
     def new(cls, camp, contacts, targets, fids, box, fixed) -> "EmulatorRecord":
-        from ..scenario import calibration_dict
+        from barleydem.scenario import calibration_dict
 
         sc = camp.sc
         return cls(scenario={"name": sc.name, "test": sc.test, "hash": camp.hash, "source": sc.source},
@@ -73,7 +73,7 @@ class EmulatorRecord:
         return strict(d)
 
     def write(self, path: Path) -> None:
-        from ..runner import write_json_atomic
+        from barleydem.runner import write_json_atomic
 
         d = self.to_dict()
         json.dumps(d, allow_nan=False)           # strict: raises on a NaN that slipped through
