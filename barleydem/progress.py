@@ -120,7 +120,7 @@ class RunStatus:
         self._bar: tqdm | None = None
 
     def __call__(self, log_path: Path) -> None:
-        from .dumps import read_markers
+        from barleydem.engines.dumps import read_markers
 
         try:
             events = read_markers(log_path)["progress"]

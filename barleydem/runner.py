@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from .campaign_files import atomic_write
-from .dumps import DumpError
+from barleydem.campaign.files import atomic_write
+from barleydem.engines.dumps import DumpError
 from .engines import EngineError, get_engine
 from .locks import run_lock
 from .runspec import RunSpec

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from .campaign_files import umask_mode
+from barleydem.campaign.files import umask_mode
 from .locks import try_run_lock
 from .runner import write_json_atomic
 

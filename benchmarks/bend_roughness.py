@@ -14,7 +14,7 @@ step earlier or later, and the peak jumps.  The white-noise term is that roughne
 * ``P(in band | exact mean)``: the chance that a run lands in the band when the smooth mean there
   is exactly the target, ``2 Phi(tol / roughness) - 1``.  No surrogate can beat it per run: a
   rough response puts a floor under the runs any method needs to its first hit;
-* with ``--simulate N0[,N0...]``: barleydem's adaptive loop (``barleydem.gp``: the start design of
+* with ``--simulate N0[,N0...]``: barleydem's adaptive loop (``barleydem.calibration.gp``: the start design of
   N0 points, the surrogate, the next point) run on the fitted GP mean with a deterministic
   roughness of the fitted sd (the same draw for the same coded point), over start designs
   ``--designs FIRST-LAST``: the run of the first hit per design (``99`` = none within 14 runs).
@@ -36,8 +36,9 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from barleydem import gp, scenario
-from barleydem.adaptive import MIN_DISTANCE, ROUND_CODED
+from barleydem import scenario
+from barleydem.calibration import gp
+from barleydem.calibration.adaptive import MIN_DISTANCE, ROUND_CODED
 
 #: a run counts as a hit within this fraction of the band (a run on its edge is not taken for one inside)
 BAND_INSIDE = 0.9

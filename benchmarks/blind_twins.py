@@ -43,7 +43,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from barleydem import scenario  # noqa: E402
-from barleydem.campaign import param_limits  # noqa: E402
+from barleydem.campaign.campaign import param_limits  # noqa: E402
 from barleydem.diagnosis import twins  # noqa: E402
 
 CONDS = ({"span_mm": 30.0}, {"span_mm": 22.0}, {"span_mm": 34.0})
@@ -97,8 +97,8 @@ def real_synth(d: Path, truth, args, seed: int) -> list[str]:
 
 def diagnose(d: Path, sc, args, candidates) -> dict:
     """Diagnose ``data.csv`` (the truth is not read here) and write ``verdict.json``."""
-    from barleydem.diagnose import Diagnosis
-    from barleydem.physical import read
+    from barleydem.diagnosis.flexible import Diagnosis
+    from barleydem.diagnosis.physical import read
 
     data = read(d / "data.csv")
     if args.engine == "standin":
@@ -106,7 +106,7 @@ def diagnose(d: Path, sc, args, candidates) -> dict:
 
         pool = StandinPool(d / "store", 1)
     else:
-        from barleydem.cli_synth import make_pool
+        from barleydem.cli.synth import make_pool
 
         pool = make_pool(args.store, args.jobs)
     at = [dict(c) for c in CONDS[:args.cal_spans]]

@@ -1,6 +1,6 @@
 """Does the whole calibration tell the truth under noise?  (a measurement, not a test)
 
-Runs ``barleydem.calibrate.run_calibration`` on the fake engine (``fake-plane``:
+Runs ``barleydem.calibration.study.run_calibration`` on the fake engine (``fake-plane``:
 y = 10 + 10 a + 6 b - 3 c - 4 a^2 + noise, true target 20) over ``--sets`` independent noise
 realisations (the fake engine's ``noise_set`` parameter) for each cell of ``--cells``: a cell is
 ``NAME:noise_sd[:rough_sd[:packing_sd]]`` (seed noise; a deterministic roughness fixed per
@@ -99,7 +99,7 @@ def reachable_in_limits(sc) -> bool:
     import dataclasses
 
     import fake_engine
-    from barleydem.campaign import param_limits
+    from barleydem.campaign.campaign import param_limits
 
     base = dataclasses.asdict(sc.params)
     names = [f.param for f in sc.factors]
@@ -188,7 +188,7 @@ def nearest_true_solution(sc, rec: dict) -> dict | None:
 def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | None:
     """Whether a perfect answer (true response 20) is called equivalent with the campaign's own plan,
     noise, target and level; None when the plan does not say the values suffice."""
-    from barleydem.decide import verify_responses
+    from barleydem.calibration.decide import verify_responses
 
     plan = (rec.get("plan") or {}).get("verification") or {}
     if not plan.get("suffice"):
@@ -206,11 +206,11 @@ def one_campaign(args: tuple) -> dict:
 
     fake_engine.install(in_process=True)
     if n_boot:
-        from barleydem import calibrate, decide
+        from barleydem.calibration import study as calibrate, decide
 
         calibrate.answer_uncertainty = functools.partial(decide.answer_uncertainty, n_boot=n_boot)
-    from barleydem.calibrate import run_calibration
-    from barleydem.campaign import Campaign
+    from barleydem.calibration.study import run_calibration
+    from barleydem.campaign.campaign import Campaign
 
     folder = Path(out) / cell[0] / f"set{noise_set:03d}"
     summ = folder / "summary.json"

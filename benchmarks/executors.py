@@ -4,7 +4,7 @@
 The batch is one campaign stage of ``--runs`` real LAMMPS bends of a scenario (default the tiny
 bend, a few seconds each), the design points spread over its first factor's range, one seed
 each.  Every configuration runs the same batch in a fresh campaign folder (nothing cached),
-through :class:`barleydem.campaign.Campaign` exactly as a calibration does; the Dask one on a
+through :class:`barleydem.campaign.campaign.Campaign` exactly as a calibration does; the Dask one on a
 ``LocalCluster`` on loopback (2 single-thread workers).  Printed: the batch wall time and the
 engine CPU seconds of each configuration, the speed-up of 2 local jobs over 1 (target >= 1.8 on
 2 free cores), and the Dask executor's overhead against the 2-job local pool in % of the batch
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from barleydem.campaign import Campaign
-from barleydem.executors import DaskExecutor, LocalExecutor
+from barleydem.campaign.campaign import Campaign
+from barleydem.campaign.executors import DaskExecutor, LocalExecutor
 from barleydem.scenario import load
 
 TINY = Path(__file__).resolve().parents[1] / "tests" / "data" / "scenarios" / "tiny-flexible.toml"

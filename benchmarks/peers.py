@@ -1,7 +1,7 @@
 """Measured against the peers: the same target, the same engine, the same budget (issue 14).
 
 Runs one scenario's target with barleydem's methods (the study's sequence, once: it is
-deterministic; the adaptive method, one start design per repeat, once ``barleydem.adaptive``
+deterministic; the adaptive method, one start design per repeat, once ``barleydem.calibration.adaptive``
 exists) and with the peers a user would otherwise pick (uniform random search, CMA-ES,
 GrainLearning), every run through barleydem's own engine and ONE shared run store
 (``<out>/runs``), each method capped at the same budget of runs.  Methods are registered by name

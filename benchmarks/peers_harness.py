@@ -2,7 +2,7 @@
 first hits, verification, and the registry of methods.
 
 Every method reaches the engine only through :class:`Ledger` (black-box methods) or through
-:meth:`Ledger.campaign_execute` (campaign methods, handed to :class:`barleydem.campaign.Campaign`
+:meth:`Ledger.campaign_execute` (campaign methods, handed to :class:`barleydem.campaign.campaign.Campaign`
 as its ``execute``).  Both call :func:`barleydem.runner.execute` into ONE run root shared by all
 methods and repeats, so a run asked for twice (by two methods, two repeats, or a resumed
 benchmark) is run once: the second request reads its ``result.json``.  Such a cached run still
@@ -30,13 +30,13 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from barleydem import runner
-from barleydem.campaign import derive_seed, scenario_hash
-from barleydem.campaign_batch import RERUN_KINDS
+from barleydem.campaign.batch import RERUN_KINDS
+from barleydem.campaign.campaign import derive_seed, scenario_hash
 from barleydem.engines import EngineError, EngineNotFound
 from barleydem.runspec import RunSpec
-from barleydem.templates import TemplateError
 from barleydem.virtual import get_test
 from barleydem.virtual.base import ResultError
+from barleydem.virtual.templates import TemplateError
 
 log = logging.getLogger("peers")
 

@@ -1,8 +1,8 @@
 """The methods ``benchmarks/peers.py`` compares, each registered by name in
 :data:`peers_harness.METHODS`.
 
-* ``study``: barleydem's study sequence, :func:`barleydem.calibrate.run_calibration` (deterministic: once);
-* ``adaptive``: barleydem's adaptive method, ``barleydem.adaptive.run_adaptive``, one repeat per
+* ``study``: barleydem's study sequence, :func:`barleydem.calibration.study.run_calibration` (deterministic: once);
+* ``adaptive``: barleydem's adaptive method, ``barleydem.calibration.adaptive.run_adaptive``, one repeat per
   start design (``calibration.start_seed``); skipped with a note while that module is absent;
 * ``random``: uniform random search in the coded box;
 * ``cma-es``: CMA-ES (``cma``), popsize 8, sigma0 0.5 in the coded box, started at the box centre;
@@ -220,13 +220,13 @@ def campaign_method(name: str, driver: Callable, scenario_for: Callable | None =
 
 
 def _budgeted_campaign(folder: Path, sc, led: Ledger):
-    """A :class:`barleydem.campaign.Campaign` whose runs go to the shared store under the ledger's budget.
+    """A :class:`barleydem.campaign.campaign.Campaign` whose runs go to the shared store under the ledger's budget.
 
     Failure policy ``drop`` (no retried seeds: a retry would take a slot outside the design's
     order).  Each batch claims its budget slots in design order before it runs; when the
     budget ends inside a batch, the runs that fit are run and BudgetExhausted stops the driver.
     """
-    from barleydem.campaign import Campaign
+    from barleydem.campaign.campaign import Campaign
 
     class BudgetedCampaign(Campaign):
         def _run_batch(self, stage, records, label):
@@ -268,13 +268,13 @@ def _answer_from_record(led: Ledger, record) -> None:
 
 
 def _study(camp):
-    from barleydem.calibrate import run_calibration
+    from barleydem.calibration.study import run_calibration
 
     return run_calibration(camp)
 
 
 def _adaptive(camp):
-    from barleydem import adaptive
+    from barleydem.calibration import adaptive
 
     return adaptive.run_adaptive(camp)
 
@@ -291,8 +291,8 @@ BENCH_HINT = "pip install -e '.[bench]' (cma, grainlearning)"
 register(Method("study", campaign_method("study", _study), stochastic=False,
                 description="barleydem's study sequence (PB, path, BBD, optimise, verify)"))
 register(Method("adaptive", campaign_method("adaptive", _adaptive, _adaptive_scenario),
-                requires=("barleydem.adaptive",),
-                install_hint="barleydem.adaptive is not in this checkout yet (issue 12)",
+                requires=("barleydem.calibration.adaptive",),
+                install_hint="barleydem.calibration.adaptive is not in this checkout yet (issue 12)",
                 description="barleydem's adaptive method, one start design per repeat"))
 register(Method("random", run_random, description="uniform random search in the coded box"))
 register(Method("cma-es", run_cma, requires=("cma",), install_hint=BENCH_HINT,

@@ -50,7 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from repose_profile import profile  # noqa: E402
 
 from barleydem import scenario  # noqa: E402
-from barleydem.dumps import read_dump  # noqa: E402
+from barleydem.engines.dumps import read_dump  # noqa: E402
 from barleydem.responses import repose  # noqa: E402
 from barleydem.virtual.repose import ReposeParams  # noqa: E402
 

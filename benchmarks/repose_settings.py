@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from barleydem import scenario
-from barleydem.dumps import read_dump
+from barleydem.engines.dumps import read_dump
 from barleydem.virtual.repose import ReposeTest
 
 

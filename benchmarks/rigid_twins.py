@@ -58,9 +58,9 @@ def physical_heaps(folder: Path, sc, truth_path: Path, repeats: int, responses, 
 
     The stage is named after the twin, so that each twin's physical heaps start from packings of their own
     (a stage's seeds derive from its name)."""
-    from barleydem.calibrate_path import fixed_values
-    from barleydem.campaign import Campaign
-    from barleydem.executors import LocalExecutor
+    from barleydem.calibration.path import fixed_values
+    from barleydem.campaign.campaign import Campaign
+    from barleydem.campaign.executors import LocalExecutor
 
     t = _read_truth(truth_path)
     point = {**fixed_values(sc, t["factors"]), **t["natural"]}
@@ -84,9 +84,9 @@ def calibrate(folder: Path, sc, physical: Path, jobs: int) -> dict:
     """Run (or resume) the emulator method against ``physical``; its record."""
     from barleydem.calibration.method import run_emulator
     from barleydem.calibration.emulator_record import write_report
-    from barleydem.campaign import Campaign
-    from barleydem.cli_emulator import physical_targets
-    from barleydem.executors import LocalExecutor
+    from barleydem.campaign.campaign import Campaign
+    from barleydem.cli.emulator import physical_targets
+    from barleydem.campaign.executors import LocalExecutor
 
     root = folder / "cal"
     with Campaign(root, sc, policy="retry", executor=LocalExecutor(jobs)) as camp:

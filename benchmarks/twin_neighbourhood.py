@@ -23,7 +23,7 @@ import numpy as np
 
 OBSERVABLES = ("stiffness_N_per_m", "peak_load_N", "disp_at_peak_mm", "energy_to_peak_mJ")
 STEP = 1.02
-# the diagnosis' resolution pattern (barleydem.diagnose.Diagnosis._resolution_steps): run q of 4
+# the diagnosis' resolution pattern (barleydem.diagnosis.flexible.Diagnosis._resolution_steps): run q of 4
 # moves parameter j by +-log(STEP) with the sign (-1)^(bit j of q)
 SIGNS = np.array([[(-1.0) ** ((q >> j) & 1) for j in range(2)] for q in range(4)])
 
@@ -54,9 +54,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--span", type=float, action="append", default=None, help="spans in mm (repeatable)")
     ap.add_argument("--jobs", type=int, default=1)
     a = ap.parse_args(argv)
-    from barleydem import effects as fx
+    from barleydem.diagnosis import effects as fx
     from barleydem import scenario
-    from barleydem.gap_runs import RunPool
+    from barleydem.diagnosis.runs import RunPool
 
     sc = scenario.load(a.scenario)
     point = {"normal_stiffness_N_m3": 3.0e12, "normal_strength_Pa": 0.9e8}

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 EXIT_BY_STATUS = {"calibrated_equivalent": 0, "calibrated_consistent": 0}
-#: statuses whose record offers a verified parameter set (barleydem.calrecord.ANSWER_STATUSES)
+#: statuses whose record offers a verified parameter set (barleydem.calibration.record.ANSWER_STATUSES)
 ANSWER_STATUSES = ("calibrated_equivalent", "calibrated_consistent", "not_equivalent")
 EXIT_STOPPED = 3
 

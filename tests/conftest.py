@@ -92,7 +92,7 @@ def executor(request):
     """None (the campaign's own local pool) or a DaskExecutor on the session's LocalCluster."""
     if request.param == "local":
         return None
-    from barleydem.executors import DaskExecutor
+    from barleydem.campaign.executors import DaskExecutor
     return DaskExecutor(client=request.getfixturevalue("dask_cluster"))
 
 

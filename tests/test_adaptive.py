@@ -17,7 +17,7 @@ from click.testing import CliRunner
 from conftest import kill_midway_and_resume
 import fake_engine
 from fake_engine import invocations
-from barleydem.calrecord import ANSWER_STATUSES
+from barleydem.calibration.record import ANSWER_STATUSES
 from barleydem.cli import main
 
 TESTS = Path(__file__).parent
@@ -183,7 +183,7 @@ def test_cli_method_usage_errors(counter, tmp_path):
     assert not (tmp_path / "x").exists()
     # a study folder is not resumed as an adaptive campaign (the method is part of the hash)
     from barleydem import scenario
-    from barleydem.campaign import Campaign
+    from barleydem.campaign.campaign import Campaign
     Campaign(tmp_path / "c", scenario.load(str(INSIDE)))
     r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(INSIDE), "--method", "adaptive",
                                   "--campaign", str(tmp_path / "c")])

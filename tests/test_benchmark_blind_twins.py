@@ -45,7 +45,7 @@ def test_scores_count_a_wrong_single_cause_and_not_an_honest_none():
 
 
 def test_the_real_engine_path_runs_through_synth_and_resumes(tmp_path, monkeypatch, capsys):
-    from barleydem import cli_synth
+    from barleydem.cli import synth as cli_synth
     from barleydem.diagnosis.standin import StandinPool
 
     made = []

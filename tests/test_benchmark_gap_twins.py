@@ -41,7 +41,7 @@ def test_rigid_twins_on_the_noisy_stand_in_name_cohesion_and_none(tmp_path, monk
 
     from test_diagnose_rigid import FakePool
 
-    from barleydem import cli_diagnose, cli_synth
+    from barleydem.cli import diagnose as cli_diagnose, synth as cli_synth
 
     def pool(store, jobs):
         return FakePool(store, jobs or 1)

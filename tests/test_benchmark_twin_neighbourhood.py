@@ -19,7 +19,7 @@ def test_the_pattern_is_the_diagnosis_resolution_pattern_and_centred():
     assert sorted(map(tuple, pats)) == sorted([(1.02, 1.02), (1 / 1.02, 1.02), (1.02, 1 / 1.02),
                                                (1 / 1.02, 1 / 1.02)])
     assert math.prod(f[0] for f in pats) == pytest.approx(1.0) and math.prod(f[1] for f in pats) == pytest.approx(1.0)
-    from barleydem.diagnose import Diagnosis
+    from barleydem.diagnosis.flexible import Diagnosis
 
     d = Diagnosis.__new__(Diagnosis)
     d.params = ["x7", "x9"]

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import statsmodels.api as sm
 
-from barleydem import decide, design, surface
+from barleydem.calibration import decide
+from barleydem.doe import design, surface
 from barleydem.inference import blocked_first_order
 
 FACTORS = ["a", "b", "c", "d", "e", "f"]

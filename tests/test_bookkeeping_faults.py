@@ -93,7 +93,7 @@ FILES = {
 def test_each_damaged_bookkeeping_file_is_rebuilt_or_named(finished, tmp_path, monkeypatch, name):
     sc, ref, ref_code, (ref_status, ref_df) = finished
     monkeypatch.setenv("FAKE_DEM_NONFINITE", "0.15")
-    monkeypatch.setattr("barleydem.report.write_report", lambda record, root: root / "report.md")  # not under test
+    monkeypatch.setattr("barleydem.calibration.report.write_report", lambda record, root: root / "report.md")  # not under test
     where, damages = FILES[name]
     for how in damages:
         camp = tmp_path / how

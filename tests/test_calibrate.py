@@ -14,10 +14,10 @@ import fake_engine
 import goldens
 from fake_engine import invocations
 from barleydem import scenario
-from barleydem.calibrate import run_calibration
-from barleydem.campaign import Campaign
+from barleydem.calibration.study import run_calibration
+from barleydem.campaign.campaign import Campaign
 from barleydem.cli import main
-from barleydem.cli_calibrate import contacts_from
+from barleydem.cli.calibrate import contacts_from
 
 TESTS = Path(__file__).parent
 FAKE = TESTS / "data" / "scenarios" / "fake-plane.toml"
@@ -292,7 +292,7 @@ def test_plan_over_budget_needs_yes(counter, tmp_path):
 
 
 def test_verification_of_a_deterministic_model_says_its_sd_measures_nothing():
-    from barleydem.calibrate import verification_stats
+    from barleydem.calibration.study import verification_stats
 
     tgt = scenario.Target(response="peak_load_N", value=2.62, cv_percent=6.0, repeats=5,
                           values=(2.41, 2.52, 2.63, 2.73, 2.81))

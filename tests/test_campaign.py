@@ -10,8 +10,8 @@ import pytest
 
 from fake_engine import invocations
 from barleydem import scenario
-from barleydem.design import rsm_design
-from barleydem.campaign import Campaign, CampaignAborted, CampaignError, derive_seed, scenario_hash
+from barleydem.campaign.campaign import Campaign, CampaignAborted, CampaignError, derive_seed, scenario_hash
+from barleydem.doe.design import rsm_design
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
 
@@ -27,7 +27,7 @@ def fake_scenario(tmp_path, **params):
 
 
 def pb_points(sc):
-    from barleydem import design
+    from barleydem.doe import design
     D = design.plackett_burman(len(sc.factors), sc.calibration.pb_runs)
     pts = [{f.id: f.natural(z) for f, z in zip(sc.factors, row)} for row in D]
     return D, pts, [f.id for f in sc.factors], [f.low for f in sc.factors], [f.high for f in sc.factors]
@@ -162,7 +162,7 @@ def test_a_shared_specimen_gives_every_distinct_point_the_replicates_seeds(count
 
 
 def test_merged_length_counts_overlaps_once():
-    from barleydem.campaign import merged_length
+    from barleydem.campaign.campaign import merged_length
 
     assert merged_length([]) == 0.0
     # by hand: [0, 10] u [5, 12] = 12; [20, 25] separate; [21, 22] inside it; a reversed span ignored

@@ -16,7 +16,7 @@ import fake_engine
 import goldens
 from fake_engine import invocations
 from barleydem import scenario
-from barleydem.campaign import Campaign, CampaignAborted, CampaignError
+from barleydem.campaign.campaign import Campaign, CampaignAborted, CampaignError
 from barleydem.cli import main
 from barleydem.scenario import ScenarioError
 
@@ -29,7 +29,7 @@ def calibrate(*args):
 
 
 def pb(sc):
-    from barleydem import design
+    from barleydem.doe import design
     D = design.plackett_burman(len(sc.factors), sc.calibration.pb_runs)
     pts = [{f.id: f.natural(z) for f, z in zip(sc.factors, row)} for row in D]
     return "pb", pts, D, [f.id for f in sc.factors], [f.low for f in sc.factors], [f.high for f in sc.factors]
@@ -91,7 +91,7 @@ def test_an_overflow_in_a_reducer_is_a_failed_run(counter, tmp_path, monkeypatch
 # ------------------------------------------------------------------ defect 3
 def _hold_lock(root: Path, sc_path: Path) -> subprocess.Popen:
     code = ("import sys, time; sys.path.insert(0, %r); import fake_engine; fake_engine.install(); "
-            "from barleydem import scenario; from barleydem.campaign import Campaign; "
+            "from barleydem import scenario; from barleydem.campaign.campaign import Campaign; "
             "c = Campaign(%r, scenario.load(%r)); print('ready', flush=True); time.sleep(120)"
             % (str(TESTS), str(root), str(sc_path)))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from barleydem import scenario
-from barleydem.campaign import Campaign
+from barleydem.campaign.campaign import Campaign
 from barleydem.cli import main
 from barleydem.scenario import ScenarioError, parse_overrides
 

@@ -28,7 +28,7 @@ def _loaded_after(code: str) -> list[str]:
 
 
 def test_every_command_module_imports_without_heavy_libraries():
-    imports = "\n".join(f"import barleydem.{module}" for module, _, _ in cli.COMMANDS.values())
+    imports = "\n".join(f"import barleydem.cli.{module}" for module, _, _ in cli.COMMANDS.values())
     assert _loaded_after("import barleydem.cli\n" + imports) == []
 
 

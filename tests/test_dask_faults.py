@@ -12,9 +12,9 @@ import pytest
 from click.testing import CliRunner
 
 from barleydem import scenario
-from barleydem.campaign import Campaign
+from barleydem.campaign.campaign import Campaign
+from barleydem.campaign.executors import DaskExecutor, ExecutorError
 from barleydem.cli import main
-from barleydem.executors import DaskExecutor, ExecutorError
 
 pytest.importorskip("distributed")
 
@@ -39,7 +39,7 @@ time.sleep(300)
     ('{"id": 1}', "not a Dask scheduler file"),
 ])
 def test_a_missing_or_garbage_scheduler_file_is_a_message(counter, tmp_path, monkeypatch, content, words):
-    monkeypatch.setattr("barleydem.executors.CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr("barleydem.campaign.executors.CONNECT_TIMEOUT_S", 1.0)
     sched = tmp_path / "scheduler.json"
     if content is not None:
         sched.write_text(content)

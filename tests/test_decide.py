@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from barleydem import design, surface
 from barleydem.box import Box
-from barleydem.decide import box_reach, lack_of_fit, screen
+from barleydem.calibration.decide import box_reach, lack_of_fit, screen
+from barleydem.doe import design, surface
 
 
 def _pb_fit(noise: float, seed: int = 0):

@@ -1,8 +1,8 @@
-"""Designs, coding and the steepest-path helpers (barleydem.design)."""
+"""Designs, coding and the steepest-path helpers (barleydem.doe.design)."""
 import numpy as np
 import pytest
 
-from barleydem import design, surface
+from barleydem.doe import design, surface
 
 
 @pytest.mark.parametrize("k,runs,n_expected", [(6, 12, 12), (5, 12, 12), (6, 8, 8),

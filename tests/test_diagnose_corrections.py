@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 import test_diagnose_logic as base
 
-from barleydem import diagnose, diagnose_resolution, gap, scenario
+from barleydem import scenario
+from barleydem.diagnosis import flexible as diagnose, resolution as diagnose_resolution, gap
+from barleydem.diagnosis.flexible import Diagnosis
 from barleydem.diagnosis.options import DEFAULTS
-from barleydem.diagnose import Diagnosis
-from barleydem.physical import read as read_physical
+from barleydem.diagnosis.physical import read as read_physical
 
 
 def stiff_bow_model(p) -> dict[str, float]:

@@ -19,10 +19,10 @@ from click.testing import CliRunner
 
 from barleydem import scenario
 from barleydem.cli import main
-from barleydem.diagnose import Diagnosis
+from barleydem.diagnosis.flexible import Diagnosis
+from barleydem.diagnosis.physical import read as read_physical
+from barleydem.diagnosis.runs import RunPool
 from barleydem.diagnosis.standin import model  # the stand-in (tests here swap it by monkeypatching)
-from barleydem.gap_runs import RunPool
-from barleydem.physical import read as read_physical
 
 CONDS = (30.0, 22.0, 34.0)
 
@@ -162,7 +162,7 @@ def test_two_calibration_conditions_leave_one_held_out(sc, tmp_path):
 
 
 def test_gap_json_has_the_issue_keys_and_a_report(sc, tmp_path):
-    from barleydem import gap_report
+    from barleydem.diagnosis import report as gap_report
 
     g = diagnose(sc, tmp_path, {"initial_bow_mm": -2.5})
     path = gap_report.write_gap(g, tmp_path / "out")
@@ -185,7 +185,7 @@ class FailingPool(FakePool):
     through a tool at such loads (the solid section spreads the contact and does not)."""
 
     def _one(self, sc, purpose):
-        from barleydem.gap_runs import RunFailed
+        from barleydem.diagnosis.runs import RunFailed
 
         out = super()._one(sc, purpose)
         if sc.params.section == "hollow" and out["observables"]["peak_load_N"] > 7.5:
@@ -201,14 +201,14 @@ def test_a_failed_held_out_run_is_data_not_a_crash(sc, tmp_path):
     assert failed and all(o["condition"] == {"span_mm": 22.0} and o["flagged"] for o in failed)
     assert g["failed_runs"] and any("failed" in n for n in g["notes"])
     assert g["cause"] is None  # solid_core is absorbed (not identifiable) in this stand-in
-    from barleydem import gap_report
+    from barleydem.diagnosis import report as gap_report
 
     # the report draws the curves it has (a failed run has no folder); it failed on None before the fix
     assert gap_report.write_report(gap_report._clean(g), tmp_path / "out").is_file()
 
 
 def test_resolution_variance_by_hand():
-    from barleydem.diagnose_resolution import resolution_variance
+    from barleydem.diagnosis.resolution import resolution_variance
 
     r = [np.array([0.02, 0.0, np.nan]), np.array([-0.04, 0.0, np.nan])]
     v = resolution_variance(r, 3)
@@ -306,7 +306,7 @@ def test_local_fit_by_hand():
     """The plane through a centre run and a centred 2x2 pattern at +-h: slopes from the pattern alone,
     the centre's jump b shared out as b / 5 in the mean, and the slopes' standard error from the
     scatter (RSS 0.8 b^2 on 2 degrees of freedom, over sum d^2 = 4 h^2)."""
-    from barleydem.diagnose_resolution import local_fit
+    from barleydem.diagnosis.resolution import local_fit
 
     h, b = 0.02, 0.01
     steps = [h * np.array(s) for s in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
@@ -336,8 +336,8 @@ def test_local_mean_step_removes_the_verified_runs_lean_toward_the_data():
     nearest the data); the four resolution runs around it are smooth.  The local mean of five runs
     carries b / 5, so one least-squares step leaves 1/5 of the parameter error, and the held-out rows
     (no jump) are predicted at the stepped point by the model's own slopes."""
-    from barleydem import gap
-    from barleydem.diagnose_resolution import local_fit
+    from barleydem.diagnosis import gap
+    from barleydem.diagnosis.resolution import local_fit
 
     J = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, -1.0], [0.5, 1.5]])
     a = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
@@ -387,7 +387,7 @@ def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes():
     x9 too tightly and understates its share of the held-out uncertainty."""
     from dataclasses import replace
 
-    from barleydem import gap
+    from barleydem.diagnosis import gap
     from barleydem.diagnosis.options import DEFAULTS
 
     J = np.array([[1.0, 0.0], [0.0, 0.3], [1.0, 0.2], [2.0, -1.0], [0.5, 1.5]])
@@ -412,7 +412,7 @@ def test_parameter_uncertainty_is_propagated_with_the_models_own_slopes():
 
 def _synth(tmp_path, monkeypatch, name, *extra):
     """``barleydem synth flexible`` on the stand-in; the CSV's rows and the pool that ran them."""
-    from barleydem import cli_synth
+    from barleydem.cli import synth as cli_synth
 
     pools = []
 

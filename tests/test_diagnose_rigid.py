@@ -20,11 +20,11 @@ from scipy import stats
 
 from barleydem import scenario
 from barleydem.cli import main
-from barleydem.diagnose_rows import DiagnosisError
-from barleydem.diagnose_rigid import RigidDiagnosis
-from barleydem.gap import pooled_variance, variance_test
-from barleydem.gap_runs import RunPool
-from barleydem.physical import read as read_physical
+from barleydem.diagnosis.gap import pooled_variance, variance_test
+from barleydem.diagnosis.physical import read as read_physical
+from barleydem.diagnosis.rigid import RigidDiagnosis
+from barleydem.diagnosis.rows import DiagnosisError
+from barleydem.diagnosis.runs import RunPool
 
 SPEEDS = (0.1, 0.05)
 NAMES = ("angle_image_deg", "height_mm", "spread_radius_mm", "outside_tube_fraction")  # the twins' data
@@ -179,7 +179,7 @@ class StandingPool(FakePool):
 
 
 def test_synth_rigid_pours_a_heap_per_replicate_and_leaves_standing_ones_out(tmp_path, monkeypatch):
-    from barleydem import cli_synth
+    from barleydem.cli import synth as cli_synth
 
     pools = []
 

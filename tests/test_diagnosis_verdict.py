@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from barleydem import scenario
-from barleydem.diagnose import Diagnosis
 from barleydem.diagnosis import noise, twins
+from barleydem.diagnosis.flexible import Diagnosis
 from barleydem.diagnosis.options import DEFAULTS
+from barleydem.diagnosis.physical import read as read_physical
 from barleydem.diagnosis.standin import StandinPool, model
 from barleydem.diagnosis.verdict import Score, at_bound, decide, words
-from barleydem.physical import read as read_physical
 
 CONDS = ({"span_mm": 30.0}, {"span_mm": 22.0}, {"span_mm": 34.0})
 BOX = {"normal_stiffness_N_m3": (1e12, 4e12), "normal_strength_Pa": (5e7, 1.5e8)}
@@ -127,7 +127,7 @@ def test_when_two_candidates_cannot_be_told_apart_a_condition_that_would_is_name
     verdict is "E or F" and the diagnosis runs both fitted models at conditions the data lack; the one
     it names is where they differ most, it is a span the scenario accepts, and synth and diagnose take
     data there (as one more held-out condition)."""
-    from barleydem.cli_synth import parse_conditions
+    from barleydem.cli.synth import parse_conditions
     from barleydem.diagnosis.verdict import VerdictOptions
 
     sc, data, truth = _twin(tmp_path, np.random.default_rng(5), "single", "b", set={"initial_bow_mm": 3.2})

@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from barleydem.cli import main
-from barleydem.cli_calibrate import TESTS
+from barleydem.cli.calibrate import TESTS
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from barleydem.dumps import DumpError, read_dump, read_markers
+from barleydem.engines.dumps import DumpError, read_dump, read_markers
 
 from conftest import DATA
 
@@ -58,7 +58,7 @@ def test_markers():
 
 
 def test_dump_local_blocks_read_in_one_table(tmp_path):
-    from barleydem.dumps import read_local
+    from barleydem.engines.dumps import read_local
 
     t = read_local(DUMPS / "broken_local.lammps")
     assert list(t.columns) == ["timestep"] + [f"f_brk[{i}]" for i in range(1, 7)]

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from barleydem import effects as fx
 from barleydem import scenario
 from barleydem import stem as S
+from barleydem.diagnosis import effects as fx
 from barleydem.scenario import ScenarioError
 from barleydem.virtual.bend import BendTest, tool_heights
 
@@ -165,7 +165,7 @@ def test_an_even_fingerprint_from_one_probe_holds_away_from_the_probe():
     the one probe (25 1/m) the parabola through the baseline predicts the change at 10 and 18 1/m
     (magnitudes away from the probe) within 12 %; a line through the baseline and the probe (the
     fingerprint of an odd effect) is 1.4-2.5x too large there."""
-    from barleydem import gap
+    from barleydem.diagnosis import gap
 
     def heap(k):  # a response even in k, with a quartic term as a real heap might have
         return np.array([0.004 * k * k * (1 + 0.0002 * k * k), -0.002 * k * k])

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from barleydem import effects as fx
 from barleydem import scenario
+from barleydem.diagnosis import effects as fx
 from barleydem.runner import execute
 from barleydem.virtual.bend import BendTest
 

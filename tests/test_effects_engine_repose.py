@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from barleydem import effects as fx
 from barleydem import scenario
-from barleydem.dumps import read_dump
+from barleydem.diagnosis import effects as fx
+from barleydem.engines.dumps import read_dump
 from barleydem.runner import execute
 
 pytestmark = pytest.mark.engine

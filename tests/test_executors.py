@@ -18,10 +18,10 @@ from conftest import kill_midway_and_resume
 import goldens
 from fake_engine import invocations
 from barleydem import scenario
-from barleydem.calibrate import run_calibration
-from barleydem.campaign import Campaign
+from barleydem.calibration.study import run_calibration
+from barleydem.campaign.campaign import Campaign
+from barleydem.campaign.executors import DaskExecutor, ExecutorError
 from barleydem.cli import main
-from barleydem.executors import DaskExecutor, ExecutorError
 
 TESTS = Path(__file__).parent
 FAKE = TESTS / "data" / "scenarios" / "fake-plane.toml"
@@ -79,7 +79,7 @@ def test_fake_campaign_through_dask_named_in_the_machine_section_gives_the_local
 
 
 def test_executor_usage_errors(counter, tmp_path, monkeypatch):
-    from barleydem import executors
+    from barleydem.campaign import executors
     monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1.0)
     base = ["calibrate", "rigid", "--scenario", str(FAKE), "--campaign", str(tmp_path / "c")]
     r = CliRunner().invoke(main, [*base, "--executor", "dask"])
@@ -141,7 +141,7 @@ def test_a_lost_worker_reruns_the_run_with_its_seed(counter, tmp_path):
     """An executor whose first task dies with its worker: the run goes again, same seed, no failure recorded."""
     import concurrent.futures
 
-    from barleydem.executors import LocalExecutor
+    from barleydem.campaign.executors import LocalExecutor
 
     class LosesOne(LocalExecutor):
         n = 0

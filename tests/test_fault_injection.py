@@ -25,8 +25,8 @@ import pandas as pd
 import pytest
 
 from barleydem import scenario
-from barleydem.calibrate import _totals
-from barleydem.campaign import Campaign, CampaignAborted, derive_seed
+from barleydem.calibration.study import _totals
+from barleydem.campaign.campaign import Campaign, CampaignAborted, derive_seed
 from barleydem.virtual.bend import BendTest
 
 pytestmark = pytest.mark.engine

@@ -10,7 +10,7 @@ unknown key added; a factor id replaced by random text), and arbitrary bytes.  F
   folder; an accepted one opens a campaign whose frozen scenario.json and scenario.toml are both
   complete (``Campaign`` runs nothing until a stage starts).
 
-There is no physical-data reader (``barleydem/physical.py``) in this tree yet, so only the
+There is no physical-data reader (``barleydem/diagnosis/physical.py``) in this tree yet, so only the
 loader is fuzzed.  Bounded (``max_examples``) so the default run stays fast.
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from barleydem import scenario
-from barleydem.campaign import Campaign
+from barleydem.campaign.campaign import Campaign
 from barleydem.cli import main
 from barleydem.scenario import ScenarioError
 

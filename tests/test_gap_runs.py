@@ -5,7 +5,7 @@ import math
 from pathlib import Path
 
 from barleydem import scenario
-from barleydem.gap_runs import RunPool
+from barleydem.diagnosis.runs import RunPool
 
 TINY = Path(__file__).resolve().parent / "data" / "scenarios" / "tiny-flexible.toml"
 

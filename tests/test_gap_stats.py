@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from barleydem import gap
+from barleydem.diagnosis import gap
 
 
 def test_standardised_and_implausibility():

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from barleydem import gp
 from barleydem.box import Box
-from barleydem.determinism import Determinism
-from barleydem.records import RunRecord, StageResult
+from barleydem.calibration import gp
+from barleydem.calibration.determinism import Determinism
+from barleydem.campaign.records import RunRecord, StageResult
 
 
 def test_start_design_is_the_centre_and_a_latin_hypercube():
@@ -112,7 +112,7 @@ def test_determinism_decided_by_the_first_repeats():
 
 def test_new_calibration_keys_at_their_default_keep_the_campaign_hash(tmp_path):
     from barleydem import scenario
-    from barleydem.campaign import scenario_hash
+    from barleydem.campaign.campaign import scenario_hash
 
     src = (Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml").read_text()
     plain = tmp_path / "a.toml"

@@ -18,8 +18,8 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import goldens
-from barleydem import physical
 from barleydem.cli import main
+from barleydem.diagnosis import physical
 from barleydem.store import StoreError, pack, unpack
 
 HEAD = "test,span_mm,indenter_speed_m_s,observable,replicate,value,unit,kind\n"
@@ -238,7 +238,8 @@ def test_a_lock_that_is_a_folder_and_a_scenario_under_a_non_utf8_name_are_handle
 
 
 def test_a_full_disk_while_calibrating_stops_with_a_message_and_resumes_right(counter, tmp_path, monkeypatch):
-    from barleydem import campaign_files, runner
+    from barleydem import runner
+    from barleydem.campaign import files as campaign_files
 
     far = goldens.fake_variant(tmp_path, "fake-far", target=500.0)
     calls = {"n": 0}

@@ -12,9 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from barleydem import design, inference as inf, surface
-from barleydem.calibrate import detectable_effect, verification_stats
-from barleydem.design import rsm_design
+from barleydem import inference as inf
+from barleydem.calibration.study import detectable_effect, verification_stats
+from barleydem.doe import design, surface
+from barleydem.doe.design import rsm_design
 from barleydem.scenario import Target
 
 DOE = Path(__file__).parent / "data" / "doe"

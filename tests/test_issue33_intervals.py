@@ -7,8 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from barleydem import inference, roughness, surface
-from barleydem.design import rsm_design
+from barleydem import inference
+from barleydem.calibration import roughness
+from barleydem.doe import surface
+from barleydem.doe.design import rsm_design
 
 
 def _packed_design(rng, sd_w=0.3, sd_b=0.6, packings=4):
@@ -85,8 +87,8 @@ def test_outside_box_needs_the_target_outside_the_interval():
     from types import SimpleNamespace
 
     from barleydem.box import Box
-    from barleydem.calibrate_path import Stop, check_path
-    from barleydem.decide import Reach, steepest_path
+    from barleydem.calibration.path import Stop, check_path
+    from barleydem.calibration.decide import Reach, steepest_path
 
     rng = np.random.default_rng(0)
     z = np.vstack([np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]] * 3, float), np.zeros((3, 2))])

@@ -90,7 +90,7 @@ def test_synth_and_diagnose_json(tmp_path, monkeypatch):
     """On the diagnosis's analytic stand-in (no engine)."""
     from test_diagnose_logic import FakePool
 
-    from barleydem import cli_diagnose, cli_synth
+    from barleydem.cli import diagnose as cli_diagnose, synth as cli_synth
 
     def pool(store, jobs):
         return FakePool(store, jobs or 1)

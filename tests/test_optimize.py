@@ -1,8 +1,8 @@
-"""Target solving on a response surface (barleydem.optimize) against analytic answers."""
+"""Target solving on a response surface (barleydem.doe.optimize) against analytic answers."""
 import numpy as np
 import pytest
 
-from barleydem import design, optimize, surface
+from barleydem.doe import design, optimize, surface
 
 A = np.array([0.6, -0.4, 0.2])  # sphere centre (coded)
 R = 0.25                         # sphere radius: the target iso-surface f = R^2

@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 
 import fake_engine
-from barleydem.calrecord import ANSWER_STATUSES
 from barleydem import runner, scenario
+from barleydem.calibration.record import ANSWER_STATUSES
 
 TESTS = Path(__file__).resolve().parent
 BENCH = TESTS.parent / "benchmarks"
@@ -263,7 +263,7 @@ def test_missing_module_skips_with_a_note(tmp_path):
     with pytest.raises(KeyError, match="unknown method"):
         peers.run_benchmark(settings(tmp_path), ["no-such-method"])
     import importlib.util
-    if importlib.util.find_spec("barleydem.adaptive") is None:
+    if importlib.util.find_spec("barleydem.calibration.adaptive") is None:
         _, notes = peers.run_benchmark(settings(tmp_path), ["adaptive"])
         assert "adaptive: skipped" in notes[0] and "issue 12" in notes[0]
 

@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from barleydem import physical
-from barleydem.observables import bend_from_curve
+from barleydem.diagnosis import physical
+from barleydem.diagnosis.observables import bend_from_curve
 from barleydem.responses import bend as reducer
 
 HEAD = "test,span_mm,indenter_speed_m_s,observable,replicate,value,unit,kind\n"

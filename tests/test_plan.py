@@ -1,4 +1,4 @@
-"""The campaign plan (barleydem.plan): seeds per point from the pilot, runs and CPU-hours per stage."""
+"""The campaign plan (barleydem.calibration.plan): seeds per point from the pilot, runs and CPU-hours per stage."""
 from __future__ import annotations
 
 import dataclasses
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from barleydem import inference, scenario
-from barleydem import plan as plan_mod
-from barleydem.plan import plan_campaign, relevant_effect_of
+from barleydem.calibration import plan as plan_mod
+from barleydem.calibration.plan import plan_campaign, relevant_effect_of
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
 

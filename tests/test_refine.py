@@ -10,10 +10,10 @@ from scipy import stats
 import fake_engine
 from barleydem import scenario
 from barleydem.box import Box
-from barleydem.campaign import Campaign
-from barleydem.decide import verification_stats
-from barleydem.determinism import Determinism
-from barleydem.refine import refine, secant_step, tolerance
+from barleydem.calibration.decide import verification_stats
+from barleydem.calibration.determinism import Determinism
+from barleydem.calibration.refine import refine, secant_step, tolerance
+from barleydem.campaign.campaign import Campaign
 from test_adaptive import DETERMINISTIC, inside_variant
 
 

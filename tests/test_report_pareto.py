@@ -6,8 +6,9 @@ import types
 import numpy as np
 import pytest
 
-from barleydem import design, report, surface
-from barleydem.calrecord import Screening
+from barleydem.calibration import report
+from barleydem.calibration.record import Screening
+from barleydem.doe import design, surface
 
 PARAMS = {"x2": "friction_ss", "x3": "rolling_ss", "x5": "restitution_ss", "x6": "cohesion", "x7": "density"}
 

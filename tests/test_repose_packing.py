@@ -74,8 +74,8 @@ def test_two_points_share_one_packing_made_once_and_restarted_exactly(tmp_path):
     under the lock); each starts exactly from its saved state and the bodies stay rigid.  The
     stems have a length spread (the ``length_spread`` effect), so the same real runs show that
     every sub-length is poured in its planned count."""
-    from barleydem import geometry
-    from barleydem.dumps import read_dump
+    from barleydem.virtual import geometry
+    from barleydem.engines.dumps import read_dump
     from barleydem.runner import execute
 
     points = [_sc(packing="shared", x2=0.5, length_spread=0.24), _sc(packing="shared", x2=0.9, length_spread=0.24)]

@@ -28,8 +28,9 @@ import re
 import numpy as np
 import pytest
 
-from barleydem import geometry, scenario
+from barleydem import scenario
 from barleydem.engines import get_engine
+from barleydem.virtual import geometry
 from barleydem.virtual.repose import (STEEL_TYPE, _common, _rolling_values, _type_matrices, contact_arm,
                                       n_atom_types, rolling_scales)
 

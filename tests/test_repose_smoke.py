@@ -37,7 +37,7 @@ def test_tiny_run_produces_a_heap_and_a_complete_run_folder(tiny_repose_run):
     assert (root / f"repose-packing-{pre['run_id']}" / "packed.restart").is_file()
     assert (run_dir / "packed.restart").resolve() == (root / f"repose-packing-{pre['run_id']}" / "packed.restart")
     # the run-out loops until static (for the dwell) or until its time limit
-    from barleydem.dumps import read_markers
+    from barleydem.engines.dumps import read_markers
     n_runout = sum(1 for e, _ in read_markers(run_dir / "log.engine")["progress"] if e == "RUNOUT")
     derived = get_test("repose").derived(sc.params)
     chunks, dwell = derived["runout_chunks"], derived["dwell_chunks"]

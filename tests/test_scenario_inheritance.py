@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from barleydem import scenario, scenario_toml
-from barleydem.campaign import Campaign, scenario_dict, scenario_hash
+from barleydem.campaign.campaign import Campaign, scenario_dict, scenario_hash
 from barleydem.cli import main
 from barleydem.scenario import ScenarioError
 

@@ -1,7 +1,7 @@
 """Issue 9's defects 1-6, reproduced on the decision code (they failed before phase 2).
 
-Each test runs the code path that takes the decision (``barleydem.surface`` /
-``barleydem.calibrate`` functions, or a fake-engine campaign) and asserts what it must do now
+Each test runs the code path that takes the decision (``barleydem.doe.surface`` /
+``barleydem.calibration.study`` functions, or a fake-engine campaign) and asserts what it must do now
 that phase 2 wired :mod:`barleydem.inference` in.  They were strict xfails until then.
 """
 from __future__ import annotations
@@ -17,12 +17,13 @@ import pytest
 from click.testing import CliRunner
 
 import fake_engine
-from barleydem.calrecord import ANSWER_STATUSES
-from barleydem import inference, scenario, surface
-from barleydem.calibrate import run_calibration, verification_stats
-from barleydem.design import rsm_design
-from barleydem.campaign import Campaign
+from barleydem import inference, scenario
+from barleydem.calibration.record import ANSWER_STATUSES
+from barleydem.calibration.study import run_calibration, verification_stats
+from barleydem.campaign.campaign import Campaign
 from barleydem.cli import main
+from barleydem.doe import surface
+from barleydem.doe.design import rsm_design
 
 FAKE = Path(__file__).parent / "data" / "scenarios" / "fake-plane.toml"
 def fake_variant(tmp_path, name, params: dict, c_box=None) -> Path:
@@ -200,7 +201,7 @@ def test_screening_seeds_are_topped_up_when_the_pooled_sd_asks_for_more(counter,
     stages run 3, and a rerun of the campaign starts no engine run (the decision is reproducible)."""
     import dataclasses
 
-    from barleydem.identity import derive_seed
+    from barleydem.campaign.identity import derive_seed
 
     sc = scenario.load(str(FAKE)).with_params({"noise_sd": 1.0, "noise_set": 8.0})
     sc = dataclasses.replace(sc, calibration=dataclasses.replace(sc.calibration, max_replicates=10))

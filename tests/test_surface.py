@@ -1,6 +1,6 @@
-"""ANOVA and response-surface fits (barleydem.surface) against independent computations.
+"""ANOVA and response-surface fits (barleydem.doe.surface) against independent computations.
 
-The reference statistics here never call barleydem.surface: they use the normal
+The reference statistics here never call barleydem.doe.surface: they use the normal
 equations with numpy, single-df Type III SS as ``b_j^2 / (X'X)^-1_jj`` (a
 different formula from the module's drop-one-term-and-refit), explicit loops
 for pure error, and a hand-derived textbook ANOVA.
@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from barleydem import design, surface
+from barleydem.doe import design, surface
 
 DATA = Path(__file__).parent / "data" / "doe"
 

@@ -5,9 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from barleydem import scenario, templates
-from barleydem.templates import TemplateError
+from barleydem import scenario
+from barleydem.virtual import templates
 from barleydem.virtual import get_test
+from barleydem.virtual.templates import TemplateError
 
 GOLDEN = Path(__file__).parent / "golden"
 

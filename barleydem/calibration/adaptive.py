@@ -14,18 +14,18 @@ Sequence:
    times): identical values mean deterministic (one seed a point from then on), different ones
    give the replicate scatter that becomes the surrogate's white-noise term.  A deterministic
    response's roughness is measured over nearby parameter sets of the centre
-   (:func:`barleydem.roughness.measure`) and is that noise instead.
+   (:func:`barleydem.calibration.roughness.measure`) and is that noise instead.
 3. **Surrogate** (stage ``surrogate``, grown point by point like the steepest path): the next
    point is, among candidates likely to land inside the target band (probability under the
-   posterior, :func:`barleydem.gp.next_point`), the one nearest the box centre.  It stops when the
+   posterior, :func:`barleydem.calibration.gp.next_point`), the one nearest the box centre.  It stops when the
    surrogate is ``adaptive_p_stop`` sure of such a point (the target set is tight there), or
    after ``adaptive_max_runs`` design points; the same rule for a deterministic response (one
    run landing in the band is one draw of its roughness, not the answer).
 4. **Verification** at that point (``verify_runs`` seeds, or for a deterministic response
-   ``verify_runs`` parameter sets of its neighbourhood: :func:`barleydem.roughness.run_neighbourhood`),
-   tested for consistency and equivalence (:func:`barleydem.decide.verify_responses`), and
-   **refinement** (:mod:`barleydem.refine`) with the surrogate refitted on every run so far.
-5. **Solution set** from the final posterior, with its uncertainty (:func:`barleydem.gp.solution_set`).
+   ``verify_runs`` parameter sets of its neighbourhood: :func:`barleydem.calibration.roughness.run_neighbourhood`),
+   tested for consistency and equivalence (:func:`barleydem.calibration.decide.verify_responses`), and
+   **refinement** (:mod:`barleydem.calibration.refine`) with the surrogate refitted on every run so far.
+5. **Solution set** from the final posterior, with its uncertainty (:func:`barleydem.calibration.gp.solution_set`).
 
 Resume: every point follows from the finished runs (fixed seeds, coded points rounded to
 1e-4), so a rerun meets the same points and reads their runs from disk.
@@ -40,19 +40,20 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import gp
-from .adaptive_record import AdaptiveStage, AdaptiveStep
-from .box import Box
-from .calibrate import _begin, _screening, _totals
-from .calibrate_verify import answer_status, final_verification, status_sentence
-from .calibrate_path import Stop as _Stop, fixed_values as _fixed_values
-from .calrecord import CalibrationRecord, Verification
-from .campaign import Campaign
-from . import roughness
-from .roughness import noise_args
-from .decide import equivalence_margin, target_sd, verification_alpha, verification_family, verification_stats
-from .determinism import Determinism
-from .refine import refine, tolerance
+from barleydem.box import Box
+from barleydem.calibration import gp
+from barleydem.calibration import roughness
+from barleydem.calibration.adaptive_record import AdaptiveStage, AdaptiveStep
+from barleydem.calibration.decide import (equivalence_margin, target_sd, verification_alpha,
+                                          verification_family, verification_stats)
+from barleydem.calibration.determinism import Determinism
+from barleydem.calibration.path import Stop as _Stop, fixed_values as _fixed_values
+from barleydem.calibration.record import CalibrationRecord, Verification
+from barleydem.calibration.refine import refine, tolerance
+from barleydem.calibration.roughness import noise_args
+from barleydem.calibration.study import _begin, _screening, _totals
+from barleydem.calibration.verify import answer_status, final_verification, status_sentence
+from barleydem.campaign.campaign import Campaign
 
 log = logging.getLogger(__name__)
 
@@ -286,7 +287,7 @@ def _params(camp, values) -> dict[str, Any]:
 
 
 def _message(record: CalibrationRecord, target: float) -> str:
-    from .report_refine import refinement_message
+    from barleydem.calibration.report_refine import refinement_message
 
     v = record.verification["chosen"].stats
     ast = record.adaptive

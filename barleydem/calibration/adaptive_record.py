@@ -1,10 +1,10 @@
-"""The adaptive method's part of the typed calibration record (beside :mod:`barleydem.calrecord`).
+"""The adaptive method's part of the typed calibration record (beside :mod:`barleydem.calibration.record`).
 
-:class:`AdaptiveStage` holds what :func:`barleydem.adaptive.run_adaptive` decided: the factors,
+:class:`AdaptiveStage` holds what :func:`barleydem.calibration.adaptive.run_adaptive` decided: the factors,
 the start design, every surrogate step (where, why, how sure), the noise model, why it stopped,
 the chosen point and the solution set.  Its :meth:`AdaptiveStage.to_dict` adds the top-level keys
 ``method``, ``chosen``, ``predicted``, ``params_chosen``, ``solution_set`` and ``adaptive`` to
-``calibration.json`` (through :meth:`barleydem.calrecord.CalibrationRecord.to_dict`).
+``calibration.json`` (through :meth:`barleydem.calibration.record.CalibrationRecord.to_dict`).
 """
 from __future__ import annotations
 

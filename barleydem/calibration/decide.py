@@ -7,8 +7,8 @@ tested (:func:`lack_of_fit`), the noise threshold (:func:`detectable_effect`), t
 verification's consistency and equivalence (:func:`verify_responses`, :func:`verification_stats`) and the answer's
 uncertainty (:func:`answer_uncertainty`).  The statistics are :mod:`barleydem.inference`'s
 (rules and references in ``docs/statistics.md``).  Whether a response
-surface reaches the target is :func:`barleydem.optimize.solve_target`'s ``reachable``.
-:mod:`barleydem.calibrate` drives the campaign and acts on these answers.
+surface reaches the target is :func:`barleydem.doe.optimize.solve_target`'s ``reachable``.
+:mod:`barleydem.calibration.study` drives the campaign and acts on these answers.
 """
 from __future__ import annotations
 
@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from . import design, inference
-from .box import Box
+from barleydem import inference
+from barleydem.doe import design
+from barleydem.box import Box
 
 __all__ = ["detectable_effect", "physical_band", "DEFAULT_MARGIN_PERCENT", "equivalence_margin", "verify_responses",
            "verification_alpha", "verification_family",

@@ -26,7 +26,7 @@ class Determinism:
     detected: bool | None = None            # None until a point had several seeds
     evidence: str = ""
     saved: list[dict[str, Any]] = field(default_factory=list)
-    #: a deterministic response's measured roughness (:func:`barleydem.roughness.measure`), else None
+    #: a deterministic response's measured roughness (:func:`barleydem.calibration.roughness.measure`), else None
     roughness: dict[str, Any] | None = None
 
     def noise(self) -> tuple[float | None, int | None]:

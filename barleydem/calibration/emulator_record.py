@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from barleydem.gap_report import _clean as strict, _pyplot, _save
+from barleydem.diagnosis.report import _clean as strict, _pyplot, _save
 
 __all__ = ["EmulatorRecord", "strict", "write_report"]
 

@@ -14,7 +14,7 @@ response fits it to ~0 and is interpolated, a rough one gets a smooth trend and 
 predictive sd.  The kernel is a constant times an anisotropic Matern 5/2 (one length scale per
 factor, so a factor with no effect gets a long one).
 
-Everything here is pure (no runs, no files): :mod:`barleydem.adaptive` drives the campaign.
+Everything here is pure (no runs, no files): :mod:`barleydem.calibration.adaptive` drives the campaign.
 """
 from __future__ import annotations
 
@@ -170,7 +170,7 @@ def iso_points(sur: Surrogate, target: float, seed: int = 0, n: int = 1024, poli
     Sobol points of the box on the other side of the target from the centre are joined to the
     centre and the crossing found on each segment (Brent); the ``polish`` crossings nearest
     the centre start an SLSQP search for the iso-surface point nearest the centre.  Cheaper
-    than :func:`barleydem.optimize.solve_target` (no multi-start box extremes), which the
+    than :func:`barleydem.doe.optimize.solve_target` (no multi-start box extremes), which the
     surrogate loop would call at every step.
 
     Returns

@@ -29,12 +29,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..calibrate_path import fixed_values
-from ..campaign import Campaign
-from ..plan import BudgetExceeded
+from barleydem.calibration.emulator_record import EmulatorRecord
+from barleydem.calibration.path import fixed_values
+from barleydem.calibration.plan import BudgetExceeded
+from barleydem.campaign.campaign import Campaign
 from . import design, emulator, history
 from .history import Target
-from barleydem.calibration.emulator_record import EmulatorRecord
 
 log = logging.getLogger(__name__)
 
@@ -104,11 +104,11 @@ def targets_from(sc, extra: Sequence[Target] = ()) -> list[Target]:
 def equivalence(values: Sequence[float], target: Target, sc) -> dict[str, Any]:
     """The verification verdict of ``values`` against ``target``'s physical band.
 
-    The one place the method calls the equivalence test (:func:`barleydem.decide.verification_stats`,
+    The one place the method calls the equivalence test (:func:`barleydem.calibration.decide.verification_stats`,
     TOST against the band); the scenario's own target is used as it is, another target as a target of
     its mean, cv and repeats.
     """
-    from ..decide import verification_stats
+    from barleydem.calibration.decide import verification_stats
     from ..scenario import Target as ScenarioTarget
 
     tg = sc.target
@@ -161,7 +161,7 @@ def run_emulator(camp: Campaign, contacts: dict[str, Any] | None = None, notify:
     except ValueError as exc:
         log.exception("analysis failed")
         rec.status, rec.message = "analysis_failed", f"the analysis failed: {exc}"
-    from ..calibrate import _totals
+    from barleydem.calibration.study import _totals
 
     rec.heaps = _heap_table(camp, box, tg)
     rec.estimator_spread = _estimator_spread(camp, box)

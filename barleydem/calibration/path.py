@@ -1,4 +1,4 @@
-"""The steepest path of the study's sequence (:mod:`barleydem.calibrate`): the check that the
+"""The steepest path of the study's sequence (:mod:`barleydem.calibration.study`): the check that the
 screening's first-order model reaches the target within ``path_max_steps``, and the walk along the
 bounded path until the replicate mean passes the target.  Also the driver's stop (:class:`Stop`)
 and the mid levels of the factors a stage does not vary."""
@@ -8,11 +8,11 @@ import math
 
 import numpy as np
 
-from . import design
-from .box import Box
-from .calrecord import CalibrationRecord, PathPoint, SteepestPath
-from .campaign import Campaign, param_limits
-from .decide import Reach
+from barleydem.box import Box
+from barleydem.calibration.decide import Reach
+from barleydem.calibration.record import CalibrationRecord, PathPoint, SteepestPath
+from barleydem.campaign.campaign import Campaign, param_limits
+from barleydem.doe import design
 
 __all__ = ["Stop", "fixed_values", "check_path", "run_path", "walk", "coded_limits"]
 
@@ -34,7 +34,7 @@ def path_bound(fit, sig: list[str], bpath, max_steps: int, alpha: float,
                groups=None) -> tuple[float, float, np.ndarray]:
     """The ``1 - alpha`` interval of the screening fit's mean at the last path point within ``max_steps``
     (the other factors at their centre), and that point (coded, the significant factors)."""
-    from .inference import response_interval
+    from barleydem.inference import response_interval
 
     pts = np.asarray(bpath.points, float)
     last = pts[min(max_steps, len(pts)) - 1]
@@ -110,7 +110,7 @@ def run_path(camp: Campaign, record: CalibrationRecord, sig, fit, bpath, note):
 
 
 def coded_limits(sc, box: Box):
-    from .decide import coded_limits
+    from barleydem.calibration.decide import coded_limits
 
     return coded_limits(box, [param_limits(sc, sc.factor(f).param) for f in box.names])
 

@@ -18,7 +18,7 @@ fewer than planned: fewer seeds, although enough for the screening's power, made
 path's direction unreliable; docs/measurements.md).  Later stages run the screening's count;
 their tests use the pooled sd over all design points (what OLS on all replicate rows does).
 
-:func:`plan_campaign` is pure; :func:`barleydem.calibrate.run_calibration` prints the plan and
+:func:`plan_campaign` is pure; :func:`barleydem.calibration.study.run_calibration` prints the plan and
 refuses to go on (:class:`BudgetExceeded`, exit 3 from the CLI) when the planned CPU-hours exceed
 ``machine.budget_cpu_h`` without ``--yes``.
 """
@@ -31,8 +31,8 @@ from typing import Any, Sequence
 import numpy as np
 from scipy import stats
 
-from . import inference
-from .design import rsm_design
+from barleydem import inference
+from barleydem.doe.design import rsm_design
 
 __all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_of", "screening_extra",
            "replicate_plan_entry", "topup", "pooled_point_sd", "sd_upper_bound"]
@@ -327,7 +327,7 @@ def screening_extra(d, plan: CampaignPlan, z, y, alpha: float, note=None) -> dic
 
     Parameters
     ----------
-    d : barleydem.decide.ScreenDecision
+    d : barleydem.calibration.decide.ScreenDecision
     plan : CampaignPlan
     z, y : ndarray
         The screening rows (coded; centre rows all 0) and responses.

@@ -1,9 +1,9 @@
 """The typed record of a calibration: one dataclass per stage, one writer of ``calibration.json``.
 
-:func:`barleydem.calibrate.run_calibration` fills a :class:`CalibrationRecord` stage by
+:func:`barleydem.calibration.study.run_calibration` fills a :class:`CalibrationRecord` stage by
 stage; :meth:`CalibrationRecord.to_dict` is the content of ``calibration.json`` (written
-only by :meth:`CalibrationRecord.write`); :mod:`barleydem.report` reads the typed record.
-:func:`barleydem.calrecord_load.load_record` reads a finished campaign folder back into the same record (the
+only by :meth:`CalibrationRecord.write`); :mod:`barleydem.calibration.report` reads the typed record.
+:func:`barleydem.calibration.record_load.load_record` reads a finished campaign folder back into the same record (the
 fits are refitted from the stage designs and the runs' ``result.json``), which is what
 ``barleydem report CAMPAIGN`` draws from.
 
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .box import Box
+from barleydem.box import Box
 
 #: statuses of a campaign that offered a verified parameter set, by what its verification showed:
 #: equivalence to the target within the relevance margin, or only consistency with it
@@ -76,7 +76,7 @@ class Screening:
     fit: Any = None                                   # SurfaceFit (not in the JSON)
     predicted_box_range: list[float] | None = None
     steps_needed: float | None = None
-    #: multiplicity, replicate_plan, pilot, curvature (JSON-ready dicts; ``barleydem.calibrate``)
+    #: multiplicity, replicate_plan, pilot, curvature (JSON-ready dicts; ``barleydem.calibration.study``)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -220,7 +220,7 @@ class Verification:
 
     stage: str
     runs: int
-    stats: dict[str, Any]                             # :func:`barleydem.calibrate.verification_stats`
+    stats: dict[str, Any]                             # :func:`barleydem.calibration.study.verification_stats`
 
     @property
     def values(self) -> list[float]:
@@ -241,7 +241,7 @@ class Verification:
 
 @dataclass
 class RefineStep:
-    """One refinement: the corrected point and its new verification (:mod:`barleydem.refine`)."""
+    """One refinement: the corrected point and its new verification (:mod:`barleydem.calibration.refine`)."""
 
     step: int
     stage: str
@@ -347,9 +347,9 @@ class CalibrationRecord:
     totals: Totals | None = None
     refinement: Refinement | None = None
     determinism: dict[str, Any] | None = None
-    adaptive: Any = None                              # barleydem.adaptive_record.AdaptiveStage
-    plan: dict[str, Any] | None = None                # barleydem.plan.CampaignPlan.to_dict
-    uncertainty: dict[str, Any] | None = None         # barleydem.decide.answer_uncertainty
+    adaptive: Any = None                              # barleydem.calibration.adaptive_record.AdaptiveStage
+    plan: dict[str, Any] | None = None                # barleydem.calibration.plan.CampaignPlan.to_dict
+    uncertainty: dict[str, Any] | None = None         # barleydem.calibration.decide.answer_uncertainty
     replicates: int = 1                                # planned seeds per design point
     deterministic: bool = False                        # the pilot's centre runs were identical
 
@@ -404,7 +404,7 @@ class CalibrationRecord:
 
     def write(self, path: Path | str) -> Path:
         """Write ``calibration.json`` atomically (non-finite numbers as null): its one writer."""
-        from .runner import write_json_atomic
+        from barleydem.runner import write_json_atomic
 
         write_json_atomic(Path(path), _clean(self.to_dict()))
         return Path(path)

@@ -1,4 +1,4 @@
-"""A finished campaign folder read back into its :class:`barleydem.calrecord.CalibrationRecord`:
+"""A finished campaign folder read back into its :class:`barleydem.calibration.record.CalibrationRecord`:
 ``calibration.json`` with the stage fits refitted from ``designs/NN_stage.csv`` and the runs'
 ``result.json`` (what ``barleydem report CAMPAIGN`` draws from)."""
 from __future__ import annotations
@@ -10,10 +10,10 @@ from typing import Any
 
 import pandas as pd
 
-from . import surface
-from .box import Box
-from .calrecord import (CalibrationRecord, Choice, RecordError, Refinement, Screening, SteepestPath, SurfaceStage,
-                        Totals, Verification)
+from barleydem.box import Box
+from barleydem.calibration.record import (CalibrationRecord, Choice, RecordError, Refinement, Screening,
+                                          SteepestPath, SurfaceStage, Totals, Verification)
+from barleydem.doe import surface
 
 
 def load_record(root: Path | str) -> CalibrationRecord:
@@ -66,7 +66,7 @@ def load_record(root: Path | str) -> CalibrationRecord:
         record.refinement = Refinement.from_dict(d["refinement"])
     record.determinism = d.get("determinism")
     if d.get("method") == "adaptive":
-        from .adaptive_record import AdaptiveStage
+        from barleydem.calibration.adaptive_record import AdaptiveStage
 
         record.adaptive = AdaptiveStage.from_dict(d)
     return record
@@ -100,7 +100,7 @@ def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
     if "range" in d.get("solution_set", {}):
         d["solution_set"]["range"] = o(d["solution_set"]["range"])
     if d.get("contacts"):
-        from .virtual import get_test
+        from barleydem.virtual import get_test
 
         names = [f.name for f in fields(get_test(d["scenario"]["test"]).Params)]
         d["contacts"]["set"] = {k: d["contacts"]["set"][k] for k in sorted(d["contacts"]["set"], key=names.index)}

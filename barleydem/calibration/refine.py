@@ -19,8 +19,8 @@ A miss counts when ``|mean - target|`` exceeds the tolerance: ``tolerance_percen
 target, or the 95 % half-width ``t * sd / sqrt(n)`` of the verification mean when that is
 larger (a smaller miss cannot be told from the scatter).  The scatter is the seeds', or for a
 deterministic response its roughness: every step is verified like the first, on seeds or on
-nearby parameter sets (:func:`barleydem.roughness.run_neighbourhood`), each at the Bonferroni
-level of :func:`barleydem.calibrate.verification_alpha`.
+nearby parameter sets (:func:`barleydem.calibration.roughness.run_neighbourhood`), each at the Bonferroni
+level of :func:`barleydem.calibration.study.verification_alpha`.
 """
 from __future__ import annotations
 
@@ -32,11 +32,12 @@ from typing import Callable
 import numpy as np
 from scipy import stats as sstats
 
-from . import optimize
-from .box import Box
-from .calrecord import RefineStep, Refinement
-from .decide import equivalence_margin, verification_alpha, verification_family, verification_stats
-from .roughness import noise_args, run_neighbourhood
+from barleydem.box import Box
+from barleydem.calibration.decide import (equivalence_margin, verification_alpha, verification_family,
+                                          verification_stats)
+from barleydem.calibration.record import RefineStep, Refinement
+from barleydem.calibration.roughness import noise_args, run_neighbourhood
+from barleydem.doe import optimize
 
 log = logging.getLogger(__name__)
 
@@ -103,8 +104,8 @@ def refine(camp, det, box: Box, fixed: dict[str, float], surface_for: Callable[[
 
     Parameters
     ----------
-    camp : barleydem.campaign.Campaign
-    det : barleydem.determinism.Determinism
+    camp : barleydem.campaign.campaign.Campaign
+    det : barleydem.calibration.determinism.Determinism
         How many seeds a verification needs.
     box : Box
         The factors that move (coded on this box); the others stay at ``fixed``.
@@ -112,7 +113,7 @@ def refine(camp, det, box: Box, fixed: dict[str, float], surface_for: Callable[[
         ``surface_for(history) -> predict``: the fitted surface given the verified points so
         far (the adaptive method refits its surrogate with them; the study's is fixed).
     first_stats : dict
-        :func:`barleydem.decide.verification_stats` of the first verification.
+        :func:`barleydem.calibration.decide.verification_stats` of the first verification.
     z_first : ndarray
         The first verified point, coded on ``box``.
     note : callable

@@ -7,8 +7,8 @@ threshold, the steepest path, contour plots of every significant pair from the
 The text states the plan (seeds per point and why), the multiplicity rule and power
 of the screening, the curvature and equal-variance checks, which p-values are after
 selection, the answer's interval, region and bootstrap, and the verification verdict.  Everything is read from the typed record
-(:class:`barleydem.calrecord.CalibrationRecord`): the one a calibration returns, or the
-one :func:`barleydem.calrecord_load.load_record` reads back from a finished campaign folder
+(:class:`barleydem.calibration.record.CalibrationRecord`): the one a calibration returns, or the
+one :func:`barleydem.calibration.record_load.load_record` reads back from a finished campaign folder
 (``barleydem report CAMPAIGN``).
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .report_refine import _g  # noqa: E402  (one number formatter for both report parts)
+from barleydem.calibration.report_refine import _g  # noqa: E402  (one number formatter for both report parts)
 
 
 log = logging.getLogger(__name__)
@@ -67,7 +67,7 @@ def pareto_chart(record, path: Path) -> Path | None:
 
 def _unit(record) -> str:
     """The target response's unit (from the observables' table), or ''."""
-    from .observables import OBSERVABLES
+    from barleydem.diagnosis.observables import OBSERVABLES
 
     obs = OBSERVABLES.get(record.scenario.get("test"), {}).get(record.target["response"])
     return "" if obs is None or obs.unit == "1" else obs.unit
@@ -205,7 +205,7 @@ def write_report(record, root: Path | str) -> Path:
 
     Parameters
     ----------
-    record : barleydem.calrecord.CalibrationRecord
+    record : barleydem.calibration.record.CalibrationRecord
     root : path
         Campaign folder.
 
@@ -220,7 +220,7 @@ def write_report(record, root: Path | str) -> Path:
     lines = _head(record) + _runs(record) + _plan(record)
     for section in (_screening, _path, _surfaces, _chosen, _uncertainty, _verification):
         lines += section(record, figs)
-    from .report_refine import sections  # issue 12: adaptive stage, refinement, determinism (none: no lines)
+    from barleydem.calibration.report_refine import sections  # issue 12: adaptive stage, refinement, determinism (none: no lines)
 
     lines += sections(record, figs)
     out = root / "report.md"
@@ -372,8 +372,8 @@ def _plan(r) -> list[str]:
 
 def region_plot(record, path: Path) -> Path | None:
     """The inverse-prediction region of the target over the last box (pairwise projections)."""
-    from . import inference
-    from .decide import target_sd
+    from barleydem import inference
+    from barleydem.calibration.decide import target_sd
 
     s = record.surfaces[-1] if record.surfaces else None
     if s is None or record.uncertainty is None or record.choice is None:

@@ -1,7 +1,7 @@
 """Report sections of issue 12: the adaptive method, refinement, determinism and the solution set.
 
 :func:`sections` returns the markdown lines (and writes the figures) that
-:func:`barleydem.report.write_report` appends; a record without any of these parts gives no
+:func:`barleydem.calibration.report.write_report` appends; a record without any of these parts gives no
 lines, so the study's reports are unchanged.  :func:`refinement_message` is the sentence the
 calibrated message ends with.
 """

@@ -1,6 +1,6 @@
 """The study's calibration sequence, automated: pilot -> PB -> steepest path -> BBD -> optimise -> verify.
 
-Replicates come from a pilot (:mod:`barleydem.plan`): the screening design's centre runs run
+Replicates come from a pilot (:mod:`barleydem.calibration.plan`): the screening design's centre runs run
 first and their seed sd plans the seeds per design point for power 0.8 at the relevant effect
 (capped by ``max_replicates``); the plan (runs, CPU-hours) is announced before the screening
 design runs, and a plan over ``machine.budget_cpu_h`` needs ``confirm`` (``--yes``).  Every
@@ -12,7 +12,7 @@ on an effect it cannot tell from that noise (rules and references: ``docs/statis
   the multiplicity rule (Holm by default), the curvature test from the centre runs, the
   effect found with power 0.8; with no significant factor, the campaign stops and says so;
 * the steepest path holds a factor that reaches its allowed bound and goes on with the
-  others (:func:`barleydem.decide.steepest_path`); it stops after screening only when the
+  others (:func:`barleydem.calibration.decide.steepest_path`); it stops after screening only when the
   first-order model needs more than ``path_max_steps`` steps, and claims the target cannot
   be reached with allowed values only when every factor moving toward it is at its bound
   and the measured path has not passed it;
@@ -29,17 +29,17 @@ on an effect it cannot tell from that noise (rules and references: ``docs/statis
   and a bootstrap that redoes the selection;
 * verification: ``verify_runs`` new seeds (raised toward the count equivalence needs) at the
   chosen and at the rounded point - for a deterministic response as many nearby parameter sets,
-  its measured roughness the noise (:mod:`barleydem.roughness`) - tested for consistency with
+  its measured roughness the noise (:mod:`barleydem.calibration.roughness`) - tested for consistency with
   and equivalence to the physical target within the relevance margin
-  (:func:`barleydem.decide.verify_responses`, Bonferroni over the points and refinement steps);
+  (:func:`barleydem.calibration.decide.verify_responses`, Bonferroni over the points and refinement steps);
   the status says which holds (``calibrated_equivalent``, ``calibrated_consistent``,
   ``not_equivalent``).
 
-The decisions are pure functions of the fits (:mod:`barleydem.decide`, :mod:`barleydem.plan`,
-:mod:`barleydem.inference`; and :func:`barleydem.optimize.solve_target`'s reachability);
+The decisions are pure functions of the fits (:mod:`barleydem.calibration.decide`, :mod:`barleydem.calibration.plan`,
+:mod:`barleydem.inference`; and :func:`barleydem.doe.optimize.solve_target`'s reachability);
 :func:`run_calibration` is the thin driver that runs the stages and fills the typed
-:class:`barleydem.calrecord.CalibrationRecord` (its ``write`` is the one writer of
-``calibration.json``); :mod:`barleydem.report` turns the record into ``report.md``.
+:class:`barleydem.calibration.record.CalibrationRecord` (its ``write`` is the one writer of
+``calibration.json``); :mod:`barleydem.calibration.report` turns the record into ``report.md``.
 """
 from __future__ import annotations
 
@@ -52,18 +52,22 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import design, inference, optimize, roughness, surface
-from .box import Box
-from .decide import (answer_uncertainty, box_reach, detectable_effect, lack_of_fit, physical_band, screen,
-                     steepest_path, verification_stats, widen_flat)
-from .plan import MAX_BOX_MOVES, BudgetExceeded, plan_campaign, pooled_point_sd, screening_extra, seeds_needed, topup
-from .calrecord import ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Screening, SurfaceStage, Totals
-from .campaign import Campaign, param_limits
-from .calibrate_path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
-from .calibrate_verify import answer_status, calibrated_message, verify
-from .determinism import Determinism
-from .refine import refine
-from .scenario import calibration_dict
+from barleydem import inference
+from barleydem.box import Box
+from barleydem.calibration import roughness
+from barleydem.calibration.decide import (answer_uncertainty, box_reach, detectable_effect, lack_of_fit,
+                                          physical_band, screen, steepest_path, verification_stats, widen_flat)
+from barleydem.calibration.determinism import Determinism
+from barleydem.calibration.path import Stop as _Stop, check_path, fixed_values as _fixed_values, run_path
+from barleydem.calibration.plan import (MAX_BOX_MOVES, BudgetExceeded, plan_campaign, pooled_point_sd,
+                                        screening_extra, seeds_needed, topup)
+from barleydem.calibration.record import (ANSWER_STATUSES, CALIBRATED_STATUSES, CalibrationRecord, Screening,
+                                          SurfaceStage, Totals)
+from barleydem.calibration.refine import refine
+from barleydem.calibration.verify import answer_status, calibrated_message, verify
+from barleydem.campaign.campaign import Campaign, param_limits
+from barleydem.doe import design, optimize, surface
+from barleydem.scenario import calibration_dict
 
 log = logging.getLogger(__name__)
 
@@ -149,7 +153,7 @@ def _curved_inside(record: CalibrationRecord) -> bool:
 
 
 def _refine(camp: Campaign, record: CalibrationRecord, sig, det: Determinism, note):
-    """Refine the chosen point on the last reduced surface when its verification missed (:mod:`barleydem.refine`)."""
+    """Refine the chosen point on the last reduced surface when its verification missed (:mod:`barleydem.calibration.refine`)."""
     s = record.surfaces[-1]
     return refine(camp, det, s.box, _fixed_values(camp.sc, sig), lambda history: s.reduced.predict,
                   record.verification["chosen"].stats, s.box.to_coded([record.choice.chosen[f] for f in s.box.names]),
@@ -394,7 +398,7 @@ def _surface_stage(camp: Campaign, record: CalibrationRecord, box: Box, note, fr
                    det: Determinism | None = None) -> SurfaceStage:
     """Run one second-order design on ``box``, fit the full and the reduced model, record them.
 
-    ``from_path`` is the :class:`barleydem.design.PathBox` the first box came from.  The tests use
+    ``from_path`` is the :class:`barleydem.doe.design.PathBox` the first box came from.  The tests use
     the pooled seed sd over all design points (OLS on every replicate row); when Levene's test
     rejects equal variance, the reduction uses HC3 errors (:func:`barleydem.inference.variance_check`).
     """

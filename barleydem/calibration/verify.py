@@ -1,6 +1,6 @@
-"""The study sequence's verification (:mod:`barleydem.calibrate`): the verification plan, the runs at
+"""The study sequence's verification (:mod:`barleydem.calibration.study`): the verification plan, the runs at
 the chosen and the rounded point, the answer's verification after refinement, the campaign's
-status from it and the calibrated message.  The statistics are :func:`barleydem.decide.verify_responses`'s
+status from it and the calibrated message.  The statistics are :func:`barleydem.calibration.decide.verify_responses`'s
 (``docs/statistics.md``, section 7)."""
 from __future__ import annotations
 
@@ -8,13 +8,14 @@ import dataclasses
 import math
 from typing import Any
 
-from . import inference, roughness
-from .calrecord import CALIBRATED_STATUSES, CalibrationRecord, Choice, Verification, num
-from .calibrate_path import fixed_values as _fixed_values
-from .campaign import Campaign
-from .decide import equivalence_margin, target_sd, verification_alpha, verification_family, verification_stats
-from .determinism import Determinism
-from .roughness import noise_args
+from barleydem import inference
+from barleydem.calibration import roughness
+from barleydem.calibration.record import CALIBRATED_STATUSES, CalibrationRecord, Choice, Verification, num
+from barleydem.calibration.path import fixed_values as _fixed_values
+from barleydem.campaign.campaign import Campaign
+from barleydem.calibration.decide import equivalence_margin, target_sd, verification_alpha, verification_family, verification_stats
+from barleydem.calibration.determinism import Determinism
+from barleydem.calibration.roughness import noise_args
 
 __all__ = ["final_verification", "answer_status", "status_sentence", "calibrated_message", "verify"]
 
@@ -67,7 +68,7 @@ def calibrated_message(record: CalibrationRecord, target: float) -> str:
            f"(predicted {record.choice.predicted['chosen']:.4g}{interval}); verification mean "
            f"{v['mean']:.4g} ({v['rel_error_percent']:+.2f} % from {target:g}): "
            + status_sentence(record.status, v))
-    from .report_refine import refinement_message
+    from barleydem.calibration.report_refine import refinement_message
 
     return msg + refinement_message(record.refinement)
 
@@ -108,7 +109,7 @@ def verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Deter
 
 def _planning_sd(record: CalibrationRecord, det: Determinism, upper) -> float | None:
     """The sd a verification value is planned with: the upper confidence bound (``upper``:
-    :func:`barleydem.plan.sd_upper_bound`) of the measured roughness, or of the screening's seed sd -
+    :func:`barleydem.calibration.plan.sd_upper_bound`) of the measured roughness, or of the screening's seed sd -
     with shared packings of the sd within a packing and of the packing-to-packing sd (every
     verification seed has a packing of its own)."""
     if det.deterministic:
@@ -131,7 +132,7 @@ def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, ma
     """Verification values per point: ``verify_runs``, raised toward the count equivalence needs (power 0.8
     for a perfect answer, from the screening's seed sd or the measured roughness), capped by the seeds a
     design point may get (``max_replicates``); the plan is recorded in ``record.plan["verification"]``."""
-    from .plan import PILOT_SD_LEVEL, _cap, sd_upper_bound
+    from barleydem.calibration.plan import PILOT_SD_LEVEL, _cap, sd_upper_bound
 
     cal, tgt = camp.sc.calibration, camp.sc.target
     sd = _planning_sd(record, det, sd_upper_bound)

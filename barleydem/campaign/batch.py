@@ -1,6 +1,6 @@
 """Running a batch of a campaign's runs: submit each attempt (or read its standing failure from
 disk), collect the outcomes as they finish, accept results, and apply the failure policy (a
-mixin of :class:`barleydem.campaign.Campaign`; the module docstring there says what resumes and
+mixin of :class:`barleydem.campaign.campaign.Campaign`; the module docstring there says what resumes and
 what is run again)."""
 from __future__ import annotations
 
@@ -11,15 +11,15 @@ import queue
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from . import runner
-from .campaign_files import demote_nonfinite
-from .engines import EngineNotFound
-from .executors import attempt
-from .identity import derive_seed
-from .records import STANDING, RunRecord, StageResult
-from .runspec import RunSpec
+from barleydem import runner
+from barleydem.campaign.executors import attempt
+from barleydem.campaign.files import demote_nonfinite
+from barleydem.campaign.identity import derive_seed
+from barleydem.campaign.records import STANDING, RunRecord, StageResult
+from barleydem.engines import EngineNotFound
+from barleydem.runspec import RunSpec
 
-log = logging.getLogger("barleydem.campaign")
+log = logging.getLogger("barleydem.campaign.campaign")
 
 #: FAILED.json kinds that are not a property of the run and are tried again on resume
 RERUN_KINDS = frozenset({"engine_not_found", "worker_lost"})
@@ -52,7 +52,7 @@ def _number(v: Any) -> float:
 
 
 class BatchMixin:
-    """Runs batches for :class:`~barleydem.campaign.Campaign` (its attributes: ``sc``, ``test``,
+    """Runs batches for :class:`~barleydem.campaign.campaign.Campaign` (its attributes: ``sc``, ``test``,
     ``executor``, ``runs_dir``, ``policy``, ``max_retries``, ``progress``, ``_execute``)."""
 
     def _cached_failure(self, rdir: Path) -> dict | None:

@@ -10,13 +10,13 @@ Layout::
       results.csv          one row per replicate with a result, all stages (a stage's rows
                            replaced whole when it is written again; header even when empty)
       policy.json          the failure policies this folder was run with, when they changed
-      result_hashes.json   the content hash of each result when first read (barleydem.campaign_hashes):
+      result_hashes.json   the content hash of each result when first read (barleydem.campaign.hashes):
                            an edited result.json is refused later, naming it
       superseded/<time>/   design CSVs and results.csv rows of stages an earlier invocation ran
                            and this path no longer has (moved there when a calibration ends)
       .lock                the process working here (pid, host); a dead one's is taken over
-      calibration.json     written by :mod:`barleydem.calibrate`
-      report.md, report/   written by :mod:`barleydem.report`
+      calibration.json     written by :mod:`barleydem.calibration.study`
+      report.md, report/   written by :mod:`barleydem.calibration.report`
 
 Resume: seeds are derived from (stage, point, replicate, attempt) and run ids are
 content hashes, so rerunning the same command meets the same run folders; a finished
@@ -29,7 +29,7 @@ be: a ``result.json`` or ``FAILED.json`` that cannot be read or holds wrong type
 with its seed, a damaged ``results.csv`` is written again from the stages as they replay; what
 cannot be rebuilt (``scenario.json``, ``result_hashes.json``) stops the campaign naming the file.
 
-Where the runs go: :mod:`barleydem.executors` (a local pool, or a Dask cluster); the
+Where the runs go: :mod:`barleydem.campaign.executors` (a local pool, or a Dask cluster); the
 campaign collects the outcomes the same way from either.
 
 Failures: a failed run never stops its batch.  When the batch is done the policy
@@ -51,18 +51,18 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from . import runner
-from .campaign_batch import BatchMixin, _key
-from .campaign_files import (design_frame, merge_results, read_json_object, read_results,
-                             record_policy, retire_stale, write_csv_atomic, write_text_atomic)
-from .campaign_hashes import ResultChanged, ResultHashes
-from .executors import LocalExecutor
-from .identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
-from .locks import CampaignLock, LockHeld
-from .records import POLICIES, STANDING, RunRecord, StageResult
-from .runspec import RunSpec
-from .scenario_toml import frozen_text
-from .virtual import get_test
+from barleydem import runner
+from barleydem.campaign.batch import BatchMixin, _key
+from barleydem.campaign.executors import LocalExecutor
+from barleydem.campaign.files import (design_frame, merge_results, read_json_object, read_results,
+                                      record_policy, retire_stale, write_csv_atomic, write_text_atomic)
+from barleydem.campaign.hashes import ResultChanged, ResultHashes
+from barleydem.campaign.identity import derive_seed, param_limits, scenario_dict, scenario_hash  # noqa: F401 - re-exported
+from barleydem.campaign.records import POLICIES, STANDING, RunRecord, StageResult
+from barleydem.locks import CampaignLock, LockHeld
+from barleydem.runspec import RunSpec
+from barleydem.scenario_toml import frozen_text
+from barleydem.virtual import get_test
 
 log = logging.getLogger(__name__)
 
@@ -135,7 +135,7 @@ class Campaign(BatchMixin):
     execute : callable, optional
         Replacement for :func:`barleydem.runner.execute` (tests).
     executor : LocalExecutor or DaskExecutor, optional
-        Where the runs go (default: ``LocalExecutor(jobs)``); see :mod:`barleydem.executors`.
+        Where the runs go (default: ``LocalExecutor(jobs)``); see :mod:`barleydem.campaign.executors`.
 
     Raises
     ------

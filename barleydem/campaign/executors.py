@@ -19,11 +19,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
-from . import engines
-from .engines import EngineError, EngineNotFound
-from .runner import DISK_ERRORS
-from .templates import TemplateError
-from .virtual.base import ResultError
+from barleydem import engines
+from barleydem.engines import EngineError, EngineNotFound
+from barleydem.runner import DISK_ERRORS
+from barleydem.virtual.base import ResultError
+from barleydem.virtual.templates import TemplateError
 
 log = logging.getLogger(__name__)
 

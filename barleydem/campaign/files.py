@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
-from .records import StageResult
+from barleydem.campaign.records import StageResult
 
 if TYPE_CHECKING:  # pandas is imported where it is used: the runner (and the CLI) import this module
     import pandas as pd

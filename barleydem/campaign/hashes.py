@@ -19,9 +19,9 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
-from .campaign_files import write_json_atomic
+from barleydem.campaign.files import write_json_atomic
 
-log = logging.getLogger("barleydem.campaign")
+log = logging.getLogger("barleydem.campaign.campaign")
 
 __all__ = ["ResultChanged", "ResultHashes", "result_digest"]
 

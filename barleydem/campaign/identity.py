@@ -1,6 +1,6 @@
 """What identifies a campaign and its runs: the scenario's hash, derived seeds, parameter limits.
 
-Imported by :mod:`barleydem.campaign` (and re-exported there for older callers).
+Imported by :mod:`barleydem.campaign.campaign` (and re-exported there for older callers).
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import json
 import math
 from typing import Any
 
-from .scenario import calibration_dict
+from barleydem.scenario import calibration_dict
 
 __all__ = ["scenario_dict", "scenario_hash", "derive_seed", "param_limits"]
 

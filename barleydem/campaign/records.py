@@ -1,4 +1,4 @@
-"""Records of a campaign's runs and stages (what :mod:`barleydem.campaign` stores and returns)."""
+"""Records of a campaign's runs and stages (what :mod:`barleydem.campaign.campaign` stores and returns)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .box import Box
+from barleydem.box import Box
 
 __all__ = ["RunRecord", "StageResult"]
 

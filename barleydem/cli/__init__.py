@@ -12,22 +12,22 @@ import logging
 
 import click
 
-from . import __version__
+from barleydem import __version__
 
 #: every ``-h`` is ``--help``
 CONTEXT = {"help_option_names": ["-h", "--help"]}
 
 #: name -> (module, command object, one-line help shown by ``barleydem --help``)
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "run": ("cli_run", "run_cmd", "Run one bend (flexible) or repose (rigid) simulation and print its responses."),
-    "calibrate": ("cli_calibrate", "calibrate_cmd",
+    "run": ("run", "run_cmd", "Run one bend (flexible) or repose (rigid) simulation and print its responses."),
+    "calibrate": ("calibrate", "calibrate_cmd",
                   "Calibrate the rigid (repose) or flexible (bend) model, resumable."),
-    "report": ("cli_report", "report_cmd", "Rewrite a finished campaign's report.md and figures."),
-    "params": ("cli_params", "params_cmd", "Every parameter and factor: unit, allowed range, default, doc."),
-    "analyze": ("cli_analyze", "analyze", "ANOVA / response-surface fit of any designed-experiment CSV."),
-    "synth": ("cli_synth", "synth_cmd", "Twin \"physical\" data from real runs, with an effect withheld."),
-    "diagnose": ("cli_diagnose", "diagnose_cmd", "Diagnose the sim-to-real gap against physical data."),
-    "store": ("cli_store", "store_cmd", "Pack or unpack finished runs to carry them between machines."),
+    "report": ("report", "report_cmd", "Rewrite a finished campaign's report.md and figures."),
+    "params": ("params", "params_cmd", "Every parameter and factor: unit, allowed range, default, doc."),
+    "analyze": ("analyze", "analyze", "ANOVA / response-surface fit of any designed-experiment CSV."),
+    "synth": ("synth", "synth_cmd", "Twin \"physical\" data from real runs, with an effect withheld."),
+    "diagnose": ("diagnose", "diagnose_cmd", "Diagnose the sim-to-real gap against physical data."),
+    "store": ("store", "store_cmd", "Pack or unpack finished runs to carry them between machines."),
 }
 
 

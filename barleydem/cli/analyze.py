@@ -1,7 +1,7 @@
 """``barleydem analyze``: ANOVA / response-surface fit of any designed-experiment CSV.
 
-The output is the fit's own presentation: :meth:`barleydem.surface.SurfaceFit.to_dict`
-(``--json``) and :meth:`barleydem.surface.SurfaceFit.table`.
+The output is the fit's own presentation: :meth:`barleydem.doe.surface.SurfaceFit.to_dict`
+(``--json``) and :meth:`barleydem.doe.surface.SurfaceFit.table`.
 """
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING
 
 import click
 
-from .box import Box
-from .fields import did_you_mean
-from .jsonout import dumps_strict
+from barleydem.box import Box
+from barleydem.fields import did_you_mean
+from barleydem.jsonout import dumps_strict
 
 if TYPE_CHECKING:  # pandas is imported where it is used, so that `barleydem --help` starts fast
     import pandas as pd
@@ -174,7 +174,7 @@ def _auto_model(data: pd.DataFrame, names: list[str], lev: dict) -> str:
     """``linear`` for a two-level design (centre points allowed), else ``quadratic``."""
     import numpy as np
 
-    from . import surface
+    from barleydem.doe import surface
 
     x = data[names].to_numpy(dtype=float)
     low = np.array([lev[n][0] if n in lev else x[:, j].min() for j, n in enumerate(names)])
@@ -214,7 +214,7 @@ def analyze(file: str, response: str, factors: str | None, model: str, levels: s
     \b
     barleydem analyze tests/data/doe/bbd3_5centres.csv -r angle --reduced     # a Box-Behnken table
     """
-    from . import surface
+    from barleydem.doe import surface
 
     data, names, lev = load_table(file, response, factors, levels)
     if model == "auto":

@@ -20,14 +20,14 @@ from pathlib import Path
 
 import click
 
-from .cli_guard import EXIT_STOPPED
-from .cli_names import mode_choice
-from .executors import EXECUTORS, ExecutorError, make_executor
-from .jsonout import dumps_strict
-from .progress import StageProgress
-from .records import POLICIES
-from .scenario import ScenarioError, load
-from .virtual import get_test
+from barleydem.campaign.executors import EXECUTORS, ExecutorError, make_executor
+from barleydem.campaign.records import POLICIES
+from barleydem.cli.guard import EXIT_STOPPED
+from barleydem.cli.names import mode_choice
+from barleydem.jsonout import dumps_strict
+from barleydem.progress import StageProgress
+from barleydem.scenario import ScenarioError, load
+from barleydem.virtual import get_test
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,7 @@ def contacts_from(campaign_dir: Path, bend_params_cls) -> tuple[dict, dict]:
         raise click.UsageError(f"--contacts {campaign_dir}: {path} is unreadable: {exc}") from None
     if cal.get("scenario", {}).get("test") != "repose":
         raise click.UsageError(f"--contacts {campaign_dir}: not a rigid (repose) calibration")
-    from .calrecord import CALIBRATED_STATUSES
+    from barleydem.calibration.record import CALIBRATED_STATUSES
 
     if cal.get("status") not in (*CALIBRATED_STATUSES, "calibrated"):
         raise click.UsageError(f"--contacts {campaign_dir}: the rigid calibration ended with status "
@@ -148,7 +148,7 @@ def _with_method(sc, method, factor_ids, choose_factors):
                    "the screening's with calibration.adaptive_screen = true; emulator default: x2, x3, x5).")
 @click.option("--all-factors", is_flag=True, help="emulator: vary every factor of the scenario (default x2, x3, x5).")
 @click.option("--physical", "physical_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="emulator: physical data file (barleydem.physical format) whose repose observables are "
+              help="emulator: physical data file (barleydem.diagnosis.physical format) whose repose observables are "
                    "targets beside the scenario's [target] (e.g. angle_hr_deg, height_mm, spread_radius_mm).")
 @click.option("--executor", type=click.Choice(EXECUTORS), default=None,
               help="Where the runs go: local threads, or a Dask cluster (default: the scenario's "
@@ -175,10 +175,10 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     barleydem calibrate rigid --method emulator             # history matching over every heap
                                                             # (exit 3: no parameter set is left)
     """
-    from . import report
-    from .adaptive import choose_factors, run_adaptive
-    from .calibrate import run_calibration
-    from .campaign import Campaign
+    from barleydem.calibration import report
+    from barleydem.calibration.adaptive import choose_factors, run_adaptive
+    from barleydem.calibration.study import run_calibration
+    from barleydem.campaign.campaign import Campaign
 
     test, default = TESTS[mode]
     try:
@@ -192,7 +192,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
         raise click.UsageError(f"{sc.source}: a calibration needs [target] and [factors.*]")
     sc = _with_method(sc, method, factor_ids, choose_factors)
     if sc.calibration.method == "emulator":
-        from .cli_emulator import run_emulator_cli
+        from barleydem.cli.emulator import run_emulator_cli
 
         if mode != "rigid":
             raise click.UsageError("--method emulator is for `calibrate rigid` (heaps on shared packings)")
@@ -222,7 +222,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     ex = _executor(sc, executor, scheduler, jobs or os.cpu_count() or 1)
     click.echo(f"barleydem: calibrate {mode} ({sc.calibration.method}) with scenario {sc.name} in {root} "
                f"({ex.describe()}, on failure: {policy})", err=True)
-    from .cli_guard import campaign_guard
+    from barleydem.cli.guard import campaign_guard
 
     with campaign_guard(ex, "the screening design", root):
         with Campaign(root, sc, policy=policy, max_retries=max_retries, progress=StageProgress(),
@@ -245,7 +245,7 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
     click.echo(f"runs per stage: {', '.join(f'{k} {v}' for k, v in rc.items())} (total {sum(rc.values())}); "
                f"wall time {record.totals.wall_s:.1f} s (runs in progress over all invocations "
                f"{record.totals.active_wall_s:.1f} s); report {rpath}", err=True)
-    from .calrecord import CALIBRATED_STATUSES
+    from barleydem.calibration.record import CALIBRATED_STATUSES
 
     if record.status not in CALIBRATED_STATUSES:
         sys.exit(EXIT_STOPPED)

@@ -1,7 +1,7 @@
 """``barleydem diagnose flexible|rigid``: where the sim-to-real gap lies, which effect causes it, how far it shrinks.
 
-flexible: the deterministic bend model (:mod:`barleydem.diagnose`); rigid: the random repose
-heap, every model value a mean over ``--seeds`` (:mod:`barleydem.diagnose_rigid`).
+flexible: the deterministic bend model (:mod:`barleydem.diagnosis.flexible`); rigid: the random repose
+heap, every model value a mean over ``--seeds`` (:mod:`barleydem.diagnosis.rigid`).
 
 Exit status: 0 diagnosis written (whatever its verdict); 1 runs failed or the engine is
 missing (rerun to resume: finished runs are kept in the store); 2 usage errors (bad
@@ -13,15 +13,15 @@ from pathlib import Path
 
 import click
 
-from . import effects as fx
-from .cli_names import TEST_OF_MODE as TESTS
-from .cli_names import mode_choice
-from .cli_run import load_scenario
-from .cli_synth import make_pool, parse_conditions, run_or_exit
-from .jsonout import dumps_strict
-from .physical import PhysicalDataError
-from .physical import read as read_physical
-from .scenario import ScenarioError
+from barleydem.cli.names import TEST_OF_MODE as TESTS
+from barleydem.cli.names import mode_choice
+from barleydem.cli.run import load_scenario
+from barleydem.cli.synth import make_pool, parse_conditions, run_or_exit
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis.physical import PhysicalDataError
+from barleydem.diagnosis.physical import read as read_physical
+from barleydem.jsonout import dumps_strict
+from barleydem.scenario import ScenarioError
 
 
 
@@ -30,7 +30,7 @@ from .scenario import ScenarioError
 @click.option("--scenario", "scenario_name", metavar="NAME|FILE",
               help="Scenario (default: quick-flexible / quick-rigid, the study's geometry).")
 @click.option("--physical", "physical", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Physical data CSV (see barleydem.physical; the study's: barleydem/data/study_physical.csv).")
+              help="Physical data CSV (see barleydem.diagnosis.physical; the study's: barleydem/data/study_physical.csv).")
 @click.option("--candidates", default="", metavar="a,b",
               help="Candidate effects (default: all of the test: flexible tool_friction, initial_bow, solid_core; "
                    "rigid cohesion, curvature, length_spread).")
@@ -57,10 +57,10 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
     barleydem diagnose flexible --physical barleydem/data/study_physical.csv   # the study's bend data
     barleydem diagnose flexible --physical twins/bow.csv --json               # a twin from `synth`
     """
-    from . import gap_report
-    from .diagnose import Diagnosis
-    from .diagnose_rows import DiagnosisError
-    from .diagnose_rigid import RigidDiagnosis
+    from barleydem.diagnosis import report as gap_report
+    from barleydem.diagnosis.flexible import Diagnosis
+    from barleydem.diagnosis.rows import DiagnosisError
+    from barleydem.diagnosis.rigid import RigidDiagnosis
 
     test = TESTS[mode]
     if seeds is not None and mode != "rigid":

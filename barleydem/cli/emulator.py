@@ -13,9 +13,9 @@ from pathlib import Path
 
 import click
 
-from .campaign import Campaign
-from .cli_guard import EXIT_STOPPED, campaign_guard
-from .progress import StageProgress
+from barleydem.campaign.campaign import Campaign
+from barleydem.cli.guard import EXIT_STOPPED, campaign_guard
+from barleydem.progress import StageProgress
 
 
 def physical_targets(path: Path, sc) -> list:
@@ -26,8 +26,8 @@ def physical_targets(path: Path, sc) -> list:
     click.UsageError
         The file is unusable, or holds no repose observation with a scatter.
     """
-    from .calibration.history import Target
-    from .physical import PhysicalDataError, read
+    from barleydem.calibration.history import Target
+    from barleydem.diagnosis.physical import PhysicalDataError, read
 
     try:
         data = read(path)
@@ -47,7 +47,7 @@ def physical_targets(path: Path, sc) -> list:
 def run_emulator_cli(sc, campaign_dir: Path | None, ex, policy: str, max_retries: int, all_factors: bool,
                      physical_file: Path | None, confirm: bool) -> None:
     """Run the emulator method and exit with its status (module docstring)."""
-    from .calibration.method import choose_factors, run_emulator, targets_from
+    from barleydem.calibration.method import choose_factors, run_emulator, targets_from
     from barleydem.calibration.emulator_record import write_report
 
     if all_factors:
@@ -75,7 +75,7 @@ def run_emulator_cli(sc, campaign_dir: Path | None, ex, policy: str, max_retries
     rc = rec.run_counts
     click.echo(f"runs: {sum(rc.values())} in {len(rc)} stages; wall time {rec.totals.get('wall_s', 0):.1f} s; "
                f"report {rpath}", err=True)
-    from .calrecord import CALIBRATED_STATUSES
+    from barleydem.calibration.record import CALIBRATED_STATUSES
 
     if rec.status not in CALIBRATED_STATUSES:
         sys.exit(EXIT_STOPPED)

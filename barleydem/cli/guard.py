@@ -1,6 +1,6 @@
 """What ``calibrate`` does when a campaign stops: one translation of the campaign's errors to exit statuses.
 
-Used by both ``calibrate`` methods (:mod:`barleydem.cli_calibrate`, :mod:`barleydem.cli_emulator`):
+Used by both ``calibrate`` methods (:mod:`barleydem.cli.calibrate`, :mod:`barleydem.cli.emulator`):
 a campaign folder that cannot be used is a usage error (2); a plan over budget stops (3); a missing
 engine, an unreachable scheduler or failed runs are errors (1), with the resume hint where it helps.
 """
@@ -19,10 +19,10 @@ def campaign_guard(ex, before: str, root=None):
     """Run the body; exit as the module docstring says.  ``before`` names what a budget stop precedes;
     ``root`` is the campaign folder named when a file error (a full disk) stops it."""
     # imported here: the command modules import this one, and `--help` loads no campaign machinery
-    from .campaign import CampaignAborted, CampaignError, StageFailed
-    from .engines import EngineNotFound
-    from .executors import ExecutorError
-    from .plan import BudgetExceeded
+    from barleydem.campaign.campaign import CampaignAborted, CampaignError, StageFailed
+    from barleydem.engines import EngineNotFound
+    from barleydem.campaign.executors import ExecutorError
+    from barleydem.calibration.plan import BudgetExceeded
 
     try:
         yield

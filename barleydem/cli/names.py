@@ -10,7 +10,7 @@ from typing import Mapping
 
 import click
 
-from .fields import did_you_mean
+from barleydem.fields import did_you_mean
 
 #: model (calibrate / synth / diagnose) -> virtual test (run / params)
 TEST_OF_MODE = {"flexible": "bend", "rigid": "repose"}

@@ -13,11 +13,11 @@ from typing import Any
 
 import click
 
-from .cli_calibrate import TESTS as CALIBRATE_TESTS
-from .cli_names import test_choice
-from .jsonout import dumps_strict, plain
-from .scenario import Calibration, Machine, ScenarioError, Target, load
-from .virtual import get_test
+from barleydem.cli.calibrate import TESTS as CALIBRATE_TESTS
+from barleydem.cli.names import test_choice
+from barleydem.jsonout import dumps_strict, plain
+from barleydem.scenario import Calibration, Machine, ScenarioError, Target, load
+from barleydem.virtual import get_test
 
 #: the virtual tests, in the order ``barleydem calibrate`` lists its modes
 TEST_NAMES = tuple(dict.fromkeys(test for test, _ in CALIBRATE_TESTS.values()))

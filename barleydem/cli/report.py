@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from .jsonout import dumps_strict
+from barleydem.jsonout import dumps_strict
 
 
 class ReportError(click.ClickException):
@@ -26,9 +26,9 @@ def report_cmd(campaign: Path, as_json: bool) -> None:
     \b
     barleydem report campaigns/quick-flexible          # rewrites campaigns/quick-flexible/report.md
     """
-    from . import report
-    from .calrecord import RecordError
-    from .calrecord_load import load_record
+    from barleydem.calibration import report
+    from barleydem.calibration.record import RecordError
+    from barleydem.calibration.record_load import load_record
 
     if not campaign.is_dir():
         raise ReportError(f"{campaign}: no such campaign folder")

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import click
 
-from .cli_names import test_choice
-from .engines import EngineError
-from .jsonout import dumps_strict
-from .progress import RunStatus
-from .scenario import ScenarioError, load, parse_overrides
-from .templates import TemplateError
-from .virtual.base import ResultError
+from barleydem.cli.names import test_choice
+from barleydem.engines import EngineError
+from barleydem.jsonout import dumps_strict
+from barleydem.progress import RunStatus
+from barleydem.scenario import ScenarioError, load, parse_overrides
+from barleydem.virtual.base import ResultError
+from barleydem.virtual.templates import TemplateError
 
 DEFAULT_SCENARIO = {"repose": "quick-rigid", "bend": "quick-flexible"}
 
@@ -47,7 +47,7 @@ def run_cmd(test, scenario_name, overrides, seed, out, force, as_json):
     barleydem run bend --scenario quick-flexible --set x9=1.2e8   # one bend run, x9 = 120 MPa (~1 CPU-min)
     barleydem run rigid --seed 2 --json                           # one quick-rigid heap, responses as JSON
     """
-    from .runner import execute
+    from barleydem.runner import execute
 
     sc = load_scenario(test, scenario_name, overrides)
     click.echo(f"barleydem: {test} with scenario {sc.name}, seed {seed}", err=True)

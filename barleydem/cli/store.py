@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .jsonout import dumps_strict
+from barleydem.jsonout import dumps_strict
 
 
 class StoreCliError(click.ClickException):
@@ -44,7 +44,7 @@ def pack_cmd(store: Path, out: Path, records_only: bool, as_json: bool) -> None:
     \b
     barleydem store pack campaigns/quick-flexible/runs --out quick-flexible-runs.tar.gz
     """
-    from .store import StoreError, pack
+    from barleydem.store import StoreError, pack
 
     try:
         s = pack(store, out, records_only=records_only)
@@ -70,7 +70,7 @@ def unpack_cmd(archive: Path, store: Path, as_json: bool) -> None:
     \b
     barleydem store unpack quick-flexible-runs.tar.gz campaigns/quick-flexible/runs
     """
-    from .store import StoreError, unpack
+    from barleydem.store import StoreError, unpack
 
     try:
         s = unpack(archive, store)

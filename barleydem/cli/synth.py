@@ -3,7 +3,7 @@
 The twin runs the scenario (optionally with ``--set`` overrides as the twin's true
 parameters and ``--effect NAME=VALUE`` switched on) at every ``--condition`` and writes
 ``--replicates`` noisy copies of every physical observable in the physical-data format
-(:mod:`barleydem.physical`).  Noise: each replicate is ``value * exp(cv * N(0, 1))`` (a
+(:mod:`barleydem.diagnosis.physical`).  Noise: each replicate is ``value * exp(cv * N(0, 1))`` (a
 log-normal of CV ~ ``--noise-cv``), seeded by ``--seed``; ``--curve-rho`` correlates the noise
 of the observables of one curve (a physical curve's slopes, peak and energy share its specimen and
 its reduction).  ``load_drop_fraction`` is left
@@ -43,15 +43,15 @@ from pathlib import Path
 import click
 import numpy as np
 
-from . import effects as fx
-from .cli_names import TEST_OF_MODE as TESTS
-from .cli_names import mode_choice
-from .cli_run import load_scenario
-from .engines import EngineNotFound
-from .gap_runs import RunFailed, RunPool
-from .jsonout import dumps_strict
-from .observables import BEND, CONDITIONS, REPOSE
-from .scenario import ScenarioError, did_you_mean, parse_overrides
+from barleydem.cli.names import TEST_OF_MODE as TESTS
+from barleydem.cli.names import mode_choice
+from barleydem.cli.run import load_scenario
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis.observables import BEND, CONDITIONS, REPOSE
+from barleydem.diagnosis.runs import RunFailed, RunPool
+from barleydem.engines import EngineNotFound
+from barleydem.jsonout import dumps_strict
+from barleydem.scenario import ScenarioError, did_you_mean, parse_overrides
 
 OBS = {"bend": BEND, "repose": REPOSE}
 #: the twin's heap seeds start here (the diagnosis's seeds are 1, 2, ...)

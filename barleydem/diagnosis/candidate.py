@@ -1,7 +1,7 @@
 """One candidate effect of the flexible diagnosis: identifiability, recalibration with its
 magnitude, the model comparison against the baseline, and the held-out gap's shrinkage with its
-bootstrap interval (a mixin of :class:`barleydem.diagnose.Diagnosis`; the switches it reads,
-e.g. ``OWN_RESOLUTION``, are :mod:`barleydem.diagnose`'s, documented there)."""
+bootstrap interval (a mixin of :class:`barleydem.diagnosis.flexible.Diagnosis`; the switches it reads,
+e.g. ``OWN_RESOLUTION``, are :mod:`barleydem.diagnosis.flexible`'s, documented there)."""
 from __future__ import annotations
 
 import math
@@ -9,13 +9,13 @@ from typing import Any
 
 import numpy as np
 
-from . import effects as fx
-from . import gap
-from .diagnosis import noise
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis import gap
+from barleydem.diagnosis import noise
 
 
 class CandidateMixin:
-    """Judges one candidate (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
+    """Judges one candidate (attributes of :class:`~barleydem.diagnosis.flexible.Diagnosis`)."""
 
     def compare_f(self, base_fit: gap.Fit, cf: gap.Fit) -> dict[str, float]:
         """The model comparison with the likelihood ratio referred to F on the noise's degrees of freedom."""

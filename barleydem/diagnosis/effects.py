@@ -19,7 +19,7 @@ flexible (bend, LAMMPS BPM)
         the ring, :func:`barleydem.stem.make_stem`); baseline 0 (``hollow``).  Binary: its
         magnitude is not fitted, only switched.
 
-rigid (repose, LIGGGHTS) -- diagnosed by :mod:`barleydem.diagnose_rigid` (means over seeds)
+rigid (repose, LIGGGHTS) -- diagnosed by :mod:`barleydem.diagnosis.rigid` (means over seeds)
     ``cohesion``  stem-stem cohesion energy density, J/m3 (``cohesion_ss_J_m3``,
                   LIGGGHTS ``cohesion sjkr``); baseline 0.
     ``curvature`` the stems' curvature 1/R, 1/m: 0 = straight, larger = more curved (carried
@@ -45,7 +45,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .scenario import ScenarioError, did_you_mean
+from barleydem.scenario import ScenarioError, did_you_mean
 
 
 @dataclass(frozen=True)

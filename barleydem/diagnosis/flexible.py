@@ -2,19 +2,19 @@
 
 Design (cost is the constraint: a run costs 15-60 s of engine CPU)
 
-1. **Observations.**  The physical data (:mod:`barleydem.physical`) give, per observable
+1. **Observations.**  The physical data (:mod:`barleydem.diagnosis.physical`) give, per observable
    and condition, a mean and its variance ``sd^2 / n``; a single value without a sd takes
    the pooled CV of the other observations (stated in ``notes``).  Compared in the
-   observables' transformed space (:mod:`barleydem.observables`: log for scale-like ones).
+   observables' transformed space (:mod:`barleydem.diagnosis.observables`: log for scale-like ones).
 2. **Surrogate, shared.**  One anchor run per condition at the scenario's parameters, one
    run per calibrated parameter per condition (forward step ``opts.step`` in log space)
    for the Jacobian, and one run per probe magnitude of every candidate per condition for
-   its fingerprint (:class:`barleydem.gap.EffectModel`), and ``opts.resolution_runs`` runs per
+   its fingerprint (:class:`barleydem.diagnosis.gap.EffectModel`), and ``opts.resolution_runs`` runs per
    condition a 2 % step from the anchor for the model's resolution.  These depend on the scenario
    and the conditions only, not on the data, so every diagnosis on the same scenario
-   shares them through the run store (:mod:`barleydem.gap_runs`).
+   shares them through the run store (:mod:`barleydem.diagnosis.runs`).
 3. **Calibration and verification.**  The baseline is fitted to the observations at the
-   calibration condition on the surrogate (:func:`barleydem.gap.fit`, with a Gaussian prior
+   calibration condition on the surrogate (:func:`barleydem.diagnosis.gap.fit`, with a Gaussian prior
    of sd ``opts.prior_sd`` in log units toward the scenario's values, which decides only what
    the data leave undetermined); a real run at the fitted point checks it, and while the
    surrogate misses a calibration observable by more than ``opts.miss_tol`` sigma the
@@ -46,10 +46,10 @@ Design (cost is the constraint: a run costs 15-60 s of engine CPU)
    comparison (BIC, likelihood ratio) on the calibration observations, with the real runs'
    chi-square under the physical noise alone (a candidate whose verification did not
    converge is penalised, never helped, by its surrogate's miss).
-6. **How far.**  Held-out gap (:func:`barleydem.gap.gap`, beyond noise, over the other
+6. **How far.**  Held-out gap (:func:`barleydem.diagnosis.gap.gap`, beyond noise, over the other
    conditions) before / after, each model with its own sigma, shrinkage and a bootstrap interval
-   (:func:`barleydem.gap.bootstrap_shrinkage`), read only where the baseline's held-out gap is
-   real (:func:`barleydem.gap.held_gap_test`); the shrinkage with the baseline's sigma for both
+   (:func:`barleydem.diagnosis.gap.bootstrap_shrinkage`), read only where the baseline's held-out gap is
+   real (:func:`barleydem.diagnosis.gap.held_gap_test`); the shrinkage with the baseline's sigma for both
    is kept beside it.
 7. **The verdict.**  Open-world (:mod:`barleydem.diagnosis.verdict`, docs/diagnosis.md): "effect
    E", "E or F" (with the condition that would separate them), "none of the candidates" or "no
@@ -74,19 +74,19 @@ from typing import Any
 
 import numpy as np
 
-from . import effects as fx
-from . import gap
-from .diagnose_candidate import CandidateMixin
-from .diagnose_local import LocalMixin
-from .diagnose_resolution import ResolutionMixin, best_verified, jumps, resolution_variance
-from .diagnosis import noise, verdict
-from .diagnosis.open_world import OpenWorldMixin
-from .diagnosis.verdict import VERDICT_DEFAULTS, VerdictOptions
-from .diagnosis.options import DEFAULTS, FlexOptions
-from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
-from .gap_record import RecordMixin
-from .gap_runs import RunPool
-from .physical import PhysicalData
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis import gap
+from barleydem.diagnosis import noise, verdict
+from barleydem.diagnosis.candidate import CandidateMixin
+from barleydem.diagnosis.local import LocalMixin
+from barleydem.diagnosis.open_world import OpenWorldMixin
+from barleydem.diagnosis.options import DEFAULTS, FlexOptions
+from barleydem.diagnosis.physical import PhysicalData
+from barleydem.diagnosis.record import RecordMixin
+from barleydem.diagnosis.resolution import ResolutionMixin, best_verified, jumps, resolution_variance
+from barleydem.diagnosis.rows import DiagnosisError, build_rows, calibration_conditions
+from barleydem.diagnosis.runs import RunPool
+from barleydem.diagnosis.verdict import VERDICT_DEFAULTS, VerdictOptions
 
 log = logging.getLogger(__name__)
 
@@ -127,7 +127,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, OpenWorldMixin, Rec
         self.test = sc.test
         if self.test != "bend":
             raise DiagnosisError(f"{sc.source}: the diagnosis is built for the bend test (flexible); "
-                                 f"the rigid one is barleydem.diagnose_rigid.RigidDiagnosis")
+                                 f"the rigid one is barleydem.diagnosis.rigid.RigidDiagnosis")
         if getattr(sc.params, "jitter_mm", 0.0) > 0:
             raise DiagnosisError(f"{sc.source}: params.jitter_mm > 0 makes runs seed-dependent; the diagnosis "
                                  f"assumes the deterministic model (jitter_mm = 0)")
@@ -152,7 +152,7 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, OpenWorldMixin, Rec
         return calibration_conditions(self.test, self.sc, self.conds, self.rows, at)
 
     def _bounds(self):
-        from .campaign import param_limits
+        from barleydem.campaign.campaign import param_limits
 
         lo, hi = [], []
         for p in self.params:

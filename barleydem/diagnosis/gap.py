@@ -1,6 +1,6 @@
-"""Statistics of the sim-to-real gap diagnosis (no engines here; :mod:`barleydem.diagnose` runs them).
+"""Statistics of the sim-to-real gap diagnosis (no engines here; :mod:`barleydem.diagnosis.flexible` runs them).
 
-Notation: ``y`` physical observation means (transformed, :mod:`barleydem.observables`),
+Notation: ``y`` physical observation means (transformed, :mod:`barleydem.diagnosis.observables`),
 ``f`` model values, ``sigma`` the standard uncertainty of each comparison, all vectors
 over (observable, condition) pairs.
 

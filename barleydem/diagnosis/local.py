@@ -1,17 +1,17 @@
 """Local updates of the flexible diagnosis's calibration surrogate: slopes measured anew at a
 point (the relinearisation), the surrogate's build run nearest a point, an effect's magnitude
-scale and its allowed magnitudes (a mixin of :class:`barleydem.diagnose.Diagnosis`; the step sizes
+scale and its allowed magnitudes (a mixin of :class:`barleydem.diagnosis.flexible.Diagnosis`; the step sizes
 it reads, ``step`` and ``relin_m_step``, are the diagnosis's options, :class:`barleydem.diagnosis.options.FlexOptions`)."""
 from __future__ import annotations
 
 import numpy as np
 
-from . import effects as fx
-from . import gap
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis import gap
 
 
 class LocalMixin:
-    """Local surrogate updates (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
+    """Local surrogate updates (attributes of :class:`~barleydem.diagnosis.flexible.Diagnosis`)."""
 
     def _relinearised(self, sc: gap.Surrogate, effect: fx.Effect | None, u, m, real, label: str) -> gap.Surrogate:
         """The calibration surrogate with its slopes measured at ``(u, m)``, passing through the run there.

@@ -103,7 +103,7 @@ def _transformed(rows, observations):
 
 
 def estimate(rows, observations, notes: list[str] | None = None) -> NoiseModel:
-    """The noise model of ``rows`` (:class:`barleydem.diagnose_rows.Row`) from their observations' replicates.
+    """The noise model of ``rows`` (:class:`barleydem.diagnosis.rows.Row`) from their observations' replicates.
 
     A row without replicate values (a published mean and sd) keeps its variance, with ``n - 1``
     degrees of freedom, and no correlation with the others.

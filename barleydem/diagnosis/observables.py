@@ -26,7 +26,7 @@ nothing), so its variance is 0; the uncertainty of an observation is the physica
 replicate scatter (and the surrogate error where a surrogate is used).  Repose (the
 lifting-cylinder heap, :data:`REPOSE`) is a random pour: each seed is another heap, so the
 rigid diagnosis averages seeds and its simulation variance is their scatter
-(:mod:`barleydem.diagnose_rigid`); its condition is the lift speed.
+(:mod:`barleydem.diagnosis.rigid`); its condition is the lift speed.
 
 Transforms: observables that scale multiplicatively with the bond parameters (loads,
 slopes, travel, energy) are compared in log space (their standardised discrepancy is a
@@ -40,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .responses import bend as reducer
+from barleydem.responses import bend as reducer
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """The open-world scoring of the flexible diagnosis's models (a mixin of
-:class:`barleydem.diagnose.Diagnosis`; it reads the diagnosis's rows, noise model and runs, and
+:class:`barleydem.diagnosis.flexible.Diagnosis`; it reads the diagnosis's rows, noise model and runs, and
 imports nothing back from it).
 
 For every judged model (the baseline, each identifiable candidate) it measures what
@@ -28,7 +28,7 @@ SPEED_FACTORS = (2.0,)
 
 
 class OpenWorldMixin:
-    """Scores of one model for the open-world verdict (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
+    """Scores of one model for the open-world verdict (attributes of :class:`~barleydem.diagnosis.flexible.Diagnosis`)."""
 
     def score_run(self, res: Mapping[str, Any], effect, label: str) -> np.ndarray:
         """The model's values at the calibration rows from a run decided before it is scored.

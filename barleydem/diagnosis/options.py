@@ -1,5 +1,5 @@
-"""Settings of the gap diagnoses (:class:`barleydem.diagnose.Diagnosis`, flexible, and
-:class:`barleydem.diagnose_rigid.RigidDiagnosis`, rigid), frozen.
+"""Settings of the gap diagnoses (:class:`barleydem.diagnosis.flexible.Diagnosis`, flexible, and
+:class:`barleydem.diagnosis.rigid.RigidDiagnosis`, rigid), frozen.
 
 Each field says what it is and why; the defaults are the ones measured on the twins
 (docs/measurements.md).  A study or a test changes one by ``dataclasses.replace(opts, ...)``

@@ -11,11 +11,11 @@ Format (UTF-8, comma-separated, one header row; lines starting with ``#`` are co
 
 Columns
     ``test`` (required)       ``bend`` or ``repose``.
-    condition columns         the test's conditions (:data:`barleydem.observables.CONDITIONS`:
+    condition columns         the test's conditions (:data:`barleydem.diagnosis.observables.CONDITIONS`:
                               bend ``span_mm``, ``indenter_speed_m_s``; repose
                               ``lift_speed_m_s``); a row leaves the other test's empty.  A
                               condition left empty means "the scenario's value".
-    ``observable`` (required) one of the test's observables (:mod:`barleydem.observables`).
+    ``observable`` (required) one of the test's observables (:mod:`barleydem.diagnosis.observables`).
     ``replicate``             replicate label (specimen); must be unique per observation.
     ``value`` (required)      a finite number, or for ``kind = curve`` a CSV path (relative
                               to the data file, inside its folder; a regular file of at most
@@ -23,7 +23,7 @@ Columns
     ``unit``                  optional; when given it must be the observable's unit
                               (``%`` for ``cv_percent``).
     ``kind``                  ``value`` (default: one replicate's result), ``curve`` (a raw
-                              bend curve, reduced by :func:`barleydem.observables.bend_from_curve`,
+                              bend curve, reduced by :func:`barleydem.diagnosis.observables.bend_from_curve`,
                               the code that reduces simulated curves; it yields every curve
                               observable of that replicate), or a summary: ``mean``, ``sd``,
                               ``cv_percent``, ``n`` (for published data that give no
@@ -44,7 +44,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .observables import CONDITIONS, OBSERVABLES, bend_from_curve
+from barleydem.diagnosis.observables import CONDITIONS, OBSERVABLES, bend_from_curve
 
 REQUIRED = ("test", "observable", "value")
 KINDS = ("value", "curve", "mean", "sd", "cv_percent", "n")

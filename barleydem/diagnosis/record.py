@@ -1,5 +1,5 @@
 """The ``gap.json`` record of a flexible gap diagnosis, its notes and verdict (a mixin of
-:class:`barleydem.diagnose.Diagnosis`, split off to keep that module to the computation)."""
+:class:`barleydem.diagnosis.flexible.Diagnosis`, split off to keep that module to the computation)."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from . import gap
+from barleydem.diagnosis import gap
 
 
 def cond_label(c: Mapping[str, float]) -> str:
@@ -28,10 +28,10 @@ def scope_limit_notes(n_held: int, n_cal: int, params, consequence: str) -> list
 
 
 class RecordMixin:
-    """Builds the record from a finished diagnosis (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
+    """Builds the record from a finished diagnosis (attributes of :class:`~barleydem.diagnosis.flexible.Diagnosis`)."""
 
     def record(self, sur, base, sig, comp, z0, chi2_0, ranked, winner, wall) -> dict[str, Any]:
-        """The ``gap.json`` record (see :mod:`barleydem.diagnose`)."""
+        """The ``gap.json`` record (see :mod:`barleydem.diagnosis.flexible`)."""
         opt = self.opts
         imp = gap.implausibility(z0)
         obs = []
@@ -158,7 +158,7 @@ class RecordMixin:
 
     def verdict(self, cause, ranked, where) -> str:
         """The verdict in words (:func:`barleydem.diagnosis.verdict.words`), with what could not be tried."""
-        from .diagnosis.verdict import words
+        from barleydem.diagnosis.verdict import words
 
         s = words(self._verdict, {c["effect"]: c for c in ranked})
         ni = [c["effect"] for c in ranked if not c["identifiable"]]

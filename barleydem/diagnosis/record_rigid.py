@@ -1,5 +1,5 @@
 """The ``gap.json`` record of a rigid (repose) gap diagnosis, its variance gap and verdict (a mixin of
-:class:`barleydem.diagnose_rigid.RigidDiagnosis`, split off to keep that module to the computation)."""
+:class:`barleydem.diagnosis.rigid.RigidDiagnosis`, split off to keep that module to the computation)."""
 from __future__ import annotations
 
 import math
@@ -7,12 +7,12 @@ from typing import Any
 
 import numpy as np
 
-from . import gap
-from .gap_record import cond_label, scope_limit_notes
+from barleydem.diagnosis import gap
+from barleydem.diagnosis.record import cond_label, scope_limit_notes
 
 
 class RigidRecordMixin:
-    """Builds the record from a finished rigid diagnosis (attributes of :class:`~barleydem.diagnose_rigid.RigidDiagnosis`)."""
+    """Builds the record from a finished rigid diagnosis (attributes of :class:`~barleydem.diagnosis.rigid.RigidDiagnosis`)."""
 
     def variance_rows(self) -> list[dict[str, Any]]:
         """The model's seed scatter against the physical replicates' per row (F test)."""
@@ -29,7 +29,7 @@ class RigidRecordMixin:
         return out
 
     def record(self, sur, base, sig, comp, z0, ranked, winner, wall) -> dict[str, Any]:
-        """The ``gap.json`` record (see :mod:`barleydem.diagnose_rigid`)."""
+        """The ``gap.json`` record (see :mod:`barleydem.diagnosis.rigid`)."""
         o = self.opts
         imp = gap.implausibility(z0)
         obs = []

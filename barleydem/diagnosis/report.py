@@ -1,4 +1,4 @@
-"""``gap.json`` and the diagnosis report (markdown + figures) of :mod:`barleydem.diagnose`."""
+"""``gap.json`` and the diagnosis report (markdown + figures) of :mod:`barleydem.diagnosis.flexible`."""
 from __future__ import annotations
 
 import json
@@ -9,8 +9,8 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from .gap import HELD_GAP_P
-from .runner import write_json_atomic
+from barleydem.diagnosis.gap import HELD_GAP_P
+from barleydem.runner import write_json_atomic
 
 
 def write_gap(record: Mapping[str, Any], out_dir: Path) -> Path:

@@ -1,7 +1,7 @@
 """The deterministic bend model's resolution: how far its own jumps (which bond breaks first
 changes with a 2 % parameter step) blur what it can tell, measured from runs around a point, and
-the local mean and slopes of those runs (a mixin of :class:`barleydem.diagnose.Diagnosis`; the
-switches it reads, e.g. ``OWN_SLOPES``, are :mod:`barleydem.diagnose`'s, documented there)."""
+the local mean and slopes of those runs (a mixin of :class:`barleydem.diagnosis.flexible.Diagnosis`; the
+switches it reads, e.g. ``OWN_SLOPES``, are :mod:`barleydem.diagnosis.flexible`'s, documented there)."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from . import effects as fx
-from . import gap
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis import gap
 
 
 def resolution_variance(residuals: Sequence[np.ndarray], n_rows: int) -> np.ndarray:
@@ -73,7 +73,7 @@ def best_verified(reals, y, s) -> int:
 
 
 class ResolutionMixin:
-    """A judged model's own resolution and local mean (attributes of :class:`~barleydem.diagnose.Diagnosis`)."""
+    """A judged model's own resolution and local mean (attributes of :class:`~barleydem.diagnosis.flexible.Diagnosis`)."""
 
     def own_resolution(self, res: dict[str, Any], sur: gap.Surrogate, effect: fx.Effect | None,
                        label: str) -> np.ndarray:

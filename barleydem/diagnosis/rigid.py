@@ -3,9 +3,9 @@
 The repose heap is a random pour: each seed is another heap, and its angle scatters by degrees
 between seeds (docs/measurements.md), so every model value here is a **mean over seeds** with
 its standard error, and every decision carries that error.  The statistics are those of the
-flexible diagnosis (:mod:`barleydem.gap`); what differs is how the model is measured.
+flexible diagnosis (:mod:`barleydem.diagnosis.gap`); what differs is how the model is measured.
 
-1. **Observations.**  The physical data's repose rows (:data:`barleydem.observables.REPOSE`),
+1. **Observations.**  The physical data's repose rows (:data:`barleydem.diagnosis.observables.REPOSE`),
    per observable and condition (the lift speed), a mean and its variance ``sd^2 / n``.
 2. **Seeds.**  Every model point is run with the same ``seeds`` (default: the scenario's
    ``calibration.replicates``): with ``packing = "shared"`` the points of a seed start from one
@@ -50,12 +50,12 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from . import effects as fx
-from . import gap
-from .diagnosis.options import RIGID_DEFAULTS, RigidOptions
-from .diagnose_rows import DiagnosisError, build_rows, calibration_conditions
-from .gap_record_rigid import RigidRecordMixin
-from .gap_runs import RunPool
+from barleydem.diagnosis import effects as fx
+from barleydem.diagnosis import gap
+from barleydem.diagnosis.options import RIGID_DEFAULTS, RigidOptions
+from barleydem.diagnosis.record_rigid import RigidRecordMixin
+from barleydem.diagnosis.rows import DiagnosisError, build_rows, calibration_conditions
+from barleydem.diagnosis.runs import RunPool
 
 #: calibrated parameter by default: the stem-stem sliding friction (factor x2), the study's
 #: strongest effect on the angle; one target angle determines one parameter
@@ -108,7 +108,7 @@ class RigidDiagnosis(RigidRecordMixin):
         self.cal = self._calibration_conditions(calibrate_at)
         self.n_boot = n_boot
         self.u0 = np.array([math.log(float(getattr(sc.params, p))) for p in self.params])
-        from .campaign import param_limits
+        from barleydem.campaign.campaign import param_limits
 
         lims = [param_limits(sc, p) for p in self.params]
         self.bounds = (np.array([math.log(a) if a > 0 else -np.inf for a, _ in lims]),

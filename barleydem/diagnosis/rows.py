@@ -1,6 +1,6 @@
 """The rows a gap diagnosis compares: each physical observable under each condition, with its
 uncertainty, and the calibration conditions among them (shared by the flexible diagnosis,
-:mod:`barleydem.diagnose`, and the rigid one, :mod:`barleydem.diagnose_rigid`)."""
+:mod:`barleydem.diagnosis.flexible`, and the rigid one, :mod:`barleydem.diagnosis.rigid`)."""
 from __future__ import annotations
 
 import math
@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gap_record import cond_label as _cond_label
-from .observables import OBSERVABLES, model_conditions
-from .physical import PhysicalData
-from .scenario import ScenarioError
+from barleydem.diagnosis.observables import OBSERVABLES, model_conditions
+from barleydem.diagnosis.physical import PhysicalData
+from barleydem.diagnosis.record import cond_label as _cond_label
+from barleydem.scenario import ScenarioError
 
 
 class DiagnosisError(ValueError):

@@ -1,13 +1,13 @@
 """Runs of the gap diagnosis and of twin data in one content-addressed run store.
 
-Why not :class:`barleydem.campaign.Campaign`: a campaign derives every run's seed from its
+Why not :class:`barleydem.campaign.campaign.Campaign`: a campaign derives every run's seed from its
 stage and point, so the same parameters in another diagnosis get another seed and another
 run id.  The bend model is deterministic (no jitter: the seed changes nothing), so every
 diagnosis and twin here uses one fixed seed (:data:`SEED`) through
 :func:`barleydem.runner.execute`: a run is identified by its parameters alone and is shared
 by every diagnosis on the same scenario (Jacobian, fingerprints, verification points).
 
-The repose model is not deterministic (the pour is random): its diagnosis (:mod:`barleydem.diagnose_rigid`)
+The repose model is not deterministic (the pour is random): its diagnosis (:mod:`barleydem.diagnosis.rigid`)
 names each run's seed (``(scenario, purpose, seed)`` items), the same seeds at every point, so the
 runs of a seed share one prepared packing and every diagnosis on the scenario shares the runs.
 
@@ -25,13 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from . import runner
-from .engines import EngineError, EngineNotFound, get_engine
-from .observables import bend_from_run, repose_from_run
-from .runspec import RunSpec
-from .templates import TemplateError
-from .virtual import get_test
-from .virtual.base import ResultError
+from barleydem import runner
+from barleydem.diagnosis.observables import bend_from_run, repose_from_run
+from barleydem.engines import EngineError, EngineNotFound, get_engine
+from barleydem.runspec import RunSpec
+from barleydem.virtual import get_test
+from barleydem.virtual.base import ResultError
+from barleydem.virtual.templates import TemplateError
 
 log = logging.getLogger(__name__)
 

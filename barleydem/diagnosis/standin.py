@@ -5,7 +5,7 @@ It has the structure the diagnosis relies on and nothing more: stiffness ~ x7 / 
 travel and the energy with a span dependence the parameters cannot copy; the solid core
 scales stiffness and peak only (so recalibration absorbs it exactly: not identifiable).
 :class:`StandinPool` runs it in place of the engine (same interface as
-:class:`barleydem.gap_runs.RunPool`), for the tests and ``benchmarks/blind_twins.py``.
+:class:`barleydem.diagnosis.runs.RunPool`), for the tests and ``benchmarks/blind_twins.py``.
 
 :data:`UNLISTED` are effects the registry does not have (so no candidate list can name them),
 applied to the stand-in's observables of a twin: ``shear_loss`` is the stiffness lost at short
@@ -18,7 +18,7 @@ import hashlib
 import json
 from collections.abc import Callable, Mapping
 
-from ..gap_runs import RunPool
+from barleydem.diagnosis.runs import RunPool
 
 #: the stand-in's observables that a physical curve gives (``load_drop_fraction`` saturates at 1)
 CURVE_OBSERVABLES = ("stiffness_N_per_m", "slope_20_60_N_per_m", "peak_load_N", "disp_at_peak_mm",

@@ -1,6 +1,6 @@
 """Blind twins of the flexible diagnosis: truths drawn over the box, noisy curves, and the score.
 
-A twin is physical-format data (:mod:`barleydem.physical`) made from a truth the diagnosis
+A twin is physical-format data (:mod:`barleydem.diagnosis.physical`) made from a truth the diagnosis
 never sees: the calibrated factors drawn log-uniformly over the inner part of the scenario's
 box, and one of
 

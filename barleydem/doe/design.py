@@ -26,7 +26,7 @@ from typing import Sequence
 import numpy as np
 from pyDOE3 import bbdesign, ccdesign, pbdesign
 
-from .box import Box
+from barleydem.box import Box
 
 log = logging.getLogger(__name__)
 
@@ -182,7 +182,7 @@ def screening_design(k: int, runs: int | None, centres: int) -> np.ndarray:
     The centre runs (:func:`barleydem.inference.with_centre_runs`) change no main-effect
     estimate; they give the curvature test and, replicated, pure error.
     """
-    from .inference.screening import with_centre_runs
+    from barleydem.inference.screening import with_centre_runs
 
     return with_centre_runs(plackett_burman(k, runs), centres)
 

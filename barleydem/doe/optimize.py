@@ -28,7 +28,7 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize
 
-from .box import Box
+from barleydem.box import Box
 
 log = logging.getLogger(__name__)
 
@@ -226,7 +226,7 @@ def solve_target(
     ----------
     predict : callable
         Fitted model on a coded point, ``predict(x) -> float`` for ``x`` of
-        shape ``(k,)`` (e.g. :meth:`barleydem.surface.SurfaceFit.predict`).
+        shape ``(k,)`` (e.g. :meth:`barleydem.doe.surface.SurfaceFit.predict`).
     target : float
         Target response.
     k : int, optional

@@ -39,7 +39,7 @@ Seed replicates
 
 A fit presents itself: :meth:`SurfaceFit.to_dict` (the ``barleydem analyze --json``
 shape, also stored in ``calibration.json``) and :meth:`SurfaceFit.table` (the readable
-ANOVA).  Term names and the natural-unit expansion are in :mod:`barleydem.terms`.
+ANOVA).  Term names and the natural-unit expansion are in :mod:`barleydem.doe.terms`.
 """
 from __future__ import annotations
 
@@ -53,11 +53,11 @@ import numpy as np
 import pandas as pd
 import statsmodels.api as sm
 
-from .box import Box
-from .inference.anova import anova_statsmodels
-from .inference.assumptions import collapse_replicates
-from .replicates import replicates_to_long, seed_scatter  # noqa: F401 - re-exported
-from .terms import is_parent, model_terms, natural_coefficients, term_matrix
+from barleydem.box import Box
+from barleydem.doe.replicates import replicates_to_long, seed_scatter  # noqa: F401 - re-exported
+from barleydem.doe.terms import is_parent, model_terms, natural_coefficients, term_matrix
+from barleydem.inference.anova import anova_statsmodels
+from barleydem.inference.assumptions import collapse_replicates
 
 log = logging.getLogger(__name__)
 

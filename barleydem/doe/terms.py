@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .box import Box
+from barleydem.box import Box
 
 __all__ = ["model_terms", "term_matrix", "natural_coefficients", "is_parent"]
 

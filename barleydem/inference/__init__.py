@@ -8,7 +8,7 @@ Submodules, each built on statsmodels / scipy rather than hand-written formulas:
 * :mod:`.blocks` - the shared packing as a block of the screening fit;
 * :mod:`.assumptions` - deterministic responses (identical replicates) and the equal-variance
   check with HC3 / WLS errors;
-* :mod:`.anova` - the ANOVA of :func:`barleydem.surface.fit_coded` from statsmodels' results;
+* :mod:`.anova` - the ANOVA of :func:`barleydem.doe.surface.fit_coded` from statsmodels' results;
 * :mod:`.verify` - verification by an equivalence test (TOST) with an interval;
 * :mod:`.answer` - response interval, inverse-prediction region, bootstrap of the answer;
 * :mod:`.path` - the steepest path that holds factors at their allowed bounds.

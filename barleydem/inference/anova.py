@@ -1,4 +1,4 @@
-"""The ANOVA of :func:`barleydem.surface.fit_coded`, from statsmodels' own results.
+"""The ANOVA of :func:`barleydem.doe.surface.fit_coded`, from statsmodels' own results.
 
 :func:`anova_statsmodels` computes what ``fit_coded`` computes by hand, with library calls:
 
@@ -27,7 +27,7 @@ import statsmodels.formula.api as smf
 from statsmodels.stats.anova import anova_lm
 from statsmodels.stats.outliers_influence import OLSInfluence
 
-from ..terms import term_matrix
+from barleydem.doe.terms import term_matrix
 
 __all__ = ["AnovaStats", "anova_statsmodels"]
 
@@ -65,7 +65,7 @@ def anova_statsmodels(coded, y, factors: Sequence[str], terms: Sequence[str]) ->
     factors : sequence of str
         Factor names (columns of ``coded``).
     terms : sequence of str
-        Model terms as :func:`barleydem.surface.model_terms` names them.
+        Model terms as :func:`barleydem.doe.surface.model_terms` names them.
 
     Returns
     -------

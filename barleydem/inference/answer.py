@@ -15,7 +15,7 @@ estimate.  Three views of the uncertainty, all from statsmodels' prediction erro
 * :func:`bootstrap_answer`: a parametric bootstrap (Efron & Tibshirani 1993, ch. 6) of the
   chosen point: responses redrawn from the fitted model plus its residual noise, refitted,
   re-solved with the same rule (:func:`closest_solution`: the point of the iso-surface
-  closest to the box centre, as :func:`barleydem.optimize.solve_target` chooses).
+  closest to the box centre, as :func:`barleydem.doe.optimize.solve_target` chooses).
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ import statsmodels.api as sm
 from scipy import optimize, stats
 from scipy.stats import qmc
 
-from ..terms import term_matrix
+from barleydem.doe.terms import term_matrix
 
 __all__ = ["backward_select", "packing_components", "coefficient_cov", "response_interval", "InverseRegion",
            "inverse_prediction_region", "plot_region",
@@ -46,7 +46,7 @@ def _exponents(fit) -> np.ndarray:
     ``term_matrix`` evaluated at a point whose coordinates are distinct primes gives, per column,
     the product of the primes raised to the exponents; factoring that back is exact for the
     polynomial degrees used here (<= 2 per factor).  It keeps the term naming in one place
-    (barleydem.surface) while the bootstrap evaluates the polynomial without rebuilding names.
+    (barleydem.doe.surface) while the bootstrap evaluates the polynomial without rebuilding names.
     """
     k = len(fit.factors)
     primes = np.array([2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37][:k], float)
@@ -134,7 +134,7 @@ def response_interval(fit, point_coded, alpha: float = 0.05, groups=None) -> tup
 
     Parameters
     ----------
-    fit : barleydem.surface.SurfaceFit
+    fit : barleydem.doe.surface.SurfaceFit
         Any object with ``result`` (statsmodels OLS results on the coded term matrix),
         ``factors`` and ``terms``.  For an interval that holds after term selection, pass the
         full model (the reduced one's standard errors ignore that its terms were chosen on the
@@ -206,7 +206,7 @@ def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_targe
 
     Parameters
     ----------
-    fit : barleydem.surface.SurfaceFit
+    fit : barleydem.doe.surface.SurfaceFit
         The model used for the answer (``result``, ``factors``, ``terms``, ``low``, ``high``).
     target : float
     s_target, n_target : float, int
@@ -315,7 +315,7 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
                      preferred=None, starts: np.ndarray | None = None, tol: float = 1e-6) -> np.ndarray | None:
     """The point of ``{predict(x) = target}`` inside the box closest to ``preferred`` (SLSQP).
 
-    The same rule as :func:`barleydem.optimize.solve_target` (closest to the design centre by
+    The same rule as :func:`barleydem.doe.optimize.solve_target` (closest to the design centre by
     default), cheap enough to repeat in a bootstrap.
 
     Parameters
@@ -362,10 +362,10 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
 
 
 def backward_select(fit, alpha: float, robust: str | None = None) -> Callable[[np.ndarray], list[str]]:
-    """``select(y)``: the terms of ``fit`` that :func:`barleydem.surface.reduce_model`'s rule keeps for
+    """``select(y)``: the terms of ``fit`` that :func:`barleydem.doe.surface.reduce_model`'s rule keeps for
     responses ``y`` at ``fit``'s rows (hierarchical backward elimination on the partial t-tests,
     HC3 with ``robust="hc3"``), without building an ANOVA table per draw (for the bootstrap)."""
-    from ..terms import is_parent
+    from barleydem.doe.terms import is_parent
 
     X = _X(fit, fit.coded)
     names = list(fit.terms)
@@ -431,7 +431,7 @@ def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 1
 
     Parameters
     ----------
-    fit : barleydem.surface.SurfaceFit
+    fit : barleydem.doe.surface.SurfaceFit
         Uses ``result``, ``coded``, ``factors``, ``terms``, ``low``, ``high``.
     target : float
     lower, upper : array_like, optional

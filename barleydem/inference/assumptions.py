@@ -23,7 +23,7 @@ from scipy import stats
 __all__ = ["ReplicateStructure", "replicate_structure", "collapse_replicates", "VarianceCheck",
            "variance_check", "coefficient_table"]
 
-_ROUND = 8  # decimals of coded settings that identify a design point (as barleydem.surface)
+_ROUND = 8  # decimals of coded settings that identify a design point (as barleydem.doe.surface)
 
 
 @dataclass(frozen=True)
@@ -182,7 +182,7 @@ def variance_check(X, y, coded, names: Sequence[str], alpha: float = 0.05,
     Parameters
     ----------
     X : ndarray, shape (n, p)
-        Model matrix with the intercept column (e.g. :func:`barleydem.surface.term_matrix`).
+        Model matrix with the intercept column (e.g. :func:`barleydem.doe.surface.term_matrix`).
     y : ndarray, shape (n,)
     coded : ndarray, shape (n, k)
         Coded settings (define the replicate groups).

@@ -58,7 +58,7 @@ def bounded_steepest_path(coefs: Sequence[float], b0: float, target: float, lowe
 
     Rule: the direction is ``sign(target - b0) * b`` (``b`` the first-order coded
     coefficients); each step moves the free factors by ``step * b_i / max_free |b_j|`` (the
-    largest free factor moves ``step``, as :func:`barleydem.design.steepest_path`); a factor
+    largest free factor moves ``step``, as :func:`barleydem.doe.design.steepest_path`); a factor
     that would cross its bound stops at it and is held from then on, and the direction is
     re-normalised over the others.  The path has ``max_steps`` points, fewer when no factor
     with a non-zero coefficient is free any more (or, with ``stop_at_pass``, when the

@@ -96,7 +96,7 @@ def detectable_effect_from_fit(fit, alpha: float = 0.05, power: float = 0.8) -> 
 
     Parameters
     ----------
-    fit : barleydem.surface.SurfaceFit
+    fit : barleydem.doe.surface.SurfaceFit
         The screening fit (its ``anova`` residual row and ``coded`` settings are used; the
         error sd is ``sqrt(MS_residual)``, as the t tests of the effects use).
     alpha, power : float
@@ -123,7 +123,7 @@ def relevant_effect(band: tuple[float, float]) -> float:
     Parameters
     ----------
     band : (float, float)
-        ``(low, high)`` of :func:`barleydem.calibrate.physical_band`.
+        ``(low, high)`` of :func:`barleydem.calibration.study.physical_band`.
 
     Returns
     -------

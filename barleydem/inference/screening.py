@@ -98,7 +98,7 @@ def selection_statement(fit) -> dict:
 
     Parameters
     ----------
-    fit : barleydem.surface.SurfaceFit
+    fit : barleydem.doe.surface.SurfaceFit
         Uses ``reduced``, ``dropped`` and ``terms``.
 
     Returns

@@ -76,13 +76,13 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
+from barleydem.engines.dumps import DumpError, read_columns, read_local, read_markers
+from barleydem.virtual.templates import render
 from .. import stem as stemgen
-from ..dumps import DumpError, read_columns, read_local, read_markers
-from ..engines.base import LostAtoms, tail
-from ..responses import bend as reducer
-from ..fields import ScenarioError, spec
-from ..templates import render
 from .base import ResultError, VirtualTest, check_echo
+from ..engines.base import LostAtoms, tail
+from ..fields import ScenarioError, spec
+from ..responses import bend as reducer
 
 if TYPE_CHECKING:  # imported where it is used, so that the CLI starts without it
     import pandas as pd
@@ -405,7 +405,7 @@ def check_atom_count(log: Path | Mapping[str, Any], run_dir: Path | None = None)
     Parameters
     ----------
     log : path or dict
-        The engine log, or its :func:`barleydem.dumps.read_markers` result.
+        The engine log, or its :func:`barleydem.engines.dumps.read_markers` result.
     run_dir : path, optional
         Named in the error (its ``log.engine`` tail is attached).
     Logs without the markers pass.

@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from .. import geometry
-from ..dumps import read_dump, read_markers
-from ..responses import repose as reducer
-from ..fields import ScenarioError, spec
-from ..templates import render
+from barleydem.engines.dumps import read_dump, read_markers
+from barleydem.virtual import geometry
+from barleydem.virtual.templates import render
 from .base import Prerequisite, ResultError, VirtualTest, check_echo
+from ..fields import ScenarioError, spec
+from ..responses import repose as reducer
 
 TEMPLATE = "repose.liggghts"
 

@@ -20,7 +20,7 @@ from typing import Any, Mapping
 import jinja2
 import jinja2.meta
 
-from .paths import TEMPLATE_DIR
+from barleydem.paths import TEMPLATE_DIR
 
 _TOKEN = re.compile(r"^[A-Za-z0-9_./+-]+$")
 
