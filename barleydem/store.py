@@ -14,7 +14,7 @@ stay behind: a re-analysis that needs them (e.g. ``benchmarks/repose_estimators.
 original folders.
 
 Unpacking checks every member (a regular file named ``<test>-<16 hex>/<allowed name>``, of at
-most :data:`MAX_RECORD_BYTES` for a record and :data:`MAX_LINKED_BYTES` for another file; no links,
+most :attr:`StoreLimits.record_bytes` for a record and :attr:`StoreLimits.linked_bytes` for another file; no links,
 no paths outside the store) before it writes anything, streams each member to a staging folder
 beside the store and renames the folder into place, so an interrupted unpack leaves no
 half-written run folder.  A run folder the store already holds with a result (or a failure) is
@@ -53,15 +53,35 @@ OUTPUTS = ("load_curve.csv", "heap_side.png")
 #: a run folder's name: ``<test>-<run id>``
 RUN_FOLDER = re.compile(r"[a-z][a-z0-9-]*-[0-9a-f]{16}")
 _FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
-#: a linked file larger than this is refused on packing (a restart of a 300-stem packing is 2.4 MB)
-MAX_LINKED_BYTES = 64 * 2 ** 20
-#: a record (spec.json, result.json, FAILED.json) larger than this is refused on unpacking (they are kB)
-MAX_RECORD_BYTES = 2 ** 20
-#: how long an unpack waits for a run folder's lock held by another unpack (which writes a few
-#: files under it); a runner holds it for its whole run: then the folder is left alone
-UNPACK_WAIT_S = 5.0
-#: all members of one archive together, unpacked (a few MB a campaign; far more is a hostile archive)
-MAX_UNPACK_BYTES = 8 * 2 ** 30
+
+
+@dataclass(frozen=True)
+class StoreLimits:
+    """What a pack or an unpack allows (a test passes ``dataclasses.replace(LIMITS, ...)``).
+
+    Attributes
+    ----------
+    linked_bytes : int
+        A linked file larger than this is refused on packing and unpacking (a restart of a
+        300-stem packing is 2.4 MB).
+    record_bytes : int
+        A record (spec.json, result.json, FAILED.json) larger than this is refused on unpacking
+        (they are kB).
+    unpack_bytes : int
+        All members of one archive together, unpacked (a few MB a campaign; far more is a
+        hostile archive).
+    unpack_wait_s : float
+        How long an unpack waits for a run folder's lock held by another unpack (which writes a
+        few files under it); a runner holds it for its whole run: then the folder is left alone.
+    """
+
+    linked_bytes: int = 64 * 2 ** 20
+    record_bytes: int = 2 ** 20
+    unpack_bytes: int = 8 * 2 ** 30
+    unpack_wait_s: float = 5.0
+
+
+LIMITS = StoreLimits()
 
 
 class StoreError(Exception):
@@ -110,7 +130,7 @@ def _linked(store: Path, folders: list[Path]) -> dict[str, set[str]]:
     return out
 
 
-def pack(store: Path | str, out: Path | str, records_only: bool = False) -> Summary:
+def pack(store: Path | str, out: Path | str, records_only: bool = False, limits: StoreLimits = LIMITS) -> Summary:
     """Write the finished and failed runs of ``store`` into the archive ``out`` (``.tar.gz``).
 
     ``records_only`` leaves the report outputs (:data:`OUTPUTS`) behind too: the archive holds what
@@ -133,7 +153,7 @@ def pack(store: Path | str, out: Path | str, records_only: bool = False) -> Summ
     try:
         with tarfile.open(tmp, "w:gz") as tar:
             for d in folders:
-                _pack_folder(tar, d, linked.get(d.name, ()), records_only, summary)
+                _pack_folder(tar, d, linked.get(d.name, ()), records_only, summary, limits)
         os.replace(tmp, out)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
@@ -146,7 +166,8 @@ def pack(store: Path | str, out: Path | str, records_only: bool = False) -> Summ
     return summary
 
 
-def _pack_folder(tar: tarfile.TarFile, d: Path, linked, records_only: bool, summary: Summary) -> None:
+def _pack_folder(tar: tarfile.TarFile, d: Path, linked, records_only: bool, summary: Summary,
+                 limits: StoreLimits) -> None:
     """Add one finished run folder to ``tar``, whole: its files are opened first, so a file replaced or
     removed meanwhile by a runner (a rerun starting) leaves the folder out instead of half in."""
     records = [n for n in RECORDS if (d / n).is_file() and not (d / n).is_symlink()]
@@ -166,9 +187,9 @@ def _pack_folder(tar: tarfile.TarFile, d: Path, linked, records_only: bool, summ
             return
         for n in extra:
             size = os.fstat(handles[n].fileno()).st_size
-            if size > MAX_LINKED_BYTES:
+            if size > limits.linked_bytes:
                 raise StoreError(f"{d / n}: a linked file of {size} bytes, more than "
-                                 f"{MAX_LINKED_BYTES} (not a prepared specimen of barleydem's tests?)")
+                                 f"{limits.linked_bytes} (not a prepared specimen of barleydem's tests?)")
         for n, fh in handles.items():
             tar.addfile(tar.gettarinfo(arcname=f"{d.name}/{n}", fileobj=fh), fh)
     summary.runs += 1
@@ -176,7 +197,7 @@ def _pack_folder(tar: tarfile.TarFile, d: Path, linked, records_only: bool, summ
     summary.linked_files += len(extra)
 
 
-def _members(archive: Path, tar: tarfile.TarFile) -> dict[str, dict[str, tarfile.TarInfo]]:
+def _members(archive: Path, tar: tarfile.TarFile, limits: StoreLimits) -> dict[str, dict[str, tarfile.TarInfo]]:
     """The archive's run folders and their files, every member checked (names, types, sizes)."""
     folders: dict[str, dict[str, tarfile.TarInfo]] = {}
     total = 0
@@ -187,14 +208,14 @@ def _members(archive: Path, tar: tarfile.TarFile) -> dict[str, dict[str, tarfile
         if not m.isfile() or len(parts) != 2 or not RUN_FOLDER.fullmatch(parts[0]) or not _FILE.fullmatch(parts[1]):
             raise StoreError(f"{archive}: member {m.name!r} is not a run folder's regular file "
                              f"(<test>-<16 hex digits>/<file name>); nothing was unpacked")
-        limit = MAX_RECORD_BYTES if parts[1] in RECORDS else MAX_LINKED_BYTES
+        limit = limits.record_bytes if parts[1] in RECORDS else limits.linked_bytes
         if m.size > limit:
             raise StoreError(f"{archive}: member {m.name} would be {m.size} bytes, more than the {limit} a "
-                             f"{'record' if limit == MAX_RECORD_BYTES else 'file'} of a run folder may be; "
+                             f"{'record' if limit == limits.record_bytes else 'file'} of a run folder may be; "
                              f"nothing was unpacked")
         total += m.size
-        if total > MAX_UNPACK_BYTES:
-            raise StoreError(f"{archive}: the members would be more than {MAX_UNPACK_BYTES} bytes in all; "
+        if total > limits.unpack_bytes:
+            raise StoreError(f"{archive}: the members would be more than {limits.unpack_bytes} bytes in all; "
                              f"nothing was unpacked (split the store into several archives)")
         folders.setdefault(parts[0], {})[parts[1]] = m
     for name, files in folders.items():
@@ -209,7 +230,7 @@ def _members(archive: Path, tar: tarfile.TarFile) -> dict[str, dict[str, tarfile
 _READ_ERRORS = (tarfile.TarError, EOFError, zlib.error, gzip.BadGzipFile)
 
 
-def unpack(archive: Path | str, store: Path | str) -> Summary:
+def unpack(archive: Path | str, store: Path | str, limits: StoreLimits = LIMITS) -> Summary:
     """Put the run folders of ``archive`` into ``store`` (created if needed); existing runs are kept.
 
     A run folder of the store that holds a result (or a failure) is kept as it is; one whose run is
@@ -228,7 +249,7 @@ def unpack(archive: Path | str, store: Path | str) -> Summary:
         raise StoreError(f"{archive}: no such archive")
     try:
         with tarfile.open(archive, "r:gz") as tar:
-            folders = _members(archive, tar)
+            folders = _members(archive, tar, limits)
     except _READ_ERRORS as exc:
         raise StoreError(f"{archive}: not a .tar.gz archive of a run store, or a damaged one "
                          f"({type(exc).__name__}: {exc}); nothing was unpacked") from None
@@ -250,7 +271,7 @@ def unpack(archive: Path | str, store: Path | str) -> Summary:
                         umask_mode(staged[name], directory=True)
                     _copy_member(archive, tar, m, staged[name] / fname)
                 for name, files in sorted(folders.items()):
-                    outcome = _place(archive, name, staged[name], store / name, files)
+                    outcome = _place(archive, name, staged[name], store / name, files, limits)
                     if outcome == "skipped":
                         summary.skipped.append(name)
                     elif outcome == "in_use":
@@ -298,7 +319,8 @@ def _copy_member(archive: Path, tar: tarfile.TarFile, m: tarfile.TarInfo, path: 
     os.utime(path, (m.mtime, m.mtime))
 
 
-def _place(archive: Path, name: str, staged: Path, dest: Path, files: Mapping[str, tarfile.TarInfo]) -> str:
+def _place(archive: Path, name: str, staged: Path, dest: Path, files: Mapping[str, tarfile.TarInfo],
+           limits: StoreLimits) -> str:
     """Move a staged run folder into the store: ``unpacked``, ``skipped`` (finished there) or ``in_use``."""
     res = staged / "result.json"
     if res.is_file():
@@ -314,7 +336,7 @@ def _place(archive: Path, name: str, staged: Path, dest: Path, files: Mapping[st
                 raise
     if dest.is_symlink() or not dest.is_dir():
         raise StoreError(f"{dest}: is not a run folder (a link or a file appeared there while unpacking)")
-    with try_run_lock(dest, wait_s=UNPACK_WAIT_S) as held:
+    with try_run_lock(dest, wait_s=limits.unpack_wait_s) as held:
         if not held:
             return "in_use"
         if any((dest / n).is_file() for n in FINISHED):

@@ -2,6 +2,7 @@
 that fails outside its run; each a message and a non-zero exit, never a traceback or a hang."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -13,7 +14,7 @@ from click.testing import CliRunner
 
 from barleydem import scenario
 from barleydem.campaign.campaign import Campaign
-from barleydem.campaign.executors import DaskExecutor, ExecutorError
+from barleydem.campaign.executors import DASK_DEFAULTS, DaskExecutor, ExecutorError
 from barleydem.cli import main
 
 pytest.importorskip("distributed")
@@ -38,14 +39,14 @@ time.sleep(300)
     ("garbage", "not a Dask scheduler file"),
     ('{"id": 1}', "not a Dask scheduler file"),
 ])
-def test_a_missing_or_garbage_scheduler_file_is_a_message(counter, tmp_path, monkeypatch, content, words):
-    monkeypatch.setattr("barleydem.campaign.executors.CONNECT_TIMEOUT_S", 1.0)
+def test_a_missing_or_garbage_scheduler_file_is_a_message(counter, tmp_path, content, words):
     sched = tmp_path / "scheduler.json"
     if content is not None:
         sched.write_text(content)
     t0 = time.monotonic()
+    quick = dataclasses.replace(DASK_DEFAULTS, connect_timeout_s=1.0)
     r = CliRunner().invoke(main, ["calibrate", "rigid", "--scenario", str(FAKE), "--campaign", str(tmp_path / "c"),
-                                  "--scheduler", str(sched)])
+                                  "--scheduler", str(sched)], obj=quick)
     assert r.exit_code == 1 and words in r.output and str(sched) in r.output, r.output
     assert isinstance(r.exception, SystemExit) and time.monotonic() - t0 < 15
 

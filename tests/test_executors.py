@@ -5,6 +5,7 @@ the kill -9 test runs the campaign in a subprocess that connects to it as a clie
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -20,7 +21,7 @@ from fake_engine import invocations
 from barleydem import scenario
 from barleydem.calibration.study import run_calibration
 from barleydem.campaign.campaign import Campaign
-from barleydem.campaign.executors import DaskExecutor, ExecutorError
+from barleydem.campaign.executors import DASK_DEFAULTS, DaskExecutor, ExecutorError
 from barleydem.cli import main
 
 TESTS = Path(__file__).parent
@@ -78,15 +79,14 @@ def test_fake_campaign_through_dask_named_in_the_machine_section_gives_the_local
     assert goldens._cpu(cal[0]["message"]) == goldens._cpu(cal[1]["message"])   # the runs' CPU differs
 
 
-def test_executor_usage_errors(counter, tmp_path, monkeypatch):
-    from barleydem.campaign import executors
-    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1.0)
+def test_executor_usage_errors(counter, tmp_path):
+    quick = dataclasses.replace(DASK_DEFAULTS, connect_timeout_s=1.0)
     base = ["calibrate", "rigid", "--scenario", str(FAKE), "--campaign", str(tmp_path / "c")]
     r = CliRunner().invoke(main, [*base, "--executor", "dask"])
     assert r.exit_code == 2 and "needs --scheduler" in r.output
     r = CliRunner().invoke(main, [*base, "--executor", "local", "--scheduler", "tcp://127.0.0.1:1"])
     assert r.exit_code == 2 and "--scheduler is for --executor dask" in r.output
-    r = CliRunner().invoke(main, [*base, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"])
+    r = CliRunner().invoke(main, [*base, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"], obj=quick)
     assert r.exit_code == 1 and "cannot reach the Dask scheduler" in r.output and "Traceback" not in r.output
     assert not (tmp_path / "c").exists()
     with pytest.raises(ExecutorError, match="needs a scheduler"):

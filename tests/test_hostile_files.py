@@ -3,6 +3,7 @@ and generated inputs (hypothesis) that must end in a result or a clear error, ne
 exception."""
 from __future__ import annotations
 
+import dataclasses
 import errno
 import io
 import json
@@ -20,7 +21,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 import goldens
 from barleydem.cli import main
 from barleydem.diagnosis import physical
-from barleydem.store import StoreError, pack, unpack
+from barleydem.store import LIMITS, StoreError, pack, unpack
 
 HEAD = "test,span_mm,indenter_speed_m_s,observable,replicate,value,unit,kind\n"
 CURVE_ROW = "bend,40,,load_displacement,s1,{},,curve\n"
@@ -40,17 +41,16 @@ def _curve(path: Path) -> Path:
     ("fifo.csv", "not a regular file"),
     ("big.csv", "more than the"),
 ])
-def test_a_curve_path_is_confined_to_the_data_files_folder(tmp_path, monkeypatch, where, words):
+def test_a_curve_path_is_confined_to_the_data_files_folder(tmp_path, where, words):
     data = tmp_path / "data"
     data.mkdir()
     _curve(tmp_path / "outside.csv")
     (data / "link.csv").symlink_to(tmp_path / "outside.csv")
     os.mkfifo(data / "fifo.csv")                              # reading it would block for ever
     _curve(data / "big.csv")
-    monkeypatch.setattr(physical, "MAX_FILE_BYTES", 1000)
     (data / "d.csv").write_text(HEAD + CURVE_ROW.format(where))
     with pytest.raises(physical.PhysicalDataError, match=words) as exc:
-        physical.read(data / "d.csv")
+        physical.read(data / "d.csv", max_file_bytes=1000)
     assert "d.csv" in str(exc.value)
 
 
@@ -115,13 +115,12 @@ def test_a_truncated_or_corrupt_archive_is_a_clear_error(tmp_path, spoil, words)
     assert not (tmp_path / "s").exists() or not any((tmp_path / "s").iterdir())
 
 
-def test_a_member_larger_than_its_limit_is_refused_before_anything_is_written(tmp_path, monkeypatch):
-    monkeypatch.setattr("barleydem.store.MAX_LINKED_BYTES", 10_000)
+def test_a_member_larger_than_its_limit_is_refused_before_anything_is_written(tmp_path):
     big = _tar([("fake-00000000000000aa/spec.json", b"{}"), ("fake-00000000000000aa/result.json", b"{}"),
                 ("fake-00000000000000aa/packed.restart", bytes(1_000_000))])   # 1 MB of zeros: ~1 kB packed
     (tmp_path / "a.tar.gz").write_bytes(big)
     with pytest.raises(StoreError, match="more than the 10000"):
-        unpack(tmp_path / "a.tar.gz", tmp_path / "s")
+        unpack(tmp_path / "a.tar.gz", tmp_path / "s", limits=dataclasses.replace(LIMITS, linked_bytes=10_000))
     assert not (tmp_path / "s").exists() or not any((tmp_path / "s").iterdir())
 
 

@@ -5,6 +5,7 @@ reads its run store 20 times at random moments; the campaign must end as an undi
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -23,7 +24,7 @@ import fake_engine
 import goldens
 from barleydem.cli import main
 from barleydem.locks import run_lock
-from barleydem.store import pack, unpack
+from barleydem.store import LIMITS, pack, unpack
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -68,8 +69,7 @@ def test_concurrent_unpacks_of_one_archive_write_each_folder_once(tmp_path):
     assert not [p for p in (tmp_path / "b").iterdir() if p.name.startswith(".unpack-")]
 
 
-def test_unpack_leaves_a_folder_whose_run_is_in_progress_alone(tmp_path, monkeypatch):
-    monkeypatch.setattr("barleydem.store.UNPACK_WAIT_S", 0.2, raising=False)
+def test_unpack_leaves_a_folder_whose_run_is_in_progress_alone(tmp_path):
     names = _synthetic_store(tmp_path / "a", 2)
     pack(tmp_path / "a", tmp_path / "p.tar.gz")
     busy = tmp_path / "b" / names[0]
@@ -77,7 +77,7 @@ def test_unpack_leaves_a_folder_whose_run_is_in_progress_alone(tmp_path, monkeyp
     (busy / "spec.json").write_text(json.dumps({"i": 0}))
     (busy / "in.fake").write_text("a = 1\n")                     # the run's input: it is running
     with run_lock(busy):
-        s = unpack(tmp_path / "p.tar.gz", tmp_path / "b")
+        s = unpack(tmp_path / "p.tar.gz", tmp_path / "b", limits=dataclasses.replace(LIMITS, unpack_wait_s=0.2))
     assert s.in_use == [names[0]] and s.runs == 1
     assert (busy / "in.fake").is_file() and not (busy / "result.json").exists()
     r = CliRunner().invoke(main, ["store", "unpack", str(tmp_path / "p.tar.gz"), str(tmp_path / "b")])

@@ -16,6 +16,7 @@ import json
 import logging
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -27,13 +28,28 @@ from barleydem.virtual.templates import TemplateError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EXECUTORS", "ExecutorError", "attempt", "LocalExecutor", "DaskExecutor", "make_executor"]
+__all__ = ["EXECUTORS", "ExecutorError", "attempt", "LocalExecutor", "DaskExecutor", "DaskOptions", "DASK_DEFAULTS",
+           "make_executor"]
 
 EXECUTORS = ("local", "dask")
-#: how long a new Dask client waits for its scheduler
-CONNECT_TIMEOUT_S = 20.0
 #: errors of one run: recorded in its FAILED.json, handled by the failure policy
 RUN_ERRORS = (EngineError, ResultError, TemplateError, OSError, ValueError, ArithmeticError)
+
+
+@dataclass(frozen=True)
+class DaskOptions:
+    """How a Dask executor connects (a test passes ``dataclasses.replace(DASK_DEFAULTS, ...)``).
+
+    Attributes
+    ----------
+    connect_timeout_s : float
+        How long a new Dask client waits for its scheduler (and for a scheduler file to appear).
+    """
+
+    connect_timeout_s: float = 20.0
+
+
+DASK_DEFAULTS = DaskOptions()
 
 
 class ExecutorError(RuntimeError):
@@ -120,20 +136,20 @@ class DaskExecutor:
         (``*.json``, as written by ``dask scheduler --scheduler-file``).
     client : distributed.Client, optional
         An existing client (tests, notebooks) instead of ``scheduler``.
-    timeout_s : float, optional
-        How long to wait for the scheduler (default :data:`CONNECT_TIMEOUT_S`).
+    opts : DaskOptions, optional
+        How to connect (how long to wait for the scheduler).
     """
 
     name = "dask"
 
-    def __init__(self, scheduler: str = "", client=None, timeout_s: float | None = None) -> None:
+    def __init__(self, scheduler: str = "", client=None, opts: DaskOptions = DASK_DEFAULTS) -> None:
         try:
             import distributed
         except ImportError as exc:  # pragma: no cover - a dependency of barleydem
             raise ExecutorError("the dask executor needs dask.distributed: pip install 'dask[distributed]'") from exc
         self._distributed = distributed
         self._own = client is None
-        timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
+        timeout_s = opts.connect_timeout_s
         if client is None:
             if not scheduler:
                 raise ExecutorError("the dask executor needs a scheduler: --scheduler ADDRESS "
@@ -261,8 +277,8 @@ def _scheduler_address(path: str, timeout_s: float) -> str:
     return address
 
 
-def make_executor(kind: str, jobs: int = 1, scheduler: str = ""):
-    """The executor named ``kind`` (``local`` or ``dask``).
+def make_executor(kind: str, jobs: int = 1, scheduler: str = "", dask: DaskOptions = DASK_DEFAULTS):
+    """The executor named ``kind`` (``local`` or ``dask``; ``dask`` connects as ``dask`` says).
 
     Raises
     ------
@@ -272,5 +288,5 @@ def make_executor(kind: str, jobs: int = 1, scheduler: str = ""):
     if kind == "local":
         return LocalExecutor(jobs)
     if kind == "dask":
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, opts=dask)
     raise ExecutorError(f"unknown executor {kind!r}; use one of {', '.join(EXECUTORS)}")

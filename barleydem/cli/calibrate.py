@@ -20,7 +20,7 @@ from pathlib import Path
 
 import click
 
-from barleydem.campaign.executors import EXECUTORS, ExecutorError, make_executor
+from barleydem.campaign.executors import DASK_DEFAULTS, EXECUTORS, DaskOptions, ExecutorError, make_executor
 from barleydem.campaign.records import POLICIES
 from barleydem.cli.guard import EXIT_STOPPED
 from barleydem.cli.names import mode_choice
@@ -254,7 +254,8 @@ def calibrate_cmd(mode, scenario_name, campaign_dir, jobs, contacts_dir, policy,
 def _executor(sc, kind: str | None, scheduler: str | None, jobs: int):
     """The executor from the options, else from the scenario's [machine] section.
 
-    ``--scheduler`` alone means ``--executor dask``.
+    ``--scheduler`` alone means ``--executor dask``.  A :class:`DaskOptions` given as the
+    command's context object (``CliRunner().invoke(main, args, obj=opts)``) says how to connect.
     """
     if kind == "local" and scheduler:
         raise click.UsageError("--scheduler is for --executor dask")
@@ -263,7 +264,8 @@ def _executor(sc, kind: str | None, scheduler: str | None, jobs: int):
     if kind == "dask" and not scheduler:
         raise click.UsageError(f"--executor dask needs --scheduler ADDRESS (or [machine] scheduler in {sc.source})")
     try:
-        return make_executor(kind, jobs=jobs, scheduler=scheduler or "")
+        dask = click.get_current_context().find_object(DaskOptions) or DASK_DEFAULTS
+        return make_executor(kind, jobs=jobs, scheduler=scheduler or "", dask=dask)
     except ExecutorError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)

@@ -150,22 +150,22 @@ def _regular(path: Path, limit: int) -> str | None:
     return None
 
 
-def _confined(path: Path, line: int, rel: str) -> Path:
+def _confined(path: Path, line: int, rel: str, max_bytes: int) -> Path:
     """A curve file named in ``path``: inside the data file's folder, a regular file, not too large."""
     folder = path.parent.resolve()
     cpath = (path.parent / rel).resolve()
     if Path(rel).is_absolute() or not cpath.is_relative_to(folder):
         raise PhysicalDataError(path, line, "value", f"curve file {rel!r} is outside the data file's folder "
                                 f"{folder}; give a path relative to it, inside it")
-    why = _regular(cpath, MAX_FILE_BYTES)
+    why = _regular(cpath, max_bytes)
     if why:
         raise PhysicalDataError(path, line, "value", f"curve file {cpath}: {why}")
     return cpath
 
 
-def _rows(path: Path):
+def _rows(path: Path, max_bytes: int):
     """(line number, header) and then (line number, dict) of every data line."""
-    why = _regular(path, MAX_FILE_BYTES)
+    why = _regular(path, max_bytes)
     if why:
         raise PhysicalDataError(path, None, None, why)
     try:
@@ -184,7 +184,8 @@ def _rows(path: Path):
     return lines[0][0], header, [(lines[k][0], parsed[k]) for k in range(1, len(parsed))]
 
 
-def read(path: Path | str, reducer: Mapping[str, float] | None = None) -> PhysicalData:
+def read(path: Path | str, reducer: Mapping[str, float] | None = None,
+         max_file_bytes: int = MAX_FILE_BYTES) -> PhysicalData:
     """Read and validate a physical data file (see the module docstring).
 
     Parameters
@@ -193,13 +194,16 @@ def read(path: Path | str, reducer: Mapping[str, float] | None = None) -> Physic
     reducer : mapping, optional
         ``smooth_mm``, ``fit_lo``, ``fit_hi`` for raw curves (the scenario's settings;
         default the reducer's defaults).
+    max_file_bytes : int
+        The data file and each curve file are refused above this size (default
+        :data:`MAX_FILE_BYTES`).
 
     Raises
     ------
     PhysicalDataError
     """
     path = Path(path)
-    hrow, header, rows = _rows(path)
+    hrow, header, rows = _rows(path, max_file_bytes)
     all_conditions = sorted({c for cs in CONDITIONS.values() for c in cs})
     allowed = set(REQUIRED) | {"replicate", "unit", "kind"} | set(all_conditions)
     for col in header:
@@ -217,13 +221,14 @@ def read(path: Path | str, reducer: Mapping[str, float] | None = None) -> Physic
         if len(cells) != len(header):
             raise PhysicalDataError(path, line, None, f"{len(cells)} cells, the header has {len(header)}")
         rec = {h: c.strip() for h, c in zip(header, cells)}
-        _one_row(path, line, rec, obs, reducer or {})
+        _one_row(path, line, rec, obs, reducer or {}, max_file_bytes)
     for o in obs.values():
         _finish(path, o)
     return PhysicalData(path, list(obs.values()))
 
 
-def _one_row(path: Path, line: int, rec: Mapping[str, str], obs: dict, reducer: Mapping[str, float]) -> None:
+def _one_row(path: Path, line: int, rec: Mapping[str, str], obs: dict, reducer: Mapping[str, float],
+             max_bytes: int) -> None:
     test = rec["test"]
     if test not in OBSERVABLES:
         raise PhysicalDataError(path, line, "test", f"{test!r} is not a test; allowed: {', '.join(OBSERVABLES)}")
@@ -248,7 +253,7 @@ def _one_row(path: Path, line: int, rec: Mapping[str, str], obs: dict, reducer: 
             raise PhysicalDataError(path, line, "kind", "raw curves are read for the bend test only")
         if rec["observable"] not in (CURVE_OBSERVABLE, ""):
             raise PhysicalDataError(path, line, "observable", f"a curve row's observable is {CURVE_OBSERVABLE!r}")
-        for name, v in _curve(path, line, rec["value"], reducer).items():
+        for name, v in _curve(path, line, rec["value"], reducer, max_bytes).items():
             _add(path, line, obs, test, tuple(cond), name, rep, v)
         return
     name = rec["observable"]
@@ -301,13 +306,13 @@ def _finish(path: Path, o: Observation) -> None:
             raise PhysicalDataError(path, o.rows[0], "kind", f"summary of {o.label()} lacks {', '.join(missing)}")
 
 
-def _curve(path: Path, line: int, rel: str, reducer: Mapping[str, float]) -> dict[str, float]:
+def _curve(path: Path, line: int, rel: str, reducer: Mapping[str, float], max_bytes: int) -> dict[str, float]:
     """The curve observables of a raw load-displacement CSV (``disp_mm``, ``load_N``)."""
     import pandas as pd
 
     if not rel:
         raise PhysicalDataError(path, line, "value", "a curve row needs the curve file's path")
-    cpath = _confined(path, line, rel)
+    cpath = _confined(path, line, rel, max_bytes)
     try:
         df = pd.read_csv(cpath, comment="#", encoding="utf-8")
     except (OSError, ValueError) as exc:
