@@ -97,7 +97,7 @@ class Calibration:
     max_replicates: int = spec(0, 200, default=0, doc="cap of the planned seeds per point (0: replicates)")
     seed_sd: float = spec(0.0, None, default=0.0,
                           doc="prior seed sd for planning before any run (0: plan from the pilot)")
-    # Keys added with refinement and the adaptive method (issue 12).  A campaign's hash and record
+    # Keys of refinement and of the methods beyond the study.  A campaign's hash and record
     # leave them out while they are at their default (NEW_KEYS), so folders started before they
     # existed still resume, and records of campaigns that do not use them stay as they were.
     method: str = spec(default="study", choices=("study", "adaptive", "emulator"),

@@ -97,6 +97,12 @@ def test_resolver_sees_function_level_imports(tmp_path):
     assert find_cycle(graph) == ["barleydem.a", "barleydem.sub.b", "barleydem.a"]
 
 
+def test_the_top_level_stays_small():
+    """The package's top level holds the core (scenario, box, runs); the rest lives in subpackages."""
+    top = sorted(p.name for p in PACKAGE.glob("*.py"))
+    assert len(top) <= 20, top
+
+
 def test_no_import_circle():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import circle: " + " -> ".join(cycle)

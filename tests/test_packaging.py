@@ -41,7 +41,10 @@ def test_every_scenario_and_template_file_goes_into_the_wheel():
         assert files
         missed = [f for f in files if not any(fnmatch.fnmatch(f, g) for g in args["package_data"][package])]
         assert not missed, f"{folder}/{missed} would be left out of the wheel: add its pattern to setup.py"
-    assert "barleydem.engines" in args["packages"] and "barleydem.virtual" in args["packages"]
+    subpackages = {f"barleydem.{p.parent.name}" for p in (ROOT / "barleydem").glob("*/__init__.py")}
+    assert {"barleydem.engines", "barleydem.virtual", "barleydem.cli"} <= subpackages <= set(args["packages"])
+    assert not [d.name for d in (ROOT / "barleydem").iterdir()                # a folder without __init__.py
+                if d.is_dir() and d.name not in ("data", "__pycache__") and not (d / "__init__.py").is_file()]
 
 
 def test_data_dir_prefers_the_wheels_copy_then_the_repository(tmp_path):

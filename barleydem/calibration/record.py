@@ -55,7 +55,7 @@ def _optional(d: dict[str, Any], **items: Any) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ stages
-#: what issue 9 added to the screening stage's JSON
+#: the screening stage's entries on its multiplicity control, replicate plan, pilot and curvature
 SCREENING_EXTRA = ("multiplicity", "replicate_plan", "pilot", "curvature")
 
 

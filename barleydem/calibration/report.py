@@ -220,7 +220,7 @@ def write_report(record, root: Path | str) -> Path:
     lines = _head(record) + _runs(record) + _plan(record)
     for section in (_screening, _path, _surfaces, _chosen, _uncertainty, _verification):
         lines += section(record, figs)
-    from barleydem.calibration.report_refine import sections  # issue 12: adaptive stage, refinement, determinism (none: no lines)
+    from barleydem.calibration.report_refine import sections  # adaptive stage, refinement, determinism (none: no lines)
 
     lines += sections(record, figs)
     out = root / "report.md"

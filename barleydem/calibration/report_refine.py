@@ -1,4 +1,4 @@
-"""Report sections of issue 12: the adaptive method, refinement, determinism and the solution set.
+"""Report sections of the adaptive method, refinement, determinism and the solution set.
 
 :func:`sections` returns the markdown lines (and writes the figures) that
 :func:`barleydem.calibration.report.write_report` appends; a record without any of these parts gives no

@@ -360,7 +360,7 @@ def fit_coded(coded, y, factors: Sequence[str], model: str = "quadratic",
     factors = tuple(factors)
     z, yv = _checked(coded, y, factors)
     # identical replicates (a deterministic response) are copies, not observations: fit the
-    # distinct points so that the residual df count observations (issue 9, defect 1)
+    # distinct points so that the residual df count observations, not copies
     z, yv, structure = collapse_replicates(z, yv)
     terms = tuple(model_terms(factors, model) if terms is None else terms)
     if box is not None:

@@ -1,4 +1,4 @@
-"""Statistics that tell the truth under noise (issue 9): the decision rules, as pure functions.
+"""Statistics that tell the truth under noise: the decision rules, as pure functions.
 
 Submodules, each built on statsmodels / scipy rather than hand-written formulas:
 
