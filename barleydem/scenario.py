@@ -241,15 +241,20 @@ def resolve(name_or_path: str) -> Path:
         if not p.is_file():
             raise ScenarioError(str(p), "file", "no such scenario file")
         return p
-    cand = SCENARIO_DIR / f"{name_or_path}.toml"
+    return _named(name_or_path, name_or_path, "scenario", "no such scenario")
+
+
+def _named(name: str, source: str, key: str, missing: str) -> Path:
+    """The file of the scenario ``name`` in ``scenarios/``.
+
+    When there is none: ScenarioError(source, key) saying ``missing``, the known names and the
+    closest of them.
+    """
+    cand = SCENARIO_DIR / f"{name}.toml"
     if not cand.is_file():
-        raise ScenarioError(name_or_path, "scenario", f"no such scenario; known names: {_known_names()}"
-                                                      f"{did_you_mean(name_or_path, _known_names().split(', '))}")
+        known = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
+        raise ScenarioError(source, key, f"{missing}; known names: {', '.join(known)}{did_you_mean(name, known)}")
     return cand
-
-
-def _known_names() -> str:
-    return ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -280,11 +285,7 @@ def _base_path(base: Any, path: Path) -> Path:
             raise ScenarioError(source, "scenario.base", f"no such file {base!r} (looked for {cand}, "
                                                          f"relative to this file's folder)")
         return cand
-    cand = SCENARIO_DIR / f"{base}.toml"
-    if not cand.is_file():
-        raise ScenarioError(source, "scenario.base", f"no such scenario {base!r}; known names: {_known_names()}"
-                                                     f"{did_you_mean(base, _known_names().split(', '))}")
-    return cand
+    return _named(base, source, "scenario.base", f"no such scenario {base!r}")
 
 
 def _merge(base: Mapping[str, Any], child: Mapping[str, Any], origin: dict[str, str], source: str,
