@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any, Callable
 
 import click
 
@@ -44,16 +45,10 @@ def pack_cmd(store: Path, out: Path, records_only: bool, as_json: bool) -> None:
     \b
     barleydem store pack campaigns/quick-flexible/runs --out quick-flexible-runs.tar.gz
     """
-    from barleydem.store import StoreError, pack
+    from barleydem.store import pack
 
-    try:
-        s = pack(store, out, records_only=records_only)
-    except StoreError as exc:
-        raise StoreCliError(str(exc)) from None
-    if as_json:
-        click.echo(dumps_strict({"archive": out, "store": store, **dataclasses.asdict(s)}, indent=1))
-    else:
-        click.echo(f"{s.line('packed')} into {out} ({s.bytes / 1e6:.2f} MB)")
+    _carry(lambda: pack(store, out, records_only=records_only), out, store, as_json,
+           lambda s: f"{s.line('packed')} into {out} ({s.bytes / 1e6:.2f} MB)")
 
 
 @store_cmd.command("unpack")
@@ -70,13 +65,23 @@ def unpack_cmd(archive: Path, store: Path, as_json: bool) -> None:
     \b
     barleydem store unpack quick-flexible-runs.tar.gz campaigns/quick-flexible/runs
     """
-    from barleydem.store import StoreError, unpack
+    from barleydem.store import unpack
+
+    _carry(lambda: unpack(archive, store), archive, store, as_json, lambda s: f"{s.line('unpacked')} into {store}")
+
+
+def _carry(run: Callable[[], Any], archive: Path, store: Path, as_json: bool, line: Callable[[Any], str]) -> None:
+    """Pack or unpack (``run``) and print its summary: as JSON, or as ``line(summary)``.
+
+    A StoreError exits with status 2.
+    """
+    from barleydem.store import StoreError
 
     try:
-        s = unpack(archive, store)
+        s = run()
     except StoreError as exc:
         raise StoreCliError(str(exc)) from None
     if as_json:
         click.echo(dumps_strict({"archive": archive, "store": store, **dataclasses.asdict(s)}, indent=1))
     else:
-        click.echo(f"{s.line('unpacked')} into {store}")
+        click.echo(line(s))
