@@ -23,7 +23,7 @@ import click
 from barleydem.campaign.executors import DASK_DEFAULTS, EXECUTORS, DaskOptions, ExecutorError, make_executor
 from barleydem.campaign.records import POLICIES
 from barleydem.cli.guard import EXIT_STOPPED
-from barleydem.cli.names import mode_choice
+from barleydem.cli.names import mode_choice, scenario_option
 from barleydem.jsonout import dumps_strict
 from barleydem.progress import StageProgress
 from barleydem.scenario import ScenarioError, load
@@ -122,11 +122,10 @@ def _with_method(sc, method, factor_ids, choose_factors):
 
 @click.command("calibrate")
 @click.argument("mode", type=mode_choice(sorted(TESTS)))
-@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="Scenario name or TOML file (default: quick-rigid / quick-flexible; the paper "
-                   "scenarios are paper-rigid-300, the study's set-up with the physical 300 stems, and "
-                   "paper-flexible; paper-rigid is the study's 450-stem reproduction, whose column stands). "
-                   "List a scenario's parameters with `barleydem params --scenario NAME`.")
+@scenario_option("Scenario name or TOML file (default: quick-rigid / quick-flexible; the paper "
+                 "scenarios are paper-rigid-300, the study's set-up with the physical 300 stems, and "
+                 "paper-flexible; paper-rigid is the study's 450-stem reproduction, whose column stands). "
+                 "List a scenario's parameters with `barleydem params --scenario NAME`.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Campaign folder (default: campaigns/<scenario name>); rerun to resume.")
 @click.option("-j", "--jobs", type=click.IntRange(1, 1024), default=None,

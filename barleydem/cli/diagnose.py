@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 
 from barleydem.cli.names import TEST_OF_MODE as TESTS
-from barleydem.cli.names import mode_choice
+from barleydem.cli.names import mode_choice, scenario_option
 from barleydem.cli.run import load_scenario
 from barleydem.cli.synth import make_pool, parse_conditions, run_or_exit
 from barleydem.diagnosis import effects as fx
@@ -27,8 +27,7 @@ from barleydem.scenario import ScenarioError
 
 @click.command("diagnose")
 @click.argument("mode", type=mode_choice(sorted(TESTS)))
-@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="Scenario (default: quick-flexible / quick-rigid, the study's geometry).")
+@scenario_option("Scenario (default: quick-flexible / quick-rigid, the study's geometry).")
 @click.option("--physical", "physical", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Physical data CSV (see barleydem.diagnosis.physical; the study's: barleydem/data/study_physical.csv).")
 @click.option("--candidates", default="", metavar="a,b",

@@ -3,6 +3,9 @@
 ``run`` and ``params --test`` name the virtual test (bend, repose); ``calibrate``, ``synth`` and
 ``diagnose`` name the model (flexible, rigid).  Every one of them takes either name:
 :class:`AliasChoice` accepts the other name and hands the command its own.
+
+The options that name a scenario and override its values are declared here once
+(:func:`scenario_option`, :func:`set_option`), for every command that takes them.
 """
 from __future__ import annotations
 
@@ -46,3 +49,13 @@ def test_choice(tests) -> AliasChoice:
 def mode_choice(modes) -> AliasChoice:
     """Model names (flexible, rigid), with the virtual test names as aliases."""
     return AliasChoice(modes, MODE_OF_TEST)
+
+
+def scenario_option(help: str):
+    """The ``--scenario NAME|FILE`` option (parameter ``scenario_name``) with this help."""
+    return click.option("--scenario", "scenario_name", metavar="NAME|FILE", help=help)
+
+
+def set_option(help: str):
+    """The repeatable ``--set NAME=VALUE`` option (parameter ``overrides``) with this help."""
+    return click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE", help=help)

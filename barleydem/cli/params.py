@@ -14,7 +14,7 @@ from typing import Any
 import click
 
 from barleydem.cli.calibrate import TESTS as CALIBRATE_TESTS
-from barleydem.cli.names import test_choice
+from barleydem.cli.names import scenario_option, test_choice
 from barleydem.jsonout import dumps_strict, plain
 from barleydem.scenario import Calibration, Machine, ScenarioError, Target, load
 from barleydem.virtual import get_test
@@ -144,8 +144,7 @@ def format_listing(d: dict[str, Any]) -> str:
 
 
 @click.command("params")
-@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="List this scenario's values and factors beside the defaults.")
+@scenario_option("List this scenario's values and factors beside the defaults.")
 @click.option("--test", "test_name", type=test_choice(TEST_NAMES),
               help="List this virtual test's parameters (default: every test, or the scenario's).")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: {\"tests\": [...]}.")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from barleydem.cli.names import test_choice
+from barleydem.cli.names import scenario_option, set_option, test_choice
 from barleydem.engines import EngineError
 from barleydem.jsonout import dumps_strict
 from barleydem.progress import RunStatus
@@ -30,10 +30,8 @@ def load_scenario(test: str, name: str | None, overrides: tuple[str, ...]):
 
 @click.command("run")
 @click.argument("test", type=test_choice(sorted(DEFAULT_SCENARIO)))
-@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="Scenario name in scenarios/ or a TOML file (default: quick-rigid / quick-flexible).")
-@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
-              help="Override a parameter (or a factor id such as x2); repeatable.")
+@scenario_option("Scenario name in scenarios/ or a TOML file (default: quick-rigid / quick-flexible).")
+@set_option("Override a parameter (or a factor id such as x2); repeatable.")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=1, show_default=True,
               help="Seed of the run (insertion positions, orientations).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True,

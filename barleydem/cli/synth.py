@@ -44,7 +44,7 @@ import click
 import numpy as np
 
 from barleydem.cli.names import TEST_OF_MODE as TESTS
-from barleydem.cli.names import mode_choice
+from barleydem.cli.names import mode_choice, scenario_option, set_option
 from barleydem.cli.run import load_scenario
 from barleydem.diagnosis import effects as fx
 from barleydem.diagnosis.observables import BEND, CONDITIONS, REPOSE
@@ -182,10 +182,8 @@ def _c(cond, key) -> str:
 
 @click.command("synth")
 @click.argument("mode", type=mode_choice(sorted(TESTS)))
-@click.option("--scenario", "scenario_name", metavar="NAME|FILE",
-              help="Scenario (default: diagnose-flexible / quick-rigid).")
-@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
-              help="The twin's true parameters (overrides of the scenario); repeatable.")
+@scenario_option("Scenario (default: diagnose-flexible / quick-rigid).")
+@set_option("The twin's true parameters (overrides of the scenario); repeatable.")
 @click.option("--effect", "effect_items", multiple=True, metavar="NAME=VALUE",
               help="Switch a candidate effect on at this magnitude (withheld from the diagnosis).")
 @click.option("--condition", "cond_items", multiple=True, metavar="KEY=VALUE[,KEY=VALUE]",
