@@ -27,6 +27,20 @@ def scope_limit_notes(n_held: int, n_cal: int, params, consequence: str) -> list
     return out
 
 
+#: what the flexible and the rigid record both say of the winning candidate
+WINNER_KEYS = ("fitted_value", "shrinkage", "shrinkage_interval", "held_out_gap", "gap_after_p",
+               "remaining_within_noise", "shrinkage_note")
+
+
+def winner_fields(winner: Mapping[str, Any] | None, extra: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The record's fields of the winning candidate: ``ambiguous_with``, :data:`WINNER_KEYS` and ``extra``.
+
+    Without a winner (``None``) they are ``[]`` and ``None``.
+    """
+    return {"ambiguous_with": winner["ambiguous_with"] if winner else [],
+            **{k: winner.get(k) if winner else None for k in (*WINNER_KEYS, *extra)}}
+
+
 class RecordMixin:
     """Builds the record from a finished diagnosis (attributes of :class:`~barleydem.diagnosis.flexible.Diagnosis`)."""
 
@@ -109,20 +123,11 @@ class RecordMixin:
             "observables": obs, "where": where, "where_segments": segs,
             "candidates": ranked, "cause": cause,
             "not_identifiable": undetermined,
-            "ambiguous_with": winner["ambiguous_with"] if winner else [],
-            "fitted_value": winner["fitted_value"] if winner else None,
-            "shrinkage": winner["shrinkage"] if winner else None,
-            "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
-            "shrinkage_interval_note": winner.get("shrinkage_interval_note") if winner else None,
-            "held_out_gap": winner.get("held_out_gap") if winner else None,
-            "gap_after_p": winner.get("gap_after_p") if winner else None,
-            "remaining_within_noise": winner.get("remaining_within_noise") if winner else None,
-            "shrinkage_note": winner.get("shrinkage_note") if winner else None,
+            **winner_fields(winner, ("shrinkage_interval_note", "fitted_interval")),
             "verdict": self.verdict(cause, ranked, where),
             "verdict_kind": self._verdict["kind"], "verdict_effects": self._verdict["effects"],
             "verdict_where": self._verdict["where"], "gap_tests": self._verdict["gap_tests"],
             "separating_condition": self._verdict.get("separating_condition"),
-            "fitted_interval": winner.get("fitted_interval") if winner else None,
             # the candidates' quadratic forms over every row, pairwise: within the verdict's
             # distinguish margin they cannot be told apart
             "pairwise_delta_T": {f"{a}|{b}": float(sa.T_all - sb.T_all) for a, sa in self._scores.items()

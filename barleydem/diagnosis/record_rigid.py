@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from barleydem.diagnosis import gap
-from barleydem.diagnosis.record import cond_label, scope_limit_notes
+from barleydem.diagnosis.record import cond_label, scope_limit_notes, winner_fields
 
 
 class RigidRecordMixin:
@@ -78,14 +78,7 @@ class RigidRecordMixin:
             "observables": obs, "variance": var_rows, "where": where,
             "where_segments": [], "candidates": ranked, "cause": cause,
             "not_identifiable": [c["effect"] for c in ranked if not c["identifiable"]],
-            "ambiguous_with": winner["ambiguous_with"] if winner else [],
-            "fitted_value": winner["fitted_value"] if winner else None,
-            "shrinkage": winner["shrinkage"] if winner else None,
-            "shrinkage_interval": winner["shrinkage_interval"] if winner else None,
-            "held_out_gap": winner.get("held_out_gap") if winner else None,
-            "gap_after_p": winner.get("gap_after_p") if winner else None,
-            "remaining_within_noise": winner.get("remaining_within_noise") if winner else None,
-            "shrinkage_note": winner.get("shrinkage_note") if winner else None,
+            **winner_fields(winner),
             "verdict": verdict,
             "thresholds": {"implausibility": gap.IMPLAUSIBILITY_CUTOFF, "r_min": gap.R_MIN,
                            "delta_bic": gap.DELTA_BIC_MIN, "lr_p": gap.P_MAX, "prior_sd_log": o.prior_sd,
