@@ -107,7 +107,9 @@ def collapse_replicates(coded, y) -> tuple[np.ndarray, np.ndarray, ReplicateStru
     Parameters
     ----------
     coded : array_like, shape (n, k)
+        The design's rows, coded; equal rows are one design point.
     y : array_like, shape (n,)
+        The response of each row.
 
     Returns
     -------
