@@ -201,7 +201,7 @@ def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | Non
 
 def one_campaign(args: tuple) -> dict:
     """Run (or resume) one campaign; returns the summary row (also cached as summary.json)."""
-    path, cell, noise_set, out, overrides, max_reps, n_boot = args
+    path, cell, noise_set, out, overrides, max_reps, n_boot, prune = args
     import fake_engine
 
     fake_engine.install(in_process=True)
@@ -241,6 +241,10 @@ def one_campaign(args: tuple) -> dict:
             row["region_covered"] = bool(all(rng[f][0] <= v_ <= rng[f][1] for f, v_ in near.items()))
         row["perfect_equivalent"] = perfect_answer(rec, cell, sc.target, noise_set)
     summ.write_text(json.dumps(row, indent=1))
+    if prune:  # the run folders are the bulk; designs/ and calibration.json keep what the analysis reads
+        import shutil
+
+        shutil.rmtree(folder / "runs", ignore_errors=True)
     return row
 
 
@@ -291,13 +295,15 @@ def main() -> int:
     ap.add_argument("--n-boot", type=int, default=0,
                     help="bootstrap draws of the answer (0: the campaign's 150); fewer make the study cheaper and "
                          "the bootstrap's RMS noisier, not biased")
+    ap.add_argument("--prune", action="store_true",
+                    help="delete each campaign's runs/ folder once its summary is written (1000 campaigns ~ 6 GB)")
     ap.add_argument("--verbose", action="store_true", help="one line per campaign")
     a = ap.parse_args()
     from barleydem import scenario
 
     overrides = scenario.parse_overrides(tuple(a.set))
     cells = parse_cells(a.cells)
-    tasks = [(a.scenario, cell, k, str(a.out), overrides, a.max_replicates, a.n_boot) for k in
+    tasks = [(a.scenario, cell, k, str(a.out), overrides, a.max_replicates, a.n_boot, a.prune) for k in
              range(a.first_set, a.first_set + a.sets) for cell in cells]
     t0 = time.monotonic()
     if a.jobs > 1:

@@ -64,6 +64,23 @@ def _fast_X(E: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     return lambda Z: np.prod(np.atleast_2d(Z)[:, None, :] ** E[None, :, :], axis=2)
 
 
+def _fast_dX(E: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """``dX(z)`` of one point: the (k, p) derivatives of the model's columns along every factor."""
+    k = E.shape[1]
+    lower = [np.where(E[:, i] > 0, E[:, i] - 1.0, 0.0) for i in range(k)]
+
+    def dX(z):
+        z = np.asarray(z, float)
+        out = np.empty((k, E.shape[0]))
+        for i in range(k):
+            Ei = E.copy()
+            Ei[:, i] = lower[i]
+            out[i] = E[:, i] * np.prod(z[None, :] ** Ei, axis=1)
+        return out
+
+    return dX
+
+
 def _box(fit, lower, upper):
     k = len(fit.factors)
     lo = -np.ones(k) if lower is None else np.asarray(lower, float)
@@ -312,7 +329,8 @@ def plot_region(region: InverseRegion, path, chosen_natural=None, box_natural=No
 
 # ------------------------------------------------------------------ the chosen point and its bootstrap
 def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float, lower, upper,
-                     preferred=None, starts: np.ndarray | None = None, tol: float = 1e-6) -> np.ndarray | None:
+                     preferred=None, starts: np.ndarray | None = None, tol: float = 1e-6,
+                     gradient: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray | None:
     """The point of ``{predict(x) = target}`` inside the box closest to ``preferred`` (SLSQP).
 
     The same rule as :func:`barleydem.optimize.solve_target` (closest to the design centre by
@@ -332,6 +350,9 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
         as SLSQP starts.
     tol : float
         Accepted ``|predict(x) - target|``.
+    gradient : callable, optional
+        ``gradient(x) -> (k,)`` of ``predict`` at one coded point (analytic derivatives make
+        SLSQP cheaper; default finite differences).
 
     Returns
     -------
@@ -348,10 +369,11 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
     gap = np.abs(ys - target)
     cand = starts[np.argsort(gap + 1e-3 * np.linalg.norm(starts - pref, axis=1))[:4]]
     f = lambda x: float(predict(x[None, :])[0]) - target  # noqa: E731
+    con = {"type": "eq", "fun": f, **({"jac": gradient} if gradient is not None else {})}
     best, best_d = None, np.inf
     for x0 in [np.clip(pref, lo, up), *cand[:2]]:
         r = optimize.minimize(lambda x: float(np.sum((x - pref) ** 2)), x0, method="SLSQP",
-                              bounds=list(zip(lo, up)), constraints=[{"type": "eq", "fun": f}],
+                              jac=lambda x: 2.0 * (x - pref), bounds=list(zip(lo, up)), constraints=[con],
                               options={"ftol": 1e-12, "maxiter": 200})
         x = np.clip(r.x, lo, up)
         if abs(f(x)) <= tol * max(1.0, abs(target)):
@@ -453,7 +475,7 @@ def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 1
     s = math.sqrt(float(fit.result.mse_resid)) if sigma is None else float(sigma)
     starts = qmc.scale(qmc.Sobol(d=lo.size, scramble=True, seed=seed + 1).random_base2(9), lo, up)
     E = _exponents(fit)
-    fx = _fast_X(E)
+    fx, dfx = _fast_X(E), _fast_dX(E)
     if not np.allclose(fx(starts[:8]), _X(fit, starts[:8])):  # pragma: no cover - guards _exponents
         raise AssertionError("fast term evaluation disagrees with surface.term_matrix")
     if groups is not None and sd_between > 0:
@@ -470,7 +492,7 @@ def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 1
         b = np.zeros(X.shape[1])
         b[keep] = np.linalg.lstsq(X[:, keep], y, rcond=None)[0]
         pred = lambda Z, b=b: fx(Z) @ b  # noqa: E731
-        x = closest_solution(pred, target, lo, up, starts=starts)
+        x = closest_solution(pred, target, lo, up, starts=starts, gradient=lambda z, b=b: dfx(z) @ b)
         if x is not None:
             pts.append(x)
     k = lo.size
