@@ -17,8 +17,10 @@ be checked.  Printed per cell:
 * ``cons cov``: the verification's ``1 - alpha`` interval of the difference holds the true one
   (true response at the chosen point minus 20); ``tost cov``: its ``1 - 2 alpha`` interval does
   (nominal 0.90 at the per-test level);
-* ``region``: the inverse-prediction region's per-factor ranges hold the true solution point
-  nearest the chosen one (in the final box);
+* ``region``: the inverse-prediction region's per-factor ranges (what the answer states) hold the
+  true solution point nearest the chosen one (in the final box); ``region set``: that point lies in
+  the region itself (the final box's full model refitted from ``designs/``: a sharper check than
+  the ranges, pointwise 95 %);
 * ``boot ratio``: the RMS of the true response at the answer minus the campaign's (drawn) target
   over the cell, divided by the RMS the bootstrap reported (1 = the bootstrap is right; > 1 too small);
 * ``perfect eq``: among campaigns whose plan says the verification values suffice for
@@ -31,7 +33,12 @@ Campaign folders live under ``--out`` (one per cell and set), so an interrupted 
 ``--jobs`` campaigns run side by side; the fake engine runs inside the process (no interpreter
 start-up per run).
 
-    nice -n 10 python benchmarks/calibration_coverage.py --out runs/coverage --sets 200 --jobs 2
+    nice -n 15 python benchmarks/calibration_coverage.py --out /dev/shm/coverage --sets 200 --first-set 101 \
+        --jobs 2 --n-boot 20 --prune
+
+``--prune`` drops each campaign's run folders once summarised (a campaign's record and designs stay);
+``--no-run`` tabulates what has finished; the table is followed by every coverage's successes / n
+and its exact binomial 95 % interval.
 """
 from __future__ import annotations
 
@@ -185,6 +192,36 @@ def nearest_true_solution(sc, rec: dict) -> dict | None:
     return dict(zip(ids, r.x)) if r.success and abs(true(r.x)) < 1e-6 else None
 
 
+def in_region_set(folder: Path, sc, rec: dict, near: dict) -> bool | None:
+    """Whether the true solution point ``near`` lies in the inverse-prediction region itself (not only in
+    its per-factor ranges): the final box's full quadratic refitted from ``designs/`` with the
+    production functions, ``|y_hat(x) - T| <= t * sqrt(se_fit(x)^2 + s_T^2 / n_T)`` at ``x = near``."""
+    import csv
+
+    from barleydem import inference, surface
+    from barleydem.decide import target_sd
+    from barleydem.inference.answer import _half_width
+
+    bb = rec["stages"]["bbd"][-1]
+    ids = list(bb["box"])
+    path = folder / "designs" / f"{bb['stage']}.csv"
+    if not path.is_file():
+        return None
+    rows = [r for r in csv.DictReader(path.open()) if r["status"] == "ok"]
+    z = np.array([[float(r[f + "_coded"]) for f in ids] for r in rows])
+    y = np.array([float(r["y"]) for r in rows])
+    lo, hi = np.array([bb["box"][f][0] for f in ids]), np.array([bb["box"][f][1] for f in ids])
+    full = surface.fit_coded(z, y, ids, model="quadratic", low=lo, high=hi)
+    shared = sc.params.packing_sd > 0 and float(np.ptp(y)) > 0
+    groups = [int(r["seed"]) for r in rows] if shared else None
+    C, df, _ = inference.coefficient_cov(full, groups)
+    x = surface.term_matrix(((np.array([near[f] for f in ids]) - (lo + hi) / 2) / ((hi - lo) / 2))[None, :], ids,
+                            full.terms)[0]
+    s_t, n_t = target_sd(sc.target)
+    hw = float(_half_width(np.array([math.sqrt(max(x @ C @ x, 0.0))]), df, s_t, n_t, rec["uncertainty"]["alpha"])[0])
+    return bool(abs(float(x @ np.asarray(full.result.params)) - sc.target.value) <= hw)
+
+
 def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | None:
     """Whether a perfect answer (true response 20) is called equivalent with the campaign's own plan,
     noise, target and level; None when the plan does not say the values suffice."""
@@ -238,7 +275,10 @@ def one_campaign(args: tuple) -> dict:
         near = nearest_true_solution(sc, rec)
         rng = (unc.get("inverse_region") or {}).get("range") or {}
         if near is not None and rng:
-            row["region_covered"] = bool(all(rng[f][0] <= v_ <= rng[f][1] for f, v_ in near.items()))
+            box = rec["stages"]["bbd"][-1]["box"]
+            tol = {f: 1e-9 * (box[f][1] - box[f][0]) for f in near}  # floating point only
+            row["region_covered"] = bool(all(rng[f][0] - tol[f] <= v_ <= rng[f][1] + tol[f] for f, v_ in near.items()))
+            row["region_set_covered"] = in_region_set(folder, sc, rec, near)
         row["perfect_equivalent"] = perfect_answer(rec, cell, sc.target, noise_set)
     summ.write_text(json.dumps(row, indent=1))
     if prune:  # the run folders are the bulk; designs/ and calibration.json keep what the analysis reads
@@ -256,15 +296,14 @@ def _frac(rs, key):
 def table(rows: list[dict]) -> str:
     """The per-cell table (markdown)."""
     out = ["| cell | sets | calibrated | false stop | equiv | cons | not eq | resp cov | cons cov | tost cov "
-           "| region | boot ratio | perfect eq (n plan) | runs median |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "| region | region set | boot ratio | perfect eq (n plan) | runs median |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for cell in dict.fromkeys(r["cell"] for r in rows):
         rs = [r for r in rows if r["cell"] == cell]
         n = len(rs)
         kind = {k: sum(r["kind"] == k for r in rs) / n for k in ("calibrated", "false_stop")}
         st = {k: sum(r["status"] == k for r in rs) / n for k in ANSWER}
-        cols = {k: _frac(rs, k) for k in ("covered", "cons_covered", "tost_covered", "region_covered",
-                                          "perfect_equivalent")}
+        cols = {k: _frac(rs, k) for k in COVER}
         # the bootstrap's RMS is the answer's distance from the target it aimed at (the drawn one)
         err = [(r["true_at_answer"] - drawn_target(r["set"])) ** 2 for r in rs if r["true_at_answer"] is not None]
         boot = [r["boot_rms"] ** 2 for r in rs if r.get("boot_rms") is not None and math.isfinite(r["boot_rms"])]
@@ -275,8 +314,29 @@ def table(rows: list[dict]) -> str:
 
         out.append(f"| {cell} | {n} | {kind['calibrated']:.2f} | {kind['false_stop']:.2f} | "
                    f"{st['calibrated_equivalent']:.2f} | {st['calibrated_consistent']:.2f} | {st['not_equivalent']:.2f} | "
-                   f"{c('covered')} | {c('cons_covered')} | {c('tost_covered')} | {c('region_covered')} | {ratio:.2f} | "
+                   f"{c('covered')} | {c('cons_covered')} | {c('tost_covered')} | {c('region_covered')} | {c('region_set_covered')} | {ratio:.2f} | "
                    f"{c('perfect_equivalent')} ({cols['perfect_equivalent'][1]}) | {np.median([r['runs'] for r in rs]):.0f} |")
+    return "\n".join(out)
+
+
+#: the coverage columns (and the perfect answer's rate), with their binomial intervals
+COVER = ("covered", "cons_covered", "tost_covered", "region_covered", "region_set_covered", "perfect_equivalent")
+
+
+def binomial_table(rows: list[dict]) -> str:
+    """Per cell and column: successes / n and the exact (Clopper-Pearson) 95 % interval."""
+    from scipy.stats import binomtest
+
+    out = []
+    for cell in dict.fromkeys(r["cell"] for r in rows):
+        rs = [r for r in rows if r["cell"] == cell]
+        parts = []
+        for k in COVER:
+            v = [bool(r[k]) for r in rs if r.get(k) is not None]
+            if v:
+                ci = binomtest(sum(v), len(v)).proportion_ci(0.95, method="exact")
+                parts.append(f"{k} {sum(v)}/{len(v)} [{ci.low:.3f}, {ci.high:.3f}]")
+        out.append(f"{cell}: " + "; ".join(parts))
     return "\n".join(out)
 
 
@@ -297,6 +357,8 @@ def main() -> int:
                          "the bootstrap's RMS noisier, not biased")
     ap.add_argument("--prune", action="store_true",
                     help="delete each campaign's runs/ folder once its summary is written (1000 campaigns ~ 6 GB)")
+    ap.add_argument("--no-run", action="store_true",
+                    help="only tabulate the campaigns of --out that have finished (summary.json); start none")
     ap.add_argument("--verbose", action="store_true", help="one line per campaign")
     a = ap.parse_args()
     from barleydem import scenario
@@ -306,7 +368,10 @@ def main() -> int:
     tasks = [(a.scenario, cell, k, str(a.out), overrides, a.max_replicates, a.n_boot, a.prune) for k in
              range(a.first_set, a.first_set + a.sets) for cell in cells]
     t0 = time.monotonic()
-    if a.jobs > 1:
+    if a.no_run:
+        rows = [json.loads(p.read_text()) for t in tasks
+                if (p := Path(t[3]) / t[1][0] / f"set{t[2]:03d}" / "summary.json").is_file()]
+    elif a.jobs > 1:
         with ProcessPoolExecutor(a.jobs) as pool:
             rows = list(pool.map(one_campaign, tasks))
     else:
@@ -318,6 +383,8 @@ def main() -> int:
                   f"true {r['true_at_answer'] if r['true_at_answer'] is None else round(r['true_at_answer'], 3)}"
                   f" | {r['message'][:150]}")
     print(table(rows))
+    print()
+    print(binomial_table(rows))
     print(f"\n{len(rows)} campaigns, wall {time.monotonic() - t0:.0f} s")
     return 0
 

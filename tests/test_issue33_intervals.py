@@ -109,3 +109,64 @@ def test_outside_box_needs_the_target_outside_the_interval():
         else:
             check_path(record, reach, bpath, cal, tgt, notes.append, fit, ["a", "b"])
             assert "holds the target" in notes[-1] and record.screening.extra["path_bound"]["interval"][1] >= target
+
+
+def _fake_face_fit(rng, sd=0.5):
+    """The fake engine's true response over a box, a face-centred design with 3 seeds: the target's
+    iso-surface crosses the face b = high (coded +1) at a = centre."""
+    import fake_engine
+
+    D, _ = rsm_design(2, 3)
+    z = np.vstack([D] * 3)
+    a, b = 0.7 + 0.2 * z[:, 0], 0.5 + 0.2 * z[:, 1]
+    base = {"c": 0.3, "d": 0.3, "c0": 10.0, "ca": 10.0, "cb": 6.0, "cc": -3.0, "cd": 0.0, "caa": -4.0, "cab": 0.0}
+    truth = np.array([fake_engine.true_response({**base, "a": ai, "b": bi}) for ai, bi in zip(a, b)])
+    target = fake_engine.true_response({**base, "a": 0.7, "b": 0.7})           # met at coded (0, +1)
+    fit = surface.fit_coded(z, truth + rng.normal(0, sd, z.size // 2), ["a", "b"], model="quadratic",
+                            low=[0.5, 0.3], high=[0.9, 0.7])
+    return fit, target
+
+
+def test_inverse_region_ranges_reach_the_face_the_true_solution_lies_on():
+    """Issue 33: the region's per-factor ranges were the extremes of its Sobol sample, which stop about
+    1e-4 of the half-width short of a face the region reaches; the true solution nearest the answer
+    often lies on that face, so the ranges missed it (0.85-0.94 coverage).  Pushed to the region's
+    edge, the ranges hold a true solution on the face at the region's nominal level, and every end is
+    attained by a point of the region."""
+    from barleydem.inference.answer import _X, _half_width
+
+    rng = np.random.default_rng(33)
+    x_true = np.array([0.0, 1.0])
+    n, covered, at_face = 200, 0, 0
+    for i in range(n):
+        fit, target = _fake_face_fit(rng)
+        reg = inference.inverse_prediction_region(fit, target, alpha=0.05, m=10, seed=i)
+        if not reg.coded.shape[0]:
+            continue
+        r = reg.range_coded
+        covered += bool(np.all((r[:, 0] <= x_true) & (x_true <= r[:, 1])))
+        at_face += r[1, 1] == 1.0
+        if i < 5:   # every end is a member of the region: the end replaces its coordinate in a sampled point
+            b, C = np.asarray(fit.result.params), np.asarray(fit.result.cov_params())
+            for j in range(2):
+                for side in range(2):
+                    cand = reg.coded.copy()
+                    cand[:, j] = r[j, side]
+                    X = _X(fit, cand)
+                    hw = _half_width(np.sqrt(np.einsum("ij,jk,ik->i", X, C, X)), fit.result.df_resid, 0.0, 1, 0.05)
+                    assert np.any(np.abs(X @ b - target) <= hw)
+    assert at_face >= 0.9 * n
+    assert covered / n >= 0.93
+
+
+def test_fast_term_derivatives_match_finite_differences():
+    """The bootstrap's SLSQP gets analytic derivatives of the model's columns (inference.answer)."""
+    from barleydem.inference.answer import _exponents, _fast_dX, _fast_X
+
+    fit, _ = _fake_face_fit(np.random.default_rng(1))
+    E = _exponents(fit)
+    fx, dfx = _fast_X(E), _fast_dX(E)
+    for z in (np.array([0.3, -0.7]), np.array([0.0, 1.0]), np.array([-1.0, 0.0])):
+        h = 1e-6
+        num = np.array([(fx(z + h * e) - fx(z - h * e))[0] / (2 * h) for e in np.eye(2)])
+        assert np.allclose(dfx(z), num, atol=1e-6)

@@ -10,8 +10,9 @@ estimate.  Three views of the uncertainty, all from statsmodels' prediction erro
   with the model, ``{x : |y_hat(x) - T| <= t * sqrt(se_fit(x)^2 + s_T^2 / n_T)}`` (the
   calibration / inverse-prediction interval of Brown, *Measurement, Regression and
   Calibration*, 1993, ch. 2, extended to several factors), sampled with a scrambled Sobol
-  sequence (:class:`scipy.stats.qmc.Sobol`), with per-factor ranges and a figure
-  (:func:`plot_region`);
+  sequence (:class:`scipy.stats.qmc.Sobol`), with per-factor ranges (the sample's extremes
+  pushed to the region's edge, :func:`_exact_range`, so that a region reaching a face of the
+  box has that face as its range's end) and a figure (:func:`plot_region`);
 * :func:`bootstrap_answer`: a parametric bootstrap (Efron & Tibshirani 1993, ch. 6) of the
   chosen point: responses redrawn from the fitted model plus its residual noise, refitted,
   re-solved with the same rule (:func:`closest_solution`: the point of the iso-surface
@@ -216,6 +217,40 @@ def _half_width(se_fit, df_fit, s_t, n_t, alpha):
     return stats.t.ppf(1.0 - alpha / 2.0, dof) * np.sqrt(v1 + v2)
 
 
+def _exact_range(inside: np.ndarray, lo: np.ndarray, up: np.ndarray, member: Callable[[np.ndarray], bool],
+                 steps: int = 40) -> np.ndarray:
+    """Per-factor (min, max) of a region, from its sampled points pushed to the region's edge.
+
+    The sampled extremes of a region stop short of its true extremes by about the sample's
+    spacing, and where the region reaches a face of the box the true solution can lie on that
+    face (the nearest point of a true iso-surface often does): a range ending 1e-4 of the
+    half-width inside the face misses it.  From each sampled extreme the coordinate is moved
+    toward the box bound, keeping the others: to the bound itself when that point is in the
+    region, else by bisection to the last point found inside.  Every returned extreme is
+    attained by a point of the region (never an outward guess).
+    """
+    k = lo.size
+    out = np.column_stack([inside.min(axis=0), inside.max(axis=0)])
+    for i in range(k):
+        for side, bound in ((0, lo[i]), (1, up[i])):
+            x = inside[np.argmin(inside[:, i]) if side == 0 else np.argmax(inside[:, i])].copy()
+            far = x.copy()
+            far[i] = bound
+            if member(far):
+                out[i, side] = bound
+                continue
+            a, c = x[i], bound                        # a: inside, c: outside
+            for _ in range(steps):
+                m = 0.5 * (a + c)
+                far[i] = m
+                if member(far):
+                    a = m
+                else:
+                    c = m
+            out[i, side] = min(out[i, 0], a) if side == 0 else max(out[i, 1], a)
+    return out
+
+
 def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_target: int = 1,
                               lower=None, upper=None, alpha: float = 0.05, m: int = 14,
                               seed: int = 0, groups=None) -> InverseRegion:
@@ -257,8 +292,16 @@ def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_targe
     zc = z[inside]
     nat = _to_nat(fit, zc) if zc.size else np.empty((0, k))
     if zc.shape[0]:
-        rc = np.column_stack([zc.min(axis=0), zc.max(axis=0)])
-        rn = np.column_stack([nat.min(axis=0), nat.max(axis=0)])
+        b = np.asarray(fit.result.params, float)
+
+        def member(x):
+            X1 = _X(fit, x)
+            s1 = float(np.sqrt(max(float(X1[0] @ C @ X1[0]), 0.0)))
+            return abs(float(X1[0] @ b) - target) <= float(_half_width(np.array([s1]), df, float(s_target),
+                                                                          int(n_target), alpha)[0])
+
+        rc = _exact_range(zc, lo, up, member)
+        rn = np.clip(_to_nat(fit, rc.T).T, np.asarray(fit.low, float)[:, None], np.asarray(fit.high, float)[:, None])
     else:
         rc = rn = np.full((k, 2), np.nan)
     frac = float(inside.mean())
