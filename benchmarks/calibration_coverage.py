@@ -34,7 +34,7 @@ Campaign folders live under ``--out`` (one per cell and set), so an interrupted 
 start-up per run).
 
     nice -n 15 python benchmarks/calibration_coverage.py --out /dev/shm/coverage --sets 200 --first-set 101 \
-        --jobs 2 --n-boot 20 --prune
+        --jobs 2 --n-boot 10 --prune
 
 ``--prune`` drops each campaign's run folders once summarised (a campaign's record and designs stay);
 ``--no-run`` tabulates what has finished; the table is followed by every coverage's successes / n
