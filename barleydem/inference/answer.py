@@ -10,8 +10,9 @@ estimate.  Three views of the uncertainty, all from statsmodels' prediction erro
   with the model, ``{x : |y_hat(x) - T| <= t * sqrt(se_fit(x)^2 + s_T^2 / n_T)}`` (the
   calibration / inverse-prediction interval of Brown, *Measurement, Regression and
   Calibration*, 1993, ch. 2, extended to several factors), sampled with a scrambled Sobol
-  sequence (:class:`scipy.stats.qmc.Sobol`), with per-factor ranges and a figure
-  (:func:`plot_region`);
+  sequence (:class:`scipy.stats.qmc.Sobol`), with per-factor ranges (the sample's extremes
+  pushed to the region's edge, :func:`_exact_range`, so that a region reaching a face of the
+  box has that face as its range's end) and a figure (:func:`plot_region`);
 * :func:`bootstrap_answer`: a parametric bootstrap (Efron & Tibshirani 1993, ch. 6) of the
   chosen point: responses redrawn from the fitted model plus its residual noise, refitted,
   re-solved with the same rule (:func:`closest_solution`: the point of the iso-surface
@@ -62,6 +63,23 @@ def _exponents(fit) -> np.ndarray:
 
 def _fast_X(E: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     return lambda Z: np.prod(np.atleast_2d(Z)[:, None, :] ** E[None, :, :], axis=2)
+
+
+def _fast_dX(E: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """``dX(z)`` of one point: the (k, p) derivatives of the model's columns along every factor."""
+    k = E.shape[1]
+    lower = [np.where(E[:, i] > 0, E[:, i] - 1.0, 0.0) for i in range(k)]
+
+    def dX(z):
+        z = np.asarray(z, float)
+        out = np.empty((k, E.shape[0]))
+        for i in range(k):
+            Ei = E.copy()
+            Ei[:, i] = lower[i]
+            out[i] = E[:, i] * np.prod(z[None, :] ** Ei, axis=1)
+        return out
+
+    return dX
 
 
 def _box(fit, lower, upper):
@@ -199,6 +217,40 @@ def _half_width(se_fit, df_fit, s_t, n_t, alpha):
     return stats.t.ppf(1.0 - alpha / 2.0, dof) * np.sqrt(v1 + v2)
 
 
+def _exact_range(inside: np.ndarray, lo: np.ndarray, up: np.ndarray, member: Callable[[np.ndarray], bool],
+                 steps: int = 40) -> np.ndarray:
+    """Per-factor (min, max) of a region, from its sampled points pushed to the region's edge.
+
+    The sampled extremes of a region stop short of its true extremes by about the sample's
+    spacing, and where the region reaches a face of the box the true solution can lie on that
+    face (the nearest point of a true iso-surface often does): a range ending 1e-4 of the
+    half-width inside the face misses it.  From each sampled extreme the coordinate is moved
+    toward the box bound, keeping the others: to the bound itself when that point is in the
+    region, else by bisection to the last point found inside.  Every returned extreme is
+    attained by a point of the region (never an outward guess).
+    """
+    k = lo.size
+    out = np.column_stack([inside.min(axis=0), inside.max(axis=0)])
+    for i in range(k):
+        for side, bound in ((0, lo[i]), (1, up[i])):
+            x = inside[np.argmin(inside[:, i]) if side == 0 else np.argmax(inside[:, i])].copy()
+            far = x.copy()
+            far[i] = bound
+            if member(far):
+                out[i, side] = bound
+                continue
+            a, c = x[i], bound                        # a: inside, c: outside
+            for _ in range(steps):
+                m = 0.5 * (a + c)
+                far[i] = m
+                if member(far):
+                    a = m
+                else:
+                    c = m
+            out[i, side] = min(out[i, 0], a) if side == 0 else max(out[i, 1], a)
+    return out
+
+
 def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_target: int = 1,
                               lower=None, upper=None, alpha: float = 0.05, m: int = 14,
                               seed: int = 0, groups=None) -> InverseRegion:
@@ -240,8 +292,16 @@ def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_targe
     zc = z[inside]
     nat = _to_nat(fit, zc) if zc.size else np.empty((0, k))
     if zc.shape[0]:
-        rc = np.column_stack([zc.min(axis=0), zc.max(axis=0)])
-        rn = np.column_stack([nat.min(axis=0), nat.max(axis=0)])
+        b = np.asarray(fit.result.params, float)
+
+        def member(x):
+            X1 = _X(fit, x)
+            s1 = float(np.sqrt(max(float(X1[0] @ C @ X1[0]), 0.0)))
+            return abs(float(X1[0] @ b) - target) <= float(_half_width(np.array([s1]), df, float(s_target),
+                                                                          int(n_target), alpha)[0])
+
+        rc = _exact_range(zc, lo, up, member)
+        rn = np.clip(_to_nat(fit, rc.T).T, np.asarray(fit.low, float)[:, None], np.asarray(fit.high, float)[:, None])
     else:
         rc = rn = np.full((k, 2), np.nan)
     frac = float(inside.mean())
@@ -312,7 +372,8 @@ def plot_region(region: InverseRegion, path, chosen_natural=None, box_natural=No
 
 # ------------------------------------------------------------------ the chosen point and its bootstrap
 def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float, lower, upper,
-                     preferred=None, starts: np.ndarray | None = None, tol: float = 1e-6) -> np.ndarray | None:
+                     preferred=None, starts: np.ndarray | None = None, tol: float = 1e-6,
+                     gradient: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray | None:
     """The point of ``{predict(x) = target}`` inside the box closest to ``preferred`` (SLSQP).
 
     The same rule as :func:`barleydem.doe.optimize.solve_target` (closest to the design centre by
@@ -332,6 +393,9 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
         as SLSQP starts.
     tol : float
         Accepted ``|predict(x) - target|``.
+    gradient : callable, optional
+        ``gradient(x) -> (k,)`` of ``predict`` at one coded point (analytic derivatives make
+        SLSQP cheaper; default finite differences).
 
     Returns
     -------
@@ -348,10 +412,11 @@ def closest_solution(predict: Callable[[np.ndarray], np.ndarray], target: float,
     gap = np.abs(ys - target)
     cand = starts[np.argsort(gap + 1e-3 * np.linalg.norm(starts - pref, axis=1))[:4]]
     f = lambda x: float(predict(x[None, :])[0]) - target  # noqa: E731
+    con = {"type": "eq", "fun": f, **({"jac": gradient} if gradient is not None else {})}
     best, best_d = None, np.inf
     for x0 in [np.clip(pref, lo, up), *cand[:2]]:
         r = optimize.minimize(lambda x: float(np.sum((x - pref) ** 2)), x0, method="SLSQP",
-                              bounds=list(zip(lo, up)), constraints=[{"type": "eq", "fun": f}],
+                              jac=lambda x: 2.0 * (x - pref), bounds=list(zip(lo, up)), constraints=[con],
                               options={"ftol": 1e-12, "maxiter": 200})
         x = np.clip(r.x, lo, up)
         if abs(f(x)) <= tol * max(1.0, abs(target)):
@@ -453,7 +518,7 @@ def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 1
     s = math.sqrt(float(fit.result.mse_resid)) if sigma is None else float(sigma)
     starts = qmc.scale(qmc.Sobol(d=lo.size, scramble=True, seed=seed + 1).random_base2(9), lo, up)
     E = _exponents(fit)
-    fx = _fast_X(E)
+    fx, dfx = _fast_X(E), _fast_dX(E)
     if not np.allclose(fx(starts[:8]), _X(fit, starts[:8])):  # pragma: no cover - guards _exponents
         raise AssertionError("fast term evaluation disagrees with surface.term_matrix")
     if groups is not None and sd_between > 0:
@@ -470,7 +535,7 @@ def bootstrap_answer(fit, target: float, lower=None, upper=None, n_boot: int = 1
         b = np.zeros(X.shape[1])
         b[keep] = np.linalg.lstsq(X[:, keep], y, rcond=None)[0]
         pred = lambda Z, b=b: fx(Z) @ b  # noqa: E731
-        x = closest_solution(pred, target, lo, up, starts=starts)
+        x = closest_solution(pred, target, lo, up, starts=starts, gradient=lambda z, b=b: dfx(z) @ b)
         if x is not None:
             pts.append(x)
     k = lo.size
