@@ -198,8 +198,9 @@ def in_region_set(folder: Path, sc, rec: dict, near: dict) -> bool | None:
     production functions, ``|y_hat(x) - T| <= t * sqrt(se_fit(x)^2 + s_T^2 / n_T)`` at ``x = near``."""
     import csv
 
-    from barleydem import inference, surface
-    from barleydem.decide import target_sd
+    from barleydem import inference
+    from barleydem.doe import surface
+    from barleydem.calibration.decide import target_sd
     from barleydem.inference.answer import _half_width
 
     bb = rec["stages"]["bbd"][-1]

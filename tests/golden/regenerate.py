@@ -62,7 +62,7 @@ def scenarios() -> None:
     import json
 
     from barleydem import scenario
-    from barleydem.campaign import scenario_dict, scenario_hash
+    from barleydem.campaign.identity import scenario_dict, scenario_hash
 
     path = HERE / "scenarios_resolved.json"
     root = HERE.parents[1]
