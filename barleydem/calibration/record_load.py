@@ -100,6 +100,14 @@ def _in_scenario_order(d: dict[str, Any], root: Path) -> dict[str, Any]:
         e["box"] = o(e["box"])
     if "range" in d.get("solution_set", {}):
         d["solution_set"]["range"] = o(d["solution_set"]["range"])
+    unc = d.get("uncertainty") or {}
+    for part, key in (("bootstrap", "sd"), ("inverse_region", "range")):
+        if isinstance((unc.get(part) or {}).get(key), dict):
+            unc[part][key] = o(unc[part][key])
+    ref = d.get("refinement") or {}
+    for point in [ref.get("initial") or {}, *(ref.get("steps") or [])]:
+        if isinstance(point.get("point"), dict):
+            point["point"] = o(point["point"])
     if d.get("contacts"):
         from barleydem.virtual import get_test
 
