@@ -57,7 +57,7 @@ def test_readme_first_block_shows_the_main_job_on_its_default():
     assert "barleydem calibrate flexible" in block
     assert TESTS["flexible"][1] == "quick-flexible"
     line = next(x for x in README.splitlines() if x.startswith("barleydem calibrate flexible "))
-    assert "quick-flexible" in line and "57 min" in line
+    assert "quick-flexible" in line and "37 min of engine CPU" in line
 
 
 #: the guide pages the README links to (docs/measurements.md is the lab record, not a guide)
@@ -75,7 +75,7 @@ def test_readme_is_a_short_guide_whose_links_exist():
 
 def test_readme_costs_match_docs_measurements():
     guides = README + "".join(GUIDES.values())
-    for number in ("57 min", "2898 s", "52 runs", "48 CPU-min", "2.7 min", "1.3 min", "217 s a run", "3.2 CPU-h", "2 h 9 min", "5.3 CPU-min",
+    for number in ("37 min of engine CPU", "2197 s", "46 runs", "+0.10 %", "48 CPU-min", "2.7 min", "1.3 min", "217 s a run", "3.2 CPU-h", "2 h 9 min", "5.3 CPU-min",
                    "33.5", "5.9"):
         assert number in guides, number
         assert number.replace("5.9", "5.89") in MEASUREMENTS or number in MEASUREMENTS, number
