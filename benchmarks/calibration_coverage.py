@@ -201,7 +201,6 @@ def in_region_set(folder: Path, sc, rec: dict, near: dict) -> bool | None:
     from barleydem import inference
     from barleydem.doe import surface
     from barleydem.calibration.decide import target_sd
-    from barleydem.inference.answer import _half_width
 
     bb = rec["stages"]["bbd"][-1]
     ids = list(bb["box"])
@@ -215,12 +214,9 @@ def in_region_set(folder: Path, sc, rec: dict, near: dict) -> bool | None:
     full = surface.fit_coded(z, y, ids, model="quadratic", low=lo, high=hi)
     shared = sc.params.packing_sd > 0 and float(np.ptp(y)) > 0
     groups = [int(r["seed"]) for r in rows] if shared else None
-    C, df, _ = inference.coefficient_cov(full, groups)
-    x = surface.term_matrix(((np.array([near[f] for f in ids]) - (lo + hi) / 2) / ((hi - lo) / 2))[None, :], ids,
-                            full.terms)[0]
     s_t, n_t = target_sd(sc.target)
-    hw = float(_half_width(np.array([math.sqrt(max(x @ C @ x, 0.0))]), df, s_t, n_t, rec["uncertainty"]["alpha"])[0])
-    return bool(abs(float(x @ np.asarray(full.result.params)) - sc.target.value) <= hw)
+    consistent = inference.consistent_with_target(full, sc.target.value, s_t, n_t, rec["uncertainty"]["alpha"], groups)
+    return bool(consistent(((np.array([near[f] for f in ids]) - (lo + hi) / 2) / ((hi - lo) / 2))[None, :])[0])
 
 
 def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | None:

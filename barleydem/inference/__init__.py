@@ -17,7 +17,7 @@ The rules, with references, are in ``docs/statistics.md``.
 """
 from .anova import AnovaStats, anova_statsmodels
 from .answer import (BootstrapAnswer, InverseRegion, backward_select, bootstrap_answer, closest_solution,
-                     coefficient_cov, inverse_prediction_region, packing_components, plot_region,
+                     coefficient_cov, consistent_with_target, inverse_prediction_region, packing_components, plot_region,
                      response_interval)
 from .assumptions import (ReplicateStructure, VarianceCheck, coefficient_table, collapse_replicates,
                           replicate_structure, variance_check)
@@ -32,7 +32,7 @@ from .verify import Verification, seeds_for_equivalence, tost_power, verify_agai
 __all__ = [
     "AnovaStats", "anova_statsmodels",
     "BootstrapAnswer", "InverseRegion", "backward_select", "bootstrap_answer", "coefficient_cov", "packing_components",
-    "closest_solution", "inverse_prediction_region",
+    "closest_solution", "consistent_with_target", "inverse_prediction_region",
     "plot_region", "response_interval",
     "ReplicateStructure", "VarianceCheck", "coefficient_table", "collapse_replicates", "replicate_structure",
     "variance_check",

@@ -30,10 +30,10 @@ import statsmodels.api as sm
 from scipy import optimize, stats
 from scipy.stats import qmc
 
-from barleydem.doe.terms import term_matrix
+from barleydem.doe.terms import is_parent, term_matrix
 
 __all__ = ["backward_select", "packing_components", "coefficient_cov", "response_interval", "InverseRegion",
-           "inverse_prediction_region", "plot_region",
+           "consistent_with_target", "inverse_prediction_region", "plot_region",
            "closest_solution", "BootstrapAnswer", "bootstrap_answer"]
 
 
@@ -251,6 +251,25 @@ def _exact_range(inside: np.ndarray, lo: np.ndarray, up: np.ndarray, member: Cal
     return out
 
 
+def consistent_with_target(fit, target: float, s_target: float = 0.0, n_target: int = 1, alpha: float = 0.05,
+                           groups=None) -> Callable[[np.ndarray], np.ndarray]:
+    """The inverse-prediction region's rule as a test of coded points: ``consistent(Z) -> bool (n,)``.
+
+    ``|y_hat(z) - T| <= t * sqrt(se_fit(z)^2 + s_T^2 / n_T)``, with the coefficients' covariance
+    and df of :func:`coefficient_cov` (``groups``: the packing of every row when packings are
+    shared); the parameters are those of :func:`inverse_prediction_region`.
+    """
+    C, df, _ = coefficient_cov(fit, groups)
+    b = np.asarray(fit.result.params, float)
+
+    def consistent(Z) -> np.ndarray:
+        X = _X(fit, Z)
+        se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", X, C, X), 0.0))
+        return np.abs(X @ b - target) <= _half_width(se, df, float(s_target), int(n_target), alpha)
+
+    return consistent
+
+
 def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_target: int = 1,
                               lower=None, upper=None, alpha: float = 0.05, m: int = 14,
                               seed: int = 0, groups=None) -> InverseRegion:
@@ -283,24 +302,12 @@ def inverse_prediction_region(fit, target: float, s_target: float = 0.0, n_targe
     k = lo.size
     u = qmc.Sobol(d=k, scramble=True, seed=seed).random_base2(m)
     z = qmc.scale(u, lo, up) if k else u
-    Xz = _X(fit, z)
-    C, df, _ = coefficient_cov(fit, groups)
-    yhat = Xz @ np.asarray(fit.result.params, float)
-    se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Xz, C, Xz), 0.0))
-    hw = _half_width(se, df, float(s_target), int(n_target), alpha)
-    inside = np.abs(yhat - target) <= hw
+    consistent = consistent_with_target(fit, target, s_target, n_target, alpha, groups)
+    inside = consistent(z)
     zc = z[inside]
     nat = _to_nat(fit, zc) if zc.size else np.empty((0, k))
     if zc.shape[0]:
-        b = np.asarray(fit.result.params, float)
-
-        def member(x):
-            X1 = _X(fit, x)
-            s1 = float(np.sqrt(max(float(X1[0] @ C @ X1[0]), 0.0)))
-            return abs(float(X1[0] @ b) - target) <= float(_half_width(np.array([s1]), df, float(s_target),
-                                                                          int(n_target), alpha)[0])
-
-        rc = _exact_range(zc, lo, up, member)
+        rc = _exact_range(zc, lo, up, lambda x: bool(consistent(x[None, :])[0]))
         rn = np.clip(_to_nat(fit, rc.T).T, np.asarray(fit.low, float)[:, None], np.asarray(fit.high, float)[:, None])
     else:
         rc = rn = np.full((k, 2), np.nan)
@@ -430,8 +437,6 @@ def backward_select(fit, alpha: float, robust: str | None = None) -> Callable[[n
     """``select(y)``: the terms of ``fit`` that :func:`barleydem.doe.surface.reduce_model`'s rule keeps for
     responses ``y`` at ``fit``'s rows (hierarchical backward elimination on the partial t-tests,
     HC3 with ``robust="hc3"``), without building an ANOVA table per draw (for the bootstrap)."""
-    from barleydem.doe.terms import is_parent
-
     X = _X(fit, fit.coded)
     names = list(fit.terms)
 
