@@ -35,6 +35,7 @@ from typing import Any, Mapping
 from .box import Box
 from .fields import ScenarioError, build, check_value, did_you_mean, spec  # noqa: F401 - re-exported for older callers
 from .paths import SCENARIO_DIR
+from .virtual import get_test
 
 
 @dataclass(frozen=True)
@@ -397,8 +398,6 @@ def load(name_or_path: str) -> Scenario:
 
 def from_dict(data: Mapping[str, Any], source: str) -> Scenario:
     """Validate an already parsed scenario table."""
-    from .virtual import get_test  # late import: virtual tests import this module
-
     for key in data:
         if key not in _SECTIONS:
             raise ScenarioError(source, key, f"unknown section; allowed sections are: {', '.join(_SECTIONS)}"
