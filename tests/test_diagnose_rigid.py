@@ -28,7 +28,8 @@ from barleydem.diagnosis.runs import RunPool
 
 SPEEDS = (0.1, 0.05)
 NAMES = ("angle_image_deg", "height_mm", "spread_radius_mm", "outside_tube_fraction")  # the twins' data
-ALL = NAMES + ("angle_deg", "angle_hr_deg")  # every repose observable (synth writes them all)
+ALL = NAMES + ("angle_deg", "angle_hr_deg", "angle_profile_deg", "angle_photo_deg")  # every repose observable
+# (synth writes them all)
 
 
 def model(p, seed: int) -> dict[str, float]:
@@ -42,17 +43,25 @@ def model(p, seed: int) -> dict[str, float]:
             "outside_tube_fraction": 0.55 - 0.1 * lf - 0.02 * c + rng.normal(0, 0.01),
             "angle_deg": 15.0 + 10.0 * lf + 3.0 * c + rng.normal(0, 2.0),
             "angle_hr_deg": 20.0 + 8.0 * lf + 2.0 * c + rng.normal(0, 1.0),
+            "angle_profile_deg": 21.0 + 11.0 * lf + 3.5 * c + rng.normal(0, 1.0),
+            "angle_photo_deg": 21.0 + 11.0 * lf + 3.5 * c + rng.normal(0, 3.0),
             "collapsed": 1.0}
 
 
 class FakePool(RunPool):
+    """A run pool whose runs are the stand-in's heaps (``observe``; a subclass may give another stand-in)."""
+
+    @staticmethod
+    def observe(params, seed: int) -> dict[str, float]:
+        return model(params, seed)
+
     def _one(self, sc, purpose, seed=1):
         rid = hashlib.sha256(json.dumps([seed, sc.params.__dict__], sort_keys=True, default=str).encode()
                              ).hexdigest()[:16]
         with self._lock:
             self.log.fresh += 1
             self.log.by_purpose[purpose] = self.log.by_purpose.get(purpose, 0) + 1
-        return {"observables": model(sc.params, seed), "run_id": rid, "run_dir": str(self.store / rid),
+        return {"observables": self.observe(sc.params, seed), "run_id": rid, "run_dir": str(self.store / rid),
                 "seed": seed, "cached": False}
 
 

@@ -20,7 +20,8 @@ TINY = str(Path(__file__).resolve().parent / "data" / "scenarios" / "tiny-flexib
 def test_registry_has_the_issue_names_and_maps_rigid_ones_to_repose_params():
     assert set(fx.for_test("bend")) == {"tool_friction", "initial_bow", "solid_core"}
     assert {k: e.param for k, e in fx.for_test("repose").items()} == {
-        "cohesion": "cohesion_ss_J_m3", "curvature": "curvature_radius_mm", "length_spread": "length_spread"}
+        "cohesion": "cohesion_ss_J_m3", "curvature": "curvature_radius_mm", "length_spread": "length_spread",
+        "rolling_arm": "rolling_arm", "shear_modulus": "shear_modulus_Pa"}
     from barleydem.virtual.bend import BendParams
     from barleydem.virtual.repose import ReposeParams
     for e in fx.EFFECTS.values():

@@ -35,9 +35,13 @@ from barleydem.scenario import ScenarioError
                    "rigid cohesion, curvature, length_spread).")
 @click.option("--calibrate", "calibrate", default="", metavar="p,q",
               help="Calibrated parameters (names or factor ids; default flexible: x7 normal stiffness, x9 normal "
-                   "strength; rigid: x2 stem-stem friction).")
+                   "strength; rigid: x2 stem-stem friction; rigid 'none': calibrate nothing, for a sim-to-sim "
+                   "comparison at another model's own parameters).")
 @click.option("--seeds", "seeds", type=click.IntRange(2, 200), default=None,
               help="rigid only: seeds per model point (default: the scenario's calibration.replicates).")
+@click.option("--first-seed", "first_seed", type=click.IntRange(1, 10 ** 9), default=1, show_default=True,
+              help="rigid only: the first of the seeds (--seeds N uses FIRST..FIRST+N-1), e.g. to reuse a store's "
+                   "packings.")
 @click.option("--calibrate-at", "calibrate_at", multiple=True, metavar="KEY=VALUE[,KEY=VALUE]",
               help="A calibration condition (repeatable; default: the scenario's own); the rest are held out.")
 @click.option("--campaign", "campaign_dir", type=click.Path(file_okay=False, path_type=Path),
@@ -48,8 +52,8 @@ from barleydem.scenario import ScenarioError
 @click.option("--bootstrap", "n_boot", type=click.IntRange(0, 100000), default=300, show_default=True,
               help="Bootstrap draws for the shrinkage interval.")
 @click.option("--json", "as_json", is_flag=True, help="Print gap.json.")
-def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, calibrate_at, campaign_dir, store,
-                 jobs, n_boot, as_json):
+def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, first_seed, calibrate_at,
+                 campaign_dir, store, jobs, n_boot, as_json):
     """Diagnose the sim-to-real gap of the MODE model against physical data (resumable).
 
     \b
@@ -62,8 +66,12 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
     from barleydem.diagnosis.rigid import RigidDiagnosis
 
     test = TESTS[mode]
-    if seeds is not None and mode != "rigid":
-        raise click.UsageError("--seeds is for diagnose rigid: the bend model is deterministic")
+    for given, opt in ((seeds is not None, "--seeds"), (first_seed != 1, "--first-seed")):
+        if given and mode != "rigid":
+            raise click.UsageError(f"{opt} is for diagnose rigid: the bend model is deterministic")
+    if calibrate.strip().lower() == "none" and mode != "rigid":
+        raise click.UsageError("--calibrate none is for diagnose rigid; the bend diagnosis calibrates x7 and x9 "
+                               "by default")
     sc = load_scenario(test, scenario_name or ("quick-rigid" if mode == "rigid" else "quick-flexible"), ())
     try:
         data = read_physical(physical, {"smooth_mm": sc.params.smooth_mm, "fit_lo": sc.params.fit_lo,
@@ -72,12 +80,13 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
         for n in names:
             fx.get(n, test, "--candidates")
         at = parse_conditions(calibrate_at, test) if calibrate_at else None
-        cal = [c.strip() for c in calibrate.split(",") if c.strip()] or None
+        cal = ([] if calibrate.strip().lower() == "none" else
+               [c.strip() for c in calibrate.split(",") if c.strip()] or None)
         root = campaign_dir or Path("campaigns") / f"diagnose-{sc.name}-{physical.stem}"
         pool = make_pool(store or Path("campaigns/store"), jobs)
         if mode == "rigid":
             diag = RigidDiagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at,
-                                  seeds=list(range(1, seeds + 1)) if seeds else None, n_boot=n_boot)
+                                  seeds=_seeds(sc, seeds, first_seed), n_boot=n_boot)
         else:
             diag = Diagnosis(sc, data, pool, candidates=names or None, calibrated=cal, calibrate_at=at,
                              n_boot=n_boot)
@@ -106,3 +115,11 @@ def diagnose_cmd(mode, scenario_name, physical, candidates, calibrate, seeds, ca
     r = rec["runs"]
     click.echo(f"runs {r['total']} ({r['fresh']} fresh, {r['cached']} from the store; engine CPU "
                f"{r['engine_cpu_s_fresh']:.0f} s), wall {rec['wall_s']:.0f} s; {path}, {rpath}", err=True)
+
+
+def _seeds(sc, n: int | None, first: int) -> list[int] | None:
+    """The rigid diagnosis' seeds: ``n`` (default the scenario's replicates) from ``first``."""
+    if n is None and first == 1:
+        return None
+    n = n if n is not None else int(sc.calibration.replicates)
+    return list(range(first, first + n))

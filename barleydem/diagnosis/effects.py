@@ -33,6 +33,18 @@ rigid (repose, LIGGGHTS) -- diagnosed by :mod:`barleydem.diagnosis.rigid` (means
                   baseline 0 (every stem of a class has its class length).  Probe 0.24: the
                   largest spread whose longest 40 mm stem (46.4 mm) still fits across the
                   study's 50 mm tube for random-orientation filling.
+    ``rolling_arm`` 0/1 (named only, like the next): the rolling torque's lever arm, 0 = LIGGGHTS' contact radius
+                  (``rolling_arm = "contact_radius"``), 1 = the study's code, the distance to
+                  the stem's centre of mass (``"centre_of_mass"``, :func:`barleydem.virtual.repose.rolling_scales`);
+                  baseline 0.  Binary.
+    ``shear_modulus`` the stems' shear modulus, Pa (``shear_modulus_Pa``): a numerical choice
+                  (a softer stem allows a longer time step), not a physical effect, so it is a
+                  candidate only when named; its one probe is the study's 3.87e6 Pa, for a
+                  model softened below it.
+
+The last two are the modelling choices of the rigid fidelity variants
+(``benchmarks/repose_variants.py``): with the study's own simulated tables as the "physical"
+data, the diagnosis asks which of them explains the model-to-model gap.
 
 ``probe`` holds the magnitudes at which the diagnosis measures an effect's fingerprint
 (two, one either side or both on one side of the baseline, so a quadratic in the magnitude
@@ -71,6 +83,8 @@ class Effect:
     even : bool
         The effect's fingerprint is even in the magnitude about its baseline (one probe then
         fits a parabola through the baseline, not a line).
+    default : bool
+        A candidate when none are named (False: a numerical choice, a candidate only by name).
     """
 
     name: str
@@ -84,6 +98,7 @@ class Effect:
     off: float | None = None
     probe: tuple[float, ...] = field(default=())
     even: bool = False
+    default: bool = True
 
     def baseline(self, sc) -> float:
         """The magnitude the baseline model assumes (the effect switched off)."""
@@ -95,6 +110,8 @@ class Effect:
         """The scenario parameter value for magnitude ``value``."""
         if self.name == "solid_core":
             return "solid" if value >= 0.5 else "hollow"
+        if self.name == "rolling_arm":
+            return "centre_of_mass" if value >= 0.5 else "contact_radius"
         if self.name == "curvature":
             # 1/R in 1/m -> the scenario's arc radius in mm (0: straight)
             return 0.0 if value < CURVATURE_STRAIGHT else 1000.0 / float(value)
@@ -136,6 +153,12 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            even=True),
     Effect("length_spread", "repose", "length_spread", "continuous", "",
            "relative spread of stem lengths within each class (uniform on L (1 +- s))", 0.0, 0.5, 0.0, (0.24,)),
+    Effect("rolling_arm", "repose", "rolling_arm", "binary", "",
+           "rolling torque about the stem's centre of mass, as the study's code (0/1)", 0.0, 1.0, 0.0, (1.0,),
+           default=False),
+    Effect("shear_modulus", "repose", "shear_modulus_Pa", "continuous", "Pa",
+           "stem shear modulus (a numerical choice: softer stems allow a longer time step)", 1.0e5, 1.0e8, None,
+           (3.87e6,), default=False),
 )}
 
 #: effects named by the brief that are not built (a request gets a clear answer); none at present
@@ -148,8 +171,10 @@ def for_test(test: str) -> dict[str, Effect]:
 
 
 def candidates(test: str, names=None, source: str = "--candidates") -> list[Effect]:
-    """The named candidate effects of ``test`` (default: all of them), validated."""
-    return [get(n, test, source) for n in (list(names) if names else list(for_test(test)))]
+    """The named candidate effects of ``test`` (default: its physical ones, ``default``), validated."""
+    if not names:
+        names = [n for n, e in for_test(test).items() if e.default]
+    return [get(n, test, source) for n in names]
 
 
 def get(name: str, test: str, source: str = "--effect") -> Effect:

@@ -400,18 +400,24 @@ def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = N
         starts = [m_start] if m_start is not None else _m_starts(eff, mlo, mhi)
     else:
         starts = [None]
-    best = None
-    for ms in starts:
-        xs = x0 if ms is None else np.append(x0, ms)
-        # several starts: the magnitude enters quadratically, so chi2 may have two minima
-        r = optimize.least_squares(resid, xs, bounds=(lo, hi), method="trf", x_scale="jac")
-        if best is None or r.cost < best.cost:
-            best = r
-    u, m = unpack(best.x)
+    if p == 0 and not free_m:
+        # nothing to fit (no calibrated parameter, no magnitude): the model as it stands
+        u, m = x0, m_fixed
+        success, message = True, "nothing fitted"
+    else:
+        best = None
+        for ms in starts:
+            xs = x0 if ms is None else np.append(x0, ms)
+            # several starts: the magnitude enters quadratically, so chi2 may have two minima
+            r = optimize.least_squares(resid, xs, bounds=(lo, hi), method="trf", x_scale="jac")
+            if best is None or r.cost < best.cost:
+                best = r
+        u, m = unpack(best.x)
+        success, message = bool(best.success), str(best.message)
     f = sur.predict(u, effect, m) if eff is not None else sur.predict(u)
     z = scaled(y - f)
     return Fit(u, None if m is None else float(m), float(np.sum(z ** 2)), z, p + (1 if free_m else 0), len(y),
-               bool(best.success), str(best.message))
+               success, message)
 
 
 def _m_starts(eff: EffectModel, lo: float, hi: float) -> list[float]:

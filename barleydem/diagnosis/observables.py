@@ -26,7 +26,10 @@ nothing), so its variance is 0; the uncertainty of an observation is the physica
 replicate scatter (and the surrogate error where a surrogate is used).  Repose (the
 lifting-cylinder heap, :data:`REPOSE`) is a random pour: each seed is another heap, so the
 rigid diagnosis averages seeds and its simulation variance is their scatter
-(:mod:`barleydem.diagnosis.rigid`); its condition is the lift speed.
+(:mod:`barleydem.diagnosis.rigid`); its condition is the lift speed, and for a sim-to-sim
+comparison (another model's simulated tables as the "physical" data, e.g. the study's Tables 3
+and 7) also the six screened contact parameters (:data:`DESIGN_CONDITIONS`): each row is then
+the angle at one design point.
 
 Transforms: observables that scale multiplicatively with the bond parameters (loads,
 slopes, travel, energy) are compared in log space (their standardised discrepancy is a
@@ -78,6 +81,10 @@ REPOSE = (
     Observable("angle_image_deg", "deg", "angle of repose from heap silhouettes (the physical photo method)",
                log=False),
     Observable("angle_deg", "deg", "angle of repose, cone fit", log=False),
+    Observable("angle_profile_deg", "deg", "angle of repose from the median side profile of the 12 views "
+               "(photo-faithful and robust)", log=False),
+    Observable("angle_photo_deg", "deg", "angle of repose as the study measured it: one side view, the "
+               "right-hand contour", log=False),
     Observable("angle_hr_deg", "deg", "angle of repose from height / radius", log=False),
     Observable("height_mm", "mm", "heap height"),
     Observable("spread_radius_mm", "mm", "heap spread radius"),
@@ -89,9 +96,11 @@ OBSERVABLES: dict[str, dict[str, Observable]] = {
     "bend": {o.name: o for o in BEND},
     "repose": {o.name: o for o in REPOSE},
 }
+#: the repose parameters a sim-to-sim data set may set per row: the study's screened factors x1..x6
+DESIGN_CONDITIONS = ("restitution_ss", "friction_ss", "rolling_ss", "restitution_sw", "friction_sw", "rolling_sw")
 CONDITIONS: dict[str, tuple[str, ...]] = {
     "bend": ("span_mm", "indenter_speed_m_s"),
-    "repose": ("lift_speed_m_s",),
+    "repose": ("lift_speed_m_s", *DESIGN_CONDITIONS),
 }
 
 

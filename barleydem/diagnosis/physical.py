@@ -13,7 +13,10 @@ Columns
     ``test`` (required)       ``bend`` or ``repose``.
     condition columns         the test's conditions (:data:`barleydem.diagnosis.observables.CONDITIONS`:
                               bend ``span_mm``, ``indenter_speed_m_s``; repose
-                              ``lift_speed_m_s``); a row leaves the other test's empty.  A
+                              ``lift_speed_m_s`` and, for another model's simulated tables
+                              (a sim-to-sim comparison, e.g. ``barleydem/data/study_repose_sim.csv``),
+                              the six screened contact parameters ``restitution_ss`` ...
+                              ``rolling_sw``); a row leaves the other test's empty.  A
                               condition left empty means "the scenario's value".
     ``observable`` (required) one of the test's observables (:mod:`barleydem.diagnosis.observables`).
     ``replicate``             replicate label (specimen); must be unique per observation.

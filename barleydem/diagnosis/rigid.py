@@ -93,7 +93,8 @@ class RigidDiagnosis(RigidRecordMixin):
         self.notes: list[str] = []
         self.effects = fx.candidates(self.test, candidates)
         by_factor = {f.id: f.param for f in sc.factors}
-        self.params = [by_factor.get(p, p) for p in (calibrated or DEFAULT_CALIBRATED)]
+        # an empty list calibrates nothing: a sim-to-sim comparison at another model's own parameters
+        self.params = [by_factor.get(p, p) for p in (DEFAULT_CALIBRATED if calibrated is None else calibrated)]
         for p in self.params:
             if not hasattr(sc.params, p) or not isinstance(getattr(sc.params, p), (int, float)):
                 raise DiagnosisError(f"--calibrate: {p!r} is not a numeric parameter of the repose test")
@@ -105,6 +106,16 @@ class RigidDiagnosis(RigidRecordMixin):
             raise DiagnosisError("--seeds: the repose model is random; at least 2 seeds per point are needed "
                                  "to measure its scatter")
         self.rows, self.conds = build_rows(sc, data, self.test, self.notes)
+        for p in self.params:
+            if any(p in c for c in self.conds):
+                raise DiagnosisError(f"--calibrate: {p} is set by the conditions of {data.path}, so it cannot be "
+                                     f"calibrated; calibrate another parameter, or none (--calibrate none)")
+        for e in self.effects:
+            same = [m for m in e.probe if e.param_value(m) == getattr(sc.params, e.param)]
+            if same:
+                raise DiagnosisError(f"--candidates: {e.name}'s probe {same[0]:g} {e.unit} is the value {sc.source} "
+                                     f"already has ({e.param} = {getattr(sc.params, e.param)!r}): it has no "
+                                     f"fingerprint to measure here")
         self.cal = self._calibration_conditions(calibrate_at)
         self.n_boot = n_boot
         self.u0 = np.array([math.log(float(getattr(sc.params, p))) for p in self.params])
