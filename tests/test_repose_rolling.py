@@ -45,6 +45,7 @@ newton off
 communicate single vel yes
 units si
 hard_particles yes
+soft_particles yes
 region domain block -0.025 0.025 -0.03 0.03 -0.002 0.04 units box
 create_box {ntypes} domain
 neighbor {skin} bin

@@ -3,11 +3,13 @@
 The coefficient of restitution is an input (e = v_after / v_before of a normal impact), so a
 time step that integrates the Hertz contact faithfully returns it.  Two stem spheres meet
 head-on and one falls onto the steel plate, with the scenario's own materials and time step
-(quick-rigid, the same physics as paper-rigid), at 0.5 m/s: about the speed of a stem falling
-13 mm, the short-contact (worst) case of the heap's collisions; a Hertz contact gets shorter as
-the impact gets faster (t_c ~ v^-1/5).  Measured 2026-12-19 (docs/measurements.md): 0.25 of the
-Rayleigh time returns e = 0.339 for a set 0.35, half the Rayleigh time 0.307 (sphere-sphere) and
-0.365 (sphere-plate).
+(quick-rigid, the same physics as paper-rigid but for its softer stems), at 0.5 m/s: about the
+speed of a stem falling 13 mm, the short-contact (worst) case of the heap's collisions; a Hertz
+contact gets shorter as the impact gets faster (t_c ~ v^-1/5).  Measured 2026-12-19 at the
+study's 3.87 MPa stems (docs/measurements.md): 0.25 of the Rayleigh time returns e = 0.339 for a
+set 0.35, half the Rayleigh time 0.307 (sphere-sphere) and 0.365 (sphere-plate).  The scenarios'
+1 MPa stems (2026-12-22) resolve a contact in fewer steps: the Rayleigh time grows as G^-1/2, a
+Hertz contact only as E^-2/5, so at 0.25 of it e = 0.321 (-8 %), at 0.125 0.343.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ newton off
 communicate single vel yes
 units si
 hard_particles yes
+soft_particles yes
 region domain block -0.01 0.01 -0.01 0.01 0.0 0.02 units box
 create_box 2 domain
 neighbor {skin} bin
@@ -58,9 +61,10 @@ print "RESTITUTION ${{v1}} ${{v3}}"
 """
 
 
-def restitution(tmp_path, dt_fraction: float) -> tuple[float, float]:
-    """(sphere-sphere, sphere-plate) restitution measured by LIGGGHTS at this time step."""
-    p = scenario.load("quick-rigid").with_params({"dt_rayleigh_fraction": dt_fraction}).params
+def restitution(tmp_path, dt_fraction: float, sc=None) -> tuple[float, float]:
+    """(sphere-sphere, sphere-plate) restitution measured by LIGGGHTS at this time step (quick-rigid's
+    materials, or ``sc``'s)."""
+    p = (sc or scenario.load("quick-rigid")).with_params({"dt_rayleigh_fraction": dt_fraction}).params
     c = _common(p)
     d = p.sphere_diameter_mm * 1e-3
     gap = 1.5 * d  # the spheres start apart and meet after gap / SPEED (4.8 ms at 0.5 m/s)
@@ -71,7 +75,7 @@ def restitution(tmp_path, dt_fraction: float) -> tuple[float, float]:
                         rolling=p.rolling_model, dt=c["dt"], xa=-(gap / 2 + d / 2), xb=gap / 2 + d / 2,
                         z0=d / 2 + gap, d=d, rho=p.density_kg_m3, v=SPEED,
                         steps=round(0.02 / c["dt"]))
-    run_dir = tmp_path / f"dt{dt_fraction}"
+    run_dir = tmp_path / f"dt{dt_fraction}-G{p.shear_modulus_Pa:g}"
     run_dir.mkdir()
     (run_dir / "in.restitution").write_text(text)
     get_engine("liggghts").run(run_dir, "in.restitution", timeout=120)
@@ -83,14 +87,24 @@ def restitution(tmp_path, dt_fraction: float) -> tuple[float, float]:
 @pytest.mark.engine
 def test_the_scenario_time_step_returns_the_set_restitution(tmp_path):
     p = scenario.load("quick-rigid").params
-    assert p.dt_rayleigh_fraction == 0.25
+    assert p.dt_rayleigh_fraction == 0.25 and p.shear_modulus_Pa == 1.0e6
     e_ss, e_sw = restitution(tmp_path, p.dt_rayleigh_fraction)
-    # within 5 % of the input (a stiff Hertz contact resolved in ~14 steps)
-    assert e_ss == pytest.approx(p.restitution_ss, rel=0.05)
-    assert e_sw == pytest.approx(p.restitution_sw, rel=0.05)
-    # and converged: half this step changes it by less than 2 % (half the Rayleigh time: ~10 %)
+    # within 10 % of the input, and low (the integration loses energy; measured -8 %): on the heap
+    # angle that is ~0.1 deg, by the study's x1 effect (-1.13 deg for restitution 0.2 -> 0.5)
+    for e, set_e in ((e_ss, p.restitution_ss), (e_sw, p.restitution_sw)):
+        assert 0.90 * set_e <= e < set_e
+    # and it converges to the input: half this step is within 3 % of it
     fine = restitution(tmp_path, p.dt_rayleigh_fraction / 2)
-    assert e_ss == pytest.approx(fine[0], rel=0.02) and e_sw == pytest.approx(fine[1], rel=0.02)
+    assert fine[0] == pytest.approx(p.restitution_ss, rel=0.03) and fine[1] == pytest.approx(p.restitution_sw, rel=0.03)
+
+
+@pytest.mark.engine
+def test_at_the_studys_stiffness_the_same_fraction_returns_it_within_5_percent(tmp_path):
+    """The study's 3.87 MPa stems at 0.25 of their Rayleigh time (a contact in ~14 steps)."""
+    p = scenario.load("quick-rigid").params
+    stiff = scenario.load("quick-rigid").with_params({"shear_modulus_Pa": 3.87e6})
+    got = restitution(tmp_path, p.dt_rayleigh_fraction, stiff)
+    assert got[0] == pytest.approx(p.restitution_ss, rel=0.05) and got[1] == pytest.approx(p.restitution_sw, rel=0.05)
 
 
 @pytest.mark.engine

@@ -40,14 +40,18 @@ def test_every_shipped_scenario_loads():
         assert scenario.load(name).name == name
 
 
-def test_paper_rigid_300_differs_from_paper_rigid_only_in_the_fill_and_the_domain():
+def test_paper_rigid_300_differs_from_paper_rigid_only_in_the_fill_the_domain_and_the_stiffness():
     """The physical test's stem count, poured with full friction, in quick-rigid's wider domain (a
     stem thrown out of a collapsing 300-stem column can roll past the study's 150 mm, and LIGGGHTS
-    stops on the lost atoms: docs/measurements.md); everything else the study's."""
+    stops on the lost atoms: docs/measurements.md), with quick-rigid's softer stems (1 MPa shear: half
+    the cost, the heap within its scatter); everything else the study's."""
     a, b = scenario.load("paper-rigid"), scenario.load("paper-rigid-300")
     pa, pb = a.params.__dict__, b.params.__dict__
-    assert {k for k in pa if pa[k] != pb[k]} == {"n_stems", "fill_friction_factor", "box_half_width_mm"}
+    assert {k for k in pa if pa[k] != pb[k]} == {"n_stems", "fill_friction_factor", "box_half_width_mm",
+                                                 "shear_modulus_Pa"}
     assert (b.params.n_stems, b.params.fill_friction_factor) == (300, 1.0)
+    assert a.params.shear_modulus_Pa == 3.87e6  # the study's printed value stays in the study's file
+    assert b.params.shear_modulus_Pa == scenario.load("quick-rigid").params.shear_modulus_Pa == 1.0e6
     assert b.params.box_half_width_mm == scenario.load("quick-rigid").params.box_half_width_mm == 250.0
     assert a.factors == b.factors and a.target == b.target
 
