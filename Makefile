@@ -6,7 +6,7 @@ JOBS ?=
 .PHONY: help install test test-slow test-bench bench bench-startup calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
         calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
-        diagnose-study
+        diagnose-study diagnose-study-rigid
 
 help:               ## this list: every target and what it does
 	@awk 'BEGIN {FS = ":[^#]*## "} /^[a-z0-9-]+:[^=]*## / {printf "  %-26s %s\n", $$1, $$2}' $(firstword $(MAKEFILE_LIST))
@@ -125,3 +125,8 @@ diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 6e4 J/m3,
 diagnose-study:     ## the diagnosis on the study's published physical data (quick-flexible, 40 mm span)
 	$(BARLEYDEM) diagnose flexible --scenario quick-flexible --physical barleydem/data/study_physical.csv \
 	    --store campaigns/store --campaign campaigns/diagnose-study $(if $(JOBS),--jobs $(JOBS))
+
+diagnose-study-rigid: ## the study's own SIMULATED angles as the data of diagnose rigid (sim to sim, nothing calibrated; candidates the fidelity variants' rolling_arm and shear_modulus): 72 surrogate runs of quick-rigid (~3 CPU-h from an empty store, none with STORE= the unpacked docs/data/stores/repose-variants.tar.gz)
+	$(BARLEYDEM) diagnose rigid --scenario quick-rigid --physical barleydem/data/study_repose_sim.csv --calibrate none \
+	    --candidates rolling_arm,shear_modulus --seeds 8 --first-seed 3001 --store $(or $(STORE),campaigns/store) \
+	    --campaign campaigns/diagnose-study-rigid $(if $(JOBS),--jobs $(JOBS))

@@ -48,8 +48,10 @@ class FakePool(test_diagnose_rigid.FakePool):
 
 @pytest.fixture(scope="module")
 def soft():
-    """quick-rigid with 1 MPa stems (the shear modulus candidate's probe is the study's 3.87 MPa)."""
-    return scenario.load("quick-rigid").with_params({"shear_modulus_Pa": 1.0e6})
+    """quick-rigid: 1 MPa stems (the shear modulus candidate's probe is the study's 3.87 MPa)."""
+    sc = scenario.load("quick-rigid")
+    assert sc.params.shear_modulus_Pa == 1.0e6
+    return sc
 
 
 def tables_csv(path, sc, truth_over, n_runs=(5, 1, 1), sd=0.55):
@@ -93,6 +95,10 @@ def test_the_study_rolling_arm_is_named_when_the_tables_came_from_it(soft, tmp_p
     # a binary effect's verification is its probe: the surrogate's 3 points x 3 conditions x 6 seeds,
     # and no verification runs beyond them except the shear modulus's (not verified: not resolved)
     assert g["runs"]["by_purpose"]["surrogate (anchor, slopes, fingerprints)"] == 54
+    from barleydem.diagnosis.report import write_report
+
+    text = write_report(g, tmp_path / "out").read_text()
+    assert "Calibrated: nothing (the model at the data's own parameters)" in text
 
 
 def test_tables_of_the_same_model_name_no_cause(soft, tmp_path):
@@ -109,7 +115,7 @@ def test_a_parameter_set_by_the_design_conditions_cannot_be_calibrated(soft, tmp
 
 
 def test_a_probe_equal_to_the_scenarios_value_is_refused(tmp_path):
-    sc = scenario.load("quick-rigid")  # the study's 3.87 MPa: the shear modulus probe is no change
+    sc = scenario.load("paper-rigid")  # the study's 3.87 MPa: the shear modulus probe is no change
     data = read_physical(tables_csv(tmp_path / "tables.csv", sc, {}))
     with pytest.raises(DiagnosisError, match="shear_modulus's probe 3.87e\\+06 Pa is the value"):
         RigidDiagnosis(sc, data, FakePool(tmp_path / "s"), candidates=["shear_modulus"], calibrated=[], seeds=[1, 2])

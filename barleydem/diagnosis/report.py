@@ -149,8 +149,7 @@ def write_report(rec: Mapping[str, Any], out_dir: Path) -> Path:
     _fig_candidates(rec, fig_dir / "candidates.png")
     curves = _fig_curves(rec, fig_dir / "curves.png") if rec["test"] == "bend" else False
     L = [f"# Gap diagnosis: {rec['test']} ({rec['scenario']})", "",
-         f"Physical data: `{rec['physical']}`. Calibrated: {', '.join(rec['calibrated_params'])} at "
-         f"{'; '.join(_cond(c) for c in rec['calibration_conditions'])}; the other conditions are held out.", "",
+         f"Physical data: `{rec['physical']}`. {_calibrated(rec)}", "",
          f"**{rec['verdict']}**", "",
          "## Where", "", "![discrepancy](report/discrepancy.png)", "",
          "| observable@condition | segment | physical mean | sd | n | model | z | implausibility | flagged |",
@@ -217,3 +216,12 @@ def _cond(c: Mapping[str, Any]) -> str:
 def dumps(rec: Mapping[str, Any]) -> str:
     """``gap.json``'s text."""
     return json.dumps(_clean(rec), indent=2, sort_keys=True)
+
+
+def _calibrated(rec) -> str:
+    """What was calibrated where (nothing: the model compared at the data's own parameters)."""
+    at = "; ".join(_cond(c) for c in rec["calibration_conditions"])
+    if not rec["calibrated_params"]:
+        return (f"Calibrated: nothing (the model at the data's own parameters); candidates' magnitudes are fitted "
+                f"at {at}, the other conditions are held out.")
+    return f"Calibrated: {', '.join(rec['calibrated_params'])} at {at}; the other conditions are held out."
