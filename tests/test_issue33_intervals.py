@@ -81,6 +81,22 @@ def test_roughness_estimate_ignores_the_smooth_trend():
     assert roughness.local_scatter(smooth)[0] < 1e-9 < float(np.std(smooth))
 
 
+def test_the_roughness_bound_covers_as_its_level_says():
+    """The planning bound of the roughness (80 % upper confidence bound on the estimate's df) is above
+    the true sd in 80 % of draws: the estimate is chi-square on its df.  Five parameter sets (the
+    box-centre measurement, 2 pairs); the pair-against-point estimator it replaces reached 0.74."""
+    from barleydem.calibration.plan import sd_upper_bound
+
+    rng = np.random.default_rng(11)
+    Z = roughness.neighbours(np.zeros(3), roughness.ROUGH_POINTS, seed=0)
+    hits = []
+    for _ in range(4000):
+        y = 10 + 5 * Z[:, 0] + rng.normal(0, 0.4, len(Z))
+        sd, df = roughness.local_scatter(y)
+        hits.append(sd_upper_bound(sd, 0, df=df) >= 0.4)
+    assert df == 2 and np.mean(hits) == pytest.approx(0.80, abs=0.02)
+
+
 def test_outside_box_needs_the_target_outside_the_interval():
     """The path's first-order mean at the last allowed step misses the target, but its interval holds
     it: no outside_box stop (the path is walked); with the target far beyond it, the stop stays."""

@@ -10,9 +10,13 @@ point (:func:`neighbours`: the point itself and antithetic pairs ``z +- ROUGH_ST
 fixed random unit directions ``u``, so a linear trend cancels in their mean), one run each.
 Their mean, with the local roughness as its noise, is what verification, refinement and the
 adaptive method judge.  The roughness is measured without the smooth trend
-(:func:`local_scatter`): each pair's mean minus the point's own value,
-``r = (y(z + h u) + y(z - h u)) / 2 - y(z)``, has no linear part and variance ``1.5 sigma^2``
-for a white roughness of sd ``sigma``, so ``sigma^2 = mean(r^2) / 1.5`` on one df per pair.
+(:func:`local_scatter`): a pair's mean ``m_j = (y(z + h u_j) + y(z - h u_j)) / 2`` has no linear
+part, so the point's value ``y(z)`` (variance ``sigma^2`` for a white roughness of sd ``sigma``)
+and the ``p`` pair means (variance ``sigma^2 / 2``) measure one level: the weighted least squares
+of that level (the linear model ``y = b0 + h_j g_j`` with one slope per pair) leaves
+``RSS = (y(z) - b0)^2 + 2 sum (m_j - b0)^2 ~ sigma^2 chi^2(p)``, and ``sigma^2 = RSS / p`` on
+``p`` df, exactly chi-square, so its confidence bounds hold.  (Each pair's ``m_j - y(z)`` against
+the shared ``y(z)`` would be correlated 2/3 between pairs: fewer df than counted, bounds too tight.)
 """
 from __future__ import annotations
 
@@ -63,10 +67,12 @@ def local_scatter(values: Sequence[float]) -> tuple[float, int]:
     y = np.asarray(values, float)
     if y.size < 3 or not math.isfinite(y[0]):
         return math.nan, 0
-    r = [(y[i] + y[i + 1]) / 2.0 - y[0] for i in range(1, y.size - 1, 2) if math.isfinite(y[i] + y[i + 1])]
-    if not r:
+    m = np.array([(y[i] + y[i + 1]) / 2.0 for i in range(1, y.size - 1, 2) if math.isfinite(y[i] + y[i + 1])])
+    if not m.size:
         return math.nan, 0
-    return float(math.sqrt(np.mean(np.square(r)) / 1.5)), len(r)
+    level = (y[0] + 2.0 * m.sum()) / (1.0 + 2.0 * m.size)
+    rss = (y[0] - level) ** 2 + 2.0 * float(np.sum((m - level) ** 2))
+    return float(math.sqrt(rss / m.size)), int(m.size)
 
 
 def pooled(a: tuple[float | None, int | None], b: tuple[float, int]) -> tuple[float, int]:
