@@ -46,8 +46,11 @@ STUDY_PURE_ERROR_SD = 0.55
 
 #: variant name -> parameter overrides (on top of the scenario)
 VARIANTS: dict[str, dict[str, object]] = {
-    "current": {},                                                   # today's model
+    # the model before 2026-12-22, the study's 3.87 MPa stems (pinned: the scenarios' default is now g1)
+    "current": {"shear_modulus_Pa": 3.87e6},
     "g1": {"shear_modulus_Pa": 1.0e6},                              # softer stems: about twice the time step
+    "g1-lift05": {"shear_modulus_Pa": 1.0e6, "lift_speed_m_s": 0.05},          # the physical test's lift
+    "g1-bow": {"shear_modulus_Pa": 1.0e6, "curvature_radius_mm": 200.0},       # a mild stem bow
     "com-g1": {"shear_modulus_Pa": 1.0e6, "rolling_arm": "centre_of_mass"},   # the study's rolling arm
     "com-g1-lift05": {"shear_modulus_Pa": 1.0e6, "rolling_arm": "centre_of_mass", "lift_speed_m_s": 0.05},
     "com-g1-bow": {"shear_modulus_Pa": 1.0e6, "rolling_arm": "centre_of_mass", "curvature_radius_mm": 200.0},

@@ -27,6 +27,17 @@ def test_a_run_is_the_longest_variant_its_parameters_match():
     assert rv._variant_of({**com, "lift_speed_m_s": 0.05}) == "com-g1-lift05"
     assert rv._variant_of({**com, "rolling_arm": "contact_radius"}) == "g1"
     assert rv._variant_of({**com, "rolling_arm": "contact_radius", "shear_modulus_Pa": 3.87e6}) == "current"
+    assert rv._variant_of({**com, "rolling_arm": "contact_radius", "lift_speed_m_s": 0.05}) == "g1-lift05"
+
+
+def test_current_is_the_studys_stiffness_whatever_the_scenarios_default():
+    """The scenarios' default became g1 (1 MPa): 'current' still runs the model the variants were
+    measured against, and g1 on quick-rigid is its default."""
+    from barleydem import scenario
+
+    base = scenario.load("quick-rigid")
+    assert base.with_params(rv.VARIANTS["current"]).params.shear_modulus_Pa == 3.87e6
+    assert base.with_params(rv.VARIANTS["g1"]).params == base.params
     factors = {"x1": "e_ss", "x2": "mu_ss", "x3": "r_ss", "x4": "e_sw", "x5": "mu_sw", "x6": "r_sw"}
     params = dict(zip(factors.values(), (0.2, 0.9, 0.3, 0.2, 0.8, 0.3)))
     assert rv._point_of(params, factors) == "pb2"
