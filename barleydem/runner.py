@@ -21,30 +21,12 @@ from typing import Any, Callable
 from barleydem.campaign.files import atomic_write
 from barleydem.engines.dumps import DumpError
 from .engines import EngineError, get_engine
+from .failures import BadDump, BadOutput, NonFiniteResponse, ResultError
 from .locks import run_lock
 from .runspec import RunSpec
 from .virtual import get_test
-from .virtual.base import ResultError
 
 log = logging.getLogger(__name__)
-
-
-class BadOutput(ResultError):
-    """Reading a run's outputs failed on their content (an inf or NaN where a number belongs...)."""
-
-    kind = "bad_output"
-
-
-class BadDump(ResultError):
-    """A dump the test reads is missing, empty or truncated."""
-
-    kind = "bad_dump"
-
-
-class NonFiniteResponse(ResultError):
-    """The scenario's target response of a run is NaN or infinite."""
-
-    kind = "nonfinite_response"
 
 
 #: errors of the file system, not of a run: a full disk, a quota, a read-only mount (a run that

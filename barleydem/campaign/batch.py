@@ -15,13 +15,13 @@ from barleydem import runner
 from barleydem.campaign.executors import attempt
 from barleydem.campaign.files import demote_nonfinite
 from barleydem.campaign.records import STANDING, RunRecord, StageResult
-from barleydem.engines import EngineNotFound
+from barleydem.engines import EngineNotFound, EngineTimeout
 from barleydem.runspec import RunSpec
 
 log = logging.getLogger("barleydem.campaign.campaign")
 
 #: FAILED.json kinds that are not a property of the run and are tried again on resume
-RERUN_KINDS = frozenset({"engine_not_found", "worker_lost"})
+RERUN_KINDS = frozenset({EngineNotFound.kind, "worker_lost"})
 #: times a run is resubmitted after its worker was lost before that counts as a failed attempt
 MAX_LOST = 3
 
@@ -68,7 +68,7 @@ class BatchMixin:
         kind = info.get("kind")
         if kind in RERUN_KINDS:
             return None
-        if kind == "timeout" and float(info.get("timeout_s") or 0) < self.sc.machine.timeout_s:
+        if kind == EngineTimeout.kind and float(info.get("timeout_s") or 0) < self.sc.machine.timeout_s:
             log.info("%s timed out after %s s; machine.timeout_s is now %g s: run again with the same seed",
                      rdir.name, info.get("timeout_s"), self.sc.machine.timeout_s)
             return None
@@ -158,7 +158,7 @@ class BatchMixin:
             if bad is not None:
                 return None, bad
         if info is not None:
-            if info.get("kind") == "engine_not_found":
+            if info.get("kind") == EngineNotFound.kind:
                 raise EngineNotFound(info.get("message", "engine not found"))
             info["cached"] = False
         return res, info

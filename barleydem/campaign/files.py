@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 from barleydem.campaign.records import StageResult
+from barleydem.failures import NonFiniteResponse
 
 if TYPE_CHECKING:  # pandas is imported where it is used: the runner (and the CLI) import this module
     import pandas as pd
@@ -221,7 +222,7 @@ def demote_nonfinite(res: Mapping[str, Any], response: str | None, rdir: Path | 
             return None
     except (TypeError, ValueError):
         pass
-    info = {"kind": "nonfinite_response", "message": f"response {response!r} is {res.get(response)!r}",
+    info = {"kind": NonFiniteResponse.kind, "message": f"response {response!r} is {res.get(response)!r}",
             "run_id": res.get("run_id"), "seed": res.get("seed")}
     if rdir is not None and (rdir / "result.json").is_file():
         (rdir / "result.json").replace(rdir / "result.nonfinite.json")

@@ -104,7 +104,7 @@ class RunPool:
                 info = json.loads(failed.read_text())
             except (OSError, ValueError):
                 info = {"kind": "unreadable"}
-            if info.get("kind") != "engine_not_found":
+            if info.get("kind") != EngineNotFound.kind:
                 with self._lock:
                     self.log.failed += 1
                 raise RunFailed(f"{rdir}: failed before ({info.get('kind')}): {str(info.get('message', ''))[:300]}")

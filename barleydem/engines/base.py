@@ -1,5 +1,8 @@
 """The engine protocol: what every DEM engine offers, and its typed errors.
 
+The errors (:class:`EngineError` and its kinds) are declared with every other failure kind in
+:mod:`barleydem.failures` and re-exported here.
+
 An engine owns only *where and how* to run (``version()``, ``run()``); the virtual
 test owns *what* to run (rendering inputs, reading results).  An engine run is an
 argv list (never a shell) started in the run folder, with stdout and stderr kept in
@@ -20,50 +23,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ..failures import EngineError, EngineFailed, EngineNotFound, EngineTimeout, LostAtoms  # noqa: F401 - re-exported
+
 log = logging.getLogger(__name__)
 
 TAIL_LINES = 40
-
-
-class EngineError(RuntimeError):
-    """An engine run failed; carries the run folder and the tail of its log."""
-
-    kind = "engine_error"
-
-    def __init__(self, message: str, run_dir: Path | str | None = None, log_tail: str = "") -> None:
-        self.run_dir = str(run_dir) if run_dir is not None else None
-        self.log_tail = log_tail
-        self.message = message
-        where = f" (run folder {self.run_dir})" if self.run_dir else ""
-        super().__init__(f"{message}{where}")
-
-    def to_dict(self) -> dict:
-        """A JSON-able record of the failure (for ``FAILED.json``)."""
-        return {"kind": self.kind, "message": self.message, "run_dir": self.run_dir, "log_tail": self.log_tail}
-
-
-class EngineNotFound(EngineError):
-    """The engine executable is not installed or not on PATH."""
-
-    kind = "engine_not_found"
-
-
-class EngineTimeout(EngineError):
-    """The run exceeded its wall-time limit and was killed."""
-
-    kind = "timeout"
-
-
-class EngineFailed(EngineError):
-    """Non-zero exit or an ``ERROR`` line in the log."""
-
-    kind = "engine_failed"
-
-
-class LostAtoms(EngineError):
-    """Particles (or bonds) were lost from the simulation box."""
-
-    kind = "lost_atoms"
 
 
 @dataclass(frozen=True)

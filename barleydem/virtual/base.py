@@ -8,13 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..failures import ResultError
 from ..paths import TEMPLATE_DIR
-
-
-class ResultError(RuntimeError):
-    """A finished engine run did not produce a readable, consistent result."""
-
-    kind = "result_error"
 
 
 @dataclass(frozen=True)
