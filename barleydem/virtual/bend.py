@@ -80,6 +80,7 @@ from barleydem.engines.dumps import DumpError, read_columns, read_local, read_ma
 from barleydem.virtual.templates import render
 from .. import stem as stemgen
 from .base import ResultError, VirtualTest, check_echo
+from .contacts import contact
 from ..engines.base import LostAtoms, tail
 from ..fields import ScenarioError, spec
 from ..responses import bend as reducer
@@ -125,10 +126,10 @@ class BendParams:
     contact_youngs_Pa: float = spec(1e4, 1e12, default=10.31e6, unit="Pa",
                                     doc="Young's modulus of stem and tools in contacts (LAMMPS mixes it with itself)")
     contact_poisson: float = spec(0.0, 0.499, default=0.33)
-    restitution_sw: float = spec(0.05, 0.95, default=0.35, doc="restitution stem-steel")
-    friction_sw: float = spec(0.0, 2.0, default=0.6, doc="friction stem-steel")
-    restitution_ss: float = spec(0.05, 0.95, default=0.35, doc="restitution stem-stem (unbonded spheres)")
-    friction_ss: float = spec(0.0, 2.0, default=0.7, doc="friction stem-stem (unbonded spheres)")
+    restitution_sw: float = contact("restitution", "sw", 0.35)
+    friction_sw: float = contact("friction", "sw", 0.6)
+    restitution_ss: float = contact("restitution", "ss", 0.35, "{} (unbonded spheres)")
+    friction_ss: float = contact("friction", "ss", 0.7, "{} (unbonded spheres)")
     # --- loading and numerics
     indenter_speed_m_s: float = spec(1e-6, 10.0, default=0.005, unit="m/s")
     ramp_mm: float = spec(0.0, 10.0, default=0.05, unit="mm", doc="indenter travel over which the speed ramps up")

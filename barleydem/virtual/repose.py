@@ -14,10 +14,13 @@ from barleydem.engines.dumps import read_dump, read_markers
 from barleydem.virtual import geometry
 from barleydem.virtual.templates import render
 from .base import Prerequisite, ResultError, VirtualTest, check_echo
+from .contacts import NAMES, contact
 from ..fields import ScenarioError, spec
 from ..responses import repose as reducer
 
 TEMPLATE = "repose.liggghts"
+#: doc of the ``pack_*`` parameters (the contact values a shared packing is poured with)
+RECIPE = "shared packing recipe: {}"
 
 
 @dataclass(frozen=True)
@@ -51,12 +54,12 @@ class ReposeParams:
     youngs_steel_Pa: float = spec(5.0e6, 1.0e12, default=2.0e11, unit="Pa",
                                   doc="steel Young's modulus (real steel; the study printed 3.87e6 Pa shear)")
     poisson_steel: float = spec(0.0, 0.499, default=0.3)
-    restitution_ss: float = spec(0.05, 0.95, default=0.35, doc="x1 restitution stem-stem")
-    friction_ss: float = spec(0.0, 2.0, default=0.7, doc="x2 static friction stem-stem")
-    rolling_ss: float = spec(0.0, 1.0, default=0.2, doc="x3 rolling friction stem-stem")
-    restitution_sw: float = spec(0.05, 0.95, default=0.35, doc="x4 restitution stem-steel")
-    friction_sw: float = spec(0.0, 2.0, default=0.6, doc="x5 static friction stem-steel")
-    rolling_sw: float = spec(0.0, 1.0, default=0.2, doc="x6 rolling friction stem-steel")
+    restitution_ss: float = contact("restitution", "ss", 0.35, "x1 {}")
+    friction_ss: float = contact("friction", "ss", 0.7, "x2 static {}")
+    rolling_ss: float = contact("rolling", "ss", 0.2, "x3 {}")
+    restitution_sw: float = contact("restitution", "sw", 0.35, "x4 {}")
+    friction_sw: float = contact("friction", "sw", 0.6, "x5 static {}")
+    rolling_sw: float = contact("rolling", "sw", 0.2, "x6 {}")
     rolling_model: str = spec(default="epsd2", choices=("epsd2", "cdt"), doc="LIGGGHTS rolling friction model")
     rolling_arm: str = spec(default="contact_radius", choices=("contact_radius", "centre_of_mass"),
                             doc="lever arm of the rolling torque mu_r F_n arm: contact_radius = LIGGGHTS' own "
@@ -85,12 +88,12 @@ class ReposeParams:
                         doc="per_run: each run pours and settles its stems with its own contact values; "
                             "shared: every run of a seed starts from one packing poured with the pack_* "
                             "recipe (common random numbers across design points, and the fill is paid once)")
-    pack_restitution_ss: float = spec(0.05, 0.95, default=0.35, doc="shared packing recipe: restitution stem-stem")
-    pack_friction_ss: float = spec(0.0, 2.0, default=0.63, doc="shared packing recipe: friction stem-stem")
-    pack_rolling_ss: float = spec(0.0, 1.0, default=0.12, doc="shared packing recipe: rolling friction stem-stem")
-    pack_restitution_sw: float = spec(0.05, 0.95, default=0.35, doc="shared packing recipe: restitution stem-steel")
-    pack_friction_sw: float = spec(0.0, 2.0, default=0.53, doc="shared packing recipe: friction stem-steel")
-    pack_rolling_sw: float = spec(0.0, 1.0, default=0.2, doc="shared packing recipe: rolling friction stem-steel")
+    pack_restitution_ss: float = contact("restitution", "ss", 0.35, RECIPE)
+    pack_friction_ss: float = contact("friction", "ss", 0.63, RECIPE)
+    pack_rolling_ss: float = contact("rolling", "ss", 0.12, RECIPE)
+    pack_restitution_sw: float = contact("restitution", "sw", 0.35, RECIPE)
+    pack_friction_sw: float = contact("friction", "sw", 0.53, RECIPE)
+    pack_rolling_sw: float = contact("rolling", "sw", 0.2, RECIPE)
     lift_speed_m_s: float = spec(1e-4, 10.0, default=0.1, unit="m/s", doc="tube lift speed")
     lift_margin_mm: float = spec(0.0, 1000.0, default=10.0, unit="mm",
                                  doc="lift until the tube bottom is this far above the heap's current top "
@@ -161,7 +164,7 @@ def rayleigh_time(radius: float, density: float, shear_modulus: float, poisson: 
 
 N_AZIMUTHS = 6  # horizontal fill: stem axes at 0, 30, ..., 150 deg
 PACKING_TEMPLATE = "repose_packing.liggghts"
-CONTACT = ("restitution_ss", "friction_ss", "rolling_ss", "restitution_sw", "friction_sw", "rolling_sw")
+CONTACT = NAMES  # the six contact values, which the shared packing's pack_* recipe replaces
 # parameters that act only after the packing: set to their defaults in the packing's own
 # parameters, so that runs differing only in these share a packing (anything not listed
 # here, including future fields, keeps its value: the safe side is an unneeded re-packing).
