@@ -34,6 +34,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from barleydem.diagnosis.gap import DELTA_BIC_MIN
+
 
 @dataclass(frozen=True)
 class VerdictOptions:
@@ -48,7 +50,8 @@ class VerdictOptions:
         of the discrepancy it leaves over the conditions; below them it is not admissible.
     distinguish : float
         Two candidates are told apart when their quadratic forms over every row differ by this much
-        (Kass & Raftery's "strong" BIC difference of 6 at equal numbers of parameters).
+        (Kass & Raftery's "strong" BIC difference, :data:`barleydem.diagnosis.gap.DELTA_BIC_MIN`,
+        at equal numbers of parameters; the rigid diagnosis tells its candidates apart by the same).
     bound_frac : float
         A magnitude within this fraction of its range from a bound is "at its bound".
     level : float
@@ -59,7 +62,7 @@ class VerdictOptions:
     alpha_fit: float = 0.01
     alpha_remaining: float = 0.05
     alpha_delta: float = 0.01
-    distinguish: float = 6.0
+    distinguish: float = DELTA_BIC_MIN
     bound_frac: float = 0.02
     level: float = 0.9
 
