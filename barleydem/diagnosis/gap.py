@@ -47,6 +47,10 @@ R_MIN = 0.05
 #: test rejects the baseline at P_MAX
 DELTA_BIC_MIN = 6.0
 P_MAX = 0.01
+#: sd (log units) of the Gaussian prior toward the scenario's parameter values: a factor of e
+#: either way is one sd, so the prior decides only what the data leave undetermined (the
+#: default of the fits here and of both diagnoses' options)
+PRIOR_SD = 1.0
 
 
 def standardised(y: np.ndarray, f: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -341,7 +345,7 @@ class Fit:
 
 
 def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = None,
-        m_bounds: tuple[float, float] | None = None, prior_sd: float = 1.0,
+        m_bounds: tuple[float, float] | None = None, prior_sd: float = PRIOR_SD,
         u_bounds: tuple[np.ndarray, np.ndarray] | None = None, m_start: float | None = None) -> Fit:
     """Weighted least squares of the surrogate to ``y`` over the parameters (and a magnitude).
 
@@ -450,7 +454,7 @@ def beats_baseline(cmp: dict[str, float]) -> bool:
 
 
 def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y_held, s_held,
-                        effect: str, m_bounds, n_boot: int = 400, prior_sd: float = 1.0,
+                        effect: str, m_bounds, n_boot: int = 400, prior_sd: float = PRIOR_SD,
                         u_bounds=None, rng: np.random.Generator | None = None, level: float = 0.9,
                         scale_held=None, sur_cal_effect: Surrogate | None = None,
                         scale_held_after=None, sur_held_effect: Surrogate | None = None) -> tuple[float, float]:

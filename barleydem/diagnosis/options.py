@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from barleydem.diagnosis.gap import PRIOR_SD
+
 
 @dataclass(frozen=True)
 class FlexOptions:
@@ -21,7 +23,7 @@ class FlexOptions:
         Forward step (log units) of a calibrated parameter for the Jacobian runs.
     prior_sd : float
         Sd (log units) of the Gaussian prior toward the scenario's values; it decides only what
-        the calibration data leave undetermined.
+        the calibration data leave undetermined (default :data:`barleydem.diagnosis.gap.PRIOR_SD`).
     miss_tol : float
         A verification run is accepted when the surrogate missed every calibration observable
         by at most this many sigma.
@@ -69,7 +71,7 @@ class FlexOptions:
     """
 
     step: float = math.log(1.25)
-    prior_sd: float = 1.0
+    prior_sd: float = PRIOR_SD
     miss_tol: float = 0.5
     max_corrections: int = 4
     relinearise: bool = True
@@ -99,7 +101,8 @@ class RigidOptions:
         Jacobian step (log): friction_ss 0.63 -> 0.95, a change of the heap angle of several
         degrees, several times the standard error of a 4-seed mean.
     prior_sd : float
-        Sd (log units) of the Gaussian prior toward the scenario's values.
+        Sd (log units) of the Gaussian prior toward the scenario's values (default
+        :data:`barleydem.diagnosis.gap.PRIOR_SD`, as the flexible diagnosis's).
     miss_sigma : float
         A verification mean that misses the surrogate by more than this many of the miss's sds
         (the mean's and the prediction's seed noise) re-anchors the surrogate.
@@ -117,7 +120,7 @@ class RigidOptions:
     """
 
     step: float = math.log(1.5)
-    prior_sd: float = 1.0
+    prior_sd: float = PRIOR_SD
     miss_sigma: float = 2.0
     max_corrections: int = 1
     fingerprint_z_min: float = 2.0
