@@ -48,18 +48,13 @@ class Factor:
     high: float
     label: str = ""
 
-    @property
-    def box(self) -> Box:
-        """The one-factor box of this factor."""
-        return Box((self.id,), (self.low,), (self.high,))
-
     def natural(self, coded: float) -> float:
-        """Coded level -> natural value."""
-        return float(self.box.to_natural([coded])[0])
+        """Coded level -> natural value (by the factor's one-factor :class:`~barleydem.box.Box`)."""
+        return float(Box.from_factors((self,)).to_natural([coded])[0])
 
     def coded(self, natural: float) -> float:
-        """Natural value -> coded level."""
-        return float(self.box.to_coded([natural])[0])
+        """Natural value -> coded level (by the factor's one-factor :class:`~barleydem.box.Box`)."""
+        return float(Box.from_factors((self,)).to_coded([natural])[0])
 
 
 @dataclass(frozen=True)
