@@ -56,7 +56,7 @@ class CandidateMixin:
         k = len(self.params) + (0 if e.kind == "binary" else 1)
 
         def compared(chi2_, against):
-            cf = gap.Fit(res["fit"].u, res["m"], chi2_, np.full(len(ci), np.nan), k, len(ci), True)
+            cf = gap.Fit(res["fit"].u, res["m"], chi2_, np.full(len(ci), np.nan), k, len(ci))
             return self.compare_f(against, cf)
 
         # the screen, on the verified run (the one nearest the data: optimistic for the candidate,

@@ -472,10 +472,10 @@ class Diagnosis(ResolutionMixin, CandidateMixin, LocalMixin, OpenWorldMixin, Rec
         self._scores, self._fitted = {}, {}
         # the screen on the verified run; the comparison on a run decided before it is scored
         chi2_v = self._chi2(base.get("verified", base)["f"])
-        base_screen = gap.Fit(base["fit"].u, None, chi2_v, z0[self.cal_idx], k0, n_cal, True)
+        base_screen = gap.Fit(base["fit"].u, None, chi2_v, z0[self.cal_idx], k0, n_cal)
         f_cal0 = self.score_run(base, None, "baseline")
         chi2_0 = self._chi2(f_cal0)
-        base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal, True)
+        base_fit = gap.Fit(base["fit"].u, None, chi2_0, z0[self.cal_idx], k0, n_cal)
         base_score, base["open_world"] = self.score_model(None, base["f"], f_cal0, comp, k0, chi2_0)
         self._base_gap = verdict.has_gap(base_score, self.vopts)
         cands = [self.candidate(e, sur, base, base_fit, sig, z0, base_screen) for e in self.effects]

@@ -328,7 +328,23 @@ class Surrogate:
 
 @dataclass
 class Fit:
-    """Result of :func:`fit`."""
+    """Result of :func:`fit`, or a fit assembled from verified runs (the diagnoses' baseline and candidates).
+
+    Attributes
+    ----------
+    u : ndarray
+        Calibrated parameters (log units).
+    m : float or None
+        The effect's magnitude (None: no effect).
+    chi2 : float
+        The data part of the objective.
+    z : ndarray
+        Standardised residuals (NaN where a fit from runs has none).
+    k, n : int
+        Parameters (the magnitude included) and observations, for :attr:`bic`.
+    success, message : bool, str
+        The optimiser's outcome; a fit assembled from runs had no optimiser to fail.
+    """
 
     u: np.ndarray
     m: float | None
@@ -336,7 +352,7 @@ class Fit:
     z: np.ndarray
     k: int
     n: int
-    success: bool
+    success: bool = True
     message: str = ""
 
     @property

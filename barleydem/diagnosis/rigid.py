@@ -305,7 +305,7 @@ class RigidDiagnosis(RigidRecordMixin):
         sig0 = self._sigma(comp0)
         z0 = gap.standardised(self.y, base["f"], sig0)
         k0, n_cal = len(self.params), len(self.cal_idx)
-        base_fit = gap.Fit(base["u"], None, base["chi2"], z0[self.cal_idx], k0, n_cal, True)
+        base_fit = gap.Fit(base["u"], None, base["chi2"], z0[self.cal_idx], k0, n_cal)
         cands = [self.candidate(e, sur, base, base_fit, sig0, z0) for e in self.effects]
         ranked = sorted(cands, key=lambda c: -(c["score"] if c["score"] is not None else -np.inf))
         for i, c in enumerate(ranked, 1):
@@ -370,7 +370,7 @@ class RigidDiagnosis(RigidRecordMixin):
                            f"runs")
             return out
         res = self.calibrate(sur, e, e.name)
-        cf = gap.Fit(res["u"], res["m"], res["chi2"], np.full(len(ci), np.nan), k, len(ci), True)
+        cf = gap.Fit(res["u"], res["m"], res["chi2"], np.full(len(ci), np.nan), k, len(ci))
         cmp = gap.compare(base_fit, cf)
         comp = self.sigmas(res, sur)
         sig = self._sigma(comp)
