@@ -45,7 +45,19 @@ class RunFailed(RuntimeError):
 
 @dataclass
 class RunLog:
-    """What the pool ran: counts, engine CPU and wall time, per-purpose tallies."""
+    """What the pool ran: counts, engine CPU and wall time, per-purpose tallies.
+
+    Attributes
+    ----------
+    fresh, cached, failed : int
+        Runs the engine ran now, runs read back finished from the store, and runs that failed
+        (now, or before: a ``FAILED.json`` read back).
+    engine_cpu_s, engine_wall_s : float
+        Engine CPU and wall seconds of the fresh runs only (a cached run cost nothing now);
+        :meth:`as_dict` names them ``*_fresh``.
+    by_purpose, fresh_by_purpose : dict of str to int
+        Finished runs (fresh and cached) per purpose, and the fresh ones alone.
+    """
 
     fresh: int = 0
     cached: int = 0
