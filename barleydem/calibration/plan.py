@@ -39,7 +39,7 @@ __all__ = ["CampaignPlan", "BudgetExceeded", "plan_campaign", "relevant_effect_o
 
 #: box moves of the second-order stage after the first box (an optimum outside it moves the box)
 MAX_BOX_MOVES = 2
-POWER = 0.8
+POWER = inference.PLANNED_POWER
 PILOT_SD_LEVEL = 0.8  # the seeds are planned for the pilot sd's 80 % upper confidence bound
 
 

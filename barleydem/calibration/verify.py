@@ -150,8 +150,8 @@ def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, ma
                                        "measured roughness" if det.deterministic else "screening seed sd" + (
                                            " and of the packing-to-packing sd" if blocks else ""))}
     note(f"verification plan: {n} values per point; " + (
-        f"equivalence within +-{margin:.4g} needs about {need} for power 0.8 at sd {sd:.3g}"
+        f"equivalence within +-{margin:.4g} needs about {need} for power {inference.PLANNED_POWER:g} at sd {sd:.3g}"
         + ("" if enough else f", more than the cap {cap}: the plan does not suffice") if need is not None else
-        f"no count gives power 0.8 for equivalence within +-{margin:.4g} (sd {sd}, the target's own error): the "
-        f"verification can show consistency, not equivalence"))
+        f"no count gives power {inference.PLANNED_POWER:g} for equivalence within +-{margin:.4g} (sd {sd}, the "
+        f"target's own error): the verification can show consistency, not equivalence"))
     return n

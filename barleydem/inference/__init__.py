@@ -23,8 +23,8 @@ from .assumptions import (ReplicateStructure, VarianceCheck, coefficient_table, 
                           replicate_structure, variance_check)
 from .blocks import BlockedFit, blocked_first_order
 from .path import BoundedPath, bounded_steepest_path
-from .power import (ReplicatePlan, detectable_effect_at_power, detectable_effect_from_fit, effect_power,
-                    planning_alpha, relevant_effect, replicates_for_power)
+from .power import (PLANNED_POWER, ReplicatePlan, detectable_effect_at_power, detectable_effect_from_fit,
+                    effect_power, planning_alpha, relevant_effect, replicates_for_power)
 from .screening import (MULTIPLICITY, CurvatureTest, ScreeningDecision, curvature_test, pure_error,
                         screening_decisions, selection_statement, with_centre_runs)
 from .verify import Verification, seeds_for_equivalence, tost_power, verify_against_target
@@ -39,7 +39,7 @@ __all__ = [
     "BoundedPath", "bounded_steepest_path",
     "BlockedFit", "blocked_first_order",
     "ReplicatePlan", "detectable_effect_at_power", "detectable_effect_from_fit", "effect_power",
-    "planning_alpha", "relevant_effect", "replicates_for_power",
+    "planning_alpha", "relevant_effect", "replicates_for_power", "PLANNED_POWER",
     "MULTIPLICITY", "CurvatureTest", "ScreeningDecision", "curvature_test", "pure_error",
     "screening_decisions", "selection_statement", "with_centre_runs",
     "Verification", "seeds_for_equivalence", "tost_power", "verify_against_target",

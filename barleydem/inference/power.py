@@ -17,7 +17,12 @@ from scipy import optimize, stats
 from statsmodels.stats.power import TTestIndPower
 
 __all__ = ["ReplicatePlan", "effect_power", "detectable_effect_at_power", "detectable_effect_from_fit",
-           "relevant_effect", "planning_alpha", "replicates_for_power"]
+           "relevant_effect", "planning_alpha", "replicates_for_power", "PLANNED_POWER"]
+
+#: the power every seed plan of a calibration aims at: the screening's, that a relevant effect is
+#: found (:func:`replicates_for_power`), and the verification's, that a perfect answer is called
+#: equivalent (:func:`barleydem.inference.verify.seeds_for_equivalence`)
+PLANNED_POWER = 0.8
 
 _POWER = TTestIndPower()
 

@@ -36,12 +36,9 @@ from typing import Sequence
 import numpy as np
 from scipy import stats
 
-__all__ = ["Verification", "verify_against_target", "tost_power", "seeds_for_equivalence"]
+from .power import PLANNED_POWER
 
-#: power a plan of verification seeds aims at (a perfect answer called equivalent)
-EQUIVALENCE_POWER = 0.8
-#: most verification values :func:`seeds_for_equivalence` looks at
-MAX_SEEDS = 10_000
+__all__ = ["Verification", "verify_against_target", "tost_power", "seeds_for_equivalence"]
 
 
 @dataclass(frozen=True)
@@ -134,15 +131,16 @@ def tost_power(margin: float, se: float, dof: float, alpha: float = 0.05, differ
 
 
 def seeds_for_equivalence(sd: float, margin: float, s_target: float = 0.0, n_target: int = 1,
-                          alpha: float = 0.05, power: float = EQUIVALENCE_POWER) -> int | None:
+                          alpha: float = 0.05, power: float = PLANNED_POWER, max_seeds: int = 10_000) -> int | None:
     """Fewest verification values (sd ``sd`` each) for which TOST calls a perfect answer equivalent
-    with ``power``; None when even infinitely many would not (the target's error is too large)."""
+    with ``power``; None when even infinitely many would not (the target's error is too large), or
+    when more than ``max_seeds`` would be needed (the most it looks at)."""
     if not (math.isfinite(sd) and margin > 0):
         return None
     _, dof_t = _welch(0.0, 1, 0, s_target, n_target)
     if tost_power(margin, s_target / math.sqrt(max(n_target, 1)) if s_target > 0 else 0.0, dof_t, alpha) < power:
         return None
-    for n in range(2, MAX_SEEDS + 1):
+    for n in range(2, max_seeds + 1):
         se, dof = _welch(sd, n, n - 1, s_target, n_target)
         if tost_power(margin, se, dof, alpha) >= power:
             return n
