@@ -47,6 +47,10 @@ R_MIN = 0.05
 #: test rejects the baseline at P_MAX
 DELTA_BIC_MIN = 6.0
 P_MAX = 0.01
+#: sd (log units) of the Gaussian prior toward the scenario's parameter values: a factor of e
+#: either way is one sd, so the prior decides only what the data leave undetermined (the
+#: default of the fits here and of both diagnoses' options)
+PRIOR_SD = 1.0
 
 
 def standardised(y: np.ndarray, f: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -324,7 +328,23 @@ class Surrogate:
 
 @dataclass
 class Fit:
-    """Result of :func:`fit`."""
+    """Result of :func:`fit`, or a fit assembled from verified runs (the diagnoses' baseline and candidates).
+
+    Attributes
+    ----------
+    u : ndarray
+        Calibrated parameters (log units).
+    m : float or None
+        The effect's magnitude (None: no effect).
+    chi2 : float
+        The data part of the objective.
+    z : ndarray
+        Standardised residuals (NaN where a fit from runs has none).
+    k, n : int
+        Parameters (the magnitude included) and observations, for :attr:`bic`.
+    success, message : bool, str
+        The optimiser's outcome; a fit assembled from runs had no optimiser to fail.
+    """
 
     u: np.ndarray
     m: float | None
@@ -332,7 +352,7 @@ class Fit:
     z: np.ndarray
     k: int
     n: int
-    success: bool
+    success: bool = True
     message: str = ""
 
     @property
@@ -341,7 +361,7 @@ class Fit:
 
 
 def fit(sur: Surrogate, y: np.ndarray, sigma: np.ndarray, effect: str | None = None,
-        m_bounds: tuple[float, float] | None = None, prior_sd: float = 1.0,
+        m_bounds: tuple[float, float] | None = None, prior_sd: float = PRIOR_SD,
         u_bounds: tuple[np.ndarray, np.ndarray] | None = None, m_start: float | None = None) -> Fit:
     """Weighted least squares of the surrogate to ``y`` over the parameters (and a magnitude).
 
@@ -450,7 +470,7 @@ def beats_baseline(cmp: dict[str, float]) -> bool:
 
 
 def bootstrap_shrinkage(sur_cal: Surrogate, sur_held: Surrogate, y_cal, s_cal, y_held, s_held,
-                        effect: str, m_bounds, n_boot: int = 400, prior_sd: float = 1.0,
+                        effect: str, m_bounds, n_boot: int = 400, prior_sd: float = PRIOR_SD,
                         u_bounds=None, rng: np.random.Generator | None = None, level: float = 0.9,
                         scale_held=None, sur_cal_effect: Surrogate | None = None,
                         scale_held_after=None, sur_held_effect: Surrogate | None = None) -> tuple[float, float]:
