@@ -45,7 +45,7 @@ merit-paper-300:    ## repose estimators' figure of merit: x2 0.5 vs 0.9 on shar
 	$(PYTHON) benchmarks/repose_pairs.py --scenario paper-rigid-300 --factor x2 --points 0.5 0.9 --seeds 2001-2012 --set packing=shared --out runs/merit --jobs $(or $(JOBS),1)
 	$(PYTHON) benchmarks/repose_estimators.py runs/merit --set B=2001-2012
 
-calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 seeds a point; pilot + screening 3.2 CPU-h measured, the rest per the screening) on LIGGGHTS; rerun to resume
+calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 seeds a point; pilot + screening 3.2 CPU-h measured with the study's 3.87 MPa stems, about half with today's 1 MPa, the rest per the screening) on LIGGGHTS; rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario quick-rigid --campaign campaigns/quick-rigid $(if $(JOBS),--jobs $(JOBS))
 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
@@ -119,14 +119,14 @@ diagnose-twins:     ## the flexible twin study on diagnose-flexible (one twin pe
 	$(PYTHON) benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \
 	    --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs $(or $(JOBS),2)
 
-diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 6e4 J/m3, curvature 18 1/m, null (~120 runs of ~5 CPU-min: ~11 CPU-hours; rerun to resume)
+diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 6e4 J/m3, curvature 18 1/m, null (~120 runs of ~3 CPU-min with the 1 MPa stems: ~6 CPU-hours; rerun to resume)
 	$(PYTHON) benchmarks/gap_twins.py --test rigid --scenario quick-rigid --out campaigns/twins-rigid --jobs $(or $(JOBS),2)
 
 diagnose-study:     ## the diagnosis on the study's published physical data (quick-flexible, 40 mm span)
 	$(BARLEYDEM) diagnose flexible --scenario quick-flexible --physical barleydem/data/study_physical.csv \
 	    --store campaigns/store --campaign campaigns/diagnose-study $(if $(JOBS),--jobs $(JOBS))
 
-diagnose-study-rigid: ## the study's own SIMULATED angles as the data of diagnose rigid (sim to sim, nothing calibrated; candidates the fidelity variants' rolling_arm and shear_modulus): 72 surrogate runs of quick-rigid (~3 CPU-h from an empty store, none with STORE= the unpacked docs/data/stores/repose-variants.tar.gz)
+diagnose-study-rigid: ## the study's own SIMULATED angles as the data of diagnose rigid (sim to sim, nothing calibrated; candidates the fidelity variants' rolling_arm and shear_modulus): 72 surrogate runs of quick-rigid (~2.5 CPU-h from an empty store, none with STORE= the unpacked docs/data/stores/repose-variants.tar.gz)
 	$(BARLEYDEM) diagnose rigid --scenario quick-rigid --physical barleydem/data/study_repose_sim.csv --calibrate none \
 	    --candidates rolling_arm,shear_modulus --seeds 8 --first-seed 3001 --store $(or $(STORE),campaigns/store) \
 	    --campaign campaigns/diagnose-study-rigid $(if $(JOBS),--jobs $(JOBS))
