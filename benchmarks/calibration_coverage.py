@@ -221,16 +221,33 @@ def in_region_set(folder: Path, sc, rec: dict, near: dict) -> bool | None:
 
 def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | None:
     """Whether a perfect answer (true response 20) is called equivalent with the campaign's own plan,
-    noise, target and level; None when the plan does not say the values suffice."""
+    noise, target and level; None when the plan does not say the values suffice.  A deterministic
+    response's verification is simulated as :func:`barleydem.calibration.verify.verify` runs it: the
+    point and antithetic pairs (an odd count), the roughness re-estimated on them and pooled with the
+    campaign's, the top-up it asks for (:func:`barleydem.calibration.verify.topup_count`), and the
+    pooled roughness as the values' noise."""
+    from barleydem.calibration import roughness
     from barleydem.calibration.decide import verify_responses
+    from barleydem.calibration.verify import topup_count
 
     plan = (rec.get("plan") or {}).get("verification") or {}
     if not plan.get("suffice"):
         return None
     _, sd, rough, packing = cell
     noise = math.sqrt(sd ** 2 + rough ** 2 + packing ** 2)
-    y = TRUE_TARGET + np.random.default_rng(20_000 + noise_set).normal(0.0, noise, int(plan["runs"]))
-    return verify_responses(y, target, plan["margin"], plan["alpha_each"]).equivalent
+    rng = np.random.default_rng(20_000 + noise_set)
+    n, margin, alpha = int(plan["runs"]), plan["margin"], plan["alpha_each"]
+    measured = (rec.get("determinism") or {}).get("roughness")
+    if not measured:
+        return verify_responses(TRUE_TARGET + rng.normal(0.0, noise, n), target, margin, alpha).equivalent
+    before = (measured["sd"], measured["df"])
+    y = TRUE_TARGET + rng.normal(0.0, noise, 2 * (n // 2) + 1)
+    s, df = roughness.pooled(before, roughness.local_scatter(y))
+    extra, _ = topup_count(s, df, y.size, margin, target, alpha, int(plan["cap"]))
+    if extra:
+        y = np.concatenate([y, TRUE_TARGET + rng.normal(0.0, noise, 2 * -(-extra // 2))])
+        s, df = roughness.pooled(before, roughness.local_scatter(y))
+    return verify_responses(y, target, margin, alpha, noise_sd=s, noise_df=df).equivalent
 
 
 def one_campaign(args: tuple) -> dict:

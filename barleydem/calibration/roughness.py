@@ -25,8 +25,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["ROUGH_STEP", "ROUGH_POINTS", "ROUND_CODED", "neighbours", "local_scatter", "pooled", "run_neighbourhood",
-           "measure"]
+__all__ = ["ROUGH_STEP", "ROUGH_POINTS", "ROUND_CODED", "TOPUP_SEED", "neighbours", "local_scatter", "pooled",
+           "run_neighbourhood", "top_up_neighbourhood", "measure"]
 
 #: half-width of the neighbourhood, coded units (1 % of the factor's range): distinct parameter
 #: sets whose smooth response differs far less than the bend's roughness
@@ -35,6 +35,8 @@ ROUGH_STEP = 0.02
 ROUGH_POINTS = 5
 #: decimals of the coded points run (a float's last bits must not change a run id on resume)
 ROUND_CODED = 4
+#: direction seed of a top-up's pairs (:func:`top_up_neighbourhood`): other directions than the first values'
+TOPUP_SEED = 1
 
 
 def neighbours(z0, n: int, step: float = ROUGH_STEP, seed: int = 0, lower=None, upper=None) -> np.ndarray:
@@ -106,6 +108,29 @@ def run_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, point:
     ys = [r.response for r in stage.ok()]
     sd, df = (float(np.std(ys, ddof=1)), len(ys) - 1) if len(ys) > 1 else (math.nan, 0)
     return stage, {"from": "the seeds' scatter at the point", "sd": sd, "df": df, "points": 1, "where": where}
+
+
+def top_up_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, point: dict[str, float], first,
+                         extra: int, where: str) -> tuple[Any, dict[str, Any]]:
+    """``extra`` more values (rounded up to whole antithetic pairs, along other directions:
+    :data:`TOPUP_SEED`) at a deterministic ``point`` whose first values are the stage ``first`` of
+    :func:`run_neighbourhood`.  The roughness is re-estimated over the point and every pair of both
+    stages (one :func:`local_scatter`: the point's value is shared, so two separate estimates would
+    not be independent) and pooled with the one measured before.  Returns the top-up stage and the
+    noise entry of all the values together."""
+    pairs = -(-int(extra) // 2)
+    z0 = box.to_coded([point[f] for f in box.names])
+    Z = neighbours(z0, 2 * pairs + 1, seed=TOPUP_SEED)[1:]
+    stage = camp.run_stage(name, [{**fixed, **box.point(z)} for z in Z], Z, box.names, box.low, box.high, replicates=1)
+    got = {r.point: r.response for r in first.ok()}
+    more = {r.point: r.response for r in stage.ok()}
+    values = [got.get(i, math.nan) for i in range(len(first.coded))] + [more.get(i, math.nan) for i in range(len(Z))]
+    here = local_scatter(values)
+    sd, df = pooled(det.noise(), here)
+    return stage, {"from": f"roughness: {len(values)} parameter sets within +-{ROUGH_STEP:g} coded of the point "
+                           f"(deterministic response, one run each, {len(Z)} of them a top-up); their roughness "
+                           f"pooled with the one measured before", "sd": sd, "df": df, "points": len(values),
+                   "where": where, "here": {"sd": here[0], "df": here[1]}}
 
 
 def measure(camp, det, box, fixed: dict[str, float], centre_values: Sequence[float], note=None,

@@ -17,7 +17,7 @@ from barleydem.calibration.decide import equivalence_margin, target_sd, verifica
 from barleydem.calibration.determinism import Determinism
 from barleydem.calibration.roughness import noise_args
 
-__all__ = ["final_verification", "answer_status", "status_sentence", "calibrated_message", "verify"]
+__all__ = ["final_verification", "answer_status", "status_sentence", "calibrated_message", "verify", "topup_count"]
 
 
 def final_verification(record: CalibrationRecord) -> dict[str, Any]:
@@ -96,15 +96,47 @@ def verify(camp: Campaign, record: CalibrationRecord, sig, sol, note, det: Deter
     box = record.surfaces[-1].box if record.surfaces else sc.box.subset(sig)
     a_each = verification_alpha(cal, len(points))
     n = _verify_runs(camp, record, det, margin, a_each, note)
+    cap = record.plan["verification"]["cap"]
     for key, vals in points.items():
         stage, noise = roughness.run_neighbourhood(camp, det, f"verify_{key}", fixed, box, vals, n,
                                                    f"verification ({key})")
-        st = verification_stats([r.response for r in stage.ok()], tgt, a_each, margin, **noise_args(det, noise))
+        ys, n_runs = [r.response for r in stage.ok()], stage.n_runs
+        extra, need = (topup_count(noise["sd"], noise["df"], len(ys), margin, tgt, a_each, cap)
+                       if det.deterministic else (0, None))
+        if extra:
+            more, noise = roughness.top_up_neighbourhood(camp, det, f"verify_{key}_topup", fixed, box, vals, stage,
+                                                         extra, f"verification ({key}, top-up)")
+            ys, n_runs = ys + [r.response for r in more.ok()], n_runs + more.n_runs
+            record.plan["verification"].setdefault("topup", {})[key] = {
+                "first": len(ys) - len(more.ok()), "added": len(more.ok()), "seeds_for_equivalence": need,
+                "stage": more.name}
+            note(f"verification at the {key} point: the roughness measured on its values asks for about {need} "
+                 f"values; {more.n_runs} more nearby parameter sets run (cap {cap})")
+        st = verification_stats(ys, tgt, a_each, margin, **noise_args(det, noise))
         st.update(margin_from=m_how, noise=noise, family=verification_family(cal, len(points)))
-        v = Verification(stage.name, stage.n_runs, st)
+        v = Verification(stage.name, n_runs, st)
         record.verification[key] = v
         note(f"verification at the {key} point: mean {v.stats['mean']:.4g}, sd {v.stats['sd']:.3g} "
              f"({v.stats['rel_error_percent']:+.2f} % from {tgt.value:g}); {v.stats.get('statement', '')}")
+
+
+def topup_count(sd: float | None, df: int | None, n_done: int, margin: float, tgt, alpha: float,
+                cap: int) -> tuple[int, int | None]:
+    """(values to add, values equivalence needs) for a deterministic verification re-planned once on
+    the roughness that includes its own values (``sd`` on ``df``: the pooled estimate after the
+    first ``n_done`` values).  The first plan came from the box centre's roughness alone (2 df): a
+    plan that suffices is mostly one whose estimate came out low, so its values ask again, on more
+    df, at the same 80 % bound; the difference is run, up to ``cap`` values in all.  (0, need) when
+    the values already suffice or the cap is reached."""
+    from barleydem.calibration.plan import sd_upper_bound
+
+    if sd is None or not df or not math.isfinite(sd):
+        return 0, None
+    s_t, n_t = target_sd(tgt)
+    need = inference.seeds_for_equivalence(sd_upper_bound(sd, 0, df=df), margin, s_t, n_t, alpha)
+    if need is None or need <= n_done:
+        return 0, need
+    return max(0, min(need, cap) - n_done), need
 
 
 def _planning_sd(record: CalibrationRecord, det: Determinism, upper) -> float | None:
