@@ -219,7 +219,12 @@ def in_region_set(folder: Path, sc, rec: dict, near: dict) -> bool | None:
     return bool(consistent(((np.array([near[f] for f in ids]) - (lo + hi) / 2) / ((hi - lo) / 2))[None, :])[0])
 
 
-def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | None:
+#: how :func:`perfect_answer` simulates a deterministic verification: as the campaign runs it, without
+#: the top-up, or (the benchmark before the top-up) as ``runs`` draws judged by their own sample sd
+PERFECT_HOW = ("as-run", "no-topup", "sample-sd")
+
+
+def perfect_answer(rec: dict, cell: tuple, target, noise_set: int, how: str = "as-run") -> bool | None:
     """Whether a perfect answer (true response 20) is called equivalent with the campaign's own plan,
     noise, target and level; None when the plan does not say the values suffice.  A deterministic
     response's verification is simulated as :func:`barleydem.calibration.verify.verify` runs it: the
@@ -238,12 +243,12 @@ def perfect_answer(rec: dict, cell: tuple, target, noise_set: int) -> bool | Non
     rng = np.random.default_rng(20_000 + noise_set)
     n, margin, alpha = int(plan["runs"]), plan["margin"], plan["alpha_each"]
     measured = (rec.get("determinism") or {}).get("roughness")
-    if not measured:
+    if not measured or how == "sample-sd":
         return verify_responses(TRUE_TARGET + rng.normal(0.0, noise, n), target, margin, alpha).equivalent
     before = (measured["sd"], measured["df"])
     y = TRUE_TARGET + rng.normal(0.0, noise, 2 * (n // 2) + 1)
     s, df = roughness.pooled(before, roughness.local_scatter(y))
-    extra, _ = topup_count(s, df, y.size, margin, target, alpha, int(plan["cap"]))
+    extra = topup_count(s, df, y.size, margin, target, alpha, int(plan["cap"]))[0] if how == "as-run" else 0
     if extra:
         y = np.concatenate([y, TRUE_TARGET + rng.normal(0.0, noise, 2 * -(-extra // 2))])
         s, df = roughness.pooled(before, roughness.local_scatter(y))
@@ -354,6 +359,25 @@ def binomial_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def perfect_parts(tasks: list[tuple]) -> str:
+    """The perfect answer's rate per cell under each of :data:`PERFECT_HOW`, from the finished records."""
+    import fake_engine
+
+    fake_engine.install(in_process=True)
+    got: dict[tuple[str, str], list[bool]] = {}
+    for path, cell, k, out, overrides, max_reps, *_ in tasks:
+        f = Path(out) / cell[0] / f"set{k:03d}" / "calibration.json"
+        rec = json.loads(f.read_text()) if f.is_file() else {}
+        if rec.get("status") not in ANSWER:
+            continue
+        tgt = _scenario(path, cell, k, overrides, max_reps).target
+        for how in PERFECT_HOW:
+            v = perfect_answer(rec, cell, tgt, k, how)
+            if v is not None:
+                got.setdefault((cell[0], how), []).append(v)
+    return "\n".join(f"{c} perfect eq {how}: {sum(v)}/{len(v)} = {sum(v) / len(v):.3f}" for (c, how), v in got.items())
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default=str(FAKE), help="a fake-engine scenario file")
@@ -373,6 +397,9 @@ def main() -> int:
                     help="delete each campaign's runs/ folder once its summary is written (1000 campaigns ~ 6 GB)")
     ap.add_argument("--no-run", action="store_true",
                     help="only tabulate the campaigns of --out that have finished (summary.json); start none")
+    ap.add_argument("--perfect-parts", action="store_true",
+                    help="also re-judge each campaign's perfect answer as run, without the top-up and with the "
+                         "sample sd (the records of --out; no run)")
     ap.add_argument("--verbose", action="store_true", help="one line per campaign")
     a = ap.parse_args()
     from barleydem import scenario
@@ -398,6 +425,9 @@ def main() -> int:
                   f" | {r['message'][:150]}")
     print(table(rows))
     print()
+    if a.perfect_parts:
+        print(perfect_parts(tasks))
+        print()
     print(binomial_table(rows))
     print(f"\n{len(rows)} campaigns, wall {time.monotonic() - t0:.0f} s")
     return 0
