@@ -15,6 +15,7 @@ from barleydem.calibration.path import fixed_values as _fixed_values
 from barleydem.campaign.campaign import Campaign
 from barleydem.calibration.decide import equivalence_margin, target_sd, verification_alpha, verification_family, verification_stats
 from barleydem.calibration.determinism import Determinism
+from barleydem.calibration.plan import PILOT_SD_LEVEL, _cap, sd_upper_bound
 from barleydem.calibration.roughness import noise_args
 
 __all__ = ["final_verification", "answer_status", "status_sentence", "calibrated_message", "verify", "topup_count"]
@@ -128,8 +129,6 @@ def topup_count(sd: float | None, df: int | None, n_done: int, margin: float, tg
     plan that suffices is mostly one whose estimate came out low, so its values ask again, on more
     df, at the same 80 % bound; the difference is run, up to ``cap`` values in all.  (0, need) when
     the values already suffice or the cap is reached."""
-    from barleydem.calibration.plan import sd_upper_bound
-
     if sd is None or not df or not math.isfinite(sd):
         return 0, None
     s_t, n_t = target_sd(tgt)
@@ -164,8 +163,6 @@ def _verify_runs(camp: Campaign, record: CalibrationRecord, det: Determinism, ma
     """Verification values per point: ``verify_runs``, raised toward the count equivalence needs (power 0.8
     for a perfect answer, from the screening's seed sd or the measured roughness), capped by the seeds a
     design point may get (``max_replicates``); the plan is recorded in ``record.plan["verification"]``."""
-    from barleydem.calibration.plan import PILOT_SD_LEVEL, _cap, sd_upper_bound
-
     cal, tgt = camp.sc.calibration, camp.sc.target
     sd = _planning_sd(record, det, sd_upper_bound)
     blocks = (record.screening.extra.get("blocks") if record.screening else None) or {}
