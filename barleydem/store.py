@@ -7,7 +7,8 @@ cluster's results brought home, a workstation that is wiped between sessions) le
 a diagnosis or a benchmark resume there without running anything twice.
 
 The archive (``.tar.gz``) holds, per run folder, what a resumed command reads: ``spec.json``
-and ``result.json`` (or ``FAILED.json``: a failed run is data too) and the small outputs the
+and ``result.json`` (or ``FAILED.json``: a failed run is data too), the bend's load curve
+(:data:`DATA`: the diagnosis derives its observables from it) and the small outputs the
 reports draw (:data:`OUTPUTS`); and every file another run folder links to (a shared repose
 packing's ``packed.restart``, from which new design points of that seed start).  Dumps and logs
 stay behind: a re-analysis that needs them (e.g. ``benchmarks/repose_estimators.py``) needs the
@@ -48,8 +49,11 @@ from .runner import write_json_atomic
 FINISHED = ("result.json", "FAILED.json")
 #: what a resumed command reads from a run folder
 RECORDS = ("spec.json",) + FINISHED
-#: small outputs drawn by the reports (the bend's load curve, the repose heap's side view)
-OUTPUTS = ("load_curve.csv", "heap_side.png")
+#: small outputs a resumed command reads besides the records: the bend's load curve (the diagnosis
+#: derives its observables from it); packed always
+DATA = ("load_curve.csv",)
+#: small outputs only the reports draw (the repose heap's side view); a records-only pack leaves them
+OUTPUTS = ("heap_side.png",)
 #: a run folder's name: ``<test>-<run id>``
 RUN_FOLDER = re.compile(r"[a-z][a-z0-9-]*-[0-9a-f]{16}")
 _FILE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
@@ -134,8 +138,9 @@ def pack(store: Path | str, out: Path | str, records_only: bool = False, limits:
     """Write the finished and failed runs of ``store`` into the archive ``out`` (``.tar.gz``).
 
     ``records_only`` leaves the report outputs (:data:`OUTPUTS`) behind too: the archive holds what
-    a resumed command reads and the files other runs link to, a few kB a run instead of ~50 kB for a
-    bend run's load curve (reports drawn from such a store have no curves or side views).
+    a resumed command reads (the records and :data:`DATA`, the bend's load curve from which the
+    diagnosis derives its observables) and the files other runs link to (reports drawn from such a
+    store have no heap side views).
     """
     store, out = Path(store), Path(out)
     if not store.is_dir():
@@ -173,8 +178,8 @@ def _pack_folder(tar: tarfile.TarFile, d: Path, linked, records_only: bool, summ
     records = [n for n in RECORDS if (d / n).is_file() and not (d / n).is_symlink()]
     if not set(FINISHED) & set(records):
         return  # unfinished (or running): nothing a resumed command could read
-    names = records + ([] if records_only else
-                       [n for n in OUTPUTS if (d / n).is_file() and not (d / n).is_symlink()])
+    names = records + [n for n in DATA + ((), OUTPUTS)[not records_only]
+                       if (d / n).is_file() and not (d / n).is_symlink()]
     extra = sorted(linked)
     with contextlib.ExitStack() as stack:
         handles = {}
@@ -279,7 +284,7 @@ def unpack(archive: Path | str, store: Path | str, limits: StoreLimits = LIMITS)
                     else:
                         summary.runs += 1
                         summary.failed += "result.json" not in files
-                        summary.linked_files += len(set(files) - set(RECORDS) - set(OUTPUTS))
+                        summary.linked_files += len(set(files) - set(RECORDS) - set(DATA) - set(OUTPUTS))
             finally:
                 for tmp in staged.values():
                     shutil.rmtree(tmp, ignore_errors=True)

@@ -88,7 +88,10 @@ def real_synth(d: Path, truth, args, seed: int) -> list[str]:
         argv += ["--condition", ",".join(f"{k}={v:g}" for k, v in c.items())]
     r = CliRunner().invoke(main, argv)
     if r.exit_code != 0:
-        raise SystemExit(f"synth failed for {d}: {r.output[-2000:]}")
+        import traceback
+
+        why = "".join(traceback.format_exception(r.exception)) if r.exception and not isinstance(r.exception, SystemExit) else ""
+        raise SystemExit(f"synth failed for {d}: {r.output[-2000:]}{why[-3000:]}")
     # synth writes its truth into the CSV's comment lines: they move to the truth file
     lines = (d / "data.csv").read_text().splitlines()
     (d / "data.csv").write_text("\n".join(ln for ln in lines if not ln.startswith("#")) + "\n")

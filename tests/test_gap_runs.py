@@ -24,3 +24,16 @@ def test_a_store_written_through_a_relative_path_is_read_from_anywhere(tmp_path,
     assert again["cached"] and again["run_id"] == first["run_id"]
     assert again["observables"] == first["observables"]
     assert Path(again["run_dir"]).parent == tmp_path / "moved"
+
+
+def test_a_cached_bend_run_without_its_load_curve_is_run_again_not_a_crash(tmp_path):
+    """A store unpacked from an old records-only pack holds result.json but no load curve, from
+    which the observables come: the pool runs it again (deterministic) instead of failing."""
+    sc = scenario.load(str(TINY))
+    pool = RunPool(tmp_path / "store", jobs=1)
+    first = pool.run([(sc, "twin")], "twin")[0]
+    (Path(first["run_dir"]) / "load_curve.csv").unlink()
+    again = RunPool(tmp_path / "store", jobs=1).run([(sc, "twin")], "twin")[0]
+    assert not again["cached"] and again["run_id"] == first["run_id"]
+    assert again["observables"] == first["observables"]
+    assert (Path(again["run_dir"]) / "load_curve.csv").is_file()

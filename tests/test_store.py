@@ -124,6 +124,17 @@ def test_records_only_leaves_the_report_outputs_behind_but_keeps_linked_files(tm
     assert u.runs == 2 and (tmp_path / "b" / pre.name / "packed.restart").read_bytes() == b"\x00restart"
 
 
+def test_records_only_keeps_the_bend_load_curve_the_diagnosis_reads(tmp_path):
+    store = tmp_path / "a"
+    pre, dep = _linked_store(store, "bend", outputs=("load_curve.csv",))
+    pack(store, tmp_path / "lean.tar.gz", records_only=True)
+    with tarfile.open(tmp_path / "lean.tar.gz") as tar:
+        assert sum(n.endswith("/load_curve.csv") for n in tar.getnames()) == 2
+    u = unpack(tmp_path / "lean.tar.gz", tmp_path / "b")
+    assert u.runs == 2 and u.linked_files == 1
+    assert (tmp_path / "b" / dep.name / "load_curve.csv").read_bytes() == b"output"
+
+
 def _archive(path: Path, members: list[tuple[str, bytes | None]]) -> Path:
     with tarfile.open(path, "w:gz") as tar:
         for name, data in members:

@@ -31,8 +31,8 @@ def store_cmd() -> None:
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="The archive to write (.tar.gz).")
 @click.option("--records-only", is_flag=True,
-              help="Leave the report outputs (load curves, heap side views) behind too: only what a resumed "
-                   "command reads, and linked files (reports drawn from it have no curves).")
+              help="Leave the report outputs (heap side views) behind too: only what a resumed command reads "
+                   "(records, the bend's load curves) and linked files.")
 @click.option("--json", "as_json", is_flag=True, help="Print what was packed as JSON.")
 def pack_cmd(store: Path, out: Path, records_only: bool, as_json: bool) -> None:
     """Pack the finished (and failed) runs of STORE into an archive.
