@@ -19,6 +19,10 @@ Printed per method (and written to ``<out>/peers.csv`` and ``<out>/peers.json``)
   within the tolerance.  barleydem's methods verify inside their own runs (and budget); the
   peers' answers are verified by the harness, outside their budget (``verify runs``), with one
   seed when a new seed reproduces the value exactly (a deterministic response);
+* ``+- 95 % interval``: the half-width of the verified error's 95 % interval (of the repeat at the
+  median |error|): the target's own error (its physical repeats) and the response's roughness over
+  the box (``--roughness``; by default fitted on the store's runs, ``benchmarks/bend_roughness.py``),
+  by barleydem's verification test (:func:`verified_interval`);
 * ``runs``: median runs a repeat spent (<= budget); ``CPU s``: engine CPU of the method's
   distinct runs (each run once, however many repeats asked for it); the last line gives the
   whole benchmark's distinct runs and CPU (each run once overall);
@@ -61,7 +65,10 @@ log = logging.getLogger("peers")
 
 DEFAULT_METHODS = ("study", "adaptive", "random", "cma-es", "grainlearning")
 COLUMNS = ("method", "repeats", "hit_fraction", "first_hit_median", "first_hit_p90", "verified_error_median_percent",
-           "verified_within_tolerance", "runs_median", "verify_runs", "engine_cpu_s", "reports")
+           "verified_interval_half_width_percent", "verified_within_tolerance", "runs_median", "verify_runs",
+           "engine_cpu_s", "reports")
+#: fewest distinct factor sets in the store for ``--roughness auto`` to fit the roughness
+ROUGH_MIN_RUNS = 30
 
 
 def repeats_of(method, repeats: int, gl_repeats: int) -> int:
@@ -110,8 +117,46 @@ def _nearest_rank(values: Sequence[float], q: float) -> float:
     return v[max(0, math.ceil(q * len(v)) - 1)]
 
 
-def summarise(outcomes: Sequence[Outcome], settings: Settings) -> list[dict[str, Any]]:
-    """One row per method (the table's columns, :data:`COLUMNS`)."""
+def store_roughness(settings: Settings) -> tuple[float, int, str] | None:
+    """The response's roughness over the box from every distinct factor set in the benchmark's store:
+    the white-noise term of ``benchmarks/bend_roughness.py``'s GP (relative sd), its df (runs minus
+    the GP's hyperparameters) and where it comes from; None with fewer than :data:`ROUGH_MIN_RUNS`."""
+    import bend_roughness
+
+    z, y = bend_roughness.read_runs([settings.store], settings.scenario)
+    if len(y) < ROUGH_MIN_RUNS or not np.all(y > 0):
+        return None
+    _, rough = bend_roughness.fit_emulator(z, y)
+    return (rough, len(y) - (z.shape[1] + 3),
+            f"GP white-noise term over the {len(y)} distinct factor sets of the store (benchmarks/bend_roughness.py)")
+
+
+def verified_interval(verified: dict[str, Any] | None, settings: Settings,
+                      rough: tuple[float, int, str] | None) -> list[float] | None:
+    """95 % interval (percent of the target) of one answer's verified error (verification mean minus
+    target): the target's own error (its physical repeats) and the response's roughness ``rough``
+    (relative sd, df), counted once per answer, by barleydem's own verification test
+    (:func:`barleydem.calibration.decide.verify_responses`, Welch t).  Once, because a
+    verification's values at one point (new seeds of a deterministic model) or at nearby parameter
+    sets (their local scatter is ~0.01 % on the bend) are one draw of the roughness over the box,
+    not several.  None without a verified mean or a roughness."""
+    from barleydem.calibration.decide import verify_responses
+
+    if not verified or verified.get("mean") is None or rough is None or not math.isfinite(rough[0]):
+        return None
+    tgt = settings.scenario.target
+    mean = float(verified["mean"])
+    v = verify_responses([mean], tgt, margin=abs(settings.tolerance * tgt.value), alpha=0.05,
+                         noise_sd=rough[0] * abs(mean), noise_df=rough[1], noise_from=rough[2])
+    lo, hi = v.consistency_interval
+    return [100.0 * lo / tgt.value, 100.0 * hi / tgt.value]
+
+
+def summarise(outcomes: Sequence[Outcome], settings: Settings,
+              rough: tuple[float, int, str] | None = None) -> list[dict[str, Any]]:
+    """One row per method (the table's columns, :data:`COLUMNS`); with ``rough`` (relative sd, df,
+    from) the half-width of the 95 % interval of the repeat whose verified |error| is the median
+    (nearest rank): :func:`verified_interval`."""
     rows = []
     tol_pct = 100.0 * settings.tolerance
     for name in dict.fromkeys(o.method for o in outcomes):
@@ -121,11 +166,16 @@ def summarise(outcomes: Sequence[Outcome], settings: Settings) -> list[dict[str,
         errs = [abs(o.verified["rel_error_percent"]) for o in os_
                 if o.verified and o.verified.get("rel_error_percent") is not None]
         _, cpu = distinct_cpu(os_)
+        ranked = sorted((abs(o.verified["rel_error_percent"]), k) for k, o in enumerate(os_)
+                        if o.verified and o.verified.get("rel_error_percent") is not None)
+        iv = verified_interval(os_[ranked[max(0, math.ceil(0.5 * len(ranked)) - 1)][1]].verified, settings, rough) \
+            if ranked else None
         rows.append({
             "method": name, "repeats": len(os_),
             "hit_fraction": sum(h is not None for h in hits) / len(os_),
             "first_hit_median": float(np.median(to_hit)), "first_hit_p90": _nearest_rank(to_hit, 0.9),
             "verified_error_median_percent": float(np.median(errs)) if errs else None,
+            "verified_interval_half_width_percent": None if iv is None else (iv[1] - iv[0]) / 2.0,
             "verified_within_tolerance": sum(e <= tol_pct for e in errs) / len(os_),
             "runs_median": float(np.median([len(o.runs()) for o in os_])),
             "verify_runs": sum(e.kind == "verify" for o in os_ for e in o.evaluations),
@@ -141,10 +191,13 @@ def table(rows: Sequence[dict[str, Any]], budget: int, tolerance: float) -> str:
         return f">{budget}" if not math.isfinite(v) else f"{v:g}"
 
     out = [f"| method | repeats | hit within {budget} | first hit median | first hit p90 | verified |error| median "
-           f"| verified within {100 * tolerance:g} % | runs median | verify runs | engine CPU s | reports |",
+           f"(+- 95 % interval) | verified within {100 * tolerance:g} % | runs median | verify runs | engine CPU s "
+           f"| reports |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        err = "-" if r["verified_error_median_percent"] is None else f"{r['verified_error_median_percent']:.2f} %"
+        hw = r.get("verified_interval_half_width_percent")
+        err = "-" if r["verified_error_median_percent"] is None else (
+            f"{r['verified_error_median_percent']:.2f} %" + ("" if hw is None else f" (+-{hw:.1f} %)"))
         out.append(f"| {r['method']} | {r['repeats']} | {r['hit_fraction']:.2f} | {runs(r['first_hit_median'])} | "
                    f"{runs(r['first_hit_p90'])} | {err} | {r['verified_within_tolerance']:.2f} | "
                    f"{r['runs_median']:g} | {r['verify_runs']} | {r['engine_cpu_s']:.0f} | {r['reports']} |")
@@ -168,7 +221,8 @@ def ran_now(outcomes: Sequence[Outcome]) -> int:
     return sum(not e.cached for o in outcomes if not o.from_results for e in o.evaluations if e.run_id)
 
 
-def write_outputs(out: Path, rows, outcomes: Sequence[Outcome], settings: Settings, notes: Sequence[str]) -> None:
+def write_outputs(out: Path, rows, outcomes: Sequence[Outcome], settings: Settings, notes: Sequence[str],
+                  rough: tuple[float, int, str] | None = None) -> None:
     """``peers.csv`` (the table) and ``peers.json`` (table, settings, repeats, totals)."""
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "peers.csv", "w", newline="") as fh:
@@ -179,6 +233,7 @@ def write_outputs(out: Path, rows, outcomes: Sequence[Outcome], settings: Settin
     doc = {"date": datetime.date.today().isoformat(), "commit": _commit(), "scenario": settings.scenario.name,
            "target": {"response": settings.response, "value": settings.target}, "budget": settings.budget,
            "tolerance": settings.tolerance, "engine_seed": settings.engine_seed, "notes": list(notes),
+           "roughness": None if rough is None else {"relative_sd": rough[0], "df": rough[1], "from": rough[2]},
            "rows": [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
                     for r in rows],
            "totals": {"distinct_runs": n, "engine_cpu_s": round(cpu, 1),
@@ -186,6 +241,7 @@ def write_outputs(out: Path, rows, outcomes: Sequence[Outcome], settings: Settin
            "repeats": [{"method": o.method, "repeat": o.repeat, "seed": o.seed,
                         "first_hit": o.first_hit(settings.target, settings.tolerance), "runs": len(o.runs()),
                         "answer": o.answer, "verified": o.verified, "status": o.status,
+                        "verified_interval_percent": verified_interval(o.verified, settings, rough),
                         "uncertainty": o.uncertainty} for o in outcomes]}
     (out / "peers.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
@@ -196,6 +252,22 @@ def _commit() -> str:
                               text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return ""
+
+
+def parse_roughness(text: str, settings: Settings) -> tuple[float, int, str] | None:
+    """``--roughness``: 'auto' (:func:`store_roughness`), 'none', or PERCENT[:DF] (DF default 1000)."""
+    if text == "none":
+        return None
+    if text == "auto":
+        return store_roughness(settings)
+    pct, _, df = text.partition(":")
+    try:
+        sd, dof = float(pct) / 100.0, int(df) if df else 1000
+    except ValueError:
+        raise ValueError(f"{text!r}: expected auto, none or PERCENT[:DF], e.g. 2.23:217") from None
+    if not (math.isfinite(sd) and 0.0 <= sd < 1.0) or dof < 1:
+        raise ValueError(f"{text!r}: PERCENT must be 0 to 100 and DF a whole number >= 1")
+    return sd, dof, f"--roughness {text} (a relative sd given on the command line)"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -216,6 +288,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--engine-seed", type=int, default=1, help="seed of every black-box run")
     ap.add_argument("--jobs", type=int, default=1, help="engine runs side by side")
     ap.add_argument("--fake", action="store_true", help="register the tests' fake engine (fake-plane scenarios)")
+    ap.add_argument("--roughness", default="auto",
+                    help="the response's roughness in the verified error's interval: 'auto' (fitted on the store's "
+                         f"runs, benchmarks/bend_roughness.py; none below {ROUGH_MIN_RUNS} distinct factor sets), "
+                         "'none', or PERCENT[:DF] (a relative sd measured elsewhere)")
     ap.add_argument("-v", "--verbose", action="store_true")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO if a.verbose else logging.WARNING, format="%(name)s: %(message)s")
@@ -237,8 +313,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.monotonic()
     outcomes, notes = run_benchmark(settings, [m.strip() for m in a.methods.split(",") if m.strip()],
                                     a.repeats, a.gl_repeats, first_repeat=a.first_repeat)
-    rows = summarise(outcomes, settings)
-    write_outputs(a.out, rows, outcomes, settings, notes)
+    try:
+        rough = parse_roughness(a.roughness, settings)
+    except ValueError as exc:
+        print(f"error: --roughness: {exc}", file=sys.stderr)
+        return 2
+    if rough is None and a.roughness == "auto":
+        notes.append(f"roughness: fewer than {ROUGH_MIN_RUNS} distinct factor sets in the store; the verified "
+                     f"error has no interval (give --roughness PERCENT[:DF])")
+    rows = summarise(outcomes, settings, rough)
+    write_outputs(a.out, rows, outcomes, settings, notes, rough)
     for note in notes:
         print(f"note: {note}")
     print("\n".join(repeat_lines(outcomes, settings)))

@@ -316,3 +316,49 @@ def test_first_repeat_runs_the_later_repeats_only(tmp_path):
     assert notes == ["study: deterministic, run once by the part from repeat 1 (not this one, from 2)"]
     with pytest.raises(ValueError, match="numbered from 1"):
         peers.run_benchmark(settings(tmp_path / "c", 6), ["random"], first_repeat=0)
+
+
+def test_the_verified_error_carries_the_roughness_and_the_target_error():
+    """One verified answer's 95 % interval against a hand Welch calculation: the roughness (2 % of the
+    mean, 1000 df) once, the target's mean of 5 repeats at cv 2 % (fake-peers: 13 +- 0.26)."""
+    from scipy import stats
+
+    s = settings(Path("unused"))
+    mean = 13.13
+    iv = peers.verified_interval({"mean": mean}, s, (0.02, 1000, "given"))
+    a, b = (0.02 * mean) ** 2, (0.02 * TARGET) ** 2 / 5
+    df = (a + b) ** 2 / (a ** 2 / 1000 + b ** 2 / 4)
+    hw = 100 * stats.t.ppf(0.975, df) * math.sqrt(a + b) / TARGET
+    assert iv == pytest.approx([100 * (mean - TARGET) / TARGET - hw, 100 * (mean - TARGET) / TARGET + hw], rel=1e-6)
+    # without a roughness the interval is not stated (it would be the target's alone, too narrow)
+    assert peers.verified_interval({"mean": mean}, s, None) is None
+
+
+def test_the_table_states_the_interval_of_the_median_repeat():
+    s = settings(Path("unused"))
+    outs = [_outcome("m", [13.0], {"rel_error_percent": e, "mean": TARGET * (1 + e / 100)}, k)
+            for k, e in enumerate([0.5, -6.0, 0.1], 1)]
+    (row,) = peers.summarise(outs, s, (0.02, 1000, "given"))
+    lo, hi = peers.verified_interval(outs[0].verified, s, (0.02, 1000, "given"))   # median |error| 0.5: repeat 1
+    assert row["verified_interval_half_width_percent"] == pytest.approx((hi - lo) / 2)
+    assert f"0.50 % (+-{(hi - lo) / 2:.1f} %)" in peers.table([row], 10, TOL)
+    assert peers.summarise(outs, s)[0]["verified_interval_half_width_percent"] is None
+
+
+@pytest.mark.parametrize("text", ["x", "2.2:0", "150", "nan"])
+def test_a_bad_roughness_option_is_refused(text):
+    with pytest.raises(ValueError, match="PERCENT"):
+        peers.parse_roughness(text, settings(Path("unused")))
+    assert peers.parse_roughness("2.23:217", settings(Path("unused")))[:2] == (pytest.approx(0.0223), 217)
+
+
+def test_peers_interval_restates_given_errors(tmp_path, capsys):
+    import peers_interval
+
+    args = ["--scenario", str(SCENARIO), "--store", str(tmp_path / "runs"), "--errors", "0.5,-0.5"]
+    (tmp_path / "runs").mkdir()
+    assert peers_interval.main(args) == 2 and "fewer than" in capsys.readouterr().err      # empty store: no roughness
+    assert peers_interval.main(args + ["--roughness", "2:1000"]) == 0
+    out = capsys.readouterr().out
+    iv = peers.verified_interval({"mean": TARGET * 1.005}, settings(tmp_path), (0.02, 1000, "x"))
+    assert f"[{iv[0]:+.2f}, {iv[1]:+.2f}] %" in out and "verified error -0.50 %" in out
