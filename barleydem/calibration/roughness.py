@@ -97,12 +97,7 @@ def run_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, point:
         Z[0] = z0
         stage = camp.run_stage(name, [{**fixed, **p} for p in pts], Z, box.names, box.low, box.high, replicates=1)
         by_point = {r.point: r.response for r in stage.ok()}
-        here = local_scatter([by_point.get(i, math.nan) for i in range(len(pts))])
-        sd, df = pooled(det.noise(), here)
-        return stage, {"from": f"roughness: {len(pts)} parameter sets within +-{ROUGH_STEP:g} coded of the point "
-                               f"(deterministic response, one run each); their roughness pooled with the one "
-                               f"measured before", "sd": sd, "df": df, "points": len(pts), "where": where,
-                       "here": {"sd": here[0], "df": here[1]}}
+        return stage, _noise_entry(det, [by_point.get(i, math.nan) for i in range(len(pts))], where)
     stage = camp.run_stage(name, [{**fixed, **point}], None, replicates=det.replicates(n, where))
     det.observe(stage)
     ys = [r.response for r in stage.ok()]
@@ -125,12 +120,18 @@ def top_up_neighbourhood(camp, det, name: str, fixed: dict[str, float], box, poi
     got = {r.point: r.response for r in first.ok()}
     more = {r.point: r.response for r in stage.ok()}
     values = [got.get(i, math.nan) for i in range(len(first.coded))] + [more.get(i, math.nan) for i in range(len(Z))]
+    return stage, _noise_entry(det, values, where, f", {len(Z)} of them a top-up")
+
+
+def _noise_entry(det, values: Sequence[float], where: str, how: str = "") -> dict[str, Any]:
+    """The noise entry of a deterministic point's ``values`` (the point first, then antithetic pairs):
+    their local roughness pooled with the one measured before (``det.noise()``)."""
     here = local_scatter(values)
     sd, df = pooled(det.noise(), here)
-    return stage, {"from": f"roughness: {len(values)} parameter sets within +-{ROUGH_STEP:g} coded of the point "
-                           f"(deterministic response, one run each, {len(Z)} of them a top-up); their roughness "
-                           f"pooled with the one measured before", "sd": sd, "df": df, "points": len(values),
-                   "where": where, "here": {"sd": here[0], "df": here[1]}}
+    return {"from": f"roughness: {len(values)} parameter sets within +-{ROUGH_STEP:g} coded of the point "
+                    f"(deterministic response, one run each{how}); their roughness pooled with the one "
+                    f"measured before", "sd": sd, "df": df, "points": len(values), "where": where,
+            "here": {"sd": here[0], "df": here[1]}}
 
 
 def measure(camp, det, box, fixed: dict[str, float], centre_values: Sequence[float], note=None,
