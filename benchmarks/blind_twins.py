@@ -70,6 +70,34 @@ def make_twin(d: Path, truth, sc, args, rng, seed: int) -> None:
     (d / "setup.json").write_text(json.dumps({"candidates": truth["candidates"]}))
 
 
+class Unrealisable(RuntimeError):
+    """The twin's data cannot be simulated: a run at its truth failed (deterministic, so for good)."""
+
+
+#: fresh draws of the same class, at most, for one unrealisable truth
+REDRAWS = 3
+
+
+def realise(d: Path, truth, sc, args, rng_noise, seed: int) -> bool:
+    """Make the twin in ``d`` unless it is there; False (and ``unrealisable.json``) when its data
+    cannot be simulated.  A folder marked unrealisable is not tried again on a resume."""
+    if (d / "data.csv").is_file():
+        return True
+    if (d / "unrealisable.json").is_file():
+        return False
+    try:
+        make_twin(d, truth, sc, args, rng_noise, seed)
+        return True
+    except Unrealisable as exc:
+        d.mkdir(parents=True, exist_ok=True)
+        for f in ("truth.json", "setup.json", "data.csv"):
+            (d / f).unlink(missing_ok=True)
+        (d / "unrealisable.json").write_text(json.dumps({"kind": d.name.split("-", 1)[1], "why": str(exc)}, indent=1))
+        print(f"{d.name}: not realisable on the model (a run at its truth failed); a fresh truth of the same "
+              f"class is drawn after the plan's", file=sys.stderr)
+        return False
+
+
 def real_synth(d: Path, truth, args, seed: int) -> list[str]:
     """The twin data from LAMMPS, by ``barleydem synth flexible`` (one specimen per replicate); synth's comment lines."""
     from click.testing import CliRunner
@@ -87,6 +115,10 @@ def real_synth(d: Path, truth, args, seed: int) -> list[str]:
     for c in CONDS:
         argv += ["--condition", ",".join(f"{k}={v:g}" for k, v in c.items())]
     r = CliRunner().invoke(main, argv)
+    if r.exit_code == 1 and "run(s) failed:" in r.output:
+        # the model cannot run at this truth (e.g. spheres through a tool): no data to diagnose; the
+        # message from the error line on (synth's first line states the truth, which stays unread)
+        raise Unrealisable(r.output[r.output.index("error:"):][:2000])
     if r.exit_code != 0:
         import traceback
 
@@ -202,13 +234,22 @@ def main(argv=None) -> int:
     root = args.out / f"set{args.seed_set}-cal{args.cal_spans}"
     dirs = []
     # every truth of the set is drawn first, from one generator, so the set does not depend on what resumed
-    for i, kind in enumerate(plan):
-        truth = twins.draw_truth(rng, kind, box)
-        noise_rng = np.random.default_rng([20261222, args.seed_set, i])
+    truths = [(kind, twins.draw_truth(rng, kind, box)) for kind in plan]
+    redraw: list[str] = []
+    unrealisable = 0
+    i = 0
+    while i < len(truths):
+        kind, truth = truths[i]
         d = root / f"{i:04d}-{kind}"
-        if not (d / "data.csv").is_file():
-            make_twin(d, truth, sc, args, noise_rng, 1000 * args.seed_set + i)
-        dirs.append(d)
+        if realise(d, truth, sc, args, np.random.default_rng([20261222, args.seed_set, i]), 1000 * args.seed_set + i):
+            dirs.append(d)
+        else:
+            # a fresh truth of the class, drawn after every truth of the plan (which it leaves as they were)
+            unrealisable += 1
+            if redraw.count(kind) < REDRAWS * plan.count(kind):
+                redraw.append(kind)
+                truths.append((kind, twins.draw_truth(rng, kind, box)))
+        i += 1
     t0 = time.process_time()
     for n, d in enumerate(dirs, 1):
         if (d / "verdict.json").is_file():
@@ -222,7 +263,8 @@ def main(argv=None) -> int:
     cpu = sum(json.loads((d / "verdict.json").read_text())["cpu_s"] for d in dirs)
     print(f"# blind twins: engine {args.engine}, seed set {args.seed_set}, {len(dirs)} twins, calibration spans "
           f"{args.cal_spans}, {args.replicates} replicates, noise cv {args.noise_cv:g} (rho {args.rho:g}), specimen cv "
-          f"{args.specimen_cv:g}; diagnosis CPU {cpu:.0f} s")
+          f"{args.specimen_cv:g}; diagnosis CPU {cpu:.0f} s; {unrealisable} drawn truth(s) not realisable on the model "
+          f"(a run at the truth failed), each replaced by a fresh draw of its class")
     print(table(scores))
     for line in summary(scores):
         print("- " + line)

@@ -71,3 +71,37 @@ def test_the_real_engine_path_runs_through_synth_and_resumes(tmp_path, monkeypat
     n = len(made)
     assert blind.main(argv) == 0  # resumed: every verdict is there, nothing is diagnosed or made again
     assert len(made) == n
+
+
+def test_a_truth_the_model_cannot_run_is_replaced_by_a_fresh_draw_and_the_others_keep_theirs(tmp_path, monkeypatch,
+                                                                                           capsys):
+    """A twin whose data cannot be simulated (a run at its truth failed) is marked unrealisable and a fresh
+    truth of its class is drawn after the plan's; the plan's other truths are the ones drawn without it."""
+    argv = ["--null", "1", "--single", "2", "--double", "0", "--unlisted", "0", "--withheld", "0", "--n-boot", "10",
+            "--seed-set", "9"]
+    assert blind.main(argv + ["--out", str(tmp_path / "ok")]) == 0
+    calls = []
+    real = blind.make_twin
+
+    def failing(d, truth, sc, args, rng, seed):
+        calls.append(d.name)
+        if d.name == "0001-single":
+            raise blind.Unrealisable("error: 5 run(s) failed: spheres passed through a tool")
+        return real(d, truth, sc, args, rng, seed)
+
+    monkeypatch.setattr(blind, "make_twin", failing)
+    assert blind.main(argv + ["--out", str(tmp_path / "bad")]) == 0
+    err = capsys.readouterr()
+    assert "1 drawn truth(s) not realisable" in err.out and "0001-single: not realisable" in err.err
+    ok, bad = tmp_path / "ok" / "set9-cal1", tmp_path / "bad" / "set9-cal1"
+    assert sorted(p.name for p in bad.iterdir() if p.is_dir()) == ["0000-null", "0001-single", "0002-single",
+                                                                    "0003-single"]
+    assert json.loads((bad / "0001-single" / "unrealisable.json").read_text())["kind"] == "single"
+    assert not (bad / "0001-single" / "truth.json").exists()
+    for name in ("0000-null", "0002-single"):
+        assert json.loads((bad / name / "truth.json").read_text()) == json.loads((ok / name / "truth.json").read_text())
+    assert len(json.loads((bad / "scores.json").read_text())) == 3
+    # resumed: the unrealisable twin is not tried again
+    calls.clear()
+    assert blind.main(argv + ["--out", str(tmp_path / "bad")]) == 0
+    assert calls == []
