@@ -4,7 +4,7 @@ BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
 .PHONY: help install test test-slow test-bench bench bench-startup calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
-        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
+        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins blind-twins-real calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
         diagnose-study diagnose-study-rigid
 
@@ -51,11 +51,18 @@ calibrate-rigid:    ## the rigid calibration (repose, quick-rigid: 180 stems, 4 
 calibrate-flexible: ## the flexible calibration (bend, quick-flexible) on LAMMPS; rerun to resume
 	$(BARLEYDEM) calibrate flexible --scenario quick-flexible --campaign campaigns/quick-flexible $(if $(JOBS),--jobs $(JOBS))
 
-calibrate-rigid-paper-emulator: ## the emulator method on paper-rigid-300 (x2, x3, x5; up to 85 runs on 25 packings); rerun to resume
-	$(BARLEYDEM) calibrate rigid --method emulator --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300-emulator $(if $(JOBS),--jobs $(JOBS))
+calibrate-rigid-paper-emulator: ## the emulator method on paper-rigid-300 (x2, x3, x5; up to 85 runs on 25 packings); rerun to resume, also on another machine (its runs carried in docs/data/stores)
+	scripts/carry_store.sh docs/data/stores/paper-rigid-300-emulator.tar.gz campaigns/paper-rigid-300-emulator/runs 10 -- \
+	    $(BARLEYDEM) calibrate rigid --method emulator --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300-emulator $(if $(JOBS),--jobs $(JOBS))
 
-rigid-twins:        ## the emulator method on 3 twin targets of quick-rigid (truths drawn by seed, scored at the end; ~90 runs a twin); rerun to resume
-	$(PYTHON) benchmarks/rigid_twins.py --scenario quick-rigid --out runs/rigid-twins --twins 3 --jobs $(or $(JOBS),2)
+rigid-twins:        ## the emulator method on 3 twin targets of quick-rigid (truths drawn by seed, scored at the end; ~90 runs a twin); rerun to resume, also on another machine
+	scripts/carry_stores.sh docs/data/stores/rigid-twins runs/rigid-twins 10 -- \
+	    $(PYTHON) benchmarks/rigid_twins.py --scenario quick-rigid --out runs/rigid-twins --twins 3 --jobs $(or $(JOBS),2)
+
+blind-twins-real:   ## the blind twin suite of the flexible diagnosis on LAMMPS (12 twins, two calibration spans; ~1200 runs, ~9 CPU-hours); rerun to resume, also on another machine
+	scripts/carry_store.sh docs/data/stores/blind-real.tar.gz runs/blind-real-store 10 -- \
+	    $(PYTHON) benchmarks/blind_twins.py --engine real --seed-set 3 --null 4 --single 4 --double 2 --unlisted 0 \
+	    --withheld 2 --cal-spans 2 --store runs/blind-real-store --out runs/blind-real --jobs $(or $(JOBS),2)
 
 calibrate-rigid-paper: ## the rigid calibration on the paper scenario paper-rigid-300 (days on 2 cores); rerun to resume
 	$(BARLEYDEM) calibrate rigid --scenario paper-rigid-300 --campaign campaigns/paper-rigid-300 $(if $(JOBS),--jobs $(JOBS))

@@ -44,3 +44,37 @@ def test_the_commands_exit_status_is_kept_and_bad_usage_exits_2(tmp_path):
     assert bad.returncode == 2 and "MINUTES must be a whole number" in bad.stderr
     short = subprocess.run(["bash", str(SCRIPT), "p"], capture_output=True, text=True)
     assert short.returncode == 2 and "usage" in short.stderr
+
+
+MANY = Path(__file__).resolve().parents[1] / "scripts" / "carry_stores.sh"
+
+
+def test_several_campaign_stores_are_packed_apart_and_each_comes_back_to_its_campaign(tmp_path):
+    cli = tmp_path / "barleydem-cli"
+    cli.write_text(f'#!/bin/sh\nexec "{sys.executable}" -c "from barleydem.cli import main; main()" "$@"\n')
+    cli.chmod(0o755)
+    env = dict(os.environ, BARLEYDEM=str(cli))
+    write = ("import json, pathlib, sys\n"
+             "for i, c in enumerate(['twin-1/truth', 'twin-1/cal', 'twin-2/cal']):\n"
+             "    d = pathlib.Path(sys.argv[1]) / c / 'runs' / ('repose-%016x' % (i + 1)); d.mkdir(parents=True)\n"
+             "    (d / 'spec.json').write_text('{}'); (d / 'result.json').write_text(json.dumps({'y': i}))\n"
+             "    (d / 'dump.big').write_text('stays behind')\n")
+    packs = tmp_path / "packs"
+    first = subprocess.run(["bash", str(MANY), str(packs), str(tmp_path / "a"), "--", sys.executable, "-c", write,
+                            str(tmp_path / "a")], capture_output=True, text=True, env=env, timeout=120)
+    assert first.returncode == 0, first.stderr
+    assert sorted(p.name for p in packs.iterdir()) == ["twin-1+cal.tar.gz", "twin-1+truth.tar.gz", "twin-2+cal.tar.gz"]
+    with tarfile.open(packs / "twin-2+cal.tar.gz") as tar:
+        assert sorted(tar.getnames()) == [f"repose-{3:016x}/result.json", f"repose-{3:016x}/spec.json"]
+    # the next machine: each run is back in its own campaign's store before the command starts
+    check = ("import json, pathlib, sys\n"
+             "for i, c in enumerate(['twin-1/truth', 'twin-1/cal', 'twin-2/cal']):\n"
+             "    r = pathlib.Path(sys.argv[1]) / c / 'runs' / ('repose-%016x' % (i + 1)) / 'result.json'\n"
+             "    assert json.loads(r.read_text())['y'] == i\n")
+    second = subprocess.run(["bash", str(MANY), str(packs), str(tmp_path / "b"), "--", sys.executable, "-c", check,
+                             str(tmp_path / "b")], capture_output=True, text=True, env=env, timeout=120)
+    assert second.returncode == 0, second.stderr
+    (packs / "a;b.tar.gz").write_bytes(b"")
+    bad = subprocess.run(["bash", str(MANY), str(packs), str(tmp_path / "c"), "--", "true"], capture_output=True,
+                         text=True, env=env, timeout=120)
+    assert bad.returncode == 2 and "not a pack name" in bad.stderr
