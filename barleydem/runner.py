@@ -144,7 +144,12 @@ def _prerequisites(test, scenario, seed: int, root: Path, run_spec: RunSpec, run
     """Run (or reuse) the runs this one starts from; link their files into ``run_dir``."""
     done = {}
     for pre in test.prerequisites(scenario.params):
-        res = execute(dataclasses.replace(scenario, test=pre.test, params=pre.params), seed, root)
+        pre_sc = dataclasses.replace(scenario, test=pre.test, params=pre.params)
+        res = execute(pre_sc, seed, root)
+        if res.get("cached") and not all((Path(res["run_dir"]) / name).is_file() for name in pre.files):
+            # finished, but without the files this run starts from (a store packed by barleydem before
+            # 2026-12-22 from an unpacked one lost them): the preparation again, deterministic given its seed
+            res = execute(pre_sc, seed, root, force=True)
         if res["run_id"] != run_spec.requires[pre.test]:
             raise ResultError(f"{run_dir}: prerequisite {pre.test} ran as {res['run_id']}, "
                               f"the spec expects {run_spec.requires[pre.test]}")

@@ -120,8 +120,21 @@ def _run_folders(store: Path) -> list[Path]:
 
 
 def _linked(store: Path, folders: list[Path]) -> dict[str, set[str]]:
-    """Files of one run folder that a link in another run folder points to: {folder: {file}}."""
+    """Files of one run folder that later runs start from: {folder: {file}}.  Those a link in another
+    run folder points to, and a prerequisite test's shared outputs (its ``shared_outputs``: a repose
+    packing's restart) whether or not a link is left, for an unpacked store has none and a store
+    packed again from it must not lose them."""
+    from .virtual import get_test
+
     out: dict[str, set[str]] = {}
+    for d in folders:
+        try:
+            shared = get_test(d.name[:-17]).shared_outputs
+        except KeyError:
+            shared = ()
+        for name in shared:
+            if (d / name).is_file() and not (d / name).is_symlink():
+                out.setdefault(d.name, set()).add(name)
     for d in folders:
         for f in d.iterdir():
             if not f.is_symlink():

@@ -124,6 +124,22 @@ def test_records_only_leaves_the_report_outputs_behind_but_keeps_linked_files(tm
     assert u.runs == 2 and (tmp_path / "b" / pre.name / "packed.restart").read_bytes() == b"\x00restart"
 
 
+def test_a_packing_restart_survives_a_second_pack_of_an_unpacked_store(tmp_path):
+    """An unpacked store has no links (they are not packed): the packing's restart must be packed
+    again all the same, or the third machine's new design points would find no packing to start from."""
+    store = tmp_path / "a"
+    pre, dep = _linked_store(store, "repose-packing")
+    pack(store, tmp_path / "one.tar.gz", records_only=True)
+    unpack(tmp_path / "one.tar.gz", tmp_path / "b")
+    assert not any(p.is_symlink() for p in (tmp_path / "b").rglob("*"))
+    again = pack(tmp_path / "b", tmp_path / "two.tar.gz", records_only=True)
+    assert again.linked_files == 1
+    with tarfile.open(tmp_path / "two.tar.gz") as tar:
+        assert f"{pre.name}/packed.restart" in tar.getnames()
+    unpack(tmp_path / "two.tar.gz", tmp_path / "c")
+    assert (tmp_path / "c" / pre.name / "packed.restart").read_bytes() == b"\x00restart"
+
+
 def test_records_only_keeps_the_bend_load_curve_the_diagnosis_reads(tmp_path):
     store = tmp_path / "a"
     pre, dep = _linked_store(store, "bend", outputs=("load_curve.csv",))
@@ -192,3 +208,18 @@ def test_a_real_repose_run_and_its_packing_resume_on_another_store(tiny_repose_r
     packing = first["requires"]["repose-packing"]["run_id"]
     restart = tmp_path / "b" / f"repose-packing-{packing}" / "packed.restart"
     assert restart.is_file() and restart.stat().st_size == (root / restart.parent.name / "packed.restart").stat().st_size
+
+
+def test_a_packing_without_its_restart_is_prepared_again_for_a_new_point(tiny_repose_run, tmp_path):
+    """LIGGGHTS: a store whose packing folder lost its restart (packed again, before the fix, from an
+    unpacked store) still serves a new design point of that seed: the packing is run again, not linked
+    to a missing file."""
+    sc, root, first = tiny_repose_run
+    pack(root, tmp_path / "p.tar.gz")
+    unpack(tmp_path / "p.tar.gz", tmp_path / "b")
+    packing = tmp_path / "b" / f"repose-packing-{first['requires']['repose-packing']['run_id']}"
+    (packing / "packed.restart").unlink()
+    other = sc.with_params({"lift_speed_m_s": sc.params.lift_speed_m_s * 1.5})   # the same packing
+    res = execute(other, 3, tmp_path / "b")
+    assert not res["cached"] and res["requires"]["repose-packing"]["run_id"] == first["requires"]["repose-packing"]["run_id"]
+    assert (packing / "packed.restart").is_file()

@@ -34,6 +34,9 @@ class VirtualTest(ABC):
     templates: tuple[str, ...] = ()
     Params: type = object
     RESPONSES: tuple[str, ...] = ()
+    #: files of a run folder that later runs start from (linked into theirs as a prerequisite's
+    #: files); ``barleydem store pack`` packs them whether or not a link to them is left
+    shared_outputs: tuple[str, ...] = ()
     #: ``barleydem calibrate`` mode ("rigid" / "flexible") that accepts this test besides the
     #: mode's own test (repose / bend); empty for none
     calibration_mode: str = ""

@@ -324,6 +324,7 @@ class ReposePackingTest(VirtualTest):
     templates = (PACKING_TEMPLATE,)
     Params = ReposeParams
     RESPONSES = ("packed_height_mm",)
+    shared_outputs = ("packed.restart",)
 
     def derived(self, p: ReposeParams) -> dict[str, float | int]:
         """Numbers computed from the parameters (all echoed into the engine log)."""
@@ -433,7 +434,7 @@ class ReposeTest(VirtualTest):
                  "angle_hr_deg", *reducer.ROBUST_RESPONSES)
 
     def prerequisites(self, params: ReposeParams) -> tuple[Prerequisite, ...]:
-        return (Prerequisite(ReposePackingTest.name, packing_params(params), ("packed.restart",)),)
+        return (Prerequisite(ReposePackingTest.name, packing_params(params), ReposePackingTest.shared_outputs),)
 
     def seed_shared_across_points(self, params: ReposeParams) -> bool:
         """A shared packing is the specimen: every design point of a seed starts from it."""
