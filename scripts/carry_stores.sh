@@ -7,15 +7,9 @@
 # (default 10) while it runs and once more when it ends. Commit PACKDIR at a stop; the next session
 # reruns the same line and each campaign goes on where it stopped.
 set -uo pipefail
-if [ $# -lt 4 ]; then
-  echo "usage: $0 PACKDIR ROOT [MINUTES] -- COMMAND ..." >&2; exit 2
-fi
-packdir=$1; root=$2; shift 2
-minutes=10
-if [ "$1" != "--" ]; then minutes=$1; shift; fi
-if [ "${1:-}" != "--" ]; then echo "$0: expected -- before the command" >&2; exit 2; fi
-shift
-case $minutes in ''|*[!0-9]*) echo "$0: MINUTES must be a whole number, got '$minutes'" >&2; exit 2;; esac
+. "$(dirname "$0")/carry_lib.sh"
+carry_args "PACKDIR ROOT [MINUTES] -- COMMAND ..." "$@"
+packdir=$1; root=$2; shift $cmd_start
 BARLEYDEM=${BARLEYDEM:-barleydem}
 mkdir -p "$packdir" "$root"
 for pack in "$packdir"/*.tar.gz; do
@@ -32,13 +26,4 @@ do_pack() {
     $BARLEYDEM store pack "$store" --out "$packdir/${rel//\//+}.tar.gz" --records-only >&2
   done
 }
-# as in carry_store.sh: the loop's sleep runs in the background so that TERM ends it at once
-( trap 'kill $nap 2>/dev/null; exit 0' TERM
-  while :; do sleep $((minutes * 60)) & nap=$!; wait $nap; do_pack; done ) &
-loop=$!
-"$@"
-rc=$?
-kill "$loop" 2>/dev/null
-wait "$loop" 2>/dev/null
-do_pack
-exit $rc
+carry_run "$@"
