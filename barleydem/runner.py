@@ -16,7 +16,7 @@ import logging
 import math
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from barleydem.campaign.files import atomic_write
 from barleydem.engines.dumps import DumpError
@@ -144,12 +144,7 @@ def _prerequisites(test, scenario, seed: int, root: Path, run_spec: RunSpec, run
     """Run (or reuse) the runs this one starts from; link their files into ``run_dir``."""
     done = {}
     for pre in test.prerequisites(scenario.params):
-        pre_sc = dataclasses.replace(scenario, test=pre.test, params=pre.params)
-        res = execute(pre_sc, seed, root)
-        if res.get("cached") and not all((Path(res["run_dir"]) / name).is_file() for name in pre.files):
-            # finished, but without the files this run starts from (a store packed by barleydem before
-            # 2026-12-22 from an unpacked one lost them): the preparation again, deterministic given its seed
-            res = execute(pre_sc, seed, root, force=True)
+        res = execute(dataclasses.replace(scenario, test=pre.test, params=pre.params), seed, root, needs=pre.files)
         if res["run_id"] != run_spec.requires[pre.test]:
             raise ResultError(f"{run_dir}: prerequisite {pre.test} ran as {res['run_id']}, "
                               f"the spec expects {run_spec.requires[pre.test]}")
@@ -163,8 +158,13 @@ def _prerequisites(test, scenario, seed: int, root: Path, run_spec: RunSpec, run
 
 
 def execute(scenario, seed: int, root: Path, force: bool = False,
-            progress: Callable[[Path], None] | None = None) -> dict[str, Any]:
+            progress: Callable[[Path], None] | None = None, needs: Sequence[str] = ()) -> dict[str, Any]:
     """Run the scenario's virtual test once with ``seed`` (or return the stored result).
+
+    ``needs``: files of the run folder the caller reads besides the result (a prerequisite's
+    shared files, the bend's load curve for the diagnosis).  A finished run without one of them (a
+    store carried in records only, or packed again from an unpacked one) is run again, under its
+    lock: the run is deterministic given its seed, so the result is the one it had.
 
     Returns
     -------
@@ -187,7 +187,7 @@ def execute(scenario, seed: int, root: Path, force: bool = False,
     run_dir = run_folder(root, run_spec)
     run_dir.mkdir(parents=True, exist_ok=True)
     with run_lock(run_dir):
-        return _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress)
+        return _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress, needs)
 
 
 def _record_failure(exc: Exception, scenario, seed: int, run_spec: RunSpec, run_dir: Path, t0: float) -> None:
@@ -199,10 +199,10 @@ def _record_failure(exc: Exception, scenario, seed: int, run_spec: RunSpec, run_
     write_json_atomic(run_dir / "FAILED.json", failure)
 
 
-def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress) -> dict[str, Any]:
+def _execute_locked(scenario, seed, root, test, engine, run_spec, run_dir, force, progress, needs) -> dict[str, Any]:
     if not force:
         done = load_result(run_dir, run_spec)
-        if done is not None:
+        if done is not None and all((run_dir / name).is_file() for name in needs):
             done["cached"] = True
             return done
     (run_dir / "FAILED.json").unlink(missing_ok=True)

@@ -44,6 +44,7 @@ from typing import Any, Mapping
 from barleydem.campaign.files import umask_mode
 from .locks import try_run_lock
 from .runner import write_json_atomic
+from .virtual import get_test
 
 #: a finished run folder holds one of these (a failed run is data too)
 FINISHED = ("result.json", "FAILED.json")
@@ -124,12 +125,10 @@ def _linked(store: Path, folders: list[Path]) -> dict[str, set[str]]:
     run folder points to, and a prerequisite test's shared outputs (its ``shared_outputs``: a repose
     packing's restart) whether or not a link is left, for an unpacked store has none and a store
     packed again from it must not lose them."""
-    from .virtual import get_test
-
     out: dict[str, set[str]] = {}
     for d in folders:
         try:
-            shared = get_test(d.name[:-17]).shared_outputs
+            shared = get_test(d.name.rsplit("-", 1)[0]).shared_outputs
         except KeyError:
             shared = ()
         for name in shared:

@@ -34,6 +34,7 @@ import json
 import math
 import sys
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -120,8 +121,6 @@ def real_synth(d: Path, truth, args, seed: int) -> list[str]:
         # message from the error line on (synth's first line states the truth, which stays unread)
         raise Unrealisable(r.output[r.output.index("error:"):][:2000])
     if r.exit_code != 0:
-        import traceback
-
         why = "".join(traceback.format_exception(r.exception)) if r.exception and not isinstance(r.exception, SystemExit) else ""
         raise SystemExit(f"synth failed for {d}: {r.output[-2000:]}{why[-3000:]}")
     # synth writes its truth into the CSV's comment lines: they move to the truth file

@@ -112,9 +112,14 @@ def run_benchmark(settings: Settings, methods: Sequence[str], repeats: int = 5,
     return outcomes, notes
 
 
+def _rank(n: int, q: float) -> int:
+    """Index of the nearest-rank ``q`` quantile among ``n`` sorted values."""
+    return max(0, math.ceil(q * n) - 1)
+
+
 def _nearest_rank(values: Sequence[float], q: float) -> float:
     v = sorted(values)
-    return v[max(0, math.ceil(q * len(v)) - 1)]
+    return v[_rank(len(v), q)]
 
 
 def store_roughness(settings: Settings) -> tuple[float, int, str] | None:
@@ -163,13 +168,11 @@ def summarise(outcomes: Sequence[Outcome], settings: Settings,
         os_ = [o for o in outcomes if o.method == name]
         hits = [o.first_hit(settings.target, settings.tolerance) for o in os_]
         to_hit = [math.inf if h is None else float(h) for h in hits]
-        errs = [abs(o.verified["rel_error_percent"]) for o in os_
-                if o.verified and o.verified.get("rel_error_percent") is not None]
-        _, cpu = distinct_cpu(os_)
         ranked = sorted((abs(o.verified["rel_error_percent"]), k) for k, o in enumerate(os_)
                         if o.verified and o.verified.get("rel_error_percent") is not None)
-        iv = verified_interval(os_[ranked[max(0, math.ceil(0.5 * len(ranked)) - 1)][1]].verified, settings, rough) \
-            if ranked else None
+        errs = [e for e, _ in ranked]
+        _, cpu = distinct_cpu(os_)
+        iv = verified_interval(os_[ranked[_rank(len(ranked), 0.5)][1]].verified, settings, rough) if ranked else None
         rows.append({
             "method": name, "repeats": len(os_),
             "hit_fraction": sum(h is not None for h in hits) / len(os_),

@@ -43,7 +43,7 @@ def main(argv=None) -> int:
         print(f"error: no roughness: fewer than {peers.ROUGH_MIN_RUNS} distinct factor sets in {a.store}", file=sys.stderr)
         return 2
     print(f"roughness {100 * rough[0]:.2f} % on {rough[1]} df: {rough[2]}")
-    alone = peers.verified_interval({"mean": s.target}, s, (rough[0], rough[1], rough[2]))
+    alone = peers.verified_interval({"mean": s.target}, s, rough)
     for e in errors:
         iv = peers.verified_interval({"mean": s.target * (1 + e / 100.0)}, s, rough)
         print(f"verified error {e:+.2f} %: 95 % interval [{iv[0]:+.2f}, {iv[1]:+.2f}] % (half-width {(iv[1] - iv[0]) / 2:.2f} %)")

@@ -121,11 +121,9 @@ class RunPool:
                     self.log.failed += 1
                 raise RunFailed(f"{rdir}: failed before ({info.get('kind')}): {str(info.get('message', ''))[:300]}")
         try:
-            res = runner.execute(sc, seed, self.store)
-            if sc.test == "bend" and res.get("cached") and not (rdir / "load_curve.csv").is_file():
-                # a store unpacked from a records-only pack of barleydem before 2026-12-22 has no load
-                # curves, from which the observables come: the run (deterministic given its seed) again
-                res = runner.execute(sc, seed, self.store, force=True)
+            # the bend's observables come from its load curve (a store packed records-only before
+            # 2026-12-22 has none)
+            res = runner.execute(sc, seed, self.store, needs=("load_curve.csv",) if sc.test == "bend" else ())
         except EngineNotFound:
             raise
         except _RUN_ERRORS as exc:
