@@ -4,7 +4,7 @@ BARLEYDEM ?= $(PYTHON) -c 'from barleydem.cli import main; main()'
 JOBS ?=
 
 .PHONY: help install test test-slow test-bench bench bench-startup calibrate-rigid calibrate-rigid-paper calibrate-flexible calibrate-tiny \
-        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins blind-twins-real calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
+        calibrate-tiny-rigid calibrate-tiny-rigid-study calibrate-rigid-paper-emulator rigid-twins peers-rigid blind-twins-real calibrate-tiny-flexible precision-quick precision-paper precision-paper-450 merit-paper-300 \
         bend-speed-study peers-flexible diagnose-twin-tiny diagnose-twin-tiny-rigid diagnose-twins diagnose-twins-rigid \
         diagnose-study diagnose-study-rigid
 
@@ -58,6 +58,12 @@ calibrate-rigid-paper-emulator: ## the emulator method on paper-rigid-300 (x2, x
 rigid-twins:        ## the emulator method on 3 twin targets of quick-rigid (truths drawn by seed, scored at the end; ~90 runs a twin); rerun to resume, also on another machine
 	scripts/carry_stores.sh docs/data/stores/rigid-twins runs/rigid-twins 10 -- \
 	    $(PYTHON) benchmarks/rigid_twins.py --scenario quick-rigid --out runs/rigid-twins --twins 3 --jobs $(or $(JOBS),2)
+
+peers-rigid:        ## after rigid-twins: the emulator and adaptive methods vs random search, CMA-ES, GrainLearning on rigid twin 1 (budget 85 = the emulator's cap; its runs read from the twin's store; needs .[bench]); rerun to resume
+	scripts/carry_stores.sh docs/data/stores/rigid-twins runs/rigid-twins 10 -- \
+	    $(PYTHON) benchmarks/peers.py --scenario quick-rigid --physical runs/rigid-twins/twin-1/physical.csv \
+	    --store runs/rigid-twins/twin-1/cal/runs --seed-salt twin1 --budget 85 --repeats 1 --gl-repeats 1 \
+	    --out runs/peers-rigid-twin1 --jobs $(or $(JOBS),2)
 
 blind-twins-real:   ## the blind twin suite of the flexible diagnosis on LAMMPS (12 twins, two calibration spans; ~1200 runs, ~9 CPU-hours); rerun to resume, also on another machine
 	scripts/carry_store.sh docs/data/stores/blind-real.tar.gz runs/blind-real-store 10 -- \
@@ -126,8 +132,10 @@ diagnose-twins:     ## the flexible twin study on diagnose-flexible (one twin pe
 	$(PYTHON) benchmarks/gap_twins.py --scenario diagnose-flexible --out campaigns/twins \
 	    --condition span_mm=30 --condition span_mm=22 --condition span_mm=34 --jobs $(or $(JOBS),2)
 
-diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 6e4 J/m3, curvature 18 1/m, null (~120 runs of ~3 CPU-min with the 1 MPa stems: ~6 CPU-hours; rerun to resume)
-	$(PYTHON) benchmarks/gap_twins.py --test rigid --scenario quick-rigid --out campaigns/twins-rigid --jobs $(or $(JOBS),2)
+diagnose-twins-rigid: ## the rigid twin study on quick-rigid: cohesion 6e4 J/m3, curvature 18 1/m, null (~120 runs of ~3 CPU-min with the 1 MPa stems: ~6 CPU-hours); rerun to resume, also on another machine
+	scripts/carry_store.sh docs/data/stores/twins-rigid.tar.gz campaigns/twins-rigid/store 10 -- \
+	    $(PYTHON) benchmarks/gap_twins.py --test rigid --scenario quick-rigid --out campaigns/twins-rigid \
+	    --store campaigns/twins-rigid/store --jobs $(or $(JOBS),2)
 
 diagnose-study:     ## the diagnosis on the study's published physical data (quick-flexible, 40 mm span)
 	$(BARLEYDEM) diagnose flexible --scenario quick-flexible --physical barleydem/data/study_physical.csv \

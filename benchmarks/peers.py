@@ -28,6 +28,18 @@ Printed per method (and written to ``<out>/peers.csv`` and ``<out>/peers.json``)
   whole benchmark's distinct runs and CPU (each run once overall);
 * ``reports``: what the method states beyond one set (solution set, posterior, or nothing).
 
+A twin target (``--physical``, issue 29's rigid rows): the target is a physical data file of the
+model's own heaps at a hidden truth (``benchmarks/rigid_twins.py`` writes ``twin-i/physical.csv``);
+a hit is a run inside the physical band (mean +- sd, unless ``--tolerance``); the verified error's
+interval comes from the verification heaps' own scatter (``--roughness seeds``: every new seed is a
+new packing); the emulator method matches every observable of the file, the others the one
+``--response``.  With ``--store`` the twin's calibration store and ``--seed-salt twinN`` the
+emulator method's runs are those of the twin's calibration (read, not run again)::
+
+    python benchmarks/peers.py --scenario quick-rigid --physical runs/rigid-twins/twin-1/physical.csv \
+        --store runs/rigid-twins/twin-1/cal/runs --seed-salt twin1 --budget 90 --repeats 1 --jobs 2 \
+        --out runs/peers-rigid-twin1
+
 Resume: rerun the same command.  Finished repeats are read from ``<out>/results``; an unfinished
 one replays from the run store (every method is deterministic given its seed), so no finished
 run is run again.  The full quick-flexible table (about 800 runs, ~4+ CPU hours on 2 cores;
@@ -40,6 +52,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import datetime
 import json
 import logging
@@ -64,6 +77,8 @@ from peers_harness import METHODS, Outcome, Settings, distinct_cpu, missing_modu
 log = logging.getLogger("peers")
 
 DEFAULT_METHODS = ("study", "adaptive", "random", "cma-es", "grainlearning")
+#: the methods on a twin target (``--physical``): the study's sequence does not answer on the noisy heap
+TWIN_METHODS = ("emulator", "adaptive", "random", "cma-es", "grainlearning")
 COLUMNS = ("method", "repeats", "hit_fraction", "first_hit_median", "first_hit_p90", "verified_error_median_percent",
            "verified_interval_half_width_percent", "verified_within_tolerance", "runs_median", "verify_runs",
            "engine_cpu_s", "reports")
@@ -136,23 +151,38 @@ def store_roughness(settings: Settings) -> tuple[float, int, str] | None:
             f"GP white-noise term over the {len(y)} distinct factor sets of the store (benchmarks/bend_roughness.py)")
 
 
+#: ``--roughness seeds``: a noisy response (the heap): the verification values' own seed-to-seed scatter
+SEEDS = "seeds"
+
+
 def verified_interval(verified: dict[str, Any] | None, settings: Settings,
-                      rough: tuple[float, int, str] | None) -> list[float] | None:
+                      rough: tuple[float, int, str] | str | None) -> list[float] | None:
     """95 % interval (percent of the target) of one answer's verified error (verification mean minus
     target): the target's own error (its physical repeats) and the response's roughness ``rough``
     (relative sd, df), counted once per answer, by barleydem's own verification test
     (:func:`barleydem.calibration.decide.verify_responses`, Welch t).  Once, because a
     verification's values at one point (new seeds of a deterministic model) or at nearby parameter
     sets (their local scatter is ~0.01 % on the bend) are one draw of the roughness over the box,
-    not several.  None without a verified mean or a roughness."""
+    not several.  ``rough`` = :data:`SEEDS` (a noisy response, the heap): the verification values
+    are independent draws (new seeds, new packings) and their own scatter is the noise.  None
+    without a verified mean or a roughness (or, with :data:`SEEDS`, fewer than two values)."""
     from barleydem.calibration.decide import verify_responses
 
-    if not verified or verified.get("mean") is None or rough is None or not math.isfinite(rough[0]):
+    if not verified or verified.get("mean") is None or rough is None:
         return None
     tgt = settings.scenario.target
-    mean = float(verified["mean"])
-    v = verify_responses([mean], tgt, margin=abs(settings.tolerance * tgt.value), alpha=0.05,
-                         noise_sd=rough[0] * abs(mean), noise_df=rough[1], noise_from=rough[2])
+    margin = abs(settings.tolerance * tgt.value)
+    if rough == SEEDS:
+        vals = [float(x) for x in verified.get("values") or []]
+        if len(vals) < 2:
+            return None
+        v = verify_responses(vals, tgt, margin=margin, alpha=0.05)
+    else:
+        if not math.isfinite(rough[0]):
+            return None
+        mean = float(verified["mean"])
+        v = verify_responses([mean], tgt, margin=margin, alpha=0.05,
+                             noise_sd=rough[0] * abs(mean), noise_df=rough[1], noise_from=rough[2])
     lo, hi = v.consistency_interval
     return [100.0 * lo / tgt.value, 100.0 * hi / tgt.value]
 
@@ -236,7 +266,8 @@ def write_outputs(out: Path, rows, outcomes: Sequence[Outcome], settings: Settin
     doc = {"date": datetime.date.today().isoformat(), "commit": _commit(), "scenario": settings.scenario.name,
            "target": {"response": settings.response, "value": settings.target}, "budget": settings.budget,
            "tolerance": settings.tolerance, "engine_seed": settings.engine_seed, "notes": list(notes),
-           "roughness": None if rough is None else {"relative_sd": rough[0], "df": rough[1], "from": rough[2]},
+           "roughness": (None if rough is None else {"from": "the verification values' own seed scatter"}
+                         if rough == SEEDS else {"relative_sd": rough[0], "df": rough[1], "from": rough[2]}),
            "rows": [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
                     for r in rows],
            "totals": {"distinct_runs": n, "engine_cpu_s": round(cpu, 1),
@@ -257,29 +288,73 @@ def _commit() -> str:
         return ""
 
 
-def parse_roughness(text: str, settings: Settings) -> tuple[float, int, str] | None:
-    """``--roughness``: 'auto' (:func:`store_roughness`), 'none', or PERCENT[:DF] (DF default 1000)."""
+def parse_roughness(text: str, settings: Settings) -> tuple[float, int, str] | str | None:
+    """``--roughness``: 'auto' (:func:`store_roughness`), 'seeds' (:data:`SEEDS`), 'none', or
+    PERCENT[:DF] (DF default 1000)."""
     if text == "none":
         return None
+    if text == SEEDS:
+        return SEEDS
     if text == "auto":
         return store_roughness(settings)
     pct, _, df = text.partition(":")
     try:
         sd, dof = float(pct) / 100.0, int(df) if df else 1000
     except ValueError:
-        raise ValueError(f"{text!r}: expected auto, none or PERCENT[:DF], e.g. 2.23:217") from None
+        raise ValueError(f"{text!r}: expected auto, seeds, none or PERCENT[:DF], e.g. 2.23:217") from None
     if not (math.isfinite(sd) and 0.0 <= sd < 1.0) or dof < 1:
         raise ValueError(f"{text!r}: PERCENT must be 0 to 100 and DF a whole number >= 1")
     return sd, dof, f"--roughness {text} (a relative sd given on the command line)"
+
+
+def twin_target(sc, physical: Path, response: str | None):
+    """The scenario with its ``[target]`` taken from a physical data file (a twin's heaps:
+    ``benchmarks/rigid_twins.py`` writes them), and every target of that file.
+
+    The target is the file's ``response`` (default: the scenario's target response): its mean, its
+    cv (sd / mean) and its repeats.  Raises ValueError (a message naming the file) when the file is
+    unusable or lacks the response."""
+    import click
+
+    from barleydem.cli.emulator import physical_targets
+    from barleydem.scenario import Target
+
+    try:
+        targets = physical_targets(Path(physical), sc)
+    except click.UsageError as exc:
+        raise ValueError(exc.message) from None
+    response = response or (sc.target.response if sc.target is not None else targets[0].response)
+    main = [t for t in targets if t.response == response]
+    if not main:
+        raise ValueError(f"{physical}: no repose observable {response!r} (it has "
+                         f"{', '.join(t.response for t in targets)})")
+    t = main[0]
+    if not (t.value and math.isfinite(t.value) and t.sd > 0):
+        raise ValueError(f"{physical}: {response}: a target needs a non-zero mean and a scatter (mean {t.value}, sd {t.sd})")
+    tgt = Target(response, float(t.value), 100.0 * float(t.sd) / abs(float(t.value)), int(t.n))
+    return dataclasses.replace(sc, target=tgt), tuple(targets)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="quick-flexible", help="scenario name or TOML file (with a [target])")
     ap.add_argument("--out", type=Path, default=Path("runs/peers"), help="benchmark folder (run store, results)")
-    ap.add_argument("--methods", default=",".join(DEFAULT_METHODS), help="comma-separated method names")
+    ap.add_argument("--methods", default=None,
+                    help=f"comma-separated method names (default {','.join(DEFAULT_METHODS)}; with --physical "
+                         f"{','.join(TWIN_METHODS)})")
     ap.add_argument("--budget", type=int, default=80, help="runs per repeat at most, every method")
-    ap.add_argument("--tolerance", type=float, default=0.01, help="relative tolerance of a hit (0.01 = 1 %%)")
+    ap.add_argument("--tolerance", type=float, default=None,
+                    help="relative tolerance of a hit (default 0.01 = 1 %%; with --physical the target's own "
+                         "scatter, sd / mean: a hit is a run inside the physical band)")
+    ap.add_argument("--physical", type=Path, default=None,
+                    help="a physical data file (a twin's heaps, benchmarks/rigid_twins.py) whose --response is the "
+                         "target instead of the scenario's [target]; the emulator method matches all its repose "
+                         "observables")
+    ap.add_argument("--response", default=None, help="with --physical: the target response (default: the scenario's)")
+    ap.add_argument("--store", type=Path, default=None,
+                    help="the shared run store (default OUT/runs); e.g. a twin's calibration store with --seed-salt, "
+                         "so that the emulator method's runs are read, not run again")
+    ap.add_argument("--seed-salt", default="", help="the campaign methods' seed salt (a rigid twin's: twinN)")
     ap.add_argument("--repeats", type=int, default=5, help="repeats of a stochastic method (seeds 1..N)")
     ap.add_argument("--gl-repeats", type=int, default=2, help="repeats of GrainLearning")
     ap.add_argument("--first-repeat", type=int, default=1,
@@ -291,10 +366,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--engine-seed", type=int, default=1, help="seed of every black-box run")
     ap.add_argument("--jobs", type=int, default=1, help="engine runs side by side")
     ap.add_argument("--fake", action="store_true", help="register the tests' fake engine (fake-plane scenarios)")
-    ap.add_argument("--roughness", default="auto",
+    ap.add_argument("--roughness", default=None,
                     help="the response's roughness in the verified error's interval: 'auto' (fitted on the store's "
                          f"runs, benchmarks/bend_roughness.py; none below {ROUGH_MIN_RUNS} distinct factor sets), "
-                         "'none', or PERCENT[:DF] (a relative sd measured elsewhere)")
+                         "'seeds' (a noisy response: the verification values' own scatter), 'none', or "
+                         "PERCENT[:DF] (a relative sd measured elsewhere); default auto, with --physical seeds")
     ap.add_argument("-v", "--verbose", action="store_true")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO if a.verbose else logging.WARNING, format="%(name)s: %(message)s")
@@ -307,14 +383,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     from barleydem import scenario
 
     sc = scenario.load(a.scenario)
+    targets: tuple = ()
+    if a.physical is not None:
+        try:
+            sc, targets = twin_target(sc, a.physical, a.response)
+        except ValueError as exc:
+            print(f"error: --physical: {exc}", file=sys.stderr)
+            return 2
+    elif a.response:
+        print("error: --response needs --physical (the scenario's [target] names its own response)", file=sys.stderr)
+        return 2
     if sc.target is None:
         print(f"error: {sc.source} has no [target]", file=sys.stderr)
         return 2
+    if a.tolerance is None:
+        a.tolerance = sc.target.cv_percent / 100.0 if a.physical is not None else 0.01
+    if a.roughness is None:
+        a.roughness = SEEDS if a.physical is not None else "auto"
     settings = Settings(sc, a.out, budget=a.budget, tolerance=a.tolerance, engine_seed=a.engine_seed,
                         verify_runs=a.verify_runs or sc.calibration.verify_runs, jobs=a.jobs,
-                        gl_samples=a.gl_samples)
+                        gl_samples=a.gl_samples, store_dir=a.store, targets=targets, seed_salt=a.seed_salt)
     t0 = time.monotonic()
-    outcomes, notes = run_benchmark(settings, [m.strip() for m in a.methods.split(",") if m.strip()],
+    methods = a.methods or ",".join(TWIN_METHODS if a.physical is not None else DEFAULT_METHODS)
+    outcomes, notes = run_benchmark(settings, [m.strip() for m in methods.split(",") if m.strip()],
                                     a.repeats, a.gl_repeats, first_repeat=a.first_repeat)
     try:
         rough = parse_roughness(a.roughness, settings)

@@ -66,6 +66,8 @@ class Settings:
     gl_samples: int = 27
     execute: Callable = runner.execute  # replaced in tests (interruptions)
     store_dir: Path | None = None       # default <out>/runs
+    targets: tuple = ()                 # a physical data file's targets (history.Target), for methods that use several
+    seed_salt: str = ""                 # the campaign methods' seed salt (a twin's, to reuse its calibration's runs)
 
     @property
     def store(self) -> Path:
@@ -84,6 +86,10 @@ class Settings:
         """The settings a method's repeat depends on (a stored outcome with others is not reused)."""
         d = {"scenario": scenario_hash(self.scenario), "budget": self.budget, "tolerance": self.tolerance,
              "engine_seed": self.engine_seed, "verify_runs": self.verify_runs}
+        if self.targets:
+            d["targets"] = [dataclasses.asdict(t) for t in self.targets]
+        if self.seed_salt:
+            d["seed_salt"] = self.seed_salt
         if method == "cma-es":
             d.update(popsize=self.cma_popsize, sigma0=self.cma_sigma0)
         if method == "grainlearning":

@@ -2,6 +2,7 @@
 :data:`peers_harness.METHODS`.
 
 * ``study``: barleydem's study sequence, :func:`barleydem.calibration.study.run_calibration` (deterministic: once);
+* ``emulator``: barleydem's emulator method (``calibrate rigid --method emulator``), deterministic: once;
 * ``adaptive``: barleydem's adaptive method, ``barleydem.calibration.adaptive.run_adaptive``, one repeat per
   start design (``calibration.start_seed``); skipped with a note while that module is absent;
 * ``random``: uniform random search in the coded box;
@@ -197,7 +198,7 @@ def _scalar_calibration_class():
 
 # ------------------------------------------------------------------ barleydem's campaign methods
 def campaign_method(name: str, driver: Callable, scenario_for: Callable | None = None) -> Callable:
-    """A method that runs a barleydem campaign driver (``driver(camp) -> CalibrationRecord``).
+    """A method that runs a barleydem campaign driver (``driver(camp, settings) -> record``).
 
     The campaign lives in ``<out>/campaigns/<name>-r<k>``; its runs go to the shared store
     (``camp.runs_dir`` and the ledger's ``campaign_execute``), budgeted like any other method's.
@@ -208,7 +209,7 @@ def campaign_method(name: str, driver: Callable, scenario_for: Callable | None =
         folder = Path(led.s.out) / "campaigns" / f"{name}-r{led.out.repeat}"
         camp = _budgeted_campaign(folder, sc, led)
         try:
-            record = driver(camp)
+            record = driver(camp, led.s)
         except BudgetExhausted:
             led.out.status = f"budget of {led.s.budget} runs used before the sequence returned a set"
             led.out.uncertainty = "none (no answer)"
@@ -236,7 +237,8 @@ def _budgeted_campaign(folder: Path, sc, led: Ledger):
             if m < len(records):
                 raise BudgetExhausted(f"{led.out.method} repeat {led.out.repeat}: budget of {led.s.budget} runs used")
 
-    camp = BudgetedCampaign(folder, sc, jobs=led.s.jobs, policy="drop", execute=led.campaign_execute)
+    camp = BudgetedCampaign(folder, sc, jobs=led.s.jobs, policy="drop", execute=led.campaign_execute,
+                            seed_salt=led.s.seed_salt)
     camp.runs_dir = led.s.store
     return camp
 
@@ -262,21 +264,32 @@ def _answer_from_record(led: Ledger, record) -> None:
     out.answer = answer
     if v is not None:
         out.verified = verification([float(x) for x in v.get("values", [])], led.s.target, how)
-    rng = (d.get("solution_set") or {}).get("range") or {}
-    out.uncertainty = ("solution set: " + ", ".join(f"{f} {lo:.4g}..{hi:.4g}" for f, (lo, hi) in rng.items())
-                       if rng else "solution set" if d.get("solution_set") else "none")
+    if d.get("method") == "emulator":       # its answer's uncertainty is the non-implausible region
+        rng, what = (d.get("region") or {}).get("ranges") or {}, "region"
+    else:
+        rng, what = (d.get("solution_set") or {}).get("range") or {}, "solution set"
+    out.uncertainty = (f"{what}: " + ", ".join(f"{f} {lo:.4g}..{hi:.4g}" for f, (lo, hi) in rng.items())
+                       if rng else what if d.get("solution_set") or d.get("region") else "none")
 
 
-def _study(camp):
+def _study(camp, settings):
     from barleydem.calibration.study import run_calibration
 
     return run_calibration(camp)
 
 
-def _adaptive(camp):
+def _adaptive(camp, settings):
     from barleydem.calibration import adaptive
 
     return adaptive.run_adaptive(camp)
+
+
+def _emulator(camp, settings):
+    """The emulator method of ``calibrate rigid`` on every target of the physical file (``--physical``),
+    as ``benchmarks/rigid_twins.py`` runs it."""
+    from barleydem.calibration.method import run_emulator
+
+    return run_emulator(camp, targets=settings.targets, confirm=True)
 
 
 def _adaptive_scenario(sc, seed):
@@ -294,6 +307,8 @@ register(Method("adaptive", campaign_method("adaptive", _adaptive, _adaptive_sce
                 requires=("barleydem.calibration.adaptive",),
                 install_hint="barleydem.calibration.adaptive is not in this checkout yet (issue 12)",
                 description="barleydem's adaptive method, one start design per repeat"))
+register(Method("emulator", campaign_method("emulator", _emulator), stochastic=False,
+                description="barleydem's emulator method (history matching over every heap, then verify)"))
 register(Method("random", run_random, description="uniform random search in the coded box"))
 register(Method("cma-es", run_cma, requires=("cma",), install_hint=BENCH_HINT,
                 description="CMA-ES (cma), popsize 8, sigma0 0.5 in the coded box"))

@@ -71,14 +71,18 @@ def assert_engine_dies_with_killed_parent(engine: str, run_dir: Path) -> None:
     assert not left, f"{engine} survived its killed parent"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def dask_cluster():
-    """A Dask LocalCluster on loopback for the session: 2 single-thread workers in this process.
+    """A Dask LocalCluster on loopback for one test module: 2 single-thread workers in this process.
+
+    Module-scoped so that its threads (which draw from the global ``random``) are gone before later
+    modules run: a session-long cluster changed ``random``'s state under the Hypothesis tests
+    (HypothesisDeprecationWarning "Do not use the random module inside strategies").
 
     Workers in this process (``processes=False``) see the fake test and engine registered here;
     the tcp protocol lets a campaign in a subprocess connect as a client.  Yields the client.
     """
-    distributed = pytest.importorskip("distributed")  # a dependency: CI installs it
+    import distributed  # a dependency of barleydem: missing is a failure, not a skip
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://",
                                        host="127.0.0.1", dashboard_address=None)
     client = distributed.Client(cluster)
