@@ -220,6 +220,9 @@ def main(argv=None) -> int:
     ap.add_argument("--store", type=Path, default=Path("campaigns/store"))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("campaigns/blind"))
+    ap.add_argument("--score-finished", action="store_true",
+                    help="diagnose nothing: score the twins whose verdict is written (a partial table, said so); "
+                         "the truths of the others stay unread")
     args = ap.parse_args(argv)
     sc = scenario.load(args.scenario)
     box = {f.param: (f.low, f.high) for f in sc.factors if f.param in ("normal_stiffness_N_m3", "normal_strength_Pa")}
@@ -240,6 +243,9 @@ def main(argv=None) -> int:
     while i < len(truths):
         kind, truth = truths[i]
         d = root / f"{i:04d}-{kind}"
+        if args.score_finished and not (d / "verdict.json").is_file() and not (d / "unrealisable.json").is_file():
+            i += 1                               # not made or not diagnosed yet: nothing runs, nothing is scored
+            continue
         if realise(d, truth, sc, args, np.random.default_rng([20261222, args.seed_set, i]), 1000 * args.seed_set + i):
             dirs.append(d)
         else:
@@ -249,6 +255,8 @@ def main(argv=None) -> int:
                 redraw.append(kind)
                 truths.append((kind, twins.draw_truth(rng, kind, box)))
         i += 1
+    if args.score_finished:
+        dirs = [d for d in dirs if (d / "verdict.json").is_file()]
     t0 = time.process_time()
     for n, d in enumerate(dirs, 1):
         if (d / "verdict.json").is_file():
@@ -264,10 +272,12 @@ def main(argv=None) -> int:
           f"{args.cal_spans}, {args.replicates} replicates, noise cv {args.noise_cv:g} (rho {args.rho:g}), specimen cv "
           f"{args.specimen_cv:g}; diagnosis CPU {cpu:.0f} s; {unrealisable} drawn truth(s) not realisable on the model "
           f"(a run at the truth failed), each replaced by a fresh draw of its class")
+    if args.score_finished:
+        print(f"# partial: {len(dirs)} of {len(plan)} twins have a verdict; the others are not scored (truths unread)")
     print(table(scores))
     for line in summary(scores):
         print("- " + line)
-    (root / "scores.json").write_text(json.dumps(scores, indent=1))
+    (root / ("scores-partial.json" if args.score_finished else "scores.json")).write_text(json.dumps(scores, indent=1))
     return 0
 
 

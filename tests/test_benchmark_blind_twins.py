@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -105,3 +106,24 @@ def test_a_truth_the_model_cannot_run_is_replaced_by_a_fresh_draw_and_the_others
     calls.clear()
     assert blind.main(argv + ["--out", str(tmp_path / "bad")]) == 0
     assert calls == []
+
+
+def test_score_finished_scores_the_written_verdicts_only_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    argv = ["--null", "1", "--single", "2", "--double", "0", "--unlisted", "0", "--withheld", "0", "--n-boot", "10",
+            "--seed-set", "9", "--out", str(tmp_path / "o")]
+    assert blind.main(argv) == 0
+    root = tmp_path / "o" / "set9-cal1"
+    (root / "0002-single" / "verdict.json").unlink()
+    shutil.rmtree(root / "0001-single")                       # not even made yet
+    capsys.readouterr()
+
+    def no_runs(*a, **k):
+        raise AssertionError("--score-finished ran a twin")
+
+    monkeypatch.setattr(blind, "make_twin", no_runs)
+    monkeypatch.setattr(blind, "diagnose", no_runs)
+    assert blind.main(argv + ["--score-finished"]) == 0
+    out = capsys.readouterr().out
+    assert "# partial: 1 of 3 twins have a verdict" in out
+    assert len(json.loads((root / "scores-partial.json").read_text())) == 1
+    assert not (root / "0002-single" / "verdict.json").exists() and not (root / "0001-single").exists()
