@@ -482,3 +482,25 @@ def test_synth_correlates_the_noise_of_one_curve(tmp_path, monkeypatch):
                            "--curve-rho", "0.9")
     assert [v for o in same.observations for v in o.values] == [v for o in plain.observations for v in o.values]
     assert abs(corr(plain)) < 0.35 and corr(rho) > 0.75 and truth["curve_rho"] == 0.9
+
+
+def test_a_log_scaled_observable_with_a_negative_replicate_is_left_out_with_a_note_not_a_crash(sc, tmp_path):
+    # found by the real blind twins (twin 8): a strongly bowed stem bounces off the indenter at first
+    # contact, the initial-stiffness fit then spans the bounce and comes out negative in 2 of 5
+    # specimens; the replicates' logs were NaN and the baseline fit stopped with "Residuals are not
+    # finite in the initial point"
+    p = twin_csv(tmp_path / "twin.csv", sc)
+    lines = p.read_text().splitlines()
+    hit = [i for i, ln in enumerate(lines) if ln.startswith("bend,22.0,stiffness_N_per_m,")][:2]
+    for i in hit:
+        parts = lines[i].split(",")
+        parts[4] = repr(-0.7 * float(parts[4]))
+        lines[i] = ",".join(parts)
+    p.write_text("\n".join(lines) + "\n")
+    g = Diagnosis(sc, read_physical(p), FakePool(tmp_path / "store", jobs=2), n_boot=20).run()
+    rows = {(o["name"], o["condition"].get("span_mm")) for o in g["observables"]}
+    assert ("stiffness_N_per_m", 22.0) not in rows and ("stiffness_N_per_m", 30.0) in rows
+    assert ("peak_load_N", 22.0) in rows
+    note = [n for n in g["notes"] if "stiffness_N_per_m" in n and "not positive" in n]
+    assert note and "left out" in note[0] and str(p) in note[0]
+    assert isinstance(g["verdict"], str) and g["verdict"]

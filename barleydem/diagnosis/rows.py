@@ -48,6 +48,15 @@ def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
     cvs = [o.sd / abs(o.mean) for o in obs if o.sd is not None and o.n > 1 and o.mean != 0]
     pooled = float(np.sqrt(np.mean(np.square(cvs)))) if cvs else None
     for o in obs:
+        ob = known[o.observable]
+        bad = [v for v in (o.values or ()) if not v > 0] if ob.log else []
+        if bad:
+            # compared on a log scale, so every replicate must be positive (a bend curve whose first contact
+            # bounces can give a negative initial-stiffness fit); the other observables still carry the condition
+            notes.append(f"{data.path}: {o.label()}: {len(bad)} of {len(o.values)} replicates are not positive "
+                         f"({', '.join(f'{v:.4g}' for v in bad)}); it is compared on a log scale, so it is left out "
+                         f"of the diagnosis")
+            continue
         mc, n2 = model_conditions(test, sc, dict(o.condition))
         for s in n2:
             if s not in notes:
@@ -59,7 +68,6 @@ def build_rows(sc, data: PhysicalData, test: str, notes: list[str]):
                 raise DiagnosisError(str(exc)) from None
         if mc not in conds:
             conds.append(mc)
-        ob = known[o.observable]
         sd = o.sd
         if sd is None:
             if pooled is None:
