@@ -255,8 +255,6 @@ def main(argv=None) -> int:
                 redraw.append(kind)
                 truths.append((kind, twins.draw_truth(rng, kind, box)))
         i += 1
-    if args.score_finished:
-        dirs = [d for d in dirs if (d / "verdict.json").is_file()]
     t0 = time.process_time()
     for n, d in enumerate(dirs, 1):
         if (d / "verdict.json").is_file():

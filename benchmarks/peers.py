@@ -28,7 +28,7 @@ Printed per method (and written to ``<out>/peers.csv`` and ``<out>/peers.json``)
   whole benchmark's distinct runs and CPU (each run once overall);
 * ``reports``: what the method states beyond one set (solution set, posterior, or nothing).
 
-A twin target (``--physical``, issue 29's rigid rows): the target is a physical data file of the
+A twin target (``--physical``, the rigid rows): the target is a physical data file of the
 model's own heaps at a hidden truth (``benchmarks/rigid_twins.py`` writes ``twin-i/physical.csv``);
 a hit is a run inside the physical band (mean +- sd, unless ``--tolerance``); the verified error's
 interval comes from the verification heaps' own scatter (``--roughness seeds``: every new seed is a
@@ -37,7 +37,7 @@ new packing); the emulator method matches every observable of the file, the othe
 emulator method's runs are those of the twin's calibration (read, not run again)::
 
     python benchmarks/peers.py --scenario quick-rigid --physical runs/rigid-twins/twin-1/physical.csv \
-        --store runs/rigid-twins/twin-1/cal/runs --seed-salt twin1 --budget 90 --repeats 1 --jobs 2 \
+        --store runs/rigid-twins/twin-1/cal/runs --seed-salt twin1 --budget 85 --repeats 1 --jobs 2 \
         --out runs/peers-rigid-twin1
 
 Resume: rerun the same command.  Finished repeats are read from ``<out>/results``; an unfinished
